@@ -1,0 +1,184 @@
+//! IBR parameter files (`specs/formats/ibr.md`): JSON with `"kind": "gfm"` or `"kind": "gfl"`
+//! and snake_case fields named after the seed's symbols. Unknown fields are refused.
+
+use crate::IbrError;
+use serde::{Deserialize, Serialize};
+
+/// Grid-forming droop inverter parameters (Pogaku et al. 2007, the seed's `TimGreenModel`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GfmParams {
+    /// Optional label.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Filter inductance L_f (H).
+    pub lf: f64,
+    /// Filter resistance r_f (Ω).
+    pub rf: f64,
+    /// Filter capacitance C_f (F).
+    pub cf: f64,
+    /// Coupling inductance L_c (H), terminal to bus (used by grid-sim; not part of the port model).
+    pub lc: f64,
+    /// Coupling resistance r_c (Ω).
+    pub rc: f64,
+    /// Power-filter cut-off ω_c (rad/s).
+    pub omega_c: f64,
+    /// Frequency droop m_p (rad/(s·W)); the seed's α_n of eq. `droop`.
+    pub mp: f64,
+    /// Voltage droop n_q (V/var); the seed's β_n of eq. `droop`.
+    pub nq: f64,
+    /// Voltage PI proportional gain K_pv.
+    pub kpv: f64,
+    /// Voltage PI integral gain K_iv.
+    pub kiv: f64,
+    /// Current PI proportional gain K_pc.
+    pub kpc: f64,
+    /// Current PI integral gain K_ic.
+    pub kic: f64,
+    /// Current feed-forward gain F.
+    pub f: f64,
+    /// Nominal frequency ω_0 (rad/s), also the secondary set point ω_s.
+    pub omega_0: f64,
+    /// d-axis voltage set point V_0 (V, peak phase).
+    pub v0: f64,
+    /// PWM switching frequency (Hz), for the EMT mode.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fs: Option<f64>,
+}
+
+/// Grid-following inverter parameters.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GflParams {
+    /// Optional label.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub name: Option<String>,
+    /// Filter inductance L_f (H).
+    pub lf: f64,
+    /// Filter resistance r_f (Ω).
+    pub rf: f64,
+    /// Filter capacitance C_f (F).
+    pub cf: f64,
+    /// Coupling inductance L_c (H).
+    pub lc: f64,
+    /// Coupling resistance r_c (Ω).
+    pub rc: f64,
+    /// Current PI proportional gain K_pc.
+    pub kpc: f64,
+    /// Current PI integral gain K_ic.
+    pub kic: f64,
+    /// PLL proportional gain K_pp.
+    pub kpp: f64,
+    /// PLL integral gain K_ip.
+    pub kip: f64,
+    /// Real power set point P* (W), injected into the grid.
+    pub p_ref: f64,
+    /// Reactive power set point Q* (var).
+    pub q_ref: f64,
+    /// Nominal frequency ω_0 (rad/s).
+    pub omega_0: f64,
+    /// Operating-point terminal voltage v_od (V, peak phase); the PLL aligns v_oq = 0.
+    pub v0: f64,
+}
+
+/// An IBR parameter set.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum IbrParams {
+    /// Grid-forming.
+    Gfm(GfmParams),
+    /// Grid-following.
+    Gfl(GflParams),
+}
+
+fn positive(field: &'static str, x: f64) -> Result<(), IbrError> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(IbrError::Value {
+            field,
+            detail: format!("must be a finite positive number, got {x}"),
+        })
+    }
+}
+
+fn nonneg(field: &'static str, x: f64) -> Result<(), IbrError> {
+    if x.is_finite() && x >= 0.0 {
+        Ok(())
+    } else {
+        Err(IbrError::Value {
+            field,
+            detail: format!("must be a finite non-negative number, got {x}"),
+        })
+    }
+}
+
+fn finite(field: &'static str, x: f64) -> Result<(), IbrError> {
+    if x.is_finite() {
+        Ok(())
+    } else {
+        Err(IbrError::Value {
+            field,
+            detail: format!("must be finite, got {x}"),
+        })
+    }
+}
+
+impl IbrParams {
+    /// Checks physical plausibility of every field.
+    pub fn validate(&self) -> Result<(), IbrError> {
+        match self {
+            IbrParams::Gfm(p) => {
+                positive("lf", p.lf)?;
+                nonneg("rf", p.rf)?;
+                positive("cf", p.cf)?;
+                positive("lc", p.lc)?;
+                nonneg("rc", p.rc)?;
+                positive("omega_c", p.omega_c)?;
+                nonneg("mp", p.mp)?;
+                nonneg("nq", p.nq)?;
+                nonneg("kpv", p.kpv)?;
+                nonneg("kiv", p.kiv)?;
+                nonneg("kpc", p.kpc)?;
+                nonneg("kic", p.kic)?;
+                finite("f", p.f)?;
+                positive("omega_0", p.omega_0)?;
+                positive("v0", p.v0)?;
+                if let Some(fs) = p.fs {
+                    positive("fs", fs)?;
+                }
+            }
+            IbrParams::Gfl(p) => {
+                positive("lf", p.lf)?;
+                nonneg("rf", p.rf)?;
+                positive("cf", p.cf)?;
+                positive("lc", p.lc)?;
+                nonneg("rc", p.rc)?;
+                nonneg("kpc", p.kpc)?;
+                nonneg("kic", p.kic)?;
+                nonneg("kpp", p.kpp)?;
+                nonneg("kip", p.kip)?;
+                finite("p_ref", p.p_ref)?;
+                finite("q_ref", p.q_ref)?;
+                positive("omega_0", p.omega_0)?;
+                positive("v0", p.v0)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The label of the parameter set, if any.
+    pub fn name(&self) -> Option<&str> {
+        match self {
+            IbrParams::Gfm(p) => p.name.as_deref(),
+            IbrParams::Gfl(p) => p.name.as_deref(),
+        }
+    }
+}
+
+/// Parses and validates an IBR parameter file's text.
+pub fn parse_ibr(text: &str) -> Result<IbrParams, IbrError> {
+    let p: IbrParams = serde_json::from_str(text).map_err(|e| IbrError::Schema(e.to_string()))?;
+    p.validate()?;
+    Ok(p)
+}

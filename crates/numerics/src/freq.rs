@@ -1,0 +1,117 @@
+//! Frequency response $G(j\omega) = C (j\omega I - A)^{-1} B + D$ and its largest singular value.
+
+use crate::error::{NumericsError, Result};
+use crate::ss::StateSpace;
+use faer::linalg::solvers::Solve;
+use faer::{c64, Mat};
+
+/// Converts a real matrix to complex.
+pub fn to_complex(m: &Mat<f64>) -> Mat<c64> {
+    Mat::from_fn(m.nrows(), m.ncols(), |i, j| c64::new(m[(i, j)], 0.0))
+}
+
+/// Largest singular value of a complex matrix.
+pub fn sigma_max(m: &Mat<c64>) -> Result<f64> {
+    let s = m
+        .singular_values()
+        .map_err(|_| NumericsError::Decomposition("SVD"))?;
+    Ok(s.first().copied().unwrap_or(0.0))
+}
+
+/// Largest singular value of a real matrix.
+pub fn sigma_max_real(m: &Mat<f64>) -> Result<f64> {
+    let s = m
+        .singular_values()
+        .map_err(|_| NumericsError::Decomposition("SVD"))?;
+    Ok(s.first().copied().unwrap_or(0.0))
+}
+
+/// $G(j\omega)$ by a dense complex LU solve of $(j\omega I - A) X = B$.
+/// `omega = f64::INFINITY` gives $D$.
+pub fn freq_response(sys: &StateSpace, omega: f64) -> Result<Mat<c64>> {
+    let (n, m, p) = (sys.nstates(), sys.ninputs(), sys.noutputs());
+    let d = to_complex(sys.d());
+    if omega.is_infinite() {
+        return Ok(d);
+    }
+    let a = sys.a();
+    let lhs = Mat::from_fn(n, n, |i, j| {
+        c64::new(-a[(i, j)], if i == j { omega } else { 0.0 })
+    });
+    let rhs = to_complex(sys.b());
+    let x = lhs.partial_piv_lu().solve(&rhs);
+    let c = to_complex(sys.c());
+    let g = &c * &x + &d;
+    for j in 0..m {
+        for i in 0..p {
+            if !(g[(i, j)].re.is_finite() && g[(i, j)].im.is_finite()) {
+                return Err(NumericsError::Hinf(format!(
+                    "G(j{omega}) is not finite: jω is (numerically) a pole"
+                )));
+            }
+        }
+    }
+    Ok(g)
+}
+
+/// $\sigma_{\max}(G(j\omega))$; `omega = ∞` gives $\sigma_{\max}(D)$.
+pub fn sigma_max_at(sys: &StateSpace, omega: f64) -> Result<f64> {
+    sigma_max(&freq_response(sys, omega)?)
+}
+
+/// Cheap evaluation of $G(j\omega)$ in modal coordinates $A = V \Lambda V^{-1}$:
+/// $G(j\omega) = \sum_k \tilde C_{:k} \tilde B_{k:} / (j\omega - \lambda_k) + D$.
+/// Used only to *rank* candidate frequencies; values that enter a bound are
+/// recomputed with [`sigma_max_at`].
+pub struct Modal {
+    poles: Vec<c64>,
+    ct: Mat<c64>,
+    bt: Mat<c64>,
+    d: Mat<c64>,
+    /// Estimated condition number of the eigenvector matrix.
+    pub cond_v: f64,
+}
+
+impl Modal {
+    /// Eigendecomposition of `A`; `None` if it fails.
+    pub fn new(sys: &StateSpace) -> Option<Self> {
+        let eig = sys.a().eigen().ok()?;
+        let v: Mat<c64> = eig.U().to_owned();
+        let poles: Vec<c64> = eig.S().column_vector().iter().copied().collect();
+        let s = v.singular_values().ok()?;
+        let cond_v = match (s.first(), s.last()) {
+            (Some(&hi), Some(&lo)) if lo > 0.0 => hi / lo,
+            _ => f64::INFINITY,
+        };
+        let bt = v.partial_piv_lu().solve(&to_complex(sys.b()));
+        let ct = &to_complex(sys.c()) * &v;
+        Some(Self {
+            poles,
+            ct,
+            bt,
+            d: to_complex(sys.d()),
+            cond_v,
+        })
+    }
+
+    /// The poles (eigenvalues of A).
+    pub fn poles(&self) -> &[c64] {
+        &self.poles
+    }
+
+    /// $\sigma_{\max}(G(j\omega))$ evaluated in modal form.
+    pub fn sigma_max(&self, omega: f64) -> f64 {
+        let (p, m) = (self.d.nrows(), self.d.ncols());
+        let mut g = self.d.clone();
+        for (k, &lam) in self.poles.iter().enumerate() {
+            let w = c64::new(1.0, 0.0) / (c64::new(-lam.re, omega - lam.im));
+            for j in 0..m {
+                let bw = self.bt[(k, j)] * w;
+                for i in 0..p {
+                    g[(i, j)] += self.ct[(i, k)] * bw;
+                }
+            }
+        }
+        sigma_max(&g).unwrap_or(f64::NAN)
+    }
+}

@@ -1,0 +1,207 @@
+//! The H∞ norm $\lVert G\rVert_\infty = \sup_\omega \sigma_{\max}(G(j\omega))$ by the
+//! Bruinsma–Steinbuch level-set iteration (Bruinsma & Steinbuch 1990, the seed's
+//! `bruinsma1990fast`), made robust in the way of SLICOT's AB13DD:
+//!
+//! 1. the state is balanced by exact powers of two ([`crate::balance`]);
+//! 2. $A$ must be Hurwitz (Lemma 3, `lemma: Khalil`), else the gain is infinite and we refuse;
+//! 3. the lower bound starts from $\sigma_{\max}$ at $\omega = 0$, $\omega = \infty$
+//!    ($\sigma_{\max}(D)$) and each mode's peak estimate ($|\lambda|$ and $\operatorname{Im}\lambda$
+//!    of every pole);
+//! 4. at the level $\gamma = (1 + \epsilon)\gamma_{lb}$ the imaginary-axis eigenvalues
+//!    $j\omega_i$ of $H(\gamma)$ ([`crate::hamiltonian`], a scale-free test, pencil fallback) give
+//!    the intervals where $\sigma_{\max} > \gamma$; $\sigma_{\max}$ at their geometric midpoints
+//!    raises $\gamma_{lb}$; when there are none, $\gamma$ is an upper bound;
+//! 5. the upper bound is confirmed independently ([`crate::riccati`]), and raised slightly if
+//!    the confirmation fails.
+//!
+//! Every value that enters $\gamma_{lb}$ is a dense evaluation of $\sigma_{\max}(G(j\omega))$,
+//! so $\gamma_{lb}$ is witnessed by `peak_rad_s`.
+
+use crate::balance::balance;
+use crate::eig::{require_hurwitz, spectral_abscissa};
+use crate::error::{NumericsError, Result};
+use crate::freq::{sigma_max_at, sigma_max_real, Modal};
+use crate::hamiltonian::{level_test, AxisTest, LevelMethod};
+use crate::riccati::{verify_upper_bound, UpperBoundCheck};
+use crate::ss::StateSpace;
+
+/// Options of [`hinf_norm`].
+#[derive(Clone, Copy, Debug)]
+pub struct HinfOptions {
+    /// Target relative width of the bracket, (γ_upper − γ_lower)/γ_lower. Default 1e-9.
+    pub rel_tol: f64,
+    /// Maximum number of level tests. Default 100.
+    pub max_iter: usize,
+    /// Confirm the upper bound with the bounded-real Riccati test. Default true.
+    pub verify_upper: bool,
+    /// Imaginary-axis test of the Hamiltonian eigenvalues.
+    pub axis: AxisTest,
+}
+
+impl Default for HinfOptions {
+    fn default() -> Self {
+        Self {
+            rel_tol: 1e-9,
+            max_iter: 100,
+            verify_upper: true,
+            axis: AxisTest::default(),
+        }
+    }
+}
+
+/// A certified bracket of the H∞ norm.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct HinfNorm {
+    /// σ_max(G(j·peak_rad_s)): a value the norm is at least.
+    pub gamma_lower: f64,
+    /// A level at which H(γ) has no imaginary-axis eigenvalue: the norm is below it.
+    pub gamma_upper: f64,
+    /// Frequency (rad/s) of the witness; `f64::INFINITY` when the peak is at ω = ∞.
+    pub peak_rad_s: f64,
+    /// Number of level tests.
+    pub iterations: usize,
+    /// How the last level test was computed.
+    pub method: LevelMethod,
+    /// The independent confirmation of `gamma_upper`, if requested.
+    pub upper_check: Option<UpperBoundCheck>,
+    /// Spectral abscissa of A (max real part of its eigenvalues, < 0).
+    pub spectral_abscissa: f64,
+}
+
+/// Geometric midpoint of a frequency interval (arithmetic when it touches 0).
+fn midpoint(lo: f64, hi: f64) -> f64 {
+    if lo > 0.0 && hi > 0.0 {
+        (lo * hi).sqrt()
+    } else {
+        0.5 * (lo + hi)
+    }
+}
+
+/// Computes $\lVert G\rVert_\infty$ with a certified bracket (see the module docs).
+pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
+    if !(opts.rel_tol > 0.0 && opts.rel_tol < 1.0) {
+        return Err(NumericsError::Invalid {
+            field: "rel_tol".into(),
+            detail: "must be in (0, 1)".into(),
+        });
+    }
+    let sys = balance(sys);
+    let poles = require_hurwitz(sys.a())?;
+    let abscissa = spectral_abscissa(&poles);
+    let sigma_d = sigma_max_real(sys.d())?;
+
+    // Starting frequencies: 0, ∞ and each mode's peak estimate.
+    let mut cands: Vec<f64> = vec![0.0];
+    for z in &poles {
+        if z.im > 0.0 {
+            cands.push(z.im);
+            cands.push(z.norm());
+        } else if z.im == 0.0 {
+            cands.push(z.norm());
+        }
+    }
+    cands.sort_by(f64::total_cmp);
+    cands.dedup();
+    let modal = Modal::new(&sys).filter(|m| m.cond_v < 1e10);
+    let mut ranked: Vec<(f64, f64)> = match &modal {
+        Some(m) => cands.iter().map(|&w| (m.sigma_max(w), w)).collect(),
+        None => cands
+            .iter()
+            .map(|&w| (sigma_max_at(&sys, w).unwrap_or(0.0), w))
+            .collect(),
+    };
+    ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let (mut lb, mut peak) = (sigma_d, f64::INFINITY);
+    for &(_, w) in ranked.iter().take(4) {
+        let s = sigma_max_at(&sys, w)?;
+        if s > lb {
+            lb = s;
+            peak = w;
+        }
+    }
+    if !(lb > 0.0) {
+        // G ≡ 0 to working precision.
+        return Ok(HinfNorm {
+            gamma_lower: 0.0,
+            gamma_upper: 0.0,
+            peak_rad_s: 0.0,
+            iterations: 0,
+            method: LevelMethod::Hamiltonian,
+            upper_check: None,
+            spectral_abscissa: abscissa,
+        });
+    }
+
+    let mut iterations = 0;
+    let mut method: Option<LevelMethod>;
+    let mut upper_check = None;
+    // Each attempt runs the level-set iteration from the current lower bound; if the
+    // independent check refuses its upper bound, the next attempt uses a looser
+    // imaginary-axis test (catching crossings the previous one missed) and a wider margin.
+    let mut attempt = 0;
+    let ub = loop {
+        let widen = 10f64.powi(attempt);
+        let axis = AxisTest {
+            rel: opts.axis.rel * widen * widen,
+            abs_factor: opts.axis.abs_factor * widen,
+        };
+        let factor = 1.0 + opts.rel_tol * widen;
+        let level = loop {
+            if iterations >= opts.max_iter {
+                return Err(NumericsError::Hinf(format!(
+                    "no convergence in {} level tests",
+                    opts.max_iter
+                )));
+            }
+            iterations += 1;
+            let level = factor * lb;
+            let lvl = level_test(&sys, level, sigma_d, &axis)?;
+            method = Some(lvl.method);
+            if lvl.omegas.is_empty() {
+                break level;
+            }
+            let w = &lvl.omegas;
+            let mut probes: Vec<f64> = w.windows(2).map(|p| midpoint(p[0], p[1])).collect();
+            probes.extend_from_slice(w);
+            let mut improved = false;
+            for &x in &probes {
+                let s = sigma_max_at(&sys, x)?;
+                if s > lb {
+                    improved |= s > level;
+                    lb = s;
+                    peak = x;
+                }
+            }
+            if !improved {
+                // The detected crossings do not lift σ_max above the level: they are the
+                // (numerically) tangent pair at the peak, so the level bounds the norm to
+                // within the tolerance; the independent check below decides.
+                break level;
+            }
+        };
+        if !opts.verify_upper {
+            break level;
+        }
+        let check = verify_upper_bound(&sys, level, sigma_d)?;
+        if check.ok {
+            upper_check = Some(check);
+            break level;
+        }
+        attempt += 1;
+        if attempt > 4 {
+            return Err(NumericsError::Hinf(format!(
+                "could not confirm an upper bound near {level:.12e} (lower bound {lb:.12e}): {}",
+                check.reason.unwrap_or_default()
+            )));
+        }
+    };
+    Ok(HinfNorm {
+        gamma_lower: lb,
+        gamma_upper: ub,
+        peak_rad_s: peak,
+        iterations,
+        method: method.unwrap_or(LevelMethod::Hamiltonian),
+        upper_check,
+        spectral_abscissa: abscissa,
+    })
+}

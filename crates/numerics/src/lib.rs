@@ -1,0 +1,31 @@
+//! Shared numerics of the SEI toolkit.
+//!
+//! | module | what it computes |
+//! |---|---|
+//! | [`ss`] | validated state-space systems $(A, B, C, D)$ |
+//! | [`model_file`] | the JSON LTI model file format |
+//! | [`eig`] | eigenvalues, the Hurwitz test of Lemma 3 |
+//! | [`freq`] | $G(j\omega)$ and $\sigma_{\max}$ |
+//! | [`balance`] | exact diagonal state balancing |
+//! | [`hamiltonian`] | the level test $H(\gamma)$ and its pencil fallback |
+//! | [`hinf`] | $\lVert G\rVert_\infty$ by Bruinsma–Steinbuch, with a certified bracket |
+//! | [`riccati`] | independent bounded-real confirmation of an upper bound |
+//! | [`ofp`] | the output-feedback passivity index via $\lVert I - 2\rho G\rVert_\infty \le 1$ |
+//!
+//! Dense linear algebra is faer's.
+
+pub mod balance;
+pub mod eig;
+pub mod error;
+pub mod freq;
+pub mod hamiltonian;
+pub mod hinf;
+pub mod model_file;
+pub mod ofp;
+pub mod riccati;
+pub mod ss;
+
+pub use error::{NumericsError, Result};
+pub use hinf::{hinf_norm, HinfNorm, HinfOptions};
+pub use ofp::{ofp_index, OfpIndex, OfpOptions};
+pub use ss::StateSpace;

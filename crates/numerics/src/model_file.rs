@@ -1,0 +1,162 @@
+//! The LTI model file format (`specs/formats/model.md`):
+//!
+//! ```json
+//! {"name": "optional", "a": [[...], ...], "b": [[...]], "c": [[...]], "d": [[...]]}
+//! ```
+//!
+//! Rows are arrays; `d` is optional (zeros); other fields are allowed and ignored.
+//! A file may also hold a JSON array of such objects (a product line).
+
+use crate::error::{NumericsError, Result};
+use crate::ss::{mat_from_rows, StateSpace};
+use faer::Mat;
+use serde_json::Value;
+
+/// One model of a model file.
+#[derive(Clone, Debug)]
+pub struct NamedModel {
+    /// The `name` field, if present.
+    pub name: Option<String>,
+    /// The validated system.
+    pub sys: StateSpace,
+}
+
+/// Default limit on the number of states accepted from a file.
+pub const DEFAULT_MAX_STATES: usize = 2000;
+
+fn prefix(err: NumericsError, at: &str) -> NumericsError {
+    let p = |f: String| {
+        if at.is_empty() {
+            f
+        } else {
+            format!("{at}.{f}")
+        }
+    };
+    match err {
+        NumericsError::Dimension { field, detail } => NumericsError::Dimension {
+            field: p(field),
+            detail,
+        },
+        NumericsError::NonFinite { field, row, col } => NumericsError::NonFinite {
+            field: p(field),
+            row,
+            col,
+        },
+        NumericsError::Empty(s) => NumericsError::Empty(p(s)),
+        NumericsError::Invalid { field, detail } => NumericsError::Invalid {
+            field: p(field),
+            detail,
+        },
+        other => other,
+    }
+}
+
+fn invalid(field: String, detail: impl Into<String>) -> NumericsError {
+    NumericsError::Invalid {
+        field,
+        detail: detail.into(),
+    }
+}
+
+fn parse_matrix(obj: &serde_json::Map<String, Value>, key: &str) -> Result<Option<Vec<Vec<f64>>>> {
+    let Some(v) = obj.get(key) else {
+        return Ok(None);
+    };
+    let rows = v
+        .as_array()
+        .ok_or_else(|| invalid(key.into(), "must be an array of rows (arrays of numbers)"))?;
+    let mut out = Vec::with_capacity(rows.len());
+    for (i, r) in rows.iter().enumerate() {
+        let r = r
+            .as_array()
+            .ok_or_else(|| invalid(format!("{key}[{i}]"), "must be an array of numbers (a row)"))?;
+        let mut row = Vec::with_capacity(r.len());
+        for (j, x) in r.iter().enumerate() {
+            let x = x
+                .as_f64()
+                .ok_or_else(|| invalid(format!("{key}[{i}][{j}]"), "must be a number"))?;
+            row.push(x);
+        }
+        out.push(row);
+    }
+    Ok(Some(out))
+}
+
+/// Parses one model object.
+pub fn model_from_value(v: &Value, max_states: usize) -> Result<NamedModel> {
+    let obj = v.as_object().ok_or_else(|| {
+        invalid(
+            String::new(),
+            "a model must be a JSON object with fields a, b, c",
+        )
+    })?;
+    let name = match obj.get("name") {
+        None => None,
+        Some(Value::String(s)) => Some(s.clone()),
+        Some(_) => return Err(invalid("name".into(), "must be a string")),
+    };
+    let get = |k: &str| -> Result<Vec<Vec<f64>>> {
+        parse_matrix(obj, k)?.ok_or_else(|| invalid(k.into(), "missing"))
+    };
+    let a = get("a")?;
+    if a.is_empty() {
+        return Err(NumericsError::Empty(
+            "a: the model has no states (empty A)".into(),
+        ));
+    }
+    if a.len() > max_states {
+        return Err(NumericsError::TooLarge {
+            n: a.len(),
+            limit: max_states,
+        });
+    }
+    let b = get("b")?;
+    let c = get("c")?;
+    let a = mat_from_rows("a", &a, 0)?;
+    let b = mat_from_rows("b", &b, 0)?;
+    let c = mat_from_rows("c", &c, a.ncols())?;
+    let d = match parse_matrix(obj, "d")? {
+        Some(d) => mat_from_rows("d", &d, b.ncols())?,
+        None => Mat::zeros(c.nrows(), b.ncols()),
+    };
+    let sys = StateSpace::new(a, b, c, d)?;
+    Ok(NamedModel { name, sys })
+}
+
+/// Parses the text of a model file: one object or an array of objects.
+/// Error fields are prefixed with `[i]` for the i-th model of an array.
+pub fn parse_models(text: &str, max_states: usize) -> Result<Vec<NamedModel>> {
+    let v: Value = serde_json::from_str(text)
+        .map_err(|e| invalid(String::new(), format!("malformed JSON: {e}")))?;
+    match &v {
+        Value::Array(items) => {
+            if items.is_empty() {
+                return Err(NumericsError::Empty(
+                    "the file holds an empty array of models".into(),
+                ));
+            }
+            items
+                .iter()
+                .enumerate()
+                .map(|(i, it)| {
+                    model_from_value(it, max_states).map_err(|e| prefix(e, &format!("[{i}]")))
+                })
+                .collect()
+        }
+        _ => Ok(vec![model_from_value(&v, max_states)?]),
+    }
+}
+
+/// Serialises a model to the file format.
+pub fn model_to_value(name: Option<&str>, sys: &StateSpace) -> Value {
+    let [a, b, c, d] = sys.to_rows();
+    let mut m = serde_json::Map::new();
+    if let Some(n) = name {
+        m.insert("name".into(), Value::String(n.into()));
+    }
+    m.insert("a".into(), serde_json::json!(a));
+    m.insert("b".into(), serde_json::json!(b));
+    m.insert("c".into(), serde_json::json!(c));
+    m.insert("d".into(), serde_json::json!(d));
+    Value::Object(m)
+}

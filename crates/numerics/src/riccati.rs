@@ -1,0 +1,156 @@
+//! Independent confirmation of an H∞ upper bound by the bounded-real lemma.
+//!
+//! For Hurwitz $A$ and $\gamma > \sigma_{\max}(D)$: $\lVert G\rVert_\infty < \gamma$ iff the
+//! Riccati equation $F^\top X + X F + X G_h X + Q_h = 0$ (blocks of $H(\gamma)$, see
+//! [`crate::hamiltonian`]) has a stabilising solution $X = X^\top \succeq 0$.
+//! We take the stable invariant subspace $[X_1; X_2]$ of $H(\gamma)$ from its
+//! eigenvectors, form $X = X_2 X_1^{-1}$ and check, with tolerances stated below,
+//! that $H$ has exactly $n$ eigenvalues clearly left of the axis, that $X$ is real,
+//! symmetric and positive semidefinite, and that the Riccati residual is small.
+//! This is a different computation from the level test that produced the bound,
+//! so a crossing missed there is caught here.
+
+use crate::eig::fro;
+use crate::error::{NumericsError, Result};
+use crate::hamiltonian::{assemble, blocks, level_test, AxisTest, PENCIL_THRESHOLD};
+use crate::ss::StateSpace;
+use faer::linalg::solvers::Solve;
+use faer::{c64, Mat, Side};
+
+/// Relative tolerance of the realness, symmetry, definiteness and residual checks.
+pub const RICCATI_TOL: f64 = 1e-6;
+
+/// The outcome of [`verify_upper_bound`].
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct UpperBoundCheck {
+    /// The level checked.
+    pub gamma: f64,
+    /// Which test was used: `riccati` or, when γ²I − DᵀD is ill-conditioned, `pencil`.
+    pub method: &'static str,
+    /// Whether every check passed.
+    pub ok: bool,
+    /// ‖X − Xᵀ‖/‖X‖.
+    pub symmetry: f64,
+    /// λ_min((X+Xᵀ)/2)/‖X‖ (≥ −tol required).
+    pub min_eig_rel: f64,
+    /// Riccati residual relative to the size of its terms.
+    pub residual_rel: f64,
+    /// Why the check failed, if it did.
+    pub reason: Option<String>,
+}
+
+fn fro_c(m: &Mat<c64>) -> f64 {
+    let mut s = 0.0;
+    for j in 0..m.ncols() {
+        for i in 0..m.nrows() {
+            s += m[(i, j)].norm_sqr();
+        }
+    }
+    s.sqrt()
+}
+
+/// Confirms $\lVert G\rVert_\infty < \gamma$ without using the iteration that found γ.
+pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<UpperBoundCheck> {
+    let mut out = UpperBoundCheck {
+        gamma,
+        method: "riccati",
+        ok: false,
+        symmetry: f64::NAN,
+        min_eig_rel: f64::NAN,
+        residual_rel: f64::NAN,
+        reason: None,
+    };
+    if gamma * gamma - sigma_d * sigma_d < PENCIL_THRESHOLD * gamma * gamma {
+        // R is nearly singular: the Riccati form does not exist in floating point; use the
+        // pencil with a stricter axis test instead.
+        out.method = "pencil";
+        let strict = AxisTest {
+            rel: 1e-6,
+            abs_factor: 1e4,
+        };
+        let lvl = level_test(sys, gamma, sigma_d, &strict)?;
+        out.ok = lvl.omegas.is_empty();
+        if !out.ok {
+            out.reason = Some(format!(
+                "pencil has {} eigenvalue(s) near the imaginary axis",
+                lvl.omegas.len()
+            ));
+        }
+        return Ok(out);
+    }
+    let n = sys.nstates();
+    let hb = blocks(sys, gamma);
+    let h = assemble(&hb);
+    let eig = h
+        .eigen()
+        .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
+    let s: Vec<c64> = eig.S().column_vector().iter().copied().collect();
+    let floor = 1e4 * f64::EPSILON * fro(&h);
+    let near_axis = s.iter().filter(|z| z.re.abs() <= floor).count();
+    let stable: Vec<usize> = (0..2 * n).filter(|&k| s[k].re < 0.0).collect();
+    if near_axis > 0 || stable.len() != n {
+        out.reason = Some(format!(
+            "H(γ) has {near_axis} eigenvalue(s) on the imaginary axis and {} in the open left half-plane (need 0 and {n})",
+            stable.len()
+        ));
+        return Ok(out);
+    }
+    let u = eig.U();
+    let x1 = Mat::from_fn(n, n, |i, j| u[(i, stable[j])]);
+    let x2 = Mat::from_fn(n, n, |i, j| u[(n + i, stable[j])]);
+    let sv = x1
+        .singular_values()
+        .map_err(|_| NumericsError::Decomposition("SVD"))?;
+    let (hi, lo) = (
+        sv.first().copied().unwrap_or(0.0),
+        sv.last().copied().unwrap_or(0.0),
+    );
+    if !(lo > 1e-13 * hi) {
+        out.reason = Some("the stable invariant subspace has no graph form (X1 singular)".into());
+        return Ok(out);
+    }
+    // X = X2 X1^{-1}  <=>  X1^T X^T = X2^T
+    let xt = x1
+        .transpose()
+        .to_owned()
+        .partial_piv_lu()
+        .solve(x2.transpose().to_owned());
+    let xc: Mat<c64> = xt.transpose().to_owned();
+    let xnorm = fro_c(&xc).max(f64::MIN_POSITIVE);
+    let imag = Mat::from_fn(n, n, |i, j| xc[(i, j)].im);
+    let x = Mat::from_fn(n, n, |i, j| xc[(i, j)].re);
+    let realness = fro(&imag) / xnorm;
+    let asym = Mat::from_fn(n, n, |i, j| x[(i, j)] - x[(j, i)]);
+    out.symmetry = fro(&asym) / xnorm;
+    let xs = Mat::from_fn(n, n, |i, j| 0.5 * (x[(i, j)] + x[(j, i)]));
+    let ev = xs
+        .self_adjoint_eigenvalues(Side::Lower)
+        .map_err(|_| NumericsError::Decomposition("symmetric eigenvalues of X"))?;
+    out.min_eig_rel = ev.first().copied().unwrap_or(0.0) / xnorm;
+    let res = hb.f.transpose() * &xs + &xs * &hb.f + &xs * &hb.g * &xs + &hb.q;
+    let scale = 2.0 * fro(&hb.f) * xnorm + fro(&hb.g) * xnorm * xnorm + fro(&hb.q);
+    out.residual_rel = fro(&res) / scale.max(f64::MIN_POSITIVE);
+    let mut fails = Vec::new();
+    if realness > RICCATI_TOL {
+        fails.push(format!(
+            "X is not real (rel. imaginary part {realness:.1e})"
+        ));
+    }
+    if out.symmetry > RICCATI_TOL {
+        fails.push(format!("X is not symmetric ({:.1e})", out.symmetry));
+    }
+    if out.min_eig_rel < -RICCATI_TOL {
+        fails.push(format!(
+            "X is not positive semidefinite (λ_min/‖X‖ = {:.1e})",
+            out.min_eig_rel
+        ));
+    }
+    if !(out.residual_rel <= RICCATI_TOL) {
+        fails.push(format!("Riccati residual {:.1e}", out.residual_rel));
+    }
+    out.ok = fails.is_empty();
+    if !out.ok {
+        out.reason = Some(fails.join("; "));
+    }
+    Ok(out)
+}
