@@ -20,21 +20,32 @@ AB13DD (through ``slycot.ab13dd``; this is the same routine that
 
 Every reference is cross-checked before the file is written:
 
-* a dense frequency sweep (log grid + fine linear grids around every lightly
-  damped pole + bounded local refinement) must satisfy
-  ``max sigma <= gamma * (1 + 1e-9)``,
-* sigma_max(G(j*peak)) must reproduce gamma,
+* an independent estimate of the norm of the *stored* matrices: a dense
+  float64 frequency sweep (balanced complex Schur form; log grid + fine linear
+  grids around every lightly damped pole) whose best local maxima are refined
+  by golden section -- for n <= 30 the refinement is done with a 30-digit
+  mpmath solve, so float64 evaluation error is out of the picture -- must
+  satisfy ``crosscheck <= gamma * (1 + 1e-9)``,
+* sigma_max(G(j*peak)) (same evaluator) must reproduce gamma to 1e-9,
 * where a system was obtained by a similarity transform of a simpler one,
-  AB13DD on the simpler one must agree (the norm is similarity invariant),
-* closed-form SISO norms must agree.
+  AB13DD on the simpler one must agree to 1e-6 (loose: the transformed
+  matrices are rounded),
+* closed-form SISO norms must agree to 1e-6.
 
-The script prints a table and exits non-zero if any check fails (the JSON is
-then not written).
+Three systems are flagged ill-conditioned in build_battery() (slack 1e-7
+instead of 1e-9): their stored float64 matrices make any float64 evaluation
+of G(jw) at the peak accurate to ~1e-8 only, and AB13DD is off by 2e-9 .. 3e-8
+there.  The script prints a table and exits non-zero if any check fails (the
+JSON is then not written).
 
 Output: ``tests/data/hinf_battery.json`` -- a JSON array, one system per line:
 ``{"name", "a", "b", "c", "d", "reference": {"gamma", "peak_rad_s", "tool",
-"tol"}}``; matrices are lists of rows (b is n x m, c is p x n, d is p x m,
-always 2-D), floats are written with Python's shortest round-trip repr.
+"tol", "crosscheck_gamma", "crosscheck"}}``; matrices are lists of rows (b is
+n x m, c is p x n, d is p x m, always 2-D), floats are written with Python's
+shortest round-trip repr.  ``gamma``/``peak_rad_s`` are AB13DD's;
+``crosscheck_gamma`` is the independent estimate above and ``crosscheck``
+names its method (extra fields; readers that only need the AB13DD value can
+ignore them).
 
 About the AB13DD reference value
 --------------------------------

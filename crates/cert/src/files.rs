@@ -1,0 +1,52 @@
+//! Atomic file output: write to a temporary file in the target's directory, flush it to
+//! disk, then rename it into place. A reader never sees half a file, and a failed run
+//! leaves nothing behind.
+
+use std::io::Write;
+use std::path::Path;
+
+/// How an existing target is treated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Overwrite {
+    /// Replace it.
+    Replace,
+    /// Refuse (error `AlreadyExists`).
+    Refuse,
+}
+
+/// Writes `bytes` to `path` atomically. `mode` sets Unix permissions (e.g. 0o600 for secrets,
+/// 0o644 otherwise); the temporary file is created 0600, so a secret is never readable by others.
+pub fn write_atomic(
+    path: &Path,
+    bytes: &[u8],
+    mode: u32,
+    overwrite: Overwrite,
+) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    if overwrite == Overwrite::Refuse && path.exists() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::AlreadyExists,
+            "file exists; refusing to overwrite it",
+        ));
+    }
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".sei-tmp-")
+        .tempfile_in(&dir)?;
+    tmp.write_all(bytes)?;
+    tmp.as_file().sync_all()?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        tmp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(mode))?;
+    }
+    #[cfg(not(unix))]
+    let _ = mode;
+    match overwrite {
+        Overwrite::Replace => tmp.persist(path).map(|_| ()).map_err(|e| e.error),
+        Overwrite::Refuse => tmp.persist_noclobber(path).map(|_| ()).map_err(|e| e.error),
+    }
+}

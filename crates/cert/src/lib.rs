@@ -1,0 +1,58 @@
+//! Signed L2-gain certificates shared by `gain-cert` (issuer) and `sei-design` (verifier).
+//!
+//! | module | concept |
+//! |---|---|
+//! | [`jcs`] | RFC 8785 canonical JSON: the exact bytes that are signed |
+//! | [`keys`] | Ed25519 key files and key ids |
+//! | [`commitment`] | salted SHA-256 commitment to the private model |
+//! | [`certificate`] | payload, signing, verification with reasons |
+//! | [`files`] | atomic writes with Unix modes |
+
+pub mod certificate;
+pub mod commitment;
+pub mod files;
+pub mod jcs;
+pub mod keys;
+
+pub use certificate::{sign, verify, Payload, Verified, FORMAT};
+pub use keys::{PublicKey, SecretKey};
+
+/// Errors of building or reading certificate material.
+#[derive(Debug, thiserror::Error)]
+pub enum CertError {
+    /// A key file is malformed or of the wrong type.
+    #[error("{field}: {detail}")]
+    Key { field: String, detail: String },
+    /// A certificate field is invalid.
+    #[error("{field}: {detail}")]
+    Field { field: String, detail: String },
+    /// The OS random source failed.
+    #[error("random source: {0}")]
+    Random(String),
+}
+
+/// Why a certificate is refused. Every refusal has a reason a user can act on.
+#[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
+pub enum Refusal {
+    /// Not a certificate at all (bad JSON or structure).
+    #[error("malformed certificate: {0}")]
+    Malformed(String),
+    /// Signed by a key that is not trusted.
+    #[error("signed by an unknown key (key id {0}); it is not in the trusted keys")]
+    UnknownKey(String),
+    /// The signature does not match the content: the certificate was altered.
+    #[error("signature does not match the content: the certificate was altered or corrupted")]
+    BadSignature,
+    /// Authentic but of a format version this tool does not know.
+    #[error("unsupported certificate format \"{0}\" (this tool reads {FORMAT})")]
+    UnsupportedFormat(String),
+    /// γ is not a finite positive number.
+    #[error("gamma \"{0}\" is not a finite positive number")]
+    InvalidGamma(String),
+    /// Past its expiry time.
+    #[error("expired at {0}")]
+    Expired(String),
+    /// Issued in the future (beyond 5 minutes of clock skew).
+    #[error("issued in the future ({0})")]
+    NotYetValid(String),
+}
