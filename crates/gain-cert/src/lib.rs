@@ -1,0 +1,21 @@
+//! `gain-cert`: the IBR manufacturer's side of the privacy boundary.
+//!
+//! A manufacturer holds the private small-signal model of eq. `compact_deviation`
+//! ($\Delta i_{odq} \to \Delta v_{odq}$), computes its L2 gain
+//! $\gamma = \lVert C (sI - A)^{-1} B\rVert_\infty$ (Lemma 3) and publishes a signed
+//! certificate that holds γ and nothing that reveals the model.
+//!
+//! | module | command |
+//! |---|---|
+//! | [`io`] | reading model, parameter and key files; atomic output |
+//! | [`gain`] | `gain-cert gain`: the certified γ bracket of each model |
+//! | [`issue`] | `gain-cert certify` and `audit` |
+//! | [`check`] | `gain-cert verify` and `inspect` |
+
+pub mod check;
+pub mod error;
+pub mod gain;
+pub mod io;
+pub mod issue;
+
+pub use error::{Error, Result};
