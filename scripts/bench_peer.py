@@ -28,9 +28,14 @@ How to run (from anywhere; paths are relative to the repository root)
     python3 scripts/bench_peer.py --sizes 8 60      # subset
     python3 scripts/bench_peer.py --no-rust         # AB13DD side only
 
-Threads: slycot's bundled OpenBLAS uses all cores by default; set
-OPENBLAS_NUM_THREADS=1 (and the matching setting on the Rust side) for a
-single-thread comparison.  The thread count in effect is printed.
+Threads: by default the script runs AB13DD with ONE BLAS thread
+(``--blas-threads 1``, applied as OPENBLAS_NUM_THREADS/OMP_NUM_THREADS before
+numpy/slycot are loaded), because on the 2-core reference machine slycot's
+bundled OpenBLAS is markedly *slower* with 2 threads (n=200: ~90 ms with 1
+thread vs ~200 ms with 2; n=400: ~0.87 s vs ~1.6 s), so 1 thread is the
+peer's best configuration.  ``--blas-threads 0`` leaves the environment as
+is (OpenBLAS then uses all cores).  The thread count in effect is printed and
+written to the report.
 
 Versions used when this script was written: Python 3.11.7, numpy 2.4.6,
 scipy 1.17.1, slycot 0.7.1, control 0.10.2.
@@ -47,11 +52,27 @@ import subprocess
 import sys
 import time
 
-import numpy as np
-import scipy
-import scipy.linalg as sla
-import slycot
-import control
+
+def _blas_threads_arg(argv):
+    """--blas-threads must act before numpy/slycot load OpenBLAS."""
+    for i, arg in enumerate(argv):
+        if arg.startswith("--blas-threads="):
+            return arg.split("=", 1)[1]
+        if arg == "--blas-threads" and i + 1 < len(argv):
+            return argv[i + 1]
+    return "1"
+
+
+_BLAS_THREADS = _blas_threads_arg(sys.argv[1:])
+if _BLAS_THREADS != "0":
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[_var] = _BLAS_THREADS
+
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+import scipy.linalg as sla  # noqa: E402
+import slycot  # noqa: E402
+import control  # noqa: E402
 
 SIZES = (8, 60, 200, 400)
 M = P = 2
@@ -180,6 +201,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
     ap.add_argument("--bin", default=BIN, help="Rust bench binary")
+    ap.add_argument("--blas-threads", default="1",
+                    help="BLAS threads for AB13DD (default 1; 0 = leave the "
+                    "environment alone)")
     ap.add_argument("--no-rust", action="store_true",
                     help="only generate the systems and time AB13DD")
     args = ap.parse_args()
@@ -195,7 +219,8 @@ def main():
         "- python %s, numpy %s, scipy %s, slycot %s, control %s" % (
             platform.python_version(), np.__version__, scipy.__version__,
             slycot.__version__, control.__version__),
-        "- BLAS threads (slycot/numpy): %s" % blas_threads(),
+        "- BLAS threads (slycot/numpy): %s (--blas-threads %s)" % (
+            blas_threads(), _BLAS_THREADS),
         "- AB13DD via control.linfnorm(sys, tol=%g) (EQUIL='S', JOBE='I'); "
         "median of 21 (n <= 60) / 5 (n = 200) / 3 (n = 400) repeats after "
         "one warm-up; m = p = 2, D = 0, seed %d" % (TOL, SEED),

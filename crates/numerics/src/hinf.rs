@@ -187,6 +187,9 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             upper_check = Some(check);
             break level;
         }
+        if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+            eprintln!("hinf: attempt {attempt}: upper bound {level:e} refused: {:?}", check.reason);
+        }
         attempt += 1;
         if attempt > 4 {
             return Err(NumericsError::Hinf(format!(

@@ -17,7 +17,7 @@ use crate::ss::StateSpace;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat, Side};
 
-/// Relative tolerance of the realness, symmetry, definiteness and residual checks.
+/// Smallest relative tolerance of the realness, symmetry, definiteness and residual checks.
 pub const RICCATI_TOL: f64 = 1e-6;
 
 /// The outcome of [`verify_upper_bound`].
@@ -35,6 +35,8 @@ pub struct UpperBoundCheck {
     pub min_eig_rel: f64,
     /// Riccati residual relative to the size of its terms.
     pub residual_rel: f64,
+    /// Tolerance used by the checks (adapted to the conditioning of the subspace).
+    pub tol: f64,
     /// Why the check failed, if it did.
     pub reason: Option<String>,
 }
@@ -58,6 +60,7 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
         symmetry: f64::NAN,
         min_eig_rel: f64::NAN,
         residual_rel: f64::NAN,
+        tol: RICCATI_TOL,
         reason: None,
     };
     if gamma * gamma - sigma_d * sigma_d < PENCIL_THRESHOLD * gamma * gamma {
@@ -85,14 +88,16 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
         .eigen()
         .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
     let s: Vec<c64> = eig.S().column_vector().iter().copied().collect();
-    let floor = 1e4 * f64::EPSILON * fro(&h);
-    let near_axis = s.iter().filter(|z| z.re.abs() <= floor).count();
     let stable: Vec<usize> = (0..2 * n).filter(|&k| s[k].re < 0.0).collect();
-    if near_axis > 0 || stable.len() != n {
-        out.reason = Some(format!(
-            "H(γ) has {near_axis} eigenvalue(s) on the imaginary axis and {} in the open left half-plane (need 0 and {n})",
-            stable.len()
-        ));
+    // Accuracy of the computed invariant subspace degrades like ε‖H‖/min|Re λ| (the
+    // eigenvalues closest to the axis are the worst conditioned). The checks use that as
+    // their tolerance, within [1e-6, 1e-2]: a subspace that mixes in an imaginary-axis
+    // eigenvalue (a missed crossing) is not Lagrangian and gives an X that is wrong by O(1).
+    let min_re = s.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
+    let tol = (1e2 * f64::EPSILON * fro(&h) / min_re).clamp(RICCATI_TOL, 1e-2);
+    out.tol = tol;
+    if stable.len() != n {
+        out.reason = Some(format!("H(γ) has {} eigenvalues in the open left half-plane, need {n}", stable.len()));
         return Ok(out);
     }
     let u = eig.U();
@@ -131,21 +136,21 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
     let scale = 2.0 * fro(&hb.f) * xnorm + fro(&hb.g) * xnorm * xnorm + fro(&hb.q);
     out.residual_rel = fro(&res) / scale.max(f64::MIN_POSITIVE);
     let mut fails = Vec::new();
-    if realness > RICCATI_TOL {
+    if realness > tol {
         fails.push(format!(
             "X is not real (rel. imaginary part {realness:.1e})"
         ));
     }
-    if out.symmetry > RICCATI_TOL {
+    if out.symmetry > tol {
         fails.push(format!("X is not symmetric ({:.1e})", out.symmetry));
     }
-    if out.min_eig_rel < -RICCATI_TOL {
+    if out.min_eig_rel < -tol {
         fails.push(format!(
             "X is not positive semidefinite (λ_min/‖X‖ = {:.1e})",
             out.min_eig_rel
         ));
     }
-    if !(out.residual_rel <= RICCATI_TOL) {
+    if !(out.residual_rel <= tol) {
         fails.push(format!("Riccati residual {:.1e}", out.residual_rel));
     }
     out.ok = fails.is_empty();

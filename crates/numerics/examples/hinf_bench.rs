@@ -1,0 +1,67 @@
+//! Bench binary: times `hinf_norm` on model files, for side-by-side runs with SLICOT AB13DD
+//! (`scripts/bench_peer.py` runs both). Prints one JSON object per line:
+//! `{"file", "n", "gamma", "gamma_lower", "median_s", "median_unverified_s", "repeats"}`.
+//!
+//! `cargo build --release -p sei-numerics --example hinf_bench`
+//! `target/release/examples/hinf_bench FILE...`
+
+use sei_numerics::model_file::parse_models;
+use sei_numerics::{hinf_norm, HinfOptions};
+use std::time::Instant;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let tol: f64 = std::env::var("HINF_TOL").ok().and_then(|s| s.parse().ok()).unwrap_or(1e-10);
+    for path in std::env::args().skip(1) {
+        let text = match std::fs::read_to_string(&path) {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("{path}: {e}");
+                std::process::exit(3);
+            }
+        };
+        let models = match parse_models(&text, usize::MAX) {
+            Ok(m) => m,
+            Err(e) => {
+                eprintln!("{path}: {e}");
+                std::process::exit(3);
+            }
+        };
+        for m in models {
+            let n = m.sys.nstates();
+            let repeats = if n <= 60 { 21 } else if n <= 200 { 5 } else { 3 };
+            let mut times = Vec::new();
+            let mut times_unverified = Vec::new();
+            let mut last = None;
+            for _ in 0..repeats {
+                let opts = HinfOptions { rel_tol: tol, ..HinfOptions::default() };
+                let t = Instant::now();
+                let r = hinf_norm(&m.sys, &opts);
+                times.push(t.elapsed().as_secs_f64());
+                let opts = HinfOptions { rel_tol: tol, verify_upper: false, ..HinfOptions::default() };
+                let t = Instant::now();
+                let _ = hinf_norm(&m.sys, &opts);
+                times_unverified.push(t.elapsed().as_secs_f64());
+                last = Some(r);
+            }
+            match last {
+                Some(Ok(h)) => println!(
+                    "{}",
+                    serde_json::json!({
+                        "file": path, "n": n, "gamma": h.gamma_upper, "gamma_lower": h.gamma_lower,
+                        "median_s": median(times), "median_unverified_s": median(times_unverified), "repeats": repeats
+                    })
+                ),
+                Some(Err(e)) => {
+                    eprintln!("{path}: {e}");
+                    std::process::exit(4);
+                }
+                None => {}
+            }
+        }
+    }
+}
