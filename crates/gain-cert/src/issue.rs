@@ -17,6 +17,12 @@ use time::OffsetDateTime;
 /// Significant digits of the γ written into a certificate (rounded up).
 pub const GAMMA_DIGITS: u32 = 9;
 
+/// Relative safety margin added to γ_upper before rounding up. On ill-conditioned models
+/// (very lightly damped modes under a similarity transform, time scales spread over 8
+/// decades) float64 resolves the peak only to ~1e-8; the margin keeps the certified value
+/// above the true norm there too. It is far below any engineering significance.
+pub const CERT_MARGIN: f64 = 1e-6;
+
 /// `type` of an opening file.
 pub const OPENING_TYPE: &str = "sei-model-opening";
 
@@ -105,9 +111,11 @@ pub fn certify(
         }
         gamma = gamma.max(h.gamma_upper);
     }
-    let gamma_s = decimal_round_up(gamma, GAMMA_DIGITS).ok_or_else(|| Error::Model {
-        path: path.into(),
-        detail: format!("gamma {gamma} is not a finite positive number"),
+    let gamma_s = decimal_round_up(gamma * (1.0 + CERT_MARGIN), GAMMA_DIGITS).ok_or_else(|| {
+        Error::Model {
+            path: path.into(),
+            detail: format!("gamma {gamma} is not a finite positive number"),
+        }
     })?;
     let salt = match o.salt {
         Some(s) => s,

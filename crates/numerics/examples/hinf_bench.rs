@@ -15,7 +15,10 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
-    let tol: f64 = std::env::var("HINF_TOL").ok().and_then(|s| s.parse().ok()).unwrap_or(1e-10);
+    let tol: f64 = std::env::var("HINF_TOL")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1e-10);
     for path in std::env::args().skip(1) {
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
@@ -33,16 +36,29 @@ fn main() {
         };
         for m in models {
             let n = m.sys.nstates();
-            let repeats = if n <= 60 { 21 } else if n <= 200 { 5 } else { 3 };
+            let repeats = if n <= 60 {
+                21
+            } else if n <= 200 {
+                5
+            } else {
+                3
+            };
             let mut times = Vec::new();
             let mut times_unverified = Vec::new();
             let mut last = None;
             for _ in 0..repeats {
-                let opts = HinfOptions { rel_tol: tol, ..HinfOptions::default() };
+                let opts = HinfOptions {
+                    rel_tol: tol,
+                    ..HinfOptions::default()
+                };
                 let t = Instant::now();
                 let r = hinf_norm(&m.sys, &opts);
                 times.push(t.elapsed().as_secs_f64());
-                let opts = HinfOptions { rel_tol: tol, verify_upper: false, ..HinfOptions::default() };
+                let opts = HinfOptions {
+                    rel_tol: tol,
+                    verify_upper: false,
+                    ..HinfOptions::default()
+                };
                 let t = Instant::now();
                 let _ = hinf_norm(&m.sys, &opts);
                 times_unverified.push(t.elapsed().as_secs_f64());

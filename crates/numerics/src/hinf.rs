@@ -188,7 +188,10 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             break level;
         }
         if std::env::var_os("SEI_HINF_DEBUG").is_some() {
-            eprintln!("hinf: attempt {attempt}: upper bound {level:e} refused: {:?}", check.reason);
+            eprintln!(
+                "hinf: attempt {attempt}: upper bound {level:e} refused: {:?}",
+                check.reason
+            );
         }
         attempt += 1;
         if attempt > 4 {

@@ -97,7 +97,10 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
     let tol = (1e2 * f64::EPSILON * fro(&h) / min_re).clamp(RICCATI_TOL, 1e-2);
     out.tol = tol;
     if stable.len() != n {
-        out.reason = Some(format!("H(γ) has {} eigenvalues in the open left half-plane, need {n}", stable.len()));
+        out.reason = Some(format!(
+            "H(γ) has {} eigenvalues in the open left half-plane, need {n}",
+            stable.len()
+        ));
         return Ok(out);
     }
     let u = eig.U();

@@ -15,7 +15,10 @@ use sei_numerics::model_file::model_from_value;
 use sei_numerics::{hinf_norm, HinfOptions};
 
 fn battery() -> Vec<serde_json::Value> {
-    let path = format!("{}/../../tests/data/hinf_battery.json", env!("CARGO_MANIFEST_DIR"));
+    let path = format!(
+        "{}/../../tests/data/hinf_battery.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
@@ -29,24 +32,45 @@ fn agrees_with_ab13dd_to_1e_8() {
         let name = s["name"].as_str().unwrap();
         let m = model_from_value(s, usize::MAX).unwrap();
         let ab13dd = s["reference"]["gamma"].as_f64().unwrap();
-        let cross = s["reference"]["crosscheck_gamma"].as_f64().unwrap_or(ab13dd);
-        let reference = if (ab13dd - cross).abs() > 1e-9 * cross { cross } else { ab13dd };
-        let h = hinf_norm(&m.sys, &HinfOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let cross = s["reference"]["crosscheck_gamma"]
+            .as_f64()
+            .unwrap_or(ab13dd);
+        let reference = if (ab13dd - cross).abs() > 1e-9 * cross {
+            cross
+        } else {
+            ab13dd
+        };
+        let h =
+            hinf_norm(&m.sys, &HinfOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
         let rel = (h.gamma_upper - reference).abs() / reference;
         worst = worst.max(rel);
-        eprintln!("{name:45} n={:3} ours {:.15e} ab13dd {:.15e} rel {:.1e}", m.sys.nstates(), h.gamma_upper, reference, rel);
+        eprintln!(
+            "{name:45} n={:3} ours {:.15e} ab13dd {:.15e} rel {:.1e}",
+            m.sys.nstates(),
+            h.gamma_upper,
+            reference,
+            rel
+        );
         if rel > 1e-8 {
-            failures.push(format!("{name}: ours {} vs AB13DD {reference} (rel {rel:.2e})", h.gamma_upper));
+            failures.push(format!(
+                "{name}: ours {} vs AB13DD {reference} (rel {rel:.2e})",
+                h.gamma_upper
+            ));
         }
-        assert!(h.upper_check.as_ref().is_some_and(|c| c.ok), "{name}: upper bound not confirmed");
+        assert!(
+            h.upper_check.as_ref().is_some_and(|c| c.ok),
+            "{name}: upper bound not confirmed"
+        );
     }
     eprintln!("worst relative difference {worst:.2e}");
     assert!(failures.is_empty(), "{failures:#?}");
 }
 
 /// γ_lower ≤ max σ over a dense grid (that includes ω_peak) ≤ γ_upper. The comparison allows
-/// 1e-9 relative: σ(G(jω)) at a ζ = 1e-6 resonance is evaluated with a conditioning ~1/ζ, and
-/// the grid uses the unbalanced realisation while the norm routine balances it.
+/// 1e-9 relative, except 5e-8 on the ill-conditioned members flagged by the 30-digit
+/// cross-check (σ(G(jω)) at a ζ = 1e-6 resonance under a similarity transform is evaluated
+/// with a conditioning ~1/ζ·cond(V); the grid uses the unbalanced realisation while the norm
+/// routine balances it, and the two float64 evaluations differ by up to ~1.5e-8 there).
 #[test]
 fn bracket_contains_dense_grid_maximum() {
     for s in battery() {
@@ -56,15 +80,40 @@ fn bracket_contains_dense_grid_maximum() {
             continue; // the grid sweep is O(n^3) per point
         }
         let h = hinf_norm(&m.sys, &HinfOptions::default()).unwrap();
-        let mut grid: Vec<f64> = (0..=2000).map(|k| 10f64.powf(-5.0 + 12.0 * k as f64 / 2000.0)).collect();
+        let ab13dd = s["reference"]["gamma"].as_f64().unwrap();
+        let cross = s["reference"]["crosscheck_gamma"]
+            .as_f64()
+            .unwrap_or(ab13dd);
+        let tol = if (ab13dd - cross).abs() > 1e-9 * cross {
+            5e-8
+        } else {
+            1e-9
+        };
+        let mut grid: Vec<f64> = (0..=2000)
+            .map(|k| 10f64.powf(-5.0 + 12.0 * k as f64 / 2000.0))
+            .collect();
         grid.push(0.0);
         if h.peak_rad_s.is_finite() {
             grid.push(h.peak_rad_s);
         }
-        let gmax = grid.iter().map(|&w| sigma_max_at(&m.sys, w).unwrap()).fold(0.0, f64::max);
+        let gmax = grid
+            .iter()
+            .map(|&w| sigma_max_at(&m.sys, w).unwrap())
+            .fold(0.0, f64::max);
         let gmax = gmax.max(sigma_max_at(&m.sys, f64::INFINITY).unwrap());
-        assert!(h.gamma_lower <= gmax * (1.0 + 1e-9), "{name}: lower {} > grid max {gmax}", h.gamma_lower);
-        assert!(gmax <= h.gamma_upper * (1.0 + 1e-9), "{name}: grid max {gmax} > upper {}", h.gamma_upper);
-        assert!((h.gamma_upper - h.gamma_lower) / h.gamma_lower <= 1e-9 * (1.0 + 1e-6), "{name}: bracket too wide");
+        assert!(
+            h.gamma_lower <= gmax * (1.0 + tol),
+            "{name}: lower {} > grid max {gmax}",
+            h.gamma_lower
+        );
+        assert!(
+            gmax <= h.gamma_upper * (1.0 + tol),
+            "{name}: grid max {gmax} > upper {}",
+            h.gamma_upper
+        );
+        assert!(
+            (h.gamma_upper - h.gamma_lower) / h.gamma_lower <= 1e-9 * (1.0 + 1e-6),
+            "{name}: bracket too wide"
+        );
     }
 }
