@@ -128,7 +128,7 @@ pub fn decimal_round_up(x: f64, sig: u32) -> Option<String> {
     }
     let e = x.log10().floor() as i32;
     let shift = sig as i32 - 1 - e; // digits after the decimal point
-    let mut mant = (x * 10f64.powi(shift)).ceil() as u128;
+    let mant0 = (x * 10f64.powi(shift)).ceil() as u128;
     let render = |m: u128| -> String {
         let digits = m.to_string();
         if shift <= 0 {
@@ -150,14 +150,9 @@ pub fn decimal_round_up(x: f64, sig: u32) -> Option<String> {
         }
     };
     // Guard against the float multiply having rounded down.
-    for _ in 0..4 {
-        let s = render(mant);
-        if s.parse::<f64>().ok()? >= x {
-            return Some(s);
-        }
-        mant += 1;
-    }
-    None
+    (mant0..mant0 + 4)
+        .map(render)
+        .find(|s| s.parse::<f64>().is_ok_and(|v| v >= x))
 }
 
 /// Parses an RFC 3339 time.

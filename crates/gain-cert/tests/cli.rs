@@ -137,7 +137,7 @@ fn round_trip_and_certificate_reveals_nothing_of_the_model() {
     let text = std::fs::read_to_string(&cert).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     let g: f64 = v["payload"]["gamma"].as_str().unwrap().parse().unwrap();
-    assert!(g >= 4.4276877 && g < 4.4277, "{g}");
+    assert!((4.4276877..4.4277).contains(&g), "{g}");
     // None of the model's numbers, no dimension, no peak frequency.
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
@@ -394,11 +394,11 @@ fn bad_model_files_are_refused_cleanly() {
         ("string", "{\"a\": [[\"x\"]], \"b\": [[1]], \"c\": [[1]]}".into(), "a[0][0]: must be a number"),
         ("empty", "{\"a\": [], \"b\": [], \"c\": []}".into(), "a: the model has no states"),
         ("empty-array", "[]".into(), "empty array"),
-        ("nonsquare", format!("{{\"a\": [[-1,0]], \"b\": [[1]], \"c\": [[1,0]]}}"), "a: A must be square"),
+        ("nonsquare", "{\"a\": [[-1,0]], \"b\": [[1]], \"c\": [[1,0]]}".into(), "a: A must be square"),
         ("b-mismatch", "{\"a\": [[-1,0],[0,-2]], \"b\": [[1]], \"c\": [[1,0]]}".into(), "b: B has 1 rows, A has 2 states"),
         ("c-mismatch", format!("{{\"a\": [[-1,0],[0,-2]], \"b\": {ok_b}, \"c\": [[1]]}}"), "c: C has 1 columns"),
         ("d-mismatch", format!("{{\"a\": [[-1,0],[0,-2]], \"b\": {ok_b}, \"c\": [[1,0]], \"d\": [[1,2]]}}"), "d: D is 1x2, expected 1x1"),
-        ("second-of-array", format!("[{{\"a\": [[-1]], \"b\": [[1]], \"c\": [[1]]}}, {{\"a\": [[-1]], \"b\": [[1,2]], \"c\": [[1]], \"d\": [[0]]}}]"), "[1].d: D is 1x1, expected 1x2"),
+        ("second-of-array", "[{\"a\": [[-1]], \"b\": [[1]], \"c\": [[1]]}, {\"a\": [[-1]], \"b\": [[1,2]], \"c\": [[1]], \"d\": [[0]]}]".into(), "[1].d: D is 1x1, expected 1x2"),
         ("unstable", format!("{{\"a\": [[1,0],[0,-2]], \"b\": {ok_b}, \"c\": [[1,0]]}}"), "a: A is not Hurwitz: eigenvalue +1.000000e0"),
         ("marginal", format!("{{\"a\": [[0,1],[-1,0]], \"b\": {ok_b}, \"c\": [[1,0]]}}"), "a: A is not Hurwitz"),
         ("integrator", format!("{{\"a\": [[0,0],[0,-2]], \"b\": {ok_b}, \"c\": [[1,0]]}}"), "a: A is not Hurwitz"),

@@ -15,6 +15,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn main() {
+    sei_numerics::prefer_sequential();
     let tol: f64 = std::env::var("HINF_TOL")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -69,7 +70,7 @@ fn main() {
                     "{}",
                     serde_json::json!({
                         "file": path, "n": n, "gamma": h.gamma_upper, "gamma_lower": h.gamma_lower,
-                        "median_s": median(times), "median_unverified_s": median(times_unverified), "repeats": repeats
+                        "median_s": median(times), "median_unverified_s": median(times_unverified), "repeats": repeats, "iterations": h.iterations
                     })
                 ),
                 Some(Err(e)) => {

@@ -30,6 +30,12 @@ pub fn hurwitz_margin(a: &Mat<f64>) -> f64 {
 /// The error carries the eigenvalue with the largest real part.
 pub fn require_hurwitz(a: &Mat<f64>) -> Result<Vec<c64>> {
     let ev = eigenvalues(a)?;
+    check_hurwitz(a, &ev)?;
+    Ok(ev)
+}
+
+/// The Hurwitz test on eigenvalues `ev` already computed for `a`.
+pub fn check_hurwitz(a: &Mat<f64>, ev: &[c64]) -> Result<()> {
     let margin = hurwitz_margin(a);
     if let Some(worst) = ev.iter().copied().max_by(|x, y| x.re.total_cmp(&y.re)) {
         if worst.re >= -margin {
@@ -40,7 +46,7 @@ pub fn require_hurwitz(a: &Mat<f64>) -> Result<Vec<c64>> {
             });
         }
     }
-    Ok(ev)
+    Ok(())
 }
 
 /// Spectral abscissa: max Re λ.

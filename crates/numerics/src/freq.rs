@@ -10,8 +10,31 @@ pub fn to_complex(m: &Mat<f64>) -> Mat<c64> {
     Mat::from_fn(m.nrows(), m.ncols(), |i, j| c64::new(m[(i, j)], 0.0))
 }
 
-/// Largest singular value of a complex matrix.
+/// Largest singular value of a complex matrix. Closed form when one dimension is 1 or 2
+/// (the d-q port case), SVD otherwise.
 pub fn sigma_max(m: &Mat<c64>) -> Result<f64> {
+    let (p, q) = (m.nrows(), m.ncols());
+    if p.min(q) <= 2 {
+        // λ_max of the Gram matrix of the thin side.
+        let col = |i: usize, j: usize| if q <= p { m[(i, j)] } else { m[(j, i)] };
+        let (k, len) = if q <= p { (q, p) } else { (p, q) };
+        let (mut g00, mut g11, mut g01) = (0.0, 0.0, c64::new(0.0, 0.0));
+        for i in 0..len {
+            let a = col(i, 0);
+            g00 += a.norm_sqr();
+            if k == 2 {
+                let b = col(i, 1);
+                g11 += b.norm_sqr();
+                g01 += a.conj() * b;
+            }
+        }
+        let lam = if k == 1 {
+            g00
+        } else {
+            0.5 * (g00 + g11) + (0.25 * (g00 - g11) * (g00 - g11) + g01.norm_sqr()).sqrt()
+        };
+        return Ok(lam.max(0.0).sqrt());
+    }
     let s = m
         .singular_values()
         .map_err(|_| NumericsError::Decomposition("SVD"))?;
@@ -68,8 +91,6 @@ pub struct Modal {
     ct: Mat<c64>,
     bt: Mat<c64>,
     d: Mat<c64>,
-    /// Estimated condition number of the eigenvector matrix.
-    pub cond_v: f64,
 }
 
 impl Modal {
@@ -78,11 +99,6 @@ impl Modal {
         let eig = sys.a().eigen().ok()?;
         let v: Mat<c64> = eig.U().to_owned();
         let poles: Vec<c64> = eig.S().column_vector().iter().copied().collect();
-        let s = v.singular_values().ok()?;
-        let cond_v = match (s.first(), s.last()) {
-            (Some(&hi), Some(&lo)) if lo > 0.0 => hi / lo,
-            _ => f64::INFINITY,
-        };
         let bt = v.partial_piv_lu().solve(&to_complex(sys.b()));
         let ct = &to_complex(sys.c()) * &v;
         Some(Self {
@@ -90,7 +106,6 @@ impl Modal {
             ct,
             bt,
             d: to_complex(sys.d()),
-            cond_v,
         })
     }
 
@@ -103,6 +118,9 @@ impl Modal {
     pub fn sigma_max(&self, omega: f64) -> f64 {
         let (p, m) = (self.d.nrows(), self.d.ncols());
         let mut g = self.d.clone();
+        if !omega.is_finite() {
+            return sigma_max(&g).unwrap_or(f64::NAN);
+        }
         for (k, &lam) in self.poles.iter().enumerate() {
             let w = c64::new(1.0, 0.0) / (c64::new(-lam.re, omega - lam.im));
             for j in 0..m {

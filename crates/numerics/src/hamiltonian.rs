@@ -116,6 +116,26 @@ fn axis_omegas(ev: impl Iterator<Item = c64>, scale: f64, t: &AxisTest) -> Vec<f
 /// Detects the frequencies where $\gamma$ is a singular value of $G(j\omega)$.
 /// `sigma_d` is $\sigma_{\max}(D)$; requires `gamma > sigma_d`.
 pub fn level_test(sys: &StateSpace, gamma: f64, sigma_d: f64, t: &AxisTest) -> Result<Level> {
+    level_test_keep(sys, gamma, sigma_d, t, false).map(|(l, _)| l)
+}
+
+/// The Hamiltonian, its blocks and its eigendecomposition, kept from a level test so the
+/// upper-bound confirmation at the same level does not decompose it again.
+pub struct Decomposed {
+    pub blocks: HamiltonianBlocks,
+    pub h: Mat<f64>,
+    pub eigen: faer::linalg::solvers::Eigen<f64>,
+}
+
+/// [`level_test`], optionally computing eigenvectors too (`keep`) and returning them.
+/// Nothing is kept in the pencil regime.
+pub fn level_test_keep(
+    sys: &StateSpace,
+    gamma: f64,
+    sigma_d: f64,
+    t: &AxisTest,
+    keep: bool,
+) -> Result<(Level, Option<Decomposed>)> {
     if !(gamma > sigma_d) {
         return Err(NumericsError::Hinf(format!(
             "level {gamma} is not above sigma_max(D) = {sigma_d}"
@@ -123,14 +143,37 @@ pub fn level_test(sys: &StateSpace, gamma: f64, sigma_d: f64, t: &AxisTest) -> R
     }
     let ill = gamma * gamma - sigma_d * sigma_d < PENCIL_THRESHOLD * gamma * gamma;
     if !ill {
-        let h = assemble(&blocks(sys, gamma));
+        let hb = blocks(sys, gamma);
+        let h = assemble(&hb);
+        let scale = fro(&h);
+        if keep {
+            let eigen = h
+                .eigen()
+                .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
+            let ev: Vec<c64> = eigen.S().column_vector().iter().copied().collect();
+            let level = Level {
+                omegas: axis_omegas(ev.into_iter(), scale, t),
+                method: LevelMethod::Hamiltonian,
+            };
+            return Ok((
+                level,
+                Some(Decomposed {
+                    blocks: hb,
+                    h,
+                    eigen,
+                }),
+            ));
+        }
         let ev = h
             .eigenvalues()
             .map_err(|_| NumericsError::Decomposition("Hamiltonian eigenvalue iteration"))?;
-        Ok(Level {
-            omegas: axis_omegas(ev.into_iter(), fro(&h), t),
-            method: LevelMethod::Hamiltonian,
-        })
+        Ok((
+            Level {
+                omegas: axis_omegas(ev.into_iter(), scale, t),
+                method: LevelMethod::Hamiltonian,
+            },
+            None,
+        ))
     } else {
         let (m_mat, e_mat) = pencil(sys, gamma);
         let ge = m_mat
@@ -145,10 +188,13 @@ pub fn level_test(sys: &StateSpace, gamma: f64, sigma_d: f64, t: &AxisTest) -> R
                 finite.push(al / be);
             }
         }
-        Ok(Level {
-            omegas: axis_omegas(finite.into_iter(), scale, t),
-            method: LevelMethod::Pencil,
-        })
+        Ok((
+            Level {
+                omegas: axis_omegas(finite.into_iter(), scale, t),
+                method: LevelMethod::Pencil,
+            },
+            None,
+        ))
     }
 }
 

@@ -6,7 +6,9 @@
 //! 2. $A$ must be Hurwitz (Lemma 3, `lemma: Khalil`), else the gain is infinite and we refuse;
 //! 3. the lower bound starts from $\sigma_{\max}$ at $\omega = 0$, $\omega = \infty$
 //!    ($\sigma_{\max}(D)$) and each mode's peak estimate ($|\lambda|$ and $\operatorname{Im}\lambda$
-//!    of every pole);
+//!    of every pole), ranked in modal coordinates; the best three are refined by a
+//!    golden-section search over the mode's half-power band and evaluated densely, so the
+//!    first level test usually already confirms the bound;
 //! 4. at the level $\gamma = (1 + \epsilon)\gamma_{lb}$ the imaginary-axis eigenvalues
 //!    $j\omega_i$ of $H(\gamma)$ ([`crate::hamiltonian`], a scale-free test, pencil fallback) give
 //!    the intervals where $\sigma_{\max} > \gamma$; $\sigma_{\max}$ at their geometric midpoints
@@ -18,11 +20,11 @@
 //! so $\gamma_{lb}$ is witnessed by `peak_rad_s`.
 
 use crate::balance::balance;
-use crate::eig::{require_hurwitz, spectral_abscissa};
+use crate::eig::{check_hurwitz, require_hurwitz, spectral_abscissa};
 use crate::error::{NumericsError, Result};
 use crate::freq::{sigma_max_at, sigma_max_real, Modal};
-use crate::hamiltonian::{level_test, AxisTest, LevelMethod};
-use crate::riccati::{verify_upper_bound, UpperBoundCheck};
+use crate::hamiltonian::{level_test_keep, AxisTest, LevelMethod};
+use crate::riccati::{verify_decomposed, verify_upper_bound, UpperBoundCheck};
 use crate::ss::StateSpace;
 
 /// Options of [`hinf_norm`].
@@ -77,6 +79,38 @@ fn midpoint(lo: f64, hi: f64) -> f64 {
     }
 }
 
+/// Golden-section search for a local maximum of `f` on `[lo, hi]` in log-frequency.
+fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut a, mut b) = (lo.ln(), hi.ln());
+    let mut x1 = b - phi * (b - a);
+    let mut x2 = a + phi * (b - a);
+    let (mut f1, mut f2) = (f(x1.exp()), f(x2.exp()));
+    for _ in 0..100 {
+        if (b - a).abs() <= 1e-13 * (1.0 + a.abs().max(b.abs())) {
+            break;
+        }
+        if f1 < f2 {
+            a = x1;
+            x1 = x2;
+            f1 = f2;
+            x2 = a + phi * (b - a);
+            f2 = f(x2.exp());
+        } else {
+            b = x2;
+            x2 = x1;
+            f2 = f1;
+            x1 = b - phi * (b - a);
+            f1 = f(x1.exp());
+        }
+    }
+    if f1 > f2 {
+        x1.exp()
+    } else {
+        x2.exp()
+    }
+}
+
 /// Computes $\lVert G\rVert_\infty$ with a certified bracket (see the module docs).
 pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     if !(opts.rel_tol > 0.0 && opts.rel_tol < 1.0) {
@@ -86,33 +120,60 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
         });
     }
     let sys = balance(sys);
-    let poles = require_hurwitz(sys.a())?;
-    let abscissa = spectral_abscissa(&poles);
     let sigma_d = sigma_max_real(sys.d())?;
+    // One eigendecomposition of A serves the Hurwitz test and the modal evaluator.
+    let modal = Modal::new(&sys);
+    let poles = match &modal {
+        Some(m) => {
+            let p = m.poles().to_vec();
+            check_hurwitz(sys.a(), &p)?;
+            p
+        }
+        None => require_hurwitz(sys.a())?,
+    };
+    let abscissa = spectral_abscissa(&poles);
 
-    // Starting frequencies: 0, ∞ and each mode's peak estimate.
-    let mut cands: Vec<f64> = vec![0.0];
+    // Starting frequencies: 0, ∞ and each mode's peak estimate; ranked cheaply in modal
+    // form, then the best are refined locally and evaluated densely.
+    let mut cands: Vec<(f64, f64)> = vec![(0.0, 0.0)]; // (ω, damping ζ of the mode)
     for z in &poles {
+        let zeta = -z.re / z.norm();
         if z.im > 0.0 {
-            cands.push(z.im);
-            cands.push(z.norm());
+            cands.push((z.im, zeta));
+            cands.push((z.norm(), zeta));
         } else if z.im == 0.0 {
-            cands.push(z.norm());
+            cands.push((z.norm(), 1.0));
         }
     }
-    cands.sort_by(f64::total_cmp);
-    cands.dedup();
-    let modal = Modal::new(&sys).filter(|m| m.cond_v < 1e10);
-    let mut ranked: Vec<(f64, f64)> = match &modal {
-        Some(m) => cands.iter().map(|&w| (m.sigma_max(w), w)).collect(),
-        None => cands
-            .iter()
-            .map(|&w| (sigma_max_at(&sys, w).unwrap_or(0.0), w))
-            .collect(),
+    // The modal form is trusted for ranking only if it reproduces a dense evaluation at
+    // the candidates' slowest and fastest frequencies (an ill-conditioned eigenvector matrix
+    // would not); otherwise candidates are evaluated densely.
+    let modal_ok = modal.as_ref().filter(|m| {
+        let ws = [
+            cands.get(1).map_or(1.0, |c| c.0),
+            cands.last().map_or(1.0, |c| c.0),
+        ];
+        ws.iter().all(|&w| match sigma_max_at(&sys, w) {
+            Ok(d) => (m.sigma_max(w) - d).abs() <= 1e-6 * d.max(f64::MIN_POSITIVE),
+            Err(_) => false,
+        })
+    });
+    let eval = |w: f64| -> f64 {
+        match modal_ok {
+            Some(m) => m.sigma_max(w),
+            None => sigma_max_at(&sys, w).unwrap_or(0.0),
+        }
     };
+    let mut ranked: Vec<(f64, f64, f64)> = cands.iter().map(|&(w, z)| (eval(w), w, z)).collect();
     ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
     let (mut lb, mut peak) = (sigma_d, f64::INFINITY);
-    for &(_, w) in ranked.iter().take(4) {
+    for &(_, w, zeta) in ranked.iter().take(3) {
+        let w = if w > 0.0 && modal_ok.is_some() {
+            let r = (4.0 * zeta).clamp(1e-9, 0.5);
+            refine_peak(&eval, w / (1.0 + r), w * (1.0 + r))
+        } else {
+            w
+        };
         let s = sigma_max_at(&sys, w)?;
         if s > lb {
             lb = s;
@@ -146,7 +207,7 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             abs_factor: opts.axis.abs_factor * widen,
         };
         let factor = 1.0 + opts.rel_tol * widen;
-        let level = loop {
+        let (level, kept) = loop {
             if iterations >= opts.max_iter {
                 return Err(NumericsError::Hinf(format!(
                     "no convergence in {} level tests",
@@ -155,10 +216,11 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             }
             iterations += 1;
             let level = factor * lb;
-            let lvl = level_test(&sys, level, sigma_d, &axis)?;
+            // Keep the eigenvectors when they will be needed for the confirmation.
+            let (lvl, kept) = level_test_keep(&sys, level, sigma_d, &axis, opts.verify_upper)?;
             method = Some(lvl.method);
             if lvl.omegas.is_empty() {
-                break level;
+                break (level, kept);
             }
             let w = &lvl.omegas;
             let mut probes: Vec<f64> = w.windows(2).map(|p| midpoint(p[0], p[1])).collect();
@@ -176,13 +238,16 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
                 // The detected crossings do not lift σ_max above the level: they are the
                 // (numerically) tangent pair at the peak, so the level bounds the norm to
                 // within the tolerance; the independent check below decides.
-                break level;
+                break (level, kept);
             }
         };
         if !opts.verify_upper {
             break level;
         }
-        let check = verify_upper_bound(&sys, level, sigma_d)?;
+        let check = match &kept {
+            Some(dec) => verify_decomposed(&sys, dec, UpperBoundCheck::new(level))?,
+            None => verify_upper_bound(&sys, level, sigma_d)?,
+        };
         if check.ok {
             upper_check = Some(check);
             break level;

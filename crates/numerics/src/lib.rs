@@ -26,6 +26,16 @@ pub mod riccati;
 pub mod ss;
 
 pub use error::{NumericsError, Result};
+
+/// Makes faer run its dense kernels on the calling thread.
+///
+/// Measured on the 2-core reference machine (`docs/performance.md`): the nonsymmetric
+/// eigenvalue solver is 3× faster sequentially than with faer's default thread pool at
+/// 120×120 and still 1.4× faster at 800×800, which are the Hamiltonian sizes this crate
+/// works with. The binaries call this at start-up; library users choose for themselves.
+pub fn prefer_sequential() {
+    faer::set_global_parallelism(faer::Par::Seq);
+}
 pub use hinf::{hinf_norm, HinfNorm, HinfOptions};
 pub use ofp::{ofp_index, OfpIndex, OfpOptions};
 pub use ss::StateSpace;

@@ -12,7 +12,7 @@
 
 use crate::eig::fro;
 use crate::error::{NumericsError, Result};
-use crate::hamiltonian::{assemble, blocks, level_test, AxisTest, PENCIL_THRESHOLD};
+use crate::hamiltonian::{assemble, blocks, level_test, AxisTest, Decomposed, PENCIL_THRESHOLD};
 use crate::ss::StateSpace;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat, Side};
@@ -41,6 +41,46 @@ pub struct UpperBoundCheck {
     pub reason: Option<String>,
 }
 
+impl UpperBoundCheck {
+    /// A not-yet-passed check at level `gamma`.
+    pub fn new(gamma: f64) -> Self {
+        Self {
+            gamma,
+            method: "riccati",
+            ok: false,
+            symmetry: f64::NAN,
+            min_eig_rel: f64::NAN,
+            residual_rel: f64::NAN,
+            tol: RICCATI_TOL,
+            reason: None,
+        }
+    }
+}
+
+/// In the pencil regime (γ²I − DᵀD nearly singular) the Riccati form does not exist in
+/// floating point; the pencil is re-examined with a stricter axis test instead.
+fn verify_pencil(
+    sys: &StateSpace,
+    gamma: f64,
+    sigma_d: f64,
+    mut out: UpperBoundCheck,
+) -> Result<UpperBoundCheck> {
+    out.method = "pencil";
+    let strict = AxisTest {
+        rel: 1e-6,
+        abs_factor: 1e4,
+    };
+    let lvl = level_test(sys, gamma, sigma_d, &strict)?;
+    out.ok = lvl.omegas.is_empty();
+    if !out.ok {
+        out.reason = Some(format!(
+            "pencil has {} eigenvalue(s) near the imaginary axis",
+            lvl.omegas.len()
+        ));
+    }
+    Ok(out)
+}
+
 fn fro_c(m: &Mat<c64>) -> f64 {
     let mut s = 0.0;
     for j in 0..m.ncols() {
@@ -53,40 +93,35 @@ fn fro_c(m: &Mat<c64>) -> f64 {
 
 /// Confirms $\lVert G\rVert_\infty < \gamma$ without using the iteration that found γ.
 pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<UpperBoundCheck> {
-    let mut out = UpperBoundCheck {
-        gamma,
-        method: "riccati",
-        ok: false,
-        symmetry: f64::NAN,
-        min_eig_rel: f64::NAN,
-        residual_rel: f64::NAN,
-        tol: RICCATI_TOL,
-        reason: None,
-    };
+    let out = UpperBoundCheck::new(gamma);
     if gamma * gamma - sigma_d * sigma_d < PENCIL_THRESHOLD * gamma * gamma {
-        // R is nearly singular: the Riccati form does not exist in floating point; use the
-        // pencil with a stricter axis test instead.
-        out.method = "pencil";
-        let strict = AxisTest {
-            rel: 1e-6,
-            abs_factor: 1e4,
-        };
-        let lvl = level_test(sys, gamma, sigma_d, &strict)?;
-        out.ok = lvl.omegas.is_empty();
-        if !out.ok {
-            out.reason = Some(format!(
-                "pencil has {} eigenvalue(s) near the imaginary axis",
-                lvl.omegas.len()
-            ));
-        }
-        return Ok(out);
+        return verify_pencil(sys, gamma, sigma_d, out);
     }
-    let n = sys.nstates();
+
     let hb = blocks(sys, gamma);
     let h = assemble(&hb);
-    let eig = h
+    let eigen = h
         .eigen()
         .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
+    verify_decomposed(
+        sys,
+        &Decomposed {
+            blocks: hb,
+            h,
+            eigen,
+        },
+        out,
+    )
+}
+
+/// The Riccati checks on an already decomposed Hamiltonian at level `out.gamma`.
+pub fn verify_decomposed(
+    sys: &StateSpace,
+    dec: &Decomposed,
+    mut out: UpperBoundCheck,
+) -> Result<UpperBoundCheck> {
+    let n = sys.nstates();
+    let (hb, h, eig) = (&dec.blocks, &dec.h, &dec.eigen);
     let s: Vec<c64> = eig.S().column_vector().iter().copied().collect();
     let stable: Vec<usize> = (0..2 * n).filter(|&k| s[k].re < 0.0).collect();
     // Accuracy of the computed invariant subspace degrades like ε‖H‖/min|Re λ| (the
@@ -94,7 +129,7 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
     // their tolerance, within [1e-6, 1e-2]: a subspace that mixes in an imaginary-axis
     // eigenvalue (a missed crossing) is not Lagrangian and gives an X that is wrong by O(1).
     let min_re = s.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
-    let tol = (1e2 * f64::EPSILON * fro(&h) / min_re).clamp(RICCATI_TOL, 1e-2);
+    let tol = (1e2 * f64::EPSILON * fro(h) / min_re).clamp(RICCATI_TOL, 1e-2);
     out.tol = tol;
     if stable.len() != n {
         out.reason = Some(format!(
@@ -106,17 +141,6 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
     let u = eig.U();
     let x1 = Mat::from_fn(n, n, |i, j| u[(i, stable[j])]);
     let x2 = Mat::from_fn(n, n, |i, j| u[(n + i, stable[j])]);
-    let sv = x1
-        .singular_values()
-        .map_err(|_| NumericsError::Decomposition("SVD"))?;
-    let (hi, lo) = (
-        sv.first().copied().unwrap_or(0.0),
-        sv.last().copied().unwrap_or(0.0),
-    );
-    if !(lo > 1e-13 * hi) {
-        out.reason = Some("the stable invariant subspace has no graph form (X1 singular)".into());
-        return Ok(out);
-    }
     // X = X2 X1^{-1}  <=>  X1^T X^T = X2^T
     let xt = x1
         .transpose()
@@ -125,6 +149,10 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
         .solve(x2.transpose().to_owned());
     let xc: Mat<c64> = xt.transpose().to_owned();
     let xnorm = fro_c(&xc).max(f64::MIN_POSITIVE);
+    if !xnorm.is_finite() {
+        out.reason = Some("the stable invariant subspace has no graph form (X1 singular)".into());
+        return Ok(out);
+    }
     let imag = Mat::from_fn(n, n, |i, j| xc[(i, j)].im);
     let x = Mat::from_fn(n, n, |i, j| xc[(i, j)].re);
     let realness = fro(&imag) / xnorm;
