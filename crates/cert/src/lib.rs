@@ -13,6 +13,7 @@ pub mod commitment;
 pub mod files;
 pub mod jcs;
 pub mod keys;
+pub mod test_vector;
 
 pub use certificate::{sign, verify, Payload, Verified, FORMAT};
 pub use keys::{PublicKey, SecretKey};

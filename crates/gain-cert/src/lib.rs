@@ -11,11 +11,13 @@
 //! | [`gain`] | `gain-cert gain`: the certified γ bracket of each model |
 //! | [`issue`] | `gain-cert certify` and `audit` |
 //! | [`check`] | `gain-cert verify` and `inspect` |
+//! | [`paper`] | `gain-cert paper`: the seed's inverters, embedded |
 
 pub mod check;
 pub mod error;
 pub mod gain;
 pub mod io;
 pub mod issue;
+pub mod paper;
 
 pub use error::{Error, Result};

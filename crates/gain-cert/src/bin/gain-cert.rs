@@ -94,6 +94,11 @@ enum Cmd {
         #[arg(long)]
         cert: PathBuf,
     },
+    /// The embedded paper case: the seed's benchmark inverters, their γ next to the paper's.
+    Paper {
+        #[arg(long)]
+        json: bool,
+    },
     /// Check that a commitment opening and a model match a certificate (for auditors).
     Audit {
         #[arg(long)]
@@ -289,6 +294,14 @@ fn run(cli: Cli) -> Result<()> {
                 v.payload.gamma,
                 v.signer.key_id
             );
+        }
+        Cmd::Paper { json } => {
+            let rows = gain_cert::paper::reproduce()?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
+            } else {
+                print!("{}", gain_cert::paper::render(&rows));
+            }
         }
         Cmd::Inspect { cert } => {
             eprintln!("note: inspect does not verify the signature; use `gain-cert verify`");
