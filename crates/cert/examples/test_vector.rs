@@ -12,6 +12,12 @@ fn main() {
     println!("canonical payload:\n{}", String::from_utf8_lossy(&canon));
     let mut msg = sei_cert::certificate::SIGNING_PREFIX.to_vec();
     msg.extend_from_slice(&canon);
-    println!("sha256(signed bytes): {}", hex::encode(sha2::Sha256::digest(&msg)));
-    println!("certificate:\n{}", sei_cert::sign(&payload, &key).expect("signs"));
+    println!(
+        "sha256(signed bytes): {}",
+        hex::encode(sha2::Sha256::digest(&msg))
+    );
+    println!(
+        "certificate:\n{}",
+        sei_cert::sign(&payload, &key).expect("signs")
+    );
 }

@@ -24,7 +24,10 @@ pub fn payload() -> Payload {
         gamma: "4.42769218".into(),
         gamma_unit: "ohm".into(),
         port: Port::seed(),
-        method: Method { algorithm: "bruinsma-steinbuch-level-set/riccati-confirmed-upper-bound".into(), rel_tol: "1e-9".into() },
+        method: Method {
+            algorithm: "bruinsma-steinbuch-level-set/riccati-confirmed-upper-bound".into(),
+            rel_tol: "1e-9".into(),
+        },
         issued_at: "2026-01-01T00:00:00Z".into(),
         expires_at: Some("2031-01-01T00:00:00Z".into()),
         model_commitment: Commitment {

@@ -8,10 +8,26 @@ use serde::Serialize;
 
 /// (file name, text, value the seed reports if any)
 const CASES: [(&str, &str, Option<f64>); 4] = [
-    ("gfm-pogaku.json", include_str!("../../../specs/ibr/gfm-pogaku.json"), Some(4.43)),
-    ("gfm-kiv78.json", include_str!("../../../specs/ibr/gfm-kiv78.json"), Some(2.9)),
-    ("gfm-kiv10.json", include_str!("../../../specs/ibr/gfm-kiv10.json"), None),
-    ("gfl-paper.json", include_str!("../../../specs/ibr/gfl-paper.json"), None),
+    (
+        "gfm-pogaku.json",
+        include_str!("../../../specs/ibr/gfm-pogaku.json"),
+        Some(4.43),
+    ),
+    (
+        "gfm-kiv78.json",
+        include_str!("../../../specs/ibr/gfm-kiv78.json"),
+        Some(2.9),
+    ),
+    (
+        "gfm-kiv10.json",
+        include_str!("../../../specs/ibr/gfm-kiv10.json"),
+        None,
+    ),
+    (
+        "gfl-paper.json",
+        include_str!("../../../specs/ibr/gfl-paper.json"),
+        None,
+    ),
 ];
 
 /// One row of the comparison.
@@ -36,7 +52,10 @@ pub fn reproduce() -> Result<Vec<PaperRow>> {
     CASES
         .iter()
         .map(|&(file, text, paper)| {
-            let bad = |d: String| Error::Input { path: format!("embedded specs/ibr/{file}").into(), detail: d };
+            let bad = |d: String| Error::Input {
+                path: format!("embedded specs/ibr/{file}").into(),
+                detail: d,
+            };
             let p = sei_ibr::parse_ibr(text).map_err(|e| bad(e.to_string()))?;
             let sys = sei_ibr::linear_model(&p).map_err(|e| bad(e.to_string()))?;
             let h = hinf_norm(&sys, &HinfOptions::default()).map_err(|e| bad(e.to_string()))?;
@@ -55,7 +74,10 @@ pub fn reproduce() -> Result<Vec<PaperRow>> {
 /// Text table.
 pub fn render(rows: &[PaperRow]) -> String {
     let mut s = String::from("L2 gain of the seed's inverters (Δi_odq → Δv_odq, ohm)\n\n");
-    s += &format!("{:<18} {:>14} {:>14} {:>8}  {}\n", "file", "gamma", "peak (rad/s)", "paper", "model");
+    s += &format!(
+        "{:<18} {:>14} {:>14} {:>8}  {}\n",
+        "file", "gamma", "peak (rad/s)", "paper", "model"
+    );
     for r in rows {
         s += &format!(
             "{:<18} {:>14.9} {:>14.3} {:>8}  {}\n",

@@ -206,7 +206,7 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             rel: opts.axis.rel * widen * widen,
             abs_factor: opts.axis.abs_factor * widen,
         };
-        let factor = 1.0 + opts.rel_tol * widen;
+        let margin = opts.rel_tol * widen;
         let (level, kept) = loop {
             if iterations >= opts.max_iter {
                 return Err(NumericsError::Hinf(format!(
@@ -215,7 +215,7 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
                 )));
             }
             iterations += 1;
-            let level = factor * lb;
+            let level = lb + lb * margin;
             // Keep the eigenvectors when they will be needed for the confirmation.
             let (lvl, kept) = level_test_keep(&sys, level, sigma_d, &axis, opts.verify_upper)?;
             method = Some(lvl.method);

@@ -10,6 +10,7 @@
 //! | [`hamiltonian`] | the level test $H(\gamma)$ and its pencil fallback |
 //! | [`hinf`] | $\lVert G\rVert_\infty$ by Bruinsma–Steinbuch, with a certified bracket |
 //! | [`riccati`] | independent bounded-real confirmation of an upper bound |
+//! | [`sei`] | the passivated system an SEI creates (Lemma 2) |
 //! | [`ofp`] | the output-feedback passivity index via $\lVert I - 2\rho G\rVert_\infty \le 1$ |
 //!
 //! Dense linear algebra is faer's.
@@ -23,6 +24,7 @@ pub mod hinf;
 pub mod model_file;
 pub mod ofp;
 pub mod riccati;
+pub mod sei;
 pub mod ss;
 
 pub use error::{NumericsError, Result};

@@ -298,7 +298,10 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Paper { json } => {
             let rows = gain_cert::paper::reproduce()?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&rows).unwrap_or_default()
+                );
             } else {
                 print!("{}", gain_cert::paper::render(&rows));
             }
