@@ -250,22 +250,29 @@ def main():
 
     ours = None if args.no_rust else run_rust(files, args.bin)
 
-    rows = ["| n | AB13DD median (ms) | ours median (ms) | speed-up | "
-            "AB13DD gamma | ours gamma | rel. diff. |",
-            "|---:|---:|---:|---:|---:|---:|---:|"]
+    # "ours, bracket only" is the like-for-like comparison with AB13DD (both stop at a
+    # level with no imaginary-axis eigenvalue); "ours, certified" adds the independent
+    # bounded-real (Riccati) confirmation of the upper bound that certificates require.
+    rows = ["| n | AB13DD median (ms) | ours, bracket only (ms) | speed-up | "
+            "ours, certified (ms) | speed-up | AB13DD gamma | ours gamma | rel. diff. |",
+            "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for n in args.sizes:
         r = results[n]
         o = None
         if ours:
             o = ours.get(os.path.basename(r["file"])) or ours.get("n=%d" % n)
-        o_med = o.get("median_s") if o else None
+        o_cert = o.get("median_s") if o else None
+        o_med = o.get("median_unverified_s") if o else None
         o_gam = o.get("gamma") if o else None
         speed = r["median_s"] / o_med if o_med else None
+        speed_c = r["median_s"] / o_cert if o_cert else None
         rel = abs(o_gam - r["gamma"]) / r["gamma"] if o_gam is not None else None
-        rows.append("| %d | %s | %s | %s | %s | %s | %s |" % (
+        rows.append("| %d | %s | %s | %s | %s | %s | %s | %s | %s |" % (
             n, fmt(r["median_s"] * 1e3, ".3f"),
             fmt(o_med * 1e3 if o_med is not None else None, ".3f"),
             fmt(speed, ".2f") + ("x" if speed else ""),
+            fmt(o_cert * 1e3 if o_cert is not None else None, ".3f"),
+            fmt(speed_c, ".2f") + ("x" if speed_c else ""),
             fmt(r["gamma"], ".12g"), fmt(o_gam, ".12g"), fmt(rel, ".2e")))
     if ours is None:
         rows.append("")
