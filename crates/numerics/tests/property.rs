@@ -16,8 +16,15 @@ fn system(n: usize, m: usize, p: usize, entries: &[f64], shift: f64, with_d: boo
     };
     let a0 = Mat::from_fn(n, n, |_, _| next());
     // Shift the spectrum into the left half-plane: A = A0 - (ρ(A0)·shift + 0.01) I.
-    let rho = a0.eigenvalues().unwrap().iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max);
-    let a = Mat::from_fn(n, n, |i, j| a0[(i, j)] - if i == j { rho.max(0.0) + shift } else { 0.0 });
+    let rho = a0
+        .eigenvalues()
+        .unwrap()
+        .iter()
+        .map(|z| z.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let a = Mat::from_fn(n, n, |i, j| {
+        a0[(i, j)] - if i == j { rho.max(0.0) + shift } else { 0.0 }
+    });
     let b = Mat::from_fn(n, m, |_, _| next());
     let c = Mat::from_fn(p, n, |_, _| next());
     let d = Mat::from_fn(p, m, |_, _| if with_d { next() } else { 0.0 });
