@@ -7,12 +7,14 @@
 //! | [`commitment`] | salted SHA-256 commitment to the private model |
 //! | [`certificate`] | payload, signing, verification with reasons |
 //! | [`files`] | atomic writes with Unix modes |
+//! | [`store`] | public key files and trust directories on disk |
 
 pub mod certificate;
 pub mod commitment;
 pub mod files;
 pub mod jcs;
 pub mod keys;
+pub mod store;
 pub mod test_vector;
 
 pub use certificate::{sign, verify, Payload, Verified, FORMAT};

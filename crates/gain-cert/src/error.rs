@@ -30,6 +30,9 @@ pub enum Error {
         path: PathBuf,
         refusal: sei_cert::Refusal,
     },
+    /// A check on the private model did not confirm a claim (exit 1).
+    #[error("{}: {detail}", path.display())]
+    NotConfirmed { path: PathBuf, detail: String },
     /// A command-line value is invalid.
     #[error("{flag}: {detail}")]
     Usage { flag: String, detail: String },
@@ -39,7 +42,7 @@ impl Error {
     /// Process exit code (see `docs/cli.md`).
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Refused { .. } => 1,
+            Error::Refused { .. } | Error::NotConfirmed { .. } => 1,
             Error::Usage { .. } => 2,
             Error::Input { .. } | Error::Read { .. } => 3,
             Error::Model { .. } => 4,

@@ -49,25 +49,18 @@ pub fn read_secret_key(path: &Path) -> Result<SecretKey> {
 
 /// Reads a public key file.
 pub fn read_public_key(path: &Path) -> Result<PublicKey> {
-    let text = read_text(path)?;
-    PublicKey::from_file_text(&text).map_err(|e| Error::Input {
-        path: path.into(),
-        detail: e.to_string(),
+    sei_cert::store::read_public_key(path).map_err(|e| Error::Input {
+        path: e.path,
+        detail: e.detail,
     })
 }
 
-/// Reads every `*.pub` file of a directory (a trust store), sorted by file name.
+/// Reads every `*.pub` file of a directory (a trust store).
 pub fn read_trust_dir(dir: &Path) -> Result<Vec<PublicKey>> {
-    let rd = std::fs::read_dir(dir).map_err(|source| Error::Read {
-        path: dir.into(),
-        source,
-    })?;
-    let mut paths: Vec<_> = rd
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "pub"))
-        .collect();
-    paths.sort();
-    paths.iter().map(|p| read_public_key(p)).collect()
+    sei_cert::store::read_trust_dir(dir).map_err(|e| Error::Input {
+        path: e.path,
+        detail: e.detail,
+    })
 }
 
 /// Writes a file atomically (mode 0644), replacing any previous one.

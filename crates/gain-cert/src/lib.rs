@@ -12,6 +12,7 @@
 //! | [`issue`] | `gain-cert certify` and `audit` |
 //! | [`check`] | `gain-cert verify` and `inspect` |
 //! | [`paper`] | `gain-cert paper`: the seed's inverters, embedded |
+//! | [`sei_check`] | `gain-cert check-sei`: an operator's SEI design confirmed on the private model |
 
 pub mod check;
 pub mod error;
@@ -19,5 +20,6 @@ pub mod gain;
 pub mod io;
 pub mod issue;
 pub mod paper;
+pub mod sei_check;
 
 pub use error::{Error, Result};

@@ -94,6 +94,15 @@ enum Cmd {
         #[arg(long)]
         cert: PathBuf,
     },
+    /// Confirm an SEI design file on the private model: actual OFP index >= claimed sigma (exit 1 if not).
+    CheckSei {
+        #[arg(long)]
+        model: PathBuf,
+        #[arg(long)]
+        design: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// The embedded paper case: the seed's benchmark inverters, their γ next to the paper's.
     Paper {
         #[arg(long)]
@@ -294,6 +303,46 @@ fn run(cli: Cli) -> Result<()> {
                 v.payload.gamma,
                 v.signer.key_id
             );
+        }
+        Cmd::CheckSei {
+            model,
+            design,
+            json,
+        } => {
+            let models = io::read_models(&model, DEFAULT_MAX_STATES)?;
+            let text = io::read_text(&design)?;
+            let d = sei_design::design_file::DesignFile::parse(&text).map_err(|detail| {
+                Error::Input {
+                    path: design.clone(),
+                    detail,
+                }
+            })?;
+            let checks = gain_cert::sei_check::check_sei(&model, &models, &design, &d)?;
+            if json {
+                let v = if checks.len() == 1 {
+                    serde_json::json!(checks[0])
+                } else {
+                    serde_json::json!(checks)
+                };
+                println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+            } else {
+                for c in &checks {
+                    println!(
+                        "{}{}",
+                        c.name
+                            .as_ref()
+                            .map(|n| format!("{n}: "))
+                            .unwrap_or_default(),
+                        c.verdict
+                    );
+                }
+            }
+            if checks.iter().any(|c| !c.ok) {
+                return Err(Error::NotConfirmed {
+                    path: design,
+                    detail: "the design's sigma is not reached on this model".into(),
+                });
+            }
         }
         Cmd::Paper { json } => {
             let rows = gain_cert::paper::reproduce()?;

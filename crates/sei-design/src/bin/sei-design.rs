@@ -1,0 +1,360 @@
+//! `sei-design`: thin command-line front end over the `sei_design` library.
+
+use clap::{Parser, Subcommand};
+use sei_cert::files::{write_atomic, Overwrite};
+use sei_design::design::{default_sigma, tradeoff, Objective, DEFAULT_MARGIN};
+use sei_design::error::{Error, Result};
+use sei_design::fleet::{design_one, read_fleet, Request};
+use sei_design::{constraints, network, plot, trust};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use time::OffsetDateTime;
+
+#[derive(Parser)]
+#[command(
+    name = "sei-design",
+    version,
+    about = "SEI parameters from signed L2-gain certificates"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(clap::Args)]
+struct Trust {
+    /// A directory of trusted *.pub key files.
+    #[arg(long)]
+    trust: Option<PathBuf>,
+    /// A trusted public key file (repeatable).
+    #[arg(long = "pub")]
+    pubs: Vec<PathBuf>,
+    /// Verify as of this time (RFC 3339) instead of now.
+    #[arg(long)]
+    at: Option<String>,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Lemma 2 for given γ, α, β, κ: feasibility, slack of each constraint, σ (exit 1 if infeasible).
+    Check {
+        #[arg(long)]
+        gamma: f64,
+        #[arg(long)]
+        alpha: f64,
+        #[arg(long)]
+        beta: f64,
+        #[arg(long)]
+        kappa: f64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Verify certificate(s) and write SEI design file(s).
+    Design {
+        /// Certificate file(s).
+        #[arg(long = "cert")]
+        certs: Vec<PathBuf>,
+        /// A fleet file instead of --cert (see docs/sei-design.md).
+        #[arg(long, conflicts_with = "certs")]
+        fleet: Option<PathBuf>,
+        #[command(flatten)]
+        trust: Trust,
+        /// Target OFP index σ (S); default: the σ of the least-effort design.
+        #[arg(long)]
+        sigma: Option<f64>,
+        #[arg(long, value_enum, default_value_t = Objective::Paper)]
+        objective: Objective,
+        /// Relative margin on both constraints of Lemma 2.
+        #[arg(long, default_value_t = DEFAULT_MARGIN)]
+        margin: f64,
+        /// Output design file (one certificate).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Output directory (several certificates): DIR/<certificate stem>.design.json.
+        #[arg(long)]
+        out_dir: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// The σ–effort trade-off for a certificate: a table, optionally an SVG plot.
+    Tradeoff {
+        #[arg(long)]
+        cert: PathBuf,
+        #[command(flatten)]
+        trust: Trust,
+        #[arg(long, default_value_t = DEFAULT_MARGIN)]
+        margin: f64,
+        #[arg(long, default_value_t = 21)]
+        points: usize,
+        /// Write the plot here.
+        #[arg(long)]
+        svg: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Theorem 1's network passivity index λ_Rmin/λ_Cmax of an RL network.
+    Network {
+        #[arg(long)]
+        network: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn now(at: &Option<String>) -> Result<OffsetDateTime> {
+    match at {
+        Some(s) => sei_cert::certificate::parse_time("--at", s).map_err(|e| Error::Usage {
+            flag: "--at".into(),
+            detail: e.to_string(),
+        }),
+        None => Ok(OffsetDateTime::now_utc()),
+    }
+}
+
+fn write(path: &Path, text: &str) -> Result<()> {
+    write_atomic(path, text.as_bytes(), 0o644, Overwrite::Replace).map_err(|source| Error::Write {
+        path: path.into(),
+        source,
+    })
+}
+
+fn pretty<T: serde::Serialize>(v: &T) -> String {
+    serde_json::to_string_pretty(v).unwrap_or_default() + "\n"
+}
+
+fn run(cli: Cli) -> Result<i32> {
+    match cli.cmd {
+        Cmd::Check {
+            gamma,
+            alpha,
+            beta,
+            kappa,
+            json,
+        } => {
+            let c = constraints::check(gamma, alpha, beta, kappa);
+            if json {
+                print!("{}", pretty(&c));
+            } else {
+                println!("feasible: {}", c.feasible);
+                if let Some(s) = c.sigma {
+                    println!(
+                        "sigma = 0.5 (1/beta + alpha/kappa) = {s:.6} S{}",
+                        if c.feasible {
+                            ""
+                        } else {
+                            " (not guaranteed: infeasible)"
+                        }
+                    );
+                }
+                for k in &c.constraints {
+                    println!(
+                        "  {:<22} slack {:+.6e} (relative {:+.3e})  {}",
+                        k.name,
+                        k.slack,
+                        k.rel_slack,
+                        if k.holds { "holds" } else { "FAILS" }
+                    );
+                }
+                if !c.failing.is_empty() {
+                    println!("violated: {}", c.failing.join(", "));
+                }
+            }
+            Ok(if c.feasible { 0 } else { 1 })
+        }
+        Cmd::Design {
+            certs,
+            fleet,
+            trust,
+            sigma,
+            objective,
+            margin,
+            out,
+            out_dir,
+            json,
+        } => {
+            let when = now(&trust.at)?;
+            let (reqs, trust_dir) = if let Some(f) = &fleet {
+                if out.is_some() || out_dir.is_some() {
+                    return Err(Error::Usage {
+                        flag: "--fleet".into(),
+                        detail: "the fleet file names the outputs; drop --out/--out-dir".into(),
+                    });
+                }
+                let (fl, reqs) = read_fleet(f)?;
+                let base = f.parent().unwrap_or(Path::new("."));
+                (reqs, trust.trust.clone().or(fl.trust.map(|t| base.join(t))))
+            } else {
+                if certs.is_empty() {
+                    return Err(Error::Usage {
+                        flag: "--cert".into(),
+                        detail: "give at least one certificate, or --fleet".into(),
+                    });
+                }
+                let outs: Vec<PathBuf> = match (&out, &out_dir, certs.len()) {
+                    (Some(o), None, 1) => vec![o.clone()],
+                    (None, Some(d), _) => certs
+                        .iter()
+                        .map(|c| {
+                            let stem = c
+                                .file_stem()
+                                .map(|s| s.to_string_lossy().trim_end_matches(".cert").to_string())
+                                .unwrap_or_default();
+                            d.join(format!("{stem}.design.json"))
+                        })
+                        .collect(),
+                    (Some(_), None, _) => {
+                        return Err(Error::Usage {
+                            flag: "--out".into(),
+                            detail: "several certificates need --out-dir".into(),
+                        })
+                    }
+                    _ => {
+                        return Err(Error::Usage {
+                            flag: "--out".into(),
+                            detail: "give --out FILE (one certificate) or --out-dir DIR".into(),
+                        })
+                    }
+                };
+                let reqs = certs
+                    .iter()
+                    .zip(outs)
+                    .map(|(c, o)| Request {
+                        cert: c.clone(),
+                        sigma,
+                        objective,
+                        margin,
+                        out: o,
+                    })
+                    .collect();
+                (reqs, trust.trust.clone())
+            };
+            let keys = trust::load_keys(&trust.pubs, trust_dir.as_deref())?;
+            // Verify and design everything before writing anything.
+            let designs: Vec<_> = reqs
+                .iter()
+                .map(|r| design_one(r, &keys, when))
+                .collect::<Result<_>>()?;
+            if let Some(d) = &out_dir {
+                std::fs::create_dir_all(d).map_err(|source| Error::Write {
+                    path: d.clone(),
+                    source,
+                })?;
+            }
+            for (r, d) in reqs.iter().zip(&designs) {
+                write(&r.out, &pretty(d))?;
+                if json {
+                    print!("{}", pretty(d));
+                } else {
+                    println!(
+                        "{}: {} ({}): gamma = {} ohm -> alpha = {:.6e}, beta = {:.6}, kappa = {:.6}, sigma = {:.6} S, effort = {:.4} [{}]",
+                        r.out.display(),
+                        d.certificate.product,
+                        d.certificate.issuer,
+                        d.certificate.gamma,
+                        d.alpha,
+                        d.beta,
+                        d.kappa,
+                        d.sigma,
+                        d.effort,
+                        d.objective.as_str()
+                    );
+                }
+            }
+            Ok(0)
+        }
+        Cmd::Tradeoff {
+            cert,
+            trust,
+            margin,
+            points,
+            svg,
+            json,
+        } => {
+            let keys = trust::load_keys(&trust.pubs, trust.trust.as_deref())?;
+            let t = trust::verify_certificate(&cert, &keys, now(&trust.at)?)?;
+            let derr = |e: sei_design::design::DesignError| Error::Design {
+                path: cert.clone(),
+                detail: e.to_string(),
+            };
+            let rows = tradeoff(t.gamma, margin, points).map_err(derr)?;
+            let s0 = default_sigma(t.gamma, margin).map_err(derr)?;
+            let best = sei_design::design::design(t.gamma, s0, Objective::MinEffort, margin)
+                .map_err(derr)?;
+            if let Some(p) = &svg {
+                let text =
+                    plot::tradeoff_svg(&rows, t.gamma, Some((s0, best.effort))).map_err(|e| {
+                        Error::Design {
+                            path: p.clone(),
+                            detail: format!("plot: {e}"),
+                        }
+                    })?;
+                write(p, &text)?;
+            }
+            if json {
+                print!("{}", pretty(&rows));
+            } else {
+                println!(
+                    "gamma = {} ohm ({}); least-effort sigma = {s0:.6} S (effort {:.4})",
+                    t.provenance.gamma, t.provenance.product, best.effort
+                );
+                println!(
+                    "{:>12} | {:>10} {:>10} {:>10} {:>8} | {:>10} {:>10} {:>10} {:>8}",
+                    "sigma (S)",
+                    "alpha",
+                    "beta",
+                    "kappa",
+                    "effort",
+                    "alpha",
+                    "beta",
+                    "kappa",
+                    "effort"
+                );
+                println!("{:>12} | {:^42} | {:^42}", "", "min-effort", "paper rule");
+                for r in &rows {
+                    let (m, p) = (&r.min_effort, &r.paper);
+                    println!(
+                        "{:>12.6} | {:>10.3e} {:>10.5} {:>10.5} {:>8.4} | {:>10.3e} {:>10.5} {:>10.5} {:>8.4}",
+                        r.sigma, m.alpha, m.beta, m.kappa, m.effort, p.alpha, p.beta, p.kappa, p.effort
+                    );
+                }
+            }
+            Ok(0)
+        }
+        Cmd::Network {
+            network: path,
+            json,
+        } => {
+            let text = std::fs::read_to_string(&path).map_err(|e| Error::Input {
+                path: path.clone(),
+                detail: format!("cannot read: {e}"),
+            })?;
+            let net = network::parse(&text).map_err(|d| Error::Input {
+                path: path.clone(),
+                detail: d,
+            })?;
+            let idx = network::passivity_index(&net).map_err(|d| Error::Input {
+                path: path.clone(),
+                detail: d,
+            })?;
+            if json {
+                print!("{}", pretty(&idx));
+            } else {
+                println!(
+                    "network passivity index = lambda_Rmin / lambda_Cmax = {:.6} / {:.6} = {:.6} S ({} nodes, {} branches; smallest r on {})",
+                    idx.lambda_r_min, idx.lambda_c_max, idx.passivity_index, idx.nodes, idx.branches, idx.limiting_branch
+                );
+            }
+            Ok(0)
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(code) => ExitCode::from(code as u8),
+        Err(e) => {
+            eprintln!("sei-design: error: {e}");
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}

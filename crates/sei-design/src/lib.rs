@@ -1,0 +1,24 @@
+//! `sei-design`: the microgrid operator's side. It never sees a model, only certificates.
+//!
+//! | module | concept |
+//! |---|---|
+//! | [`constraints`] | Lemma 2: β ≥ κγ > 0, κ > αβ > 0 and σ = ½(1/β + α/κ) |
+//! | [`effort`] | the SEI effort measure |
+//! | [`design`] | choosing α, β, κ: the paper's rule and least effort; the σ–effort trade-off |
+//! | [`network`] | Theorem 1's network passivity index λ_Rmin/λ_Cmax |
+//! | [`trust`] | certificate verification against trusted keys, provenance |
+//! | [`design_file`] | the design file `grid-sim` and `gain-cert check-sei` read |
+//! | [`fleet`] | designing a whole microgrid in one call |
+//! | [`plot`] | the trade-off as SVG |
+
+pub mod constraints;
+pub mod design;
+pub mod design_file;
+pub mod effort;
+pub mod error;
+pub mod fleet;
+pub mod network;
+pub mod plot;
+pub mod trust;
+
+pub use error::{Error, Result};

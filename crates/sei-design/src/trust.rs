@@ -1,0 +1,95 @@
+//! From a certificate file to a trusted γ: signature, trust store, validity window.
+
+use crate::error::{Error, Result};
+use sei_cert::certificate::Verified;
+use sei_cert::PublicKey;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::path::Path;
+use time::OffsetDateTime;
+
+/// Where a design came from: enough to find and re-verify the certificate.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// The certificate's file name as given.
+    pub file: String,
+    /// SHA-256 of the certificate file's bytes, hex.
+    pub sha256: String,
+    /// Issuer (manufacturer) name.
+    pub issuer: String,
+    /// Key id of the signing key.
+    pub key_id: String,
+    /// Product label.
+    pub product: String,
+    /// γ exactly as certified (decimal string, ohms).
+    pub gamma: String,
+}
+
+/// A verified certificate and its provenance.
+pub struct Trusted {
+    /// γ as a number.
+    pub gamma: f64,
+    /// Provenance record.
+    pub provenance: Provenance,
+    /// The verified payload.
+    pub verified: Verified,
+}
+
+/// Loads the trusted keys: `--pub` files and/or a `--trust` directory.
+pub fn load_keys(pubs: &[std::path::PathBuf], dir: Option<&Path>) -> Result<Vec<PublicKey>> {
+    let mut keys = Vec::new();
+    for p in pubs {
+        keys.push(
+            sei_cert::store::read_public_key(p).map_err(|e| Error::Input {
+                path: e.path,
+                detail: e.detail,
+            })?,
+        );
+    }
+    if let Some(d) = dir {
+        keys.extend(
+            sei_cert::store::read_trust_dir(d).map_err(|e| Error::Input {
+                path: e.path,
+                detail: e.detail,
+            })?,
+        );
+    }
+    if keys.is_empty() {
+        return Err(Error::Usage {
+            flag: "--trust/--pub".into(),
+            detail: "no trusted key given".into(),
+        });
+    }
+    Ok(keys)
+}
+
+/// Verifies a certificate file against `keys` at `now`.
+pub fn verify_certificate(path: &Path, keys: &[PublicKey], now: OffsetDateTime) -> Result<Trusted> {
+    let bytes = std::fs::read(path).map_err(|e| Error::Input {
+        path: path.into(),
+        detail: format!("cannot read: {e}"),
+    })?;
+    let text = String::from_utf8(bytes.clone()).map_err(|_| Error::Refused {
+        path: path.into(),
+        refusal: sei_cert::Refusal::Malformed("not UTF-8 text".into()),
+    })?;
+    let verified = sei_cert::verify(&text, keys, now).map_err(|refusal| Error::Refused {
+        path: path.into(),
+        refusal,
+    })?;
+    let p = &verified.payload;
+    let provenance = Provenance {
+        file: path.display().to_string(),
+        sha256: hex::encode(Sha256::digest(&bytes)),
+        issuer: p.issuer.clone(),
+        key_id: p.key_id.clone(),
+        product: p.product.clone(),
+        gamma: p.gamma.clone(),
+    };
+    Ok(Trusted {
+        gamma: verified.gamma,
+        provenance,
+        verified,
+    })
+}
