@@ -1,0 +1,183 @@
+//! Forward-mode automatic differentiation: the model equations are written once, generic
+//! over [`Scalar`], and evaluated on `f64` (simulation) or on [`Dual`] numbers (exact
+//! Jacobian columns for Newton and the small-signal analysis — no finite differences).
+
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// The arithmetic the model needs.
+pub trait Scalar:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+    + Add<f64, Output = Self>
+    + Sub<f64, Output = Self>
+    + Mul<f64, Output = Self>
+    + Div<f64, Output = Self>
+{
+    /// A constant.
+    fn c(x: f64) -> Self;
+    /// The value part.
+    fn v(self) -> f64;
+    fn sin(self) -> Self;
+    fn cos(self) -> Self;
+}
+
+impl Scalar for f64 {
+    fn c(x: f64) -> Self {
+        x
+    }
+    fn v(self) -> f64 {
+        self
+    }
+    fn sin(self) -> Self {
+        f64::sin(self)
+    }
+    fn cos(self) -> Self {
+        f64::cos(self)
+    }
+}
+
+/// A dual number v + d·ε with ε² = 0.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Dual {
+    pub v: f64,
+    pub d: f64,
+}
+
+impl Add for Dual {
+    type Output = Dual;
+    fn add(self, o: Dual) -> Dual {
+        Dual {
+            v: self.v + o.v,
+            d: self.d + o.d,
+        }
+    }
+}
+impl Sub for Dual {
+    type Output = Dual;
+    fn sub(self, o: Dual) -> Dual {
+        Dual {
+            v: self.v - o.v,
+            d: self.d - o.d,
+        }
+    }
+}
+impl Mul for Dual {
+    type Output = Dual;
+    fn mul(self, o: Dual) -> Dual {
+        Dual {
+            v: self.v * o.v,
+            d: self.d * o.v + self.v * o.d,
+        }
+    }
+}
+impl Div for Dual {
+    type Output = Dual;
+    fn div(self, o: Dual) -> Dual {
+        Dual {
+            v: self.v / o.v,
+            d: (self.d * o.v - self.v * o.d) / (o.v * o.v),
+        }
+    }
+}
+impl Neg for Dual {
+    type Output = Dual;
+    fn neg(self) -> Dual {
+        Dual {
+            v: -self.v,
+            d: -self.d,
+        }
+    }
+}
+impl Add<f64> for Dual {
+    type Output = Dual;
+    fn add(self, o: f64) -> Dual {
+        Dual {
+            v: self.v + o,
+            d: self.d,
+        }
+    }
+}
+impl Sub<f64> for Dual {
+    type Output = Dual;
+    fn sub(self, o: f64) -> Dual {
+        Dual {
+            v: self.v - o,
+            d: self.d,
+        }
+    }
+}
+impl Mul<f64> for Dual {
+    type Output = Dual;
+    fn mul(self, o: f64) -> Dual {
+        Dual {
+            v: self.v * o,
+            d: self.d * o,
+        }
+    }
+}
+impl Div<f64> for Dual {
+    type Output = Dual;
+    fn div(self, o: f64) -> Dual {
+        Dual {
+            v: self.v / o,
+            d: self.d / o,
+        }
+    }
+}
+
+impl Scalar for Dual {
+    fn c(x: f64) -> Self {
+        Dual { v: x, d: 0.0 }
+    }
+    fn v(self) -> f64 {
+        self.v
+    }
+    fn sin(self) -> Self {
+        Dual {
+            v: self.v.sin(),
+            d: self.d * self.v.cos(),
+        }
+    }
+    fn cos(self) -> Self {
+        Dual {
+            v: self.v.cos(),
+            d: -self.d * self.v.sin(),
+        }
+    }
+}
+
+/// The Jacobian of `f: ℝⁿ → ℝᵐ` at `x`, one forward pass per column.
+pub fn jacobian(n_out: usize, x: &[f64], f: &dyn Fn(&[Dual]) -> Vec<Dual>) -> Vec<Vec<f64>> {
+    let n = x.len();
+    let mut jac = vec![vec![0.0; n]; n_out];
+    let mut xd: Vec<Dual> = x.iter().map(|&v| Dual { v, d: 0.0 }).collect();
+    for j in 0..n {
+        xd[j].d = 1.0;
+        let y = f(&xd);
+        for (i, yi) in y.iter().enumerate().take(n_out) {
+            jac[i][j] = yi.d;
+        }
+        xd[j].d = 0.0;
+    }
+    jac
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn derivatives_are_exact() {
+        let f = |x: &[Dual]| vec![x[0] * x[1] + x[0].sin(), x[1] / x[0] - x[1].cos() * 2.0];
+        let j = jacobian(2, &[0.7, -1.3], &f);
+        let (a, b) = (0.7f64, -1.3f64);
+        assert!((j[0][0] - (b + a.cos())).abs() < 1e-15);
+        assert!((j[0][1] - a).abs() < 1e-15);
+        assert!((j[1][0] - (-b / (a * a))).abs() < 1e-15);
+        assert!((j[1][1] - (1.0 / a + 2.0 * b.sin())).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,134 @@
+//! Scenario files (`docs/scenario.md`): buses with loads, IBRs on buses, RL lines, timed
+//! switching events, SEIs. Unknown fields and impossible values are refused with the field
+//! named; relative paths are resolved against the scenario file's directory.
+
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+fn default_omega() -> f64 {
+    2.0 * std::f64::consts::PI * 50.0
+}
+
+/// A load at a bus.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadSpec {
+    /// Constant per-phase resistance (Ω).
+    pub r: f64,
+}
+
+/// A bus.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BusSpec {
+    pub name: String,
+    #[serde(default)]
+    pub load: Option<LoadSpec>,
+    /// Optional virtual node resistor to the neutral (Ω), in parallel with the load.
+    #[serde(default)]
+    pub r_n: Option<f64>,
+}
+
+/// An SEI at an IBR: a design file from `sei-design` or inline parameters.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SeiSpec {
+    #[serde(default)]
+    pub design: Option<PathBuf>,
+    #[serde(default)]
+    pub alpha: Option<f64>,
+    #[serde(default)]
+    pub beta: Option<f64>,
+    #[serde(default)]
+    pub kappa: Option<f64>,
+    /// When the SEI starts acting (s); its steady-state references v̂, î are the operating
+    /// point of the topology in force then.
+    #[serde(default)]
+    pub armed_at: f64,
+}
+
+/// An IBR.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IbrSpec {
+    pub name: String,
+    /// IBR parameter file (`specs/formats/ibr.md`).
+    pub params: PathBuf,
+    /// Per-field overrides of the parameter file, e.g. `{"kiv": 78}`.
+    #[serde(default)]
+    pub overrides: serde_json::Map<String, serde_json::Value>,
+    /// The bus its coupling inductor connects to.
+    pub bus: String,
+    #[serde(default)]
+    pub sei: Option<SeiSpec>,
+}
+
+/// An RL line.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LineSpec {
+    pub name: String,
+    pub from: String,
+    pub to: String,
+    pub r: f64,
+    pub l: f64,
+    /// Closed at t = 0 (default true).
+    #[serde(default = "yes")]
+    pub closed: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// A timed switching event.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EventSpec {
+    pub t: f64,
+    #[serde(default)]
+    pub close: Option<String>,
+    #[serde(default)]
+    pub open: Option<String>,
+}
+
+/// Simulation settings.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimSpec {
+    pub t_end: f64,
+}
+
+/// A scenario file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    #[serde(default)]
+    pub name: Option<String>,
+    #[serde(default)]
+    pub description: Option<String>,
+    /// Nominal frequency ω₀ (rad/s); default 2π·50.
+    #[serde(default = "default_omega")]
+    pub omega_0: f64,
+    pub buses: Vec<BusSpec>,
+    pub ibrs: Vec<IbrSpec>,
+    #[serde(default)]
+    pub lines: Vec<LineSpec>,
+    #[serde(default)]
+    pub events: Vec<EventSpec>,
+    pub simulation: SimSpec,
+}
+
+/// Reads a scenario file's text (schema only; [`crate::model::System::build`] validates).
+pub fn parse(text: &str) -> Result<Scenario, String> {
+    serde_json::from_str(text).map_err(|e| e.to_string())
+}
+
+/// Resolves a path given in a scenario against the scenario's directory.
+pub fn resolve(base: &Path, p: &Path) -> PathBuf {
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        base.join(p)
+    }
+}
