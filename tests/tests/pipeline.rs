@@ -399,3 +399,64 @@ fn fleet_out_dir_and_tradeoff() {
     let svg = std::fs::read_to_string(m.p("t.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("min-effort") && svg.contains("paper rule"));
 }
+
+/// Certificates → designs → a scenario that reads the design files → `grid-sim eig` says the
+/// networked microgrids are small-signal stable after the tie closes (and unstable without).
+#[test]
+fn designs_from_the_pipeline_stabilise_the_two_ibr_system() {
+    let m = Maker::new();
+    let mut designs = Vec::new();
+    for (ibr, sigma) in [("gfm-pogaku.json", "0.3"), ("gfm-kiv78.json", "0.23")] {
+        let cert = m.certify(
+            &m.model(ibr, &format!("{ibr}.model")),
+            &format!("{ibr}.cert.json"),
+            &[],
+        );
+        let d = m.p(&format!("{ibr}.design.json"));
+        ok(
+            "sei-design",
+            &[
+                "design",
+                "--cert",
+                s(&cert),
+                "--pub",
+                s(&m.p("keys/acme.pub")),
+                "--sigma",
+                sigma,
+                "--out",
+                s(&d),
+            ],
+        );
+        designs.push(d);
+    }
+    let scenario = |with_sei: bool| {
+        let sei = |d: &Path| {
+            if with_sei {
+                format!(r#", "sei": {{"design": "{}"}}"#, s(d))
+            } else {
+                String::new()
+            }
+        };
+        format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"r": 25}}}}, {{"name": "2", "load": {{"r": 20}}}}],
+               "ibrs": [{{"name": "IBR1", "params": "{}", "bus": "1"{}}}, {{"name": "IBR2", "params": "{}", "bus": "2"{}}}],
+               "lines": [{{"name": "tie", "from": "1", "to": "2", "r": 0.23, "l": 3.183e-4, "closed": false}}],
+               "events": [{{"t": 0.4, "close": "tie"}}], "simulation": {{"t_end": 2.0}}}}"#,
+            spec("gfm-pogaku.json"),
+            sei(&designs[0]),
+            spec("gfm-kiv78.json"),
+            sei(&designs[1])
+        )
+    };
+    for (with_sei, expect) in [(true, true), (false, false)] {
+        let f = m.p(&format!("scenario-{with_sei}.json"));
+        std::fs::write(&f, scenario(with_sei)).unwrap();
+        let out = ok("grid-sim", &["eig", s(&f), "--at", "0.5", "--json"]);
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        assert_eq!(
+            v["stable"], expect,
+            "with SEI = {with_sei}: max Re {}",
+            v["max_real_eig"]
+        );
+    }
+}

@@ -49,7 +49,7 @@ fn initial_guess(sys: &System, topo: &Topology) -> Vec<f64> {
         x[o + 3] = (ild - p.f * i_d) / p.kiv.max(1e-9);
         x[o + 4] = (ilq - p.omega_0 * p.cf * p.v0) / p.kiv.max(1e-9);
         x[o + 5] = (p.v0 + p.rf * ild) / p.kic.max(1e-9);
-        x[o + 6] = (p.omega_0 * p.lf * ild - p.omega_0 * p.lf * ild + p.rf * ilq) / p.kic.max(1e-9);
+        x[o + 6] = p.rf * ilq / p.kic.max(1e-9);
     }
     x
 }

@@ -1,0 +1,93 @@
+//! Bad scenario files are refused with the file and the field named.
+
+use std::process::Command;
+
+fn refuse(body: &str, expect: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("bad.json");
+    let ibr = format!(
+        "{}/../../specs/ibr/gfm-pogaku.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    std::fs::write(&f, body.replace("IBR_FILE", &ibr)).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .args(["eig", f.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0), "accepted: {body}");
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("bad.json") && err.contains(expect),
+        "expected `{expect}` in: {err}"
+    );
+}
+
+const BUSES: &str =
+    r#""buses": [{"name": "1", "load": {"r": 25}}, {"name": "2", "load": {"r": 20}}]"#;
+const IBRS: &str = r#""ibrs": [{"name": "A", "params": "IBR_FILE", "bus": "1"}, {"name": "B", "params": "IBR_FILE", "bus": "2"}]"#;
+
+#[test]
+fn refusals() {
+    let sim = r#""simulation": {"t_end": 1.0}"#;
+    let line = r#""lines": [{"name": "tie", "from": "1", "to": "2", "r": 0.23, "l": 3e-4, "closed": false}]"#;
+    refuse(
+        &format!(r#"{{"buses": [{{"name": "1", "load": {{"r": -25}}}}], {IBRS}, {sim}}}"#),
+        "buses[0].load.r: must be a finite positive",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, {IBRS}, "lines": [{{"name": "t", "from": "1", "to": "9", "r": 0.2, "l": 1e-3}}], {sim}}}"#
+        ),
+        "lines[0].to: bus \"9\" does not exist",
+    );
+    refuse(
+        &format!(r#"{{{BUSES}, {IBRS}, {line}, "events": [{{"t": 3.0, "close": "tie"}}], {sim}}}"#),
+        "events[0].t: 3 is after simulation.t_end",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, {IBRS}, {line}, "events": [{{"t": 0.5, "close": "nope"}}], {sim}}}"#
+        ),
+        "events[0].close: line \"nope\" does not exist",
+    );
+    refuse(
+        &format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"r": 25}}}}, {{"name": "2"}}], {IBRS}, {sim}}}"#
+        ),
+        "buses[1]: bus \"2\" has no load and no r_n",
+    );
+    refuse(
+        &format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"r": 25}}}}, {{"name": "2", "load": {{"r": 20}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
+        ),
+        "have no IBR",
+    );
+    refuse(
+        &format!(r#"{{{BUSES}, {IBRS}, {sim}, "colour": "red"}}"#),
+        "unknown field `colour`",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1", "overrides": {{"lf": -1}}}}], {sim}}}"#
+        ),
+        "lf: must be a finite positive number",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, "ibrs": [{{"name": "A", "params": "missing.json", "bus": "1"}}], {sim}}}"#
+        ),
+        "ibrs[0].params: cannot read",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1", "sei": {{"alpha": 0.1}}}}], {sim}}}"#
+        ),
+        "ibrs[0].sei: give either",
+    );
+    refuse(
+        &format!(r#"{{{BUSES}, {IBRS}, "simulation": {{"t_end": -1}}}}"#),
+        "simulation.t_end: must be a finite positive",
+    );
+    refuse("{ not json", "key must be a string");
+}
