@@ -14,7 +14,9 @@ pub mod analysis;
 pub mod dual;
 pub mod equilibrium;
 pub mod model;
+pub mod output;
 pub mod scenario;
+pub mod sim;
 
 /// Reads and assembles a scenario file.
 pub fn load(path: &std::path::Path) -> Result<model::System, String> {

@@ -17,6 +17,19 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// Simulate a scenario: DIR/timeseries.csv and DIR/summary.json.
+    Run {
+        scenario: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Output sampling step (s).
+        #[arg(long, default_value_t = 1e-4)]
+        output_step: f64,
+        #[arg(long, default_value_t = 1e-6)]
+        rtol: f64,
+        #[arg(long, default_value_t = 1e-6)]
+        atol: f64,
+    },
     /// Eigenvalues of the linearisation at the equilibrium of the topology in force at time T.
     Eig {
         scenario: PathBuf,
@@ -30,6 +43,82 @@ enum Cmd {
 fn main() -> ExitCode {
     faer::set_global_parallelism(faer::Par::Seq);
     match Cli::parse().cmd {
+        Cmd::Run {
+            scenario,
+            out,
+            output_step,
+            rtol,
+            atol,
+        } => {
+            let r = grid_sim::load(&scenario).and_then(|sys| {
+                let opts = grid_sim::sim::SimOptions {
+                    rtol,
+                    atol,
+                    output_step,
+                };
+                let trace = grid_sim::sim::simulate(&sys, &opts, &mut |_| {})
+                    .map_err(|e| format!("{}: {e}", scenario.display()))?;
+                let summary = grid_sim::output::summary(&sys, &trace)
+                    .map_err(|e| format!("{}: {e}", scenario.display()))?;
+                std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
+                let w = |name: &str, text: &str| {
+                    let p = out.join(name);
+                    sei_cert::files::write_atomic(
+                        &p,
+                        text.as_bytes(),
+                        0o644,
+                        sei_cert::files::Overwrite::Replace,
+                    )
+                    .map_err(|e| format!("{}: cannot write: {e}", p.display()))
+                };
+                w("timeseries.csv", &grid_sim::output::csv(&sys, &trace))?;
+                w(
+                    "summary.json",
+                    &(serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n"),
+                )?;
+                Ok(summary)
+            });
+            match r {
+                Ok(s) => {
+                    for st in &s.stages {
+                        let g: Vec<String> = st
+                            .envelopes
+                            .iter()
+                            .map(|e| {
+                                format!(
+                                    "{} {}",
+                                    e.ibr,
+                                    e.growth_rate.map_or("-".into(), |g| format!("{g:+.3}/s"))
+                                )
+                            })
+                            .collect();
+                        println!(
+                            "stage [{:.3}, {:.3}] s: {} (max Re λ {:+.4}); envelope growth {}",
+                            st.t_start,
+                            st.t_end,
+                            if st.stable { "stable" } else { "UNSTABLE" },
+                            st.max_real_eig,
+                            g.join(", ")
+                        );
+                    }
+                    println!(
+                        "{} steps, {} samples -> {}",
+                        s.steps,
+                        s.samples,
+                        out.display()
+                    );
+                    if let Some(f) = &s.failure {
+                        eprintln!("grid-sim: error: the run stopped early: {f} (what was computed is written)");
+                        return ExitCode::from(4);
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("grid-sim: error: {e}");
+                    ExitCode::from(3)
+                }
+            }
+        }
         Cmd::Eig { scenario, at, json } => {
             let r = grid_sim::load(&scenario).and_then(|sys| {
                 if !(at.is_finite() && at >= 0.0 && at <= sys.t_end) {

@@ -1,0 +1,188 @@
+//! What a run writes: named time series (CSV) and a per-stage summary (JSON).
+
+use crate::analysis::analyse;
+use crate::model::{System, NI};
+use crate::sim::{boundaries, Trace};
+use serde::Serialize;
+
+/// Column names and values of one sample.
+pub fn signals(sys: &System, x: &[f64]) -> Vec<f64> {
+    let mut v = Vec::new();
+    for (k, ibr) in sys.ibrs.iter().enumerate() {
+        let o = NI * k;
+        let (c, s) = (x[o].cos(), x[o].sin());
+        // Current into the IBR terminal (the seed's i_o), own frame.
+        let ig_d = c * x[o + 11] + s * x[o + 12];
+        let ig_q = -s * x[o + 11] + c * x[o + 12];
+        v.extend([
+            -ig_d,
+            -ig_q,
+            x[o + 9],
+            x[o + 10],
+            x[o + 1],
+            x[o + 2],
+            ibr.p.omega_0 - ibr.p.mp * x[o + 1],
+        ]);
+    }
+    for j in 0..sys.lines.len() {
+        let o = sys.line_offset(j);
+        v.extend([x[o], x[o + 1]]);
+    }
+    v
+}
+
+/// The CSV header matching [`signals`].
+pub fn header(sys: &System) -> Vec<String> {
+    let mut h = Vec::new();
+    for ibr in &sys.ibrs {
+        for s in ["i_od", "i_oq", "v_od", "v_oq", "P", "Q", "omega"] {
+            h.push(format!("{}.{s}", ibr.name));
+        }
+    }
+    for l in &sys.lines {
+        h.push(format!("line {}.i_D", l.name));
+        h.push(format!("line {}.i_Q", l.name));
+    }
+    h
+}
+
+/// The time series as CSV text (`t` then the named columns; full precision).
+pub fn csv(sys: &System, trace: &Trace) -> String {
+    let mut s = String::from("t");
+    for h in header(sys) {
+        s.push(',');
+        s.push_str(&h);
+    }
+    s.push('\n');
+    for (t, x) in trace.t.iter().zip(&trace.x) {
+        s.push_str(&format!("{t}"));
+        for v in signals(sys, x) {
+            s.push_str(&format!(",{v}"));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Envelope trend of one IBR's terminal current magnitude over a stage.
+#[derive(Clone, Debug, Serialize)]
+pub struct Envelope {
+    pub ibr: String,
+    /// Least-squares slope of ln(peak-to-peak of |i_o| per 50 ms window) (1/s): > 0 grows;
+    /// `null` when the current is constant to 1e-6 of its size.
+    pub growth_rate: Option<f64>,
+    /// Peak-to-peak of |i_o| (A) in the stage's first and last window.
+    pub first_window_p2p: f64,
+    pub last_window_p2p: f64,
+}
+
+/// One topology stage.
+#[derive(Clone, Debug, Serialize)]
+pub struct Stage {
+    pub t_start: f64,
+    pub t_end: f64,
+    /// Small-signal verdict at the stage's equilibrium (angle references excluded).
+    pub stable: bool,
+    pub max_real_eig: f64,
+    pub envelopes: Vec<Envelope>,
+}
+
+/// The run summary.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub stages: Vec<Stage>,
+    pub steps: usize,
+    pub samples: usize,
+    pub failure: Option<String>,
+}
+
+const WINDOW: f64 = 0.05;
+
+fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope {
+    let o = NI * k;
+    let mag = |x: &[f64]| (x[o + 11] * x[o + 11] + x[o + 12] * x[o + 12]).sqrt();
+    let mut windows: Vec<(f64, f64)> = Vec::new();
+    let nw = ((tb - ta) / WINDOW).floor() as usize;
+    for w in 0..nw {
+        let (wa, wb) = (ta + w as f64 * WINDOW, ta + (w + 1) as f64 * WINDOW);
+        let vals: Vec<f64> = trace
+            .t
+            .iter()
+            .zip(&trace.x)
+            .filter(|(t, _)| **t >= wa && **t < wb)
+            .map(|(_, x)| mag(x))
+            .collect();
+        if vals.len() < 2 {
+            continue;
+        }
+        let p2p = vals.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - vals.iter().cloned().fold(f64::INFINITY, f64::min);
+        windows.push((0.5 * (wa + wb), p2p));
+    }
+    // Skip the first window (the switching transient itself) in the fit, and report no trend
+    // when the oscillation is below 1e-6 of the current itself (numerically constant).
+    let level = trace
+        .x
+        .iter()
+        .map(|x| mag(x))
+        .fold(0.0, f64::max)
+        .max(1e-12);
+    let pts: Vec<(f64, f64)> = windows
+        .iter()
+        .skip(1)
+        .filter(|(_, a)| *a > 1e-6 * level)
+        .map(|&(t, a)| (t, a.ln()))
+        .collect();
+    let growth_rate = if pts.len() >= 3 {
+        let n = pts.len() as f64;
+        let (mt, my) = (
+            pts.iter().map(|p| p.0).sum::<f64>() / n,
+            pts.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sxy: f64 = pts.iter().map(|p| (p.0 - mt) * (p.1 - my)).sum();
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mt).powi(2)).sum();
+        Some(sxy / sxx)
+    } else {
+        None
+    };
+    Envelope {
+        ibr: sys.ibrs[k].name.clone(),
+        growth_rate,
+        first_window_p2p: windows.first().map_or(0.0, |w| w.1),
+        last_window_p2p: windows.last().map_or(0.0, |w| w.1),
+    }
+}
+
+/// Stage verdicts (eigenvalues) and envelope trends (time series).
+pub fn summary(sys: &System, trace: &Trace) -> Result<Summary, String> {
+    let mut times: Vec<f64> = vec![0.0];
+    times.extend(sys.events.iter().map(|e| e.t));
+    times.push(sys.t_end);
+    times.dedup();
+    let _ = boundaries(sys);
+    let mut stages = Vec::new();
+    for w in times.windows(2) {
+        let (ta, tb) = (w[0], w[1]);
+        if tb <= ta {
+            continue;
+        }
+        let a = analyse(sys, ta)?;
+        stages.push(Stage {
+            t_start: ta,
+            t_end: tb,
+            stable: a.stable,
+            max_real_eig: a.max_real_eig,
+            envelopes: (0..sys.ibrs.len())
+                .map(|k| envelope(sys, trace, k, ta, tb))
+                .collect(),
+        });
+    }
+    Ok(Summary {
+        scenario: sys.name.clone(),
+        stages,
+        steps: trace.steps,
+        samples: trace.t.len(),
+        failure: trace.failure.clone(),
+    })
+}

@@ -1,0 +1,170 @@
+//! Time-domain simulation: diffsol's variable-order BDF (stiff, error-controlled), restarted
+//! exactly at every switching event and SEI arming time, with the exact Jacobian–vector
+//! products of forward-mode AD ([`crate::dual`]) — no finite differences.
+//!
+//! The run starts at the equilibrium of the t = 0 topology (so there is no transient at
+//! t = 0) and integrates in the common frame rotating at ω₀, where an island's steady state
+//! rotates slowly at ω_isl − ω₀; the quantities reported in each IBR's own frame are constant
+//! in steady state.
+
+use crate::analysis::sei_refs;
+use crate::dual::{Dual, Scalar};
+use crate::equilibrium::solve;
+use crate::model::System;
+use diffsol::{FaerLU, FaerMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
+
+type M = FaerMat<f64>;
+type LS = FaerLU<f64>;
+
+/// Integration settings.
+#[derive(Clone, Copy, Debug)]
+pub struct SimOptions {
+    /// Relative tolerance of the local error.
+    pub rtol: f64,
+    /// Absolute tolerance of the local error (same for every state).
+    pub atol: f64,
+    /// Output sampling step (s).
+    pub output_step: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        Self {
+            rtol: 1e-6,
+            atol: 1e-6,
+            output_step: 1e-4,
+        }
+    }
+}
+
+/// Sampled states.
+#[derive(Clone, Debug, Default)]
+pub struct Trace {
+    pub t: Vec<f64>,
+    pub x: Vec<Vec<f64>>,
+    /// Integrator steps taken.
+    pub steps: usize,
+    /// Why the run stopped early, if it did (what was computed is kept).
+    pub failure: Option<String>,
+}
+
+/// Segment boundaries: 0, every event time, every SEI arming time, t_end.
+pub fn boundaries(sys: &System) -> Vec<f64> {
+    let mut b = vec![0.0, sys.t_end];
+    b.extend(sys.events.iter().map(|e| e.t));
+    b.extend(
+        sys.ibrs
+            .iter()
+            .filter_map(|i| i.sei.as_ref().map(|s| s.armed_at)),
+    );
+    b.retain(|t| *t >= 0.0 && *t <= sys.t_end);
+    b.sort_by(f64::total_cmp);
+    b.dedup();
+    b
+}
+
+/// Runs the scenario from its t = 0 equilibrium to `t_end`.
+pub fn simulate(
+    sys: &System,
+    opts: &SimOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Trace, String> {
+    if !(opts.output_step > 0.0 && opts.rtol > 0.0 && opts.atol > 0.0) {
+        return Err("simulation: rtol, atol and output_step must be positive".into());
+    }
+    let n = sys.nstates();
+    let eq0 = solve(sys, &sys.topology_at(0.0), &sei_refs(sys, 0.0)?)
+        .map_err(|e| format!("initial equilibrium: {e}"))?;
+    let mut x = eq0.x.clone();
+    let nout = (sys.t_end / opts.output_step).round() as usize;
+    let out_times: Vec<f64> = (0..=nout)
+        .map(|k| (k as f64 * opts.output_step).min(sys.t_end))
+        .collect();
+    let mut next = 0;
+    let mut trace = Trace::default();
+    let wf = vec![sys.omega_0; sys.buses.len()];
+    let wfd: Vec<Dual> = wf.iter().map(|&w| Dual::c(w)).collect();
+    let bounds = boundaries(sys);
+    for seg in bounds.windows(2) {
+        let (ta, tb) = (seg[0], seg[1]);
+        let topo = sys.topology_at(ta);
+        let refs = sei_refs(sys, ta)?;
+        let x_start = x.clone();
+        let problem = OdeBuilder::<M>::new()
+            .t0(ta)
+            .rtol(opts.rtol)
+            .atol([opts.atol])
+            .rhs_implicit(
+                |xs: &[f64], _p: &[f64], _t: f64, y: &mut [f64]| {
+                    let d = sys.rhs(&topo, &wf, &refs, xs);
+                    y.copy_from_slice(&d);
+                },
+                |xs: &[f64], _p: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
+                    let xd: Vec<Dual> = xs
+                        .iter()
+                        .zip(v)
+                        .map(|(&a, &b)| Dual { v: a, d: b })
+                        .collect();
+                    let d = sys.rhs(&topo, &wfd, &refs, &xd);
+                    for (yi, di) in y.iter_mut().zip(d) {
+                        *yi = di.d;
+                    }
+                },
+            )
+            .init(
+                move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&x_start),
+                n,
+            )
+            .build()
+            .map_err(|e| format!("simulation setup at t = {ta}: {e}"))?;
+        let mut solver = problem
+            .bdf::<LS>()
+            .map_err(|e| format!("BDF setup at t = {ta}: {e}"))?;
+        solver
+            .set_stop_time(tb)
+            .map_err(|e| format!("stop time {tb}: {e}"))?;
+        loop {
+            let r = solver.step();
+            let t_now = solver.state().t;
+            // Sample every output time the step has passed.
+            while next < out_times.len() && out_times[next] <= t_now && out_times[next] >= ta {
+                match solver.interpolate(out_times[next]) {
+                    Ok(y) => {
+                        let v: Vec<f64> = (0..n).map(|i| y.get_index(i)).collect();
+                        if v.iter().any(|z| !z.is_finite()) {
+                            trace.failure =
+                                Some(format!("non-finite state at t = {}", out_times[next]));
+                            return Ok(trace);
+                        }
+                        trace.t.push(out_times[next]);
+                        trace.x.push(v);
+                    }
+                    Err(e) => {
+                        trace.failure =
+                            Some(format!("interpolation at t = {}: {e}", out_times[next]));
+                        return Ok(trace);
+                    }
+                }
+                next += 1;
+            }
+            match r {
+                Ok(OdeSolverStopReason::TstopReached) => break,
+                Ok(_) => {
+                    trace.steps += 1;
+                    progress(t_now);
+                }
+                Err(e) => {
+                    trace.failure = Some(format!("integration failed at t = {t_now:.6} s: {e}"));
+                    return Ok(trace);
+                }
+            }
+        }
+        let y = &solver.state().y;
+        x = (0..n).map(|i| y.get_index(i)).collect();
+        if x.iter().any(|z| !z.is_finite()) {
+            trace.failure = Some(format!("non-finite state at t = {tb}"));
+            return Ok(trace);
+        }
+    }
+    Ok(trace)
+}

@@ -1,0 +1,82 @@
+//! Time-domain facts of the seed's two-IBR cases, from `grid_sim::sim` (BDF, AD Jacobians).
+
+use grid_sim::output::{csv, summary};
+use grid_sim::sim::{simulate, SimOptions};
+use std::path::PathBuf;
+
+fn load(name: &str) -> grid_sim::model::System {
+    grid_sim::load(
+        &PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../specs/scenarios")
+            .join(format!("{name}.json")),
+    )
+    .unwrap()
+}
+
+fn run(name: &str) -> (grid_sim::model::System, grid_sim::sim::Trace) {
+    let sys = load(name);
+    let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+    assert!(tr.failure.is_none(), "{:?}", tr.failure);
+    (sys, tr)
+}
+
+#[test]
+fn starts_at_equilibrium_and_grows_after_networking() {
+    let (sys, tr) = run("two-ibr");
+    let s = summary(&sys, &tr).unwrap();
+    assert_eq!(s.stages.len(), 2);
+    // Before 0.4 s: no transient at all (the run starts at the equilibrium).
+    assert!(s.stages[0].stable);
+    assert!(
+        s.stages[0]
+            .envelopes
+            .iter()
+            .all(|e| e.growth_rate.is_none()),
+        "{:?}",
+        s.stages[0].envelopes
+    );
+    let i0 = tr.x[0][11];
+    for (t, x) in tr.t.iter().zip(&tr.x) {
+        if *t < 0.4 {
+            assert!(
+                (x[11].hypot(x[12]) - i0.hypot(tr.x[0][12])).abs() < 1e-6 * i0.abs(),
+                "drift at t = {t}"
+            );
+        }
+    }
+    // After: unstable eigenvalue and a growing oscillation at both IBRs.
+    assert!(!s.stages[1].stable);
+    for e in &s.stages[1].envelopes {
+        assert!(e.growth_rate.unwrap() > 0.1, "{e:?}");
+        assert!(e.last_window_p2p > e.first_window_p2p);
+    }
+}
+
+/// With SEIs the oscillation decays, and at the rate of the slowest eigenvalue: the envelope
+/// fitted to the time series agrees with max Re λ of the small-signal analysis within 25%
+/// (the fit spans 1.6 s of a decay that is only asymptotically single-mode).
+#[test]
+fn seis_make_the_oscillation_decay_at_the_predicted_rate() {
+    for name in ["two-ibr-sei", "two-ibr-sei2"] {
+        let (sys, tr) = run(name);
+        let s = summary(&sys, &tr).unwrap();
+        let st = &s.stages[1];
+        assert!(st.stable);
+        for e in &st.envelopes {
+            let g = e.growth_rate.unwrap();
+            assert!(g < 0.0, "{name}: {e:?}");
+            assert!(
+                (g - st.max_real_eig).abs() <= 0.25 * st.max_real_eig.abs(),
+                "{name}: envelope {g} vs eigenvalue {}",
+                st.max_real_eig
+            );
+        }
+    }
+}
+
+#[test]
+fn same_scenario_same_bytes() {
+    let (sys, a) = run("two-ibr-sei");
+    let (_, b) = run("two-ibr-sei");
+    assert_eq!(csv(&sys, &a), csv(&sys, &b));
+}
