@@ -89,6 +89,8 @@ pub struct System {
     pub lines: Vec<Line>,
     pub events: Vec<Event>,
     pub t_end: f64,
+    /// Windows for the SEI energy report.
+    pub energy_windows: Vec<[f64; 2]>,
 }
 
 /// Which lines are closed.
@@ -293,7 +295,23 @@ impl System {
             lines,
             events,
             t_end: sc.simulation.t_end,
+            energy_windows: Vec::new(),
         };
+        let mut sys = sys;
+        for (i, w) in sc.simulation.energy_windows.iter().enumerate() {
+            if !(w[0].is_finite()
+                && w[1].is_finite()
+                && 0.0 <= w[0]
+                && w[0] < w[1]
+                && w[1] <= sys.t_end)
+            {
+                return Err(bad(
+                    format!("simulation.energy_windows[{i}]"),
+                    "must be [t_a, t_b] with 0 <= t_a < t_b <= t_end",
+                ));
+            }
+            sys.energy_windows.push(*w);
+        }
         // Every bus must reach an IBR in every topology the scenario goes through.
         for (k, (t0, topo)) in sys.stages().iter().enumerate() {
             for isl in sys.islands(topo) {
@@ -503,6 +521,55 @@ impl System {
             dx[o + 1] = (vb[l.from][1] - vb[l.to][1] - x[o + 1] * l.r) / l.l - x[o] * wf;
         }
         dx
+    }
+}
+
+/// Terminal quantities of IBR k at state x, own frame: (v_o, i_out of the IBR, SEI series
+/// source voltage v'', SEI shunt source current i'' into the IBR side, grid-side current i_g).
+pub struct Terminal {
+    pub v: [f64; 2],
+    pub i_out: [f64; 2],
+    pub v_series: [f64; 2],
+    pub i_shunt: [f64; 2],
+    pub i_g: [f64; 2],
+}
+
+impl System {
+    /// The terminal quantities of IBR `k` (SEI sources zero when `sei` is None).
+    pub fn terminal(&self, k: usize, x: &[f64], sei: Option<SeiRef>) -> Terminal {
+        let o = NI * k;
+        let (c, s) = (x[o].cos(), x[o].sin());
+        let i_g = [
+            c * x[o + 11] + s * x[o + 12],
+            -s * x[o + 11] + c * x[o + 12],
+        ];
+        let v = [x[o + 9], x[o + 10]];
+        match (&self.ibrs[k].sei, sei) {
+            (Some(z), Some(r)) => {
+                let dv = [v[0] - r.v_hat[0], v[1] - r.v_hat[1]];
+                let i_shunt = [-z.alpha * dv[0], -z.alpha * dv[1]];
+                let i_in = [-i_g[0] + i_shunt[0], -i_g[1] + i_shunt[1]];
+                let di = [i_in[0] - r.i_hat[0], i_in[1] - r.i_hat[1]];
+                let v_series = [
+                    (1.0 - z.kappa) * dv[0] - z.beta * di[0],
+                    (1.0 - z.kappa) * dv[1] - z.beta * di[1],
+                ];
+                Terminal {
+                    v,
+                    i_out: [-i_in[0], -i_in[1]],
+                    v_series,
+                    i_shunt,
+                    i_g,
+                }
+            }
+            _ => Terminal {
+                v,
+                i_out: i_g,
+                v_series: [0.0; 2],
+                i_shunt: [0.0; 2],
+                i_g,
+            },
+        }
     }
 }
 

@@ -1,6 +1,6 @@
 //! What a run writes: named time series (CSV) and a per-stage summary (JSON).
 
-use crate::analysis::analyse;
+use crate::analysis::{analyse, sei_refs};
 use crate::model::{System, NI};
 use crate::sim::{boundaries, Trace};
 use serde::Serialize;
@@ -76,6 +76,85 @@ pub struct Envelope {
     pub last_window_p2p: f64,
 }
 
+/// SEI energies of one IBR over a window (the seed's energy table).
+#[derive(Clone, Debug, Serialize)]
+pub struct Energy {
+    pub ibr: String,
+    pub t_start: f64,
+    pub t_end: f64,
+    /// Energy produced by the IBR (J): ∫ 3/2 v·i_out.
+    pub e_n: f64,
+    /// Energy consumed by the SEI's shunt current source (J): −∫ 3/2 v·i''.
+    pub e_cn: f64,
+    /// Energy consumed by the SEI's series voltage source (J): ∫ 3/2 v''·i_g.
+    pub e_vn: f64,
+    /// |(E_cn + E_vn)/E_n| in percent.
+    pub ratio_percent: f64,
+}
+
+/// Instantaneous powers (W) of IBR k: (P_n produced, P_cn shunt consumed, P_vn series consumed).
+fn powers(sys: &System, k: usize, x: &[f64], r: Option<crate::model::SeiRef>) -> [f64; 3] {
+    let t = sys.terminal(k, x, r);
+    let dot = |a: [f64; 2], b: [f64; 2]| 1.5 * (a[0] * b[0] + a[1] * b[1]);
+    [
+        dot(t.v, t.i_out),
+        -dot(t.v, t.i_shunt),
+        dot(t.v_series, t.i_g),
+    ]
+}
+
+/// SEI energies over `windows`, trapezoidal rule on the samples.
+pub fn energies(sys: &System, trace: &Trace, windows: &[[f64; 2]]) -> Result<Vec<Energy>, String> {
+    // SEI references in force at each segment start.
+    let bounds = boundaries(sys);
+    let refs: Vec<(f64, Vec<Option<crate::model::SeiRef>>)> = bounds
+        .iter()
+        .map(|&t| Ok((t, sei_refs(sys, t)?)))
+        .collect::<Result<_, String>>()?;
+    let refs_at = |t: f64| -> &Vec<Option<crate::model::SeiRef>> {
+        let mut r = &refs[0].1;
+        for (tb, rr) in &refs {
+            if *tb <= t {
+                r = rr;
+            }
+        }
+        r
+    };
+    let mut out = Vec::new();
+    for w in windows {
+        for k in 0..sys.ibrs.len() {
+            let mut e = [0.0f64; 3];
+            let mut prev: Option<(f64, [f64; 3])> = None;
+            for (t, x) in trace.t.iter().zip(&trace.x) {
+                if *t < w[0] || *t > w[1] {
+                    continue;
+                }
+                let p = powers(sys, k, x, refs_at(*t)[k]);
+                if let Some((tp, pp)) = prev {
+                    for j in 0..3 {
+                        e[j] += 0.5 * (p[j] + pp[j]) * (t - tp);
+                    }
+                }
+                prev = Some((*t, p));
+            }
+            out.push(Energy {
+                ibr: sys.ibrs[k].name.clone(),
+                t_start: w[0],
+                t_end: w[1],
+                e_n: e[0],
+                e_cn: e[1],
+                e_vn: e[2],
+                ratio_percent: if e[0] != 0.0 {
+                    100.0 * ((e[1] + e[2]) / e[0]).abs()
+                } else {
+                    0.0
+                },
+            });
+        }
+    }
+    Ok(out)
+}
+
 /// One topology stage.
 #[derive(Clone, Debug, Serialize)]
 pub struct Stage {
@@ -94,6 +173,8 @@ pub struct Summary {
     pub stages: Vec<Stage>,
     pub steps: usize,
     pub samples: usize,
+    /// SEI energies per window (`simulation.energy_windows`, default: each stage).
+    pub energy: Vec<Energy>,
     pub failure: Option<String>,
 }
 
@@ -160,7 +241,6 @@ pub fn summary(sys: &System, trace: &Trace) -> Result<Summary, String> {
     times.extend(sys.events.iter().map(|e| e.t));
     times.push(sys.t_end);
     times.dedup();
-    let _ = boundaries(sys);
     let mut stages = Vec::new();
     for w in times.windows(2) {
         let (ta, tb) = (w[0], w[1]);
@@ -178,11 +258,18 @@ pub fn summary(sys: &System, trace: &Trace) -> Result<Summary, String> {
                 .collect(),
         });
     }
+    let windows: Vec<[f64; 2]> = if sys.energy_windows.is_empty() {
+        stages.iter().map(|s| [s.t_start, s.t_end]).collect()
+    } else {
+        sys.energy_windows.clone()
+    };
+    let energy = energies(sys, trace, &windows)?;
     Ok(Summary {
         scenario: sys.name.clone(),
         stages,
         steps: trace.steps,
         samples: trace.t.len(),
+        energy,
         failure: trace.failure.clone(),
     })
 }

@@ -97,6 +97,9 @@ pub struct EventSpec {
 #[serde(deny_unknown_fields)]
 pub struct SimSpec {
     pub t_end: f64,
+    /// Windows [t_a, t_b] over which SEI energies are reported (default: each stage).
+    #[serde(default)]
+    pub energy_windows: Vec<[f64; 2]>,
 }
 
 /// A scenario file.

@@ -80,3 +80,41 @@ fn same_scenario_same_bytes() {
     let (_, b) = run("two-ibr-sei");
     assert_eq!(csv(&sys, &a), csv(&sys, &b));
 }
+
+/// The seed's energy table (two IBRs with SEIs): steady-state rows 1.5–2 s, E_n within 15%
+/// and |E_In/E_n| within one percentage point (the tolerance); the transient rows
+/// 0.4–1.5 s are checked with the same tolerances.
+#[test]
+fn sei_energy_matches_the_seed_table() {
+    let (sys, tr) = run("two-ibr-sei");
+    let s = summary(&sys, &tr).unwrap();
+    // (ibr, t_start, E_n, E_cn, E_vn, ratio %) from the seed's Table "Energy Analysis"
+    let seed = [
+        ("IBR1", 0.4, 7140.0, 0.7, 170.0, 2.4),
+        ("IBR2", 0.4, 7391.0, -1.4, 16.0, 0.2),
+        ("IBR1", 1.5, 3304.0, 0.4, 91.0, 2.8),
+        ("IBR2", 1.5, 3320.0, -0.7, 12.0, 0.3),
+    ];
+    for (ibr, t0, e_n, e_cn, _e_vn, ratio) in seed {
+        let e = s
+            .energy
+            .iter()
+            .find(|e| e.ibr == ibr && e.t_start == t0)
+            .unwrap();
+        assert!(
+            (e.e_n - e_n).abs() <= 0.15 * e_n,
+            "{ibr} from {t0}: E_n {} vs {e_n}",
+            e.e_n
+        );
+        assert!(
+            (e.ratio_percent - ratio).abs() <= 1.0,
+            "{ibr} from {t0}: ratio {} vs {ratio}",
+            e.ratio_percent
+        );
+        assert_eq!(
+            e.e_cn.signum(),
+            f64::signum(e_cn),
+            "{ibr} from {t0}: E_cn sign"
+        );
+    }
+}
