@@ -46,12 +46,21 @@ pub fn header(sys: &System) -> Vec<String> {
     h
 }
 
-/// The time series as CSV text (`t` then the named columns; full precision).
-pub fn csv(sys: &System, trace: &Trace) -> String {
+/// The time series as CSV text: `t`, the columns of [`header`], then for each IBR its
+/// produced power `P_out` and, with an SEI, the powers consumed by its series voltage source
+/// `P_v` and shunt current source `P_c` (W). Full precision.
+pub fn csv(sys: &System, trace: &Trace) -> Result<String, String> {
+    let timeline = RefTimeline::new(sys)?;
     let mut s = String::from("t");
     for h in header(sys) {
         s.push(',');
         s.push_str(&h);
+    }
+    for ibr in &sys.ibrs {
+        s.push_str(&format!(",{}.P_out", ibr.name));
+        if ibr.sei.is_some() {
+            s.push_str(&format!(",{0}.P_v,{0}.P_c", ibr.name));
+        }
     }
     s.push('\n');
     for (t, x) in trace.t.iter().zip(&trace.x) {
@@ -59,9 +68,17 @@ pub fn csv(sys: &System, trace: &Trace) -> String {
         for v in signals(sys, x) {
             s.push_str(&format!(",{v}"));
         }
+        let refs = timeline.at(*t);
+        for (k, ibr) in sys.ibrs.iter().enumerate() {
+            let p = powers(sys, k, x, refs.get(k).copied().flatten());
+            s.push_str(&format!(",{}", p[0]));
+            if ibr.sei.is_some() {
+                s.push_str(&format!(",{},{}", p[2], p[1]));
+            }
+        }
         s.push('\n');
     }
-    s
+    Ok(s)
 }
 
 /// Envelope trend of one IBR's terminal current magnitude over a stage.
@@ -103,23 +120,33 @@ fn powers(sys: &System, k: usize, x: &[f64], r: Option<crate::model::SeiRef>) ->
     ]
 }
 
-/// SEI energies over `windows`, trapezoidal rule on the samples.
-pub fn energies(sys: &System, trace: &Trace, windows: &[[f64; 2]]) -> Result<Vec<Energy>, String> {
-    // SEI references in force at each segment start.
-    let bounds = boundaries(sys);
-    let refs: Vec<(f64, Vec<Option<crate::model::SeiRef>>)> = bounds
-        .iter()
-        .map(|&t| Ok((t, sei_refs(sys, t)?)))
-        .collect::<Result<_, String>>()?;
-    let refs_at = |t: f64| -> &Vec<Option<crate::model::SeiRef>> {
-        let mut r = &refs[0].1;
-        for (tb, rr) in &refs {
+/// The SEI references in force over the run, per segment start.
+struct RefTimeline(Vec<(f64, Vec<Option<crate::model::SeiRef>>)>);
+
+impl RefTimeline {
+    fn new(sys: &System) -> Result<Self, String> {
+        boundaries(sys)
+            .iter()
+            .map(|&t| Ok((t, sei_refs(sys, t)?)))
+            .collect::<Result<_, String>>()
+            .map(RefTimeline)
+    }
+    /// The references of the last segment that started at or before t.
+    fn at(&self, t: f64) -> &[Option<crate::model::SeiRef>] {
+        let mut r: &[Option<crate::model::SeiRef>] = self.0.first().map_or(&[], |x| &x.1);
+        for (tb, rr) in &self.0 {
             if *tb <= t {
                 r = rr;
             }
         }
         r
-    };
+    }
+}
+
+/// SEI energies over `windows`, trapezoidal rule on the samples.
+pub fn energies(sys: &System, trace: &Trace, windows: &[[f64; 2]]) -> Result<Vec<Energy>, String> {
+    let timeline = RefTimeline::new(sys)?;
+    let refs_at = |t: f64| timeline.at(t);
     let mut out = Vec::new();
     for w in windows {
         for k in 0..sys.ibrs.len() {
@@ -129,7 +156,7 @@ pub fn energies(sys: &System, trace: &Trace, windows: &[[f64; 2]]) -> Result<Vec
                 if *t < w[0] || *t > w[1] {
                     continue;
                 }
-                let p = powers(sys, k, x, refs_at(*t)[k]);
+                let p = powers(sys, k, x, refs_at(*t).get(k).copied().flatten());
                 if let Some((tp, pp)) = prev {
                     for j in 0..3 {
                         e[j] += 0.5 * (p[j] + pp[j]) * (t - tp);

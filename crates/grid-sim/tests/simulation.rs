@@ -78,7 +78,7 @@ fn seis_make_the_oscillation_decay_at_the_predicted_rate() {
 fn same_scenario_same_bytes() {
     let (sys, a) = run("two-ibr-sei");
     let (_, b) = run("two-ibr-sei");
-    assert_eq!(csv(&sys, &a), csv(&sys, &b));
+    assert_eq!(csv(&sys, &a).unwrap(), csv(&sys, &b).unwrap());
 }
 
 /// The seed's energy table (two IBRs with SEIs): steady-state rows 1.5–2 s, E_n within 15%

@@ -71,7 +71,11 @@ fn main() -> ExitCode {
                     )
                     .map_err(|e| format!("{}: cannot write: {e}", p.display()))
                 };
-                w("timeseries.csv", &grid_sim::output::csv(&sys, &trace))?;
+                w(
+                    "timeseries.csv",
+                    &grid_sim::output::csv(&sys, &trace)
+                        .map_err(|e| format!("{}: {e}", scenario.display()))?,
+                )?;
                 w(
                     "summary.json",
                     &(serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n"),
