@@ -118,3 +118,52 @@ fn sei_energy_matches_the_seed_table() {
         );
     }
 }
+
+#[test]
+fn cli_run_writes_csv_and_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let sc =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/scenarios/two-ibr-sei2.json");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .args([
+            "run",
+            sc.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--output-step",
+            "1e-3",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 2001);
+    assert!(csv
+        .lines()
+        .next()
+        .unwrap()
+        .starts_with("t,IBR1.i_od,IBR1.i_oq"));
+    assert!(csv
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with("IBR2.P_out,IBR2.P_v,IBR2.P_c"));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["stages"].as_array().unwrap().len(), 2);
+    assert_eq!(s["stages"][1]["stable"], true);
+    // a bad value on the command line is refused without writing
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .args([
+            "run",
+            sc.to_str().unwrap(),
+            "--out",
+            dir.path().join("x").to_str().unwrap(),
+            "--output-step=-1",
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(!dir.path().join("x").join("summary.json").exists());
+}
