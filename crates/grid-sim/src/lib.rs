@@ -15,6 +15,9 @@ pub mod dual;
 pub mod equilibrium;
 pub mod model;
 pub mod output;
+pub mod paper;
+pub mod plots;
+pub mod run;
 pub mod scenario;
 pub mod sim;
 

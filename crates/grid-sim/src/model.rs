@@ -124,6 +124,15 @@ fn pos(field: String, x: f64) -> Result<(), String> {
 impl System {
     /// Validates a scenario and assembles the system; `base` resolves relative paths.
     pub fn build(sc: &Scenario, base: &Path) -> Result<System, String> {
+        Self::build_with(sc, base, &|p: &Path| std::fs::read_to_string(p))
+    }
+
+    /// As [`System::build`], reading referenced files through `read` (e.g. embedded copies).
+    pub fn build_with(
+        sc: &Scenario,
+        base: &Path,
+        read: &dyn Fn(&Path) -> std::io::Result<String>,
+    ) -> Result<System, String> {
         pos("omega_0".into(), sc.omega_0)?;
         pos("simulation.t_end".into(), sc.simulation.t_end)?;
         let mut buses = Vec::new();
@@ -169,7 +178,7 @@ impl System {
                 ));
             }
             let path = resolve(base, &s.params);
-            let text = std::fs::read_to_string(&path).map_err(|e| {
+            let text = read(&path).map_err(|e| {
                 bad(
                     format!("ibrs[{i}].params"),
                     format!("cannot read {}: {e}", path.display()),
@@ -212,6 +221,7 @@ impl System {
                 Some(z) => Some(sei_from(
                     z,
                     base,
+                    read,
                     &format!("ibrs[{i}].sei"),
                     sc.simulation.t_end,
                 )?),
@@ -576,13 +586,14 @@ impl System {
 fn sei_from(
     z: &crate::scenario::SeiSpec,
     base: &Path,
+    read: &dyn Fn(&Path) -> std::io::Result<String>,
     field: &str,
     t_end: f64,
 ) -> Result<Sei, String> {
     let (alpha, beta, kappa) = match (&z.design, z.alpha, z.beta, z.kappa) {
         (Some(d), None, None, None) => {
             let path = resolve(base, d);
-            let text = std::fs::read_to_string(&path).map_err(|e| {
+            let text = read(&path).map_err(|e| {
                 bad(
                     format!("{field}.design"),
                     format!("cannot read {}: {e}", path.display()),

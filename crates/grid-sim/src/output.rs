@@ -182,6 +182,34 @@ pub fn energies(sys: &System, trace: &Trace, windows: &[[f64; 2]]) -> Result<Vec
     Ok(out)
 }
 
+/// Power series of one IBR over the samples (W).
+#[derive(Clone, Debug, Default)]
+pub struct PowerSeries {
+    /// Produced by the IBR.
+    pub p_out: Vec<f64>,
+    /// Consumed by the SEI's series voltage source.
+    pub p_v: Vec<f64>,
+    /// Consumed by the SEI's shunt current source.
+    pub p_c: Vec<f64>,
+}
+
+/// Per IBR: its [`PowerSeries`].
+pub fn power_series(sys: &System, trace: &Trace) -> Result<Vec<PowerSeries>, String> {
+    let timeline = RefTimeline::new(sys)?;
+    Ok((0..sys.ibrs.len())
+        .map(|k| {
+            let mut s = PowerSeries::default();
+            for (t, x) in trace.t.iter().zip(&trace.x) {
+                let p = powers(sys, k, x, timeline.at(*t).get(k).copied().flatten());
+                s.p_out.push(p[0]);
+                s.p_v.push(p[2]);
+                s.p_c.push(p[1]);
+            }
+            s
+        })
+        .collect())
+}
+
 /// One topology stage.
 #[derive(Clone, Debug, Serialize)]
 pub struct Stage {

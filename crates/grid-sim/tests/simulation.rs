@@ -167,3 +167,45 @@ fn cli_run_writes_csv_and_summary() {
     assert!(!o.status.success());
     assert!(!dir.path().join("x").join("summary.json").exists());
 }
+
+#[test]
+fn reproduce_runs_the_embedded_cases_and_draws_figures() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rep");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .args([
+            "reproduce",
+            "two-ibr-sei",
+            "--out",
+            out.to_str().unwrap(),
+            "--output-step",
+            "1e-3",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "timeseries.csv",
+        "summary.json",
+        "IBR1_i_odq.svg",
+        "IBR2_i_odq.svg",
+        "IBR1_power.svg",
+        "IBR2_power.svg",
+    ] {
+        let p = out.join(f);
+        assert!(p.exists(), "{f} missing");
+        if f.ends_with(".svg") {
+            assert!(std::fs::read_to_string(&p).unwrap().starts_with("<svg"));
+        }
+    }
+    // the embedded case is the committed scenario file
+    let embedded = grid_sim::paper::load("two-ibr").unwrap();
+    let committed = load("two-ibr");
+    assert_eq!(embedded.nstates(), committed.nstates());
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .args(["reproduce", "nope", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("unknown case \"nope\""));
+}

@@ -8,7 +8,7 @@ use std::process::ExitCode;
 #[command(
     name = "grid-sim",
     version,
-    about = "Networked-microgrid small-signal analysis with and without SEIs"
+    about = "Networked-microgrid simulation and small-signal analysis with and without SEIs"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -17,7 +17,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Simulate a scenario: DIR/timeseries.csv and DIR/summary.json.
+    /// Simulate a scenario: DIR/timeseries.csv, DIR/summary.json and SVG figures.
     Run {
         scenario: PathBuf,
         #[arg(long)]
@@ -30,6 +30,14 @@ enum Cmd {
         #[arg(long, default_value_t = 1e-6)]
         atol: f64,
     },
+    /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone).
+    Reproduce {
+        name: String,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 1e-4)]
+        output_step: f64,
+    },
     /// Eigenvalues of the linearisation at the equilibrium of the topology in force at time T.
     Eig {
         scenario: PathBuf,
@@ -38,6 +46,57 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+}
+
+fn report(r: Result<grid_sim::output::Summary, String>, out: &std::path::Path) -> ExitCode {
+    match r {
+        Ok(s) => {
+            for st in &s.stages {
+                let g: Vec<String> = st
+                    .envelopes
+                    .iter()
+                    .map(|e| {
+                        format!(
+                            "{} {}",
+                            e.ibr,
+                            e.growth_rate.map_or("-".into(), |g| format!("{g:+.3}/s"))
+                        )
+                    })
+                    .collect();
+                println!(
+                    "stage [{:.3}, {:.3}] s: {} (max Re λ {:+.4}); envelope growth {}",
+                    st.t_start,
+                    st.t_end,
+                    if st.stable { "stable" } else { "UNSTABLE" },
+                    st.max_real_eig,
+                    g.join(", ")
+                );
+            }
+            for e in s.energy.iter().filter(|e| e.e_vn != 0.0 || e.e_cn != 0.0) {
+                println!(
+                    "energy {} [{:.2}, {:.2}] s: E = {:.1} J, E_c = {:.2} J, E_v = {:.2} J, |E_I/E| = {:.2}%",
+                    e.ibr, e.t_start, e.t_end, e.e_n, e.e_cn, e.e_vn, e.ratio_percent
+                );
+            }
+            println!(
+                "{} steps, {} samples -> {}",
+                s.steps,
+                s.samples,
+                out.display()
+            );
+            if let Some(f) = &s.failure {
+                eprintln!(
+                    "grid-sim: error: the run stopped early: {f} (what was computed is written)"
+                );
+                return ExitCode::from(4);
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("grid-sim: error: {e}");
+            ExitCode::from(3)
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -50,78 +109,29 @@ fn main() -> ExitCode {
             rtol,
             atol,
         } => {
+            let opts = grid_sim::sim::SimOptions {
+                rtol,
+                atol,
+                output_step,
+            };
             let r = grid_sim::load(&scenario).and_then(|sys| {
-                let opts = grid_sim::sim::SimOptions {
-                    rtol,
-                    atol,
-                    output_step,
-                };
-                let trace = grid_sim::sim::simulate(&sys, &opts, &mut |_| {})
-                    .map_err(|e| format!("{}: {e}", scenario.display()))?;
-                let summary = grid_sim::output::summary(&sys, &trace)
-                    .map_err(|e| format!("{}: {e}", scenario.display()))?;
-                std::fs::create_dir_all(&out).map_err(|e| format!("{}: {e}", out.display()))?;
-                let w = |name: &str, text: &str| {
-                    let p = out.join(name);
-                    sei_cert::files::write_atomic(
-                        &p,
-                        text.as_bytes(),
-                        0o644,
-                        sei_cert::files::Overwrite::Replace,
-                    )
-                    .map_err(|e| format!("{}: cannot write: {e}", p.display()))
-                };
-                w(
-                    "timeseries.csv",
-                    &grid_sim::output::csv(&sys, &trace)
-                        .map_err(|e| format!("{}: {e}", scenario.display()))?,
-                )?;
-                w(
-                    "summary.json",
-                    &(serde_json::to_string_pretty(&summary).unwrap_or_default() + "\n"),
-                )?;
-                Ok(summary)
+                grid_sim::run::run_to_dir(&sys, &opts, &out, &mut |_| {})
+                    .map_err(|e| format!("{}: {e}", scenario.display()))
             });
-            match r {
-                Ok(s) => {
-                    for st in &s.stages {
-                        let g: Vec<String> = st
-                            .envelopes
-                            .iter()
-                            .map(|e| {
-                                format!(
-                                    "{} {}",
-                                    e.ibr,
-                                    e.growth_rate.map_or("-".into(), |g| format!("{g:+.3}/s"))
-                                )
-                            })
-                            .collect();
-                        println!(
-                            "stage [{:.3}, {:.3}] s: {} (max Re λ {:+.4}); envelope growth {}",
-                            st.t_start,
-                            st.t_end,
-                            if st.stable { "stable" } else { "UNSTABLE" },
-                            st.max_real_eig,
-                            g.join(", ")
-                        );
-                    }
-                    println!(
-                        "{} steps, {} samples -> {}",
-                        s.steps,
-                        s.samples,
-                        out.display()
-                    );
-                    if let Some(f) = &s.failure {
-                        eprintln!("grid-sim: error: the run stopped early: {f} (what was computed is written)");
-                        return ExitCode::from(4);
-                    }
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("grid-sim: error: {e}");
-                    ExitCode::from(3)
-                }
-            }
+            report(r, &out)
+        }
+        Cmd::Reproduce {
+            name,
+            out,
+            output_step,
+        } => {
+            let opts = grid_sim::sim::SimOptions {
+                output_step,
+                ..Default::default()
+            };
+            let r = grid_sim::paper::load(&name)
+                .and_then(|sys| grid_sim::run::run_to_dir(&sys, &opts, &out, &mut |_| {}));
+            report(r, &out)
         }
         Cmd::Eig { scenario, at, json } => {
             let r = grid_sim::load(&scenario).and_then(|sys| {

@@ -1,0 +1,67 @@
+//! The seed's two-IBR case studies, embedded (`grid-sim reproduce NAME`): the scenario files
+//! of `specs/scenarios/` and the inverter files they reference, compiled in.
+
+use crate::model::System;
+use std::path::Path;
+
+/// Embedded scenarios: (name, scenario text).
+pub const CASES: [(&str, &str); 4] = [
+    (
+        "two-ibr",
+        include_str!("../../../specs/scenarios/two-ibr.json"),
+    ),
+    (
+        "two-ibr-sei",
+        include_str!("../../../specs/scenarios/two-ibr-sei.json"),
+    ),
+    (
+        "two-ibr-sei2",
+        include_str!("../../../specs/scenarios/two-ibr-sei2.json"),
+    ),
+    (
+        "mg2-alone",
+        include_str!("../../../specs/scenarios/mg2-alone.json"),
+    ),
+];
+
+/// Embedded files the scenarios reference, by the path they use.
+const FILES: [(&str, &str); 2] = [
+    (
+        "../ibr/gfm-pogaku.json",
+        include_str!("../../../specs/ibr/gfm-pogaku.json"),
+    ),
+    (
+        "../ibr/gfm-kiv78.json",
+        include_str!("../../../specs/ibr/gfm-kiv78.json"),
+    ),
+];
+
+/// Names of the embedded cases.
+pub fn names() -> Vec<&'static str> {
+    CASES.iter().map(|c| c.0).collect()
+}
+
+/// Builds an embedded case.
+pub fn load(name: &str) -> Result<System, String> {
+    let text = CASES
+        .iter()
+        .find(|c| c.0 == name)
+        .map(|c| c.1)
+        .ok_or_else(|| {
+            format!(
+                "unknown case \"{name}\"; embedded cases: {}",
+                names().join(", ")
+            )
+        })?;
+    let sc = crate::scenario::parse(text).map_err(|e| format!("embedded {name}: {e}"))?;
+    let read = |p: &Path| -> std::io::Result<String> {
+        let key = p.to_string_lossy().replace('\\', "/");
+        FILES
+            .iter()
+            .find(|f| key.ends_with(f.0.trim_start_matches("../")))
+            .map(|f| f.1.to_string())
+            .ok_or_else(|| std::io::Error::new(std::io::ErrorKind::NotFound, "not embedded"))
+    };
+    System::build_with(&sc, Path::new("embedded"), &read)
+        .map_err(|e| format!("embedded {name}: {e}"))
+}
