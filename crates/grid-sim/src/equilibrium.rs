@@ -37,7 +37,9 @@ fn initial_guess(sys: &System, topo: &Topology) -> Vec<f64> {
         let p = &ibr.p;
         let o = NI * k;
         let n_at_bus = sys.ibrs.iter().filter(|j| j.bus == ibr.bus).count() as f64;
-        let r = sys.buses[ibr.bus].r * n_at_bus;
+        let b = &sys.buses[ibr.bus];
+        let g = b.g + b.cpl.as_ref().map_or(0.0, |l| l.p / (1.5 * p.v0 * p.v0));
+        let r = n_at_bus / g;
         let i_d = p.v0 / (r + p.rc);
         x[o + 1] = 1.5 * p.v0 * i_d;
         x[o + 9] = p.v0;
@@ -50,6 +52,10 @@ fn initial_guess(sys: &System, topo: &Topology) -> Vec<f64> {
         x[o + 4] = (ilq - p.omega_0 * p.cf * p.v0) / p.kiv.max(1e-9);
         x[o + 5] = (p.v0 + p.rf * ild) / p.kic.max(1e-9);
         x[o + 6] = p.rf * ilq / p.kic.max(1e-9);
+    }
+    let v0 = sys.ibrs.first().map_or(311.0, |i| i.p.v0);
+    for c in 0..sys.cpl_buses().len() {
+        x[sys.cpl_offset(c)] = v0 * v0;
     }
     x
 }

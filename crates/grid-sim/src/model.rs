@@ -53,11 +53,22 @@ pub struct Ibr {
     pub sei: Option<Sei>,
 }
 
-/// A bus: the resistance to the neutral seen there (load ∥ r_N).
+/// A constant-power load: conductance P/(3/2·V_f) from the filtered squared voltage
+/// magnitude V_f (a state), constant impedance below v_min.
+#[derive(Clone, Debug)]
+pub struct Cpl {
+    pub p: f64,
+    pub v_min: f64,
+    pub tau: f64,
+}
+
+/// A bus: the fixed conductance to the neutral seen there (resistive load ∥ r_N) and an
+/// optional constant-power load.
 #[derive(Clone, Debug)]
 pub struct Bus {
     pub name: String,
-    pub r: f64,
+    pub g: f64,
+    pub cpl: Option<Cpl>,
 }
 
 /// An RL line.
@@ -144,15 +155,44 @@ impl System {
                 ));
             }
             let mut g = 0.0;
+            let mut cpl = None;
             if let Some(l) = &b.load {
-                pos(format!("buses[{i}].load.r"), l.r)?;
-                g += 1.0 / l.r;
+                match (l.r, l.p) {
+                    (Some(r), None) => {
+                        pos(format!("buses[{i}].load.r"), r)?;
+                        g += 1.0 / r;
+                        if l.q.is_some() || l.v_min.is_some() || l.tau.is_some() {
+                            return Err(bad(
+                                format!("buses[{i}].load"),
+                                "q, v_min and tau belong to a constant-power load (p)",
+                            ));
+                        }
+                    }
+                    (None, Some(pw)) => {
+                        pos(format!("buses[{i}].load.p"), pw)?;
+                        if l.q.is_some_and(|q| q != 0.0) {
+                            return Err(bad(
+                                format!("buses[{i}].load.q"),
+                                "reactive constant-power loads are not supported yet",
+                            ));
+                        }
+                        let v_min = l.v_min.unwrap_or(0.7 * 220.0 * 2f64.sqrt());
+                        pos(format!("buses[{i}].load.v_min"), v_min)?;
+                        let tau = l.tau.unwrap_or(0.02);
+                        pos(format!("buses[{i}].load.tau"), tau)?;
+                        cpl = Some(Cpl { p: pw, v_min, tau });
+                    }
+                    _ => return Err(bad(
+                        format!("buses[{i}].load"),
+                        "give exactly one of \"r\" (constant impedance) or \"p\" (constant power)",
+                    )),
+                }
             }
             if let Some(rn) = b.r_n {
                 pos(format!("buses[{i}].r_n"), rn)?;
                 g += 1.0 / rn;
             }
-            if g == 0.0 {
+            if g == 0.0 && cpl.is_none() {
                 return Err(bad(
                     format!("buses[{i}]"),
                     format!("bus \"{}\" has no load and no r_n: its voltage would be undefined (inductors only)", b.name),
@@ -160,7 +200,8 @@ impl System {
             }
             buses.push(Bus {
                 name: b.name.clone(),
-                r: 1.0 / g,
+                g,
+                cpl,
             });
         }
         let bus_of = |field: String, name: &str| -> Result<usize, String> {
@@ -340,7 +381,19 @@ impl System {
 
     /// Number of states.
     pub fn nstates(&self) -> usize {
-        NI * self.ibrs.len() + 2 * self.lines.len()
+        NI * self.ibrs.len() + 2 * self.lines.len() + self.cpl_buses().len()
+    }
+
+    /// Buses with a constant-power load, in order; their filter states follow the lines'.
+    pub fn cpl_buses(&self) -> Vec<usize> {
+        (0..self.buses.len())
+            .filter(|&b| self.buses[b].cpl.is_some())
+            .collect()
+    }
+
+    /// State index of the filtered voltage of the c-th constant-power load.
+    pub fn cpl_offset(&self, c: usize) -> usize {
+        NI * self.ibrs.len() + 2 * self.lines.len() + c
     }
 
     /// Index of line `j`'s first state.
@@ -359,6 +412,9 @@ impl System {
         for l in &self.lines {
             v.push(format!("line {}.i_D", l.name));
             v.push(format!("line {}.i_Q", l.name));
+        }
+        for b in self.cpl_buses() {
+            v.push(format!("bus {}.V_f", self.buses[b].name));
         }
         v
     }
@@ -429,6 +485,7 @@ impl System {
                 v.extend([self.line_offset(j), self.line_offset(j) + 1]);
             }
         }
+        v.extend((0..self.cpl_buses().len()).map(|c| self.cpl_offset(c)));
         v
     }
 
@@ -460,9 +517,30 @@ impl System {
             inj[l.from][0] = inj[l.from][0] - x[o];
             inj[l.from][1] = inj[l.from][1] - x[o + 1];
         }
+        // Conductance at each bus: fixed part plus the constant-power load's P/(3/2·V_f),
+        // V_f floored at v_min² (constant impedance below v_min).
+        let cpl = self.cpl_buses();
+        let mut gb: Vec<S> = self.buses.iter().map(|b| S::c(b.g)).collect();
+        for (c, &b) in cpl.iter().enumerate() {
+            if let Some(l) = &self.buses[b].cpl {
+                let vf = x[self.cpl_offset(c)];
+                let vf = if vf.v() < l.v_min * l.v_min {
+                    S::c(l.v_min * l.v_min)
+                } else {
+                    vf
+                };
+                gb[b] = gb[b] + S::c(l.p / 1.5) / vf;
+            }
+        }
         let vb: Vec<[S; 2]> = (0..nb)
-            .map(|b| [inj[b][0] * self.buses[b].r, inj[b][1] * self.buses[b].r])
+            .map(|b| [inj[b][0] / gb[b], inj[b][1] / gb[b]])
             .collect();
+        for (c, &b) in cpl.iter().enumerate() {
+            if let Some(l) = &self.buses[b].cpl {
+                let o = self.cpl_offset(c);
+                dx[o] = (vb[b][0] * vb[b][0] + vb[b][1] * vb[b][1] - x[o]) / l.tau;
+            }
+        }
 
         for (k, ibr) in self.ibrs.iter().enumerate() {
             let p = &ibr.p;

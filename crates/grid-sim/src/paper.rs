@@ -5,7 +5,7 @@ use crate::model::System;
 use std::path::Path;
 
 /// Embedded scenarios: (name, scenario text).
-pub const CASES: [(&str, &str); 4] = [
+pub const CASES: [(&str, &str); 6] = [
     (
         "two-ibr",
         include_str!("../../../specs/scenarios/two-ibr.json"),
@@ -21,6 +21,14 @@ pub const CASES: [(&str, &str); 4] = [
     (
         "mg2-alone",
         include_str!("../../../specs/scenarios/mg2-alone.json"),
+    ),
+    (
+        "two-ibr-cpl",
+        include_str!("../../../specs/scenarios/two-ibr-cpl.json"),
+    ),
+    (
+        "two-ibr-cpl-sei",
+        include_str!("../../../specs/scenarios/two-ibr-cpl-sei.json"),
     ),
 ];
 

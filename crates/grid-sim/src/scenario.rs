@@ -14,7 +14,22 @@ fn default_omega() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct LoadSpec {
     /// Constant per-phase resistance (Ω).
-    pub r: f64,
+    #[serde(default)]
+    pub r: Option<f64>,
+    /// Constant real power (W, three-phase), drawn as in Simulink's Three-Phase Dynamic Load:
+    /// a conductance recomputed from a filtered voltage measurement.
+    #[serde(default)]
+    pub p: Option<f64>,
+    /// Constant reactive power (var); only 0 is supported yet.
+    #[serde(default)]
+    pub q: Option<f64>,
+    /// Below this peak phase voltage (V) the constant-power load becomes a constant
+    /// impedance (default 0.7·220√2 V).
+    #[serde(default)]
+    pub v_min: Option<f64>,
+    /// Time constant of the voltage measurement filter (s, default 0.02: one cycle at 50 Hz).
+    #[serde(default)]
+    pub tau: Option<f64>,
 }
 
 /// A bus.

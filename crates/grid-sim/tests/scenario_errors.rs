@@ -90,4 +90,22 @@ fn refusals() {
         "simulation.t_end: must be a finite positive",
     );
     refuse("{ not json", "key must be a string");
+    refuse(
+        &format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"r": 25, "p": 100}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
+        ),
+        "buses[0].load: give exactly one of",
+    );
+    refuse(
+        &format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"p": 100, "q": 5}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
+        ),
+        "buses[0].load.q: reactive constant-power loads are not supported yet",
+    );
+    refuse(
+        &format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"p": -100}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
+        ),
+        "buses[0].load.p: must be a finite positive",
+    );
 }

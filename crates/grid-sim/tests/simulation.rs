@@ -209,3 +209,29 @@ fn reproduce_runs_the_embedded_cases_and_draws_figures() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown case \"nope\""));
 }
+
+/// The seed's constant-power-load study: networking is unstable without SEIs and stable with
+/// them, in the eigenvalues and in the time series; at equilibrium each load draws its P.
+#[test]
+fn constant_power_loads() {
+    for (name, stable_after) in [("two-ibr-cpl", false), ("two-ibr-cpl-sei", true)] {
+        let (sys, tr) = run(name);
+        let s = summary(&sys, &tr).unwrap();
+        assert!(s.stages[0].stable, "{name} before");
+        assert_eq!(s.stages[1].stable, stable_after, "{name} after");
+        for e in &s.stages[1].envelopes {
+            assert_eq!(e.growth_rate.unwrap() < 0.0, stable_after, "{name}: {e:?}");
+        }
+    }
+    let sys = load("two-ibr-cpl");
+    let a = grid_sim::analysis::analyse(&sys, 0.0).unwrap();
+    let get = |n: &str| a.equilibrium.iter().find(|(k, _)| k == n).unwrap().1;
+    for (bus, ibr, p) in [("1", "IBR1", 5784.0), ("2", "IBR2", 7226.0)] {
+        // islanded: the IBR's current is the load's; P_load = 3/2 |i|² / G with G = P/(3/2 V_f)
+        let vf = get(&format!("bus {bus}.V_f"));
+        let g = p / (1.5 * vf);
+        let i2 = get(&format!("{ibr}.i_gD")).powi(2) + get(&format!("{ibr}.i_gQ")).powi(2);
+        let p_load = 1.5 * i2 / g;
+        assert!((p_load - p).abs() < 1e-6 * p, "bus {bus}: {p_load} W");
+    }
+}
