@@ -14,6 +14,7 @@ pub mod analysis;
 pub mod dual;
 pub mod equilibrium;
 pub mod model;
+pub mod noise;
 pub mod output;
 pub mod paper;
 pub mod plots;

@@ -42,6 +42,15 @@ pub struct Sei {
     pub beta: f64,
     pub kappa: f64,
     pub armed_at: f64,
+    pub noise: Option<Noise>,
+}
+
+/// Sensor-noise settings of an SEI.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Noise {
+    pub snr_db: f64,
+    pub seed: u64,
+    pub rate_hz: f64,
 }
 
 /// An inverter on a bus.
@@ -702,10 +711,25 @@ fn sei_from(
             format!("must be within [0, t_end = {t_end}]"),
         ));
     }
+    let noise = match &z.noise {
+        None => None,
+        Some(n) => {
+            if !n.snr_db.is_finite() {
+                return Err(bad(format!("{field}.noise.snr_db"), "must be finite"));
+            }
+            pos(format!("{field}.noise.rate_hz"), n.rate_hz)?;
+            Some(Noise {
+                snr_db: n.snr_db,
+                seed: n.seed,
+                rate_hz: n.rate_hz,
+            })
+        }
+    };
     Ok(Sei {
         alpha,
         beta,
         kappa,
         armed_at: z.armed_at,
+        noise,
     })
 }

@@ -5,7 +5,7 @@ use crate::model::System;
 use std::path::Path;
 
 /// Embedded scenarios: (name, scenario text).
-pub const CASES: [(&str, &str); 6] = [
+pub const CASES: [(&str, &str); 8] = [
     (
         "two-ibr",
         include_str!("../../../specs/scenarios/two-ibr.json"),
@@ -29,6 +29,14 @@ pub const CASES: [(&str, &str); 6] = [
     (
         "two-ibr-cpl-sei",
         include_str!("../../../specs/scenarios/two-ibr-cpl-sei.json"),
+    ),
+    (
+        "two-ibr-noise-50db",
+        include_str!("../../../specs/scenarios/two-ibr-noise-50db.json"),
+    ),
+    (
+        "two-ibr-noise-30db",
+        include_str!("../../../specs/scenarios/two-ibr-noise-30db.json"),
     ),
 ];
 

@@ -60,6 +60,24 @@ pub struct SeiSpec {
     /// point of the topology in force then.
     #[serde(default)]
     pub armed_at: f64,
+    /// Measurement noise on the SEI's voltage and current sensors.
+    #[serde(default)]
+    pub noise: Option<NoiseSpec>,
+}
+
+/// Sensor noise: white Gaussian noise per phase, sampled at `rate_hz` and linearly
+/// interpolated, with the given signal-to-noise ratio against the measured quantity's RMS.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    pub snr_db: f64,
+    pub seed: u64,
+    #[serde(default = "default_rate")]
+    pub rate_hz: f64,
+}
+
+fn default_rate() -> f64 {
+    10_000.0
 }
 
 /// An IBR.

@@ -11,7 +11,11 @@ use crate::analysis::sei_refs;
 use crate::dual::{Dual, Scalar};
 use crate::equilibrium::solve;
 use crate::model::System;
+use crate::noise::NoiseTable;
 use diffsol::{FaerLU, FaerMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
+
+/// The most integrator steps a run may take (a step-size collapse stops it there).
+pub const MAX_STEPS: usize = 5_000_000;
 
 type M = FaerMat<f64>;
 type LS = FaerLU<f64>;
@@ -85,6 +89,26 @@ pub fn simulate(
     let wf = vec![sys.omega_0; sys.buses.len()];
     let wfd: Vec<Dual> = wf.iter().map(|&w| Dual::c(w)).collect();
     let bounds = boundaries(sys);
+    // Sensor noise tables, drawn once per SEI from its seed.
+    let mut tables: Vec<Option<NoiseTable>> = vec![None; sys.ibrs.len()];
+    let refs_end = sei_refs(sys, sys.t_end)?;
+    for (k, ibr) in sys.ibrs.iter().enumerate() {
+        if let (Some(z), Some(r)) = (&ibr.sei, refs_end[k]) {
+            if let Some(n) = &z.noise {
+                tables[k] = Some(NoiseTable::new(n, &r, sys.t_end));
+            }
+        }
+    }
+    let noisy =
+        |refs: &[Option<crate::model::SeiRef>], t: f64| -> Vec<Option<crate::model::SeiRef>> {
+            refs.iter()
+                .zip(&tables)
+                .map(|(r, tab)| match (r, tab) {
+                    (Some(r), Some(tab)) => Some(tab.shifted(r, t)),
+                    (r, _) => *r,
+                })
+                .collect()
+        };
     for seg in bounds.windows(2) {
         let (ta, tb) = (seg[0], seg[1]);
         let topo = sys.topology_at(ta);
@@ -95,10 +119,12 @@ pub fn simulate(
             .rtol(opts.rtol)
             .atol([opts.atol])
             .rhs_implicit(
-                |xs: &[f64], _p: &[f64], _t: f64, y: &mut [f64]| {
-                    let d = sys.rhs(&topo, &wf, &refs, xs);
+                |xs: &[f64], _p: &[f64], t: f64, y: &mut [f64]| {
+                    let d = sys.rhs(&topo, &wf, &noisy(&refs, t), xs);
                     y.copy_from_slice(&d);
                 },
+                // The noise only shifts the SEI references, which enter the right-hand side
+                // additively: the Jacobian does not depend on it.
                 |xs: &[f64], _p: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
                     let xd: Vec<Dual> = xs
                         .iter()
@@ -123,6 +149,9 @@ pub fn simulate(
         solver
             .set_stop_time(tb)
             .map_err(|e| format!("stop time {tb}: {e}"))?;
+        // diffsol's default cap is 5000 steps per solver; noisy runs need more. Ours is a
+        // generous bound on the whole run instead.
+        solver.config_mut().maximum_number_timesteps = MAX_STEPS;
         loop {
             let r = solver.step();
             let t_now = solver.state().t;

@@ -235,3 +235,55 @@ fn constant_power_loads() {
         assert!((p_load - p).abs() < 1e-6 * p, "bus {bus}: {p_load} W");
     }
 }
+
+/// Sensor noise at 50 and 30 dB SNR (the seed's noise study): the SEIs still hold the
+/// networked system — the current stays within 2% of the noise-free run on average over the
+/// last 0.2 s, and its ripple is bounded (peak-to-peak < 20% of the current). Seeded noise is
+/// reproducible; another seed gives another run.
+#[test]
+fn seis_are_robust_to_sensor_noise() {
+    let mut clean = load("two-ibr-sei");
+    clean.t_end = 0.8;
+    let c = simulate(&clean, &SimOptions::default(), &mut |_| {}).unwrap();
+    let mean_tail = |sys: &grid_sim::model::System, tr: &grid_sim::sim::Trace, k: usize| {
+        let o = grid_sim::model::NI * k;
+        let v: Vec<f64> =
+            tr.t.iter()
+                .zip(&tr.x)
+                .filter(|(t, _)| **t >= sys.t_end - 0.2)
+                .map(|(_, x)| x[o + 11].hypot(x[o + 12]))
+                .collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let p2p = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+            - v.iter().cloned().fold(f64::INFINITY, f64::min);
+        (mean, p2p)
+    };
+    for name in ["two-ibr-noise-50db", "two-ibr-noise-30db"] {
+        let mut sys = load(name);
+        sys.t_end = 0.8;
+        let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+        assert!(tr.failure.is_none(), "{name}: {:?}", tr.failure);
+        for k in 0..2 {
+            let (m0, _) = mean_tail(&clean, &c, k);
+            let (m, p2p) = mean_tail(&sys, &tr, k);
+            assert!(
+                (m - m0).abs() < 0.02 * m0,
+                "{name} IBR{}: mean {m} vs {m0}",
+                k + 1
+            );
+            assert!(p2p < 0.2 * m0, "{name} IBR{}: ripple {p2p}", k + 1);
+        }
+        if name.ends_with("50db") {
+            let again = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+            assert_eq!(csv(&sys, &tr).unwrap(), csv(&sys, &again).unwrap());
+            let mut other = sys.clone();
+            if let Some(z) = other.ibrs[0].sei.as_mut() {
+                if let Some(n) = z.noise.as_mut() {
+                    n.seed += 1;
+                }
+            }
+            let diff = simulate(&other, &SimOptions::default(), &mut |_| {}).unwrap();
+            assert_ne!(csv(&sys, &tr).unwrap(), csv(&other, &diff).unwrap());
+        }
+    }
+}

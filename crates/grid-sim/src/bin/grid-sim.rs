@@ -30,7 +30,7 @@ enum Cmd {
         #[arg(long, default_value_t = 1e-6)]
         atol: f64,
     },
-    /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone, two-ibr-cpl, two-ibr-cpl-sei).
+    /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone, two-ibr-cpl, two-ibr-cpl-sei, two-ibr-noise-50db, two-ibr-noise-30db).
     Reproduce {
         name: String,
         #[arg(long)]
