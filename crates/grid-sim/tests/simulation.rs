@@ -49,6 +49,10 @@ fn starts_at_equilibrium_and_grows_after_networking() {
     for e in &s.stages[1].envelopes {
         assert!(e.growth_rate.unwrap() > 0.1, "{e:?}");
         assert!(e.last_window_p2p > e.first_window_p2p);
+        assert!(
+            e.settling_time.is_none(),
+            "an unstable stage does not settle: {e:?}"
+        );
     }
 }
 
@@ -65,6 +69,11 @@ fn seis_make_the_oscillation_decay_at_the_predicted_rate() {
         for e in &st.envelopes {
             let g = e.growth_rate.unwrap();
             assert!(g < 0.0, "{name}: {e:?}");
+            let ts = e.settling_time.expect("settles");
+            assert!(
+                ts > 0.0 && ts < st.t_end - st.t_start - 0.05,
+                "{name}: settling {ts}"
+            );
             assert!(
                 (g - st.max_real_eig).abs() <= 0.25 * st.max_real_eig.abs(),
                 "{name}: envelope {g} vs eigenvalue {}",
