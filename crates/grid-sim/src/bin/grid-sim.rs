@@ -48,6 +48,32 @@ enum Cmd {
     },
 }
 
+/// Runs `f` with a progress callback that drives a bar on stderr when it is a terminal
+/// (nothing is drawn in CI or through a pipe).
+fn with_progress<T>(sys: &grid_sim::model::System, f: impl FnOnce(&mut dyn FnMut(f64)) -> T) -> T {
+    use std::io::IsTerminal;
+    let pb = std::io::stderr().is_terminal().then(|| {
+        let pb = indicatif::ProgressBar::new(1000);
+        if let Ok(style) =
+            indicatif::ProgressStyle::with_template("{bar:40} {percent:>3}% simulated  {elapsed}")
+        {
+            pb.set_style(style);
+        }
+        pb
+    });
+    let t_end = sys.t_end;
+    let mut tick = |t: f64| {
+        if let Some(p) = &pb {
+            p.set_position((1000.0 * t / t_end) as u64);
+        }
+    };
+    let r = f(&mut tick);
+    if let Some(p) = &pb {
+        p.finish_and_clear();
+    }
+    r
+}
+
 fn report(r: Result<grid_sim::output::Summary, String>, out: &std::path::Path) -> ExitCode {
     match r {
         Ok(s) => {
@@ -115,8 +141,10 @@ fn main() -> ExitCode {
                 output_step,
             };
             let r = grid_sim::load(&scenario).and_then(|sys| {
-                grid_sim::run::run_to_dir(&sys, &opts, &out, &mut |_| {})
-                    .map_err(|e| format!("{}: {e}", scenario.display()))
+                with_progress(&sys, |tick| {
+                    grid_sim::run::run_to_dir(&sys, &opts, &out, tick)
+                })
+                .map_err(|e| format!("{}: {e}", scenario.display()))
             });
             report(r, &out)
         }
@@ -129,8 +157,11 @@ fn main() -> ExitCode {
                 output_step,
                 ..Default::default()
             };
-            let r = grid_sim::paper::load(&name)
-                .and_then(|sys| grid_sim::run::run_to_dir(&sys, &opts, &out, &mut |_| {}));
+            let r = grid_sim::paper::load(&name).and_then(|sys| {
+                with_progress(&sys, |tick| {
+                    grid_sim::run::run_to_dir(&sys, &opts, &out, tick)
+                })
+            });
             report(r, &out)
         }
         Cmd::Eig { scenario, at, json } => {
