@@ -15,7 +15,13 @@ use crate::noise::NoiseTable;
 use diffsol::{FaerLU, FaerMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
 
 /// The most integrator steps a run may take (a step-size collapse stops it there).
-pub const MAX_STEPS: usize = 5_000_000;
+pub const MAX_STEPS: usize = 2_000_000;
+
+/// A run whose mean step over the last [`COLLAPSE_WINDOW`] steps falls below this (s) is
+/// stopped as a step-size collapse (a blow-up, or a discontinuity the integrator cannot pass).
+pub const MIN_MEAN_STEP: f64 = 1e-7;
+/// Steps over which the mean step is measured.
+pub const COLLAPSE_WINDOW: usize = 20_000;
 
 type M = FaerMat<f64>;
 type LS = FaerLU<f64>;
@@ -152,6 +158,7 @@ pub fn simulate(
         // diffsol's default cap is 5000 steps per solver; noisy runs need more. Ours is a
         // generous bound on the whole run instead.
         solver.config_mut().maximum_number_timesteps = MAX_STEPS;
+        let mut window_start = (trace.steps, ta);
         loop {
             let r = solver.step();
             let t_now = solver.state().t;
@@ -181,6 +188,16 @@ pub fn simulate(
                 Ok(_) => {
                     trace.steps += 1;
                     progress(t_now);
+                    if trace.steps - window_start.0 >= COLLAPSE_WINDOW {
+                        let mean = (t_now - window_start.1) / (trace.steps - window_start.0) as f64;
+                        if mean < MIN_MEAN_STEP {
+                            trace.failure = Some(format!(
+                                "step size collapsed at t = {t_now:.6} s (mean step {mean:.2e} s over the last {COLLAPSE_WINDOW} steps)"
+                            ));
+                            return Ok(trace);
+                        }
+                        window_start = (trace.steps, t_now);
+                    }
                 }
                 Err(e) => {
                     trace.failure = Some(format!("integration failed at t = {t_now:.6} s: {e}"));

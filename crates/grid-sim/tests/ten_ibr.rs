@@ -1,0 +1,86 @@
+//! The seed's ten-IBR case study in the d-q model: three stable microgrids become unstable
+//! when networked, and a single SEI at IBR 5, designed by the real pipeline from IBR 5's
+//! certificate, keeps the system stable through all three topology changes.
+
+use grid_sim::analysis::analyse;
+use grid_sim::output::summary;
+use grid_sim::sim::{simulate, SimOptions};
+use std::path::PathBuf;
+
+fn dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/scenarios")
+}
+
+fn load(name: &str) -> grid_sim::model::System {
+    grid_sim::load(&dir().join(format!("{name}.json"))).unwrap()
+}
+
+#[test]
+fn networking_the_three_microgrids_is_unstable() {
+    let sys = load("ten-ibr");
+    let a0 = analyse(&sys, 0.0).unwrap();
+    assert_eq!(a0.islands.len(), 3);
+    assert!(a0.stable, "MG1, MG2, MG3 alone: max Re {}", a0.max_real_eig);
+    for t in [0.5, 1.2, 2.0] {
+        let a = analyse(&sys, t).unwrap();
+        assert!(!a.stable, "t = {t}: max Re {}", a.max_real_eig);
+    }
+    // and the current amplitudes at IBR 1 grow after the first tie closes
+    let mut short = sys.clone();
+    short.t_end = 0.9;
+    let tr = simulate(&short, &SimOptions::default(), &mut |_| {}).unwrap();
+    let s = summary(&short, &tr).unwrap();
+    let e = &s.stages[1].envelopes[0];
+    assert_eq!(e.ibr, "IBR1");
+    assert!(e.growth_rate.unwrap() > 0.5, "{e:?}");
+}
+
+#[test]
+fn one_sei_at_ibr5_stabilises_all_three_events() {
+    let sys = load("ten-ibr-sei5");
+    for t in [0.5, 1.2, 2.0] {
+        let a = analyse(&sys, t).unwrap();
+        assert!(a.stable, "t = {t}: max Re {}", a.max_real_eig);
+        assert_eq!(
+            a.eigenvalues.iter().filter(|m| m.angle_reference).count(),
+            1
+        );
+    }
+    let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+    assert!(tr.failure.is_none());
+    let s = summary(&sys, &tr).unwrap();
+    for st in &s.stages[1..] {
+        assert!(st.stable);
+        for e in st.envelopes.iter().filter(|e| e.growth_rate.is_some()) {
+            assert!(
+                e.growth_rate.unwrap() < 0.0,
+                "[{}, {}] {e:?}",
+                st.t_start,
+                st.t_end
+            );
+        }
+    }
+}
+
+/// The committed design came from the committed certificate: it verifies against the
+/// committed public key and the design records that file's SHA-256.
+#[test]
+fn ten_ibr_sei5_design_provenance() {
+    let d = dir().join("ten-ibr-sei5");
+    let key = sei_cert::store::read_public_key(&d.join("example-manufacturer.pub")).unwrap();
+    let t = sei_design::trust::verify_certificate(
+        &d.join("ibr5.cert.json"),
+        &[key],
+        time::OffsetDateTime::now_utc(),
+    )
+    .unwrap();
+    let design = sei_design::design_file::DesignFile::parse(
+        &std::fs::read_to_string(d.join("ibr5.design.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(design.certificate.sha256, t.provenance.sha256);
+    assert_eq!(design.gamma, t.gamma);
+    assert!(
+        sei_design::constraints::check(t.gamma, design.alpha, design.beta, design.kappa).feasible
+    );
+}
