@@ -43,7 +43,7 @@ fn one_sei_at_ibr5_stabilises_all_three_events() {
         assert!(a.stable, "t = {t}: max Re {}", a.max_real_eig);
         assert_eq!(
             a.eigenvalues.iter().filter(|m| m.angle_reference).count(),
-            1
+            a.islands.len()
         );
     }
     let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
