@@ -138,6 +138,15 @@ fn parse_when(flag: &str, s: &str) -> Result<OffsetDateTime> {
     Ok(d.midnight().assume_utc())
 }
 
+/// Prints one JSON object for a single model, an array for a product line.
+fn print_one_or_many<T: serde::Serialize>(items: &[T]) {
+    let v = match items {
+        [one] => serde_json::json!(one),
+        many => serde_json::json!(many),
+    };
+    println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+}
+
 fn valid_name(name: &str) -> bool {
     !name.is_empty()
         && name
@@ -226,12 +235,7 @@ fn run(cli: Cli) -> Result<()> {
                 .map(|(_, r)| r)
                 .collect();
             if json {
-                let v = if reports.len() == 1 {
-                    serde_json::json!(reports[0])
-                } else {
-                    serde_json::json!(reports)
-                };
-                println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+                print_one_or_many(&reports);
             } else {
                 for r in &reports {
                     print!("{}", gain::render(r));
@@ -319,12 +323,7 @@ fn run(cli: Cli) -> Result<()> {
             })?;
             let checks = gain_cert::sei_check::check_sei(&model, &models, &design, &d)?;
             if json {
-                let v = if checks.len() == 1 {
-                    serde_json::json!(checks[0])
-                } else {
-                    serde_json::json!(checks)
-                };
-                println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+                print_one_or_many(&checks);
             } else {
                 for c in &checks {
                     println!(
