@@ -7,7 +7,7 @@
 
 use crate::dual::{jacobian, Dual, Scalar};
 use crate::equilibrium::{solve, Equilibrium};
-use crate::model::{SeiRef, System, NI};
+use crate::model::{SeiRef, System};
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat};
 use serde::Serialize;
@@ -71,23 +71,21 @@ pub fn sei_refs(sys: &System, t: f64) -> Result<Vec<Option<SeiRef>>, String> {
         if z.armed_at > t {
             continue;
         }
+        let topo = sys.topology_at(z.armed_at);
         let eq = match cache.iter().find(|(ta, _)| *ta == z.armed_at) {
             Some((_, e)) => e.clone(),
             None => {
-                let e = solve(sys, &sys.topology_at(z.armed_at), &none)
+                let e = solve(sys, &topo, &none)
                     .map_err(|e| format!("at SEI arming time {}: {e}", z.armed_at))?;
                 cache.push((z.armed_at, e.clone()));
                 e
             }
         };
-        let o = NI * k;
-        let x = &eq.x;
-        let (c, s) = (x[o].cos(), x[o].sin());
-        let ig_d = c * x[o + 11] + s * x[o + 12];
-        let ig_q = -s * x[o + 11] + c * x[o + 12];
+        let net = sys.network(&topo, &eq.x);
+        let t = sys.terminal_at(k, &eq.x, &net, &none);
         out[k] = Some(SeiRef {
-            v_hat: [x[o + 9], x[o + 10]],
-            i_hat: [-ig_d, -ig_q],
+            v_hat: t.v,
+            i_hat: [-t.i_out[0], -t.i_out[1]],
         });
     }
     Ok(out)
@@ -101,7 +99,10 @@ pub fn analyse(sys: &System, t: f64) -> Result<Analysis, String> {
     let active = sys.active_states(&topo);
     let n = active.len();
     let names = sys.state_names();
-    let wf: Vec<Dual> = eq.omega_f.iter().map(|&w| Dual::c(w)).collect();
+    let wf = crate::dynamics::Frames {
+        bus: eq.frames.bus.iter().map(|&w| Dual::c(w)).collect(),
+        ibr: eq.frames.ibr.iter().map(|&w| Dual::c(w)).collect(),
+    };
     let xa: Vec<f64> = active.iter().map(|&i| eq.x[i]).collect();
     let f = |u: &[Dual]| -> Vec<Dual> {
         let mut xs: Vec<Dual> = eq.x.iter().map(|&v| Dual::c(v)).collect();

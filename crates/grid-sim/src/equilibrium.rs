@@ -2,132 +2,183 @@
 //! its own steady-state frequency.
 //!
 //! In a frame rotating at the island's frequency ω_isl the equilibrium is constant. The
-//! unknowns are the active states with one reference angle per island fixed (δ_ref = 0) and
-//! ω_isl in its place; the equations are ẋ = 0 with the frame frequency ω_f = ω_isl. The
-//! Jacobian is exact (forward-mode AD, [`crate::dual`]). Started from it, a simulation in the
-//! ω₀ frame has no transient: the same phasors simply rotate at ω_isl − ω₀.
+//! unknowns are the active states with one reference angle per island fixed (the δ of its
+//! first connected grid-forming IBR, = 0) and ω_isl in its place; the equations are ẋ = 0
+//! with the frame frequency ω_f = ω_isl. A disconnected inverter is an island of its own.
+//! The Jacobian is exact (forward-mode AD, [`crate::dual`]). Started from it, a simulation
+//! in the ω₀ frame has no transient: the same phasors simply rotate at ω_isl − ω₀.
 
 use crate::dual::{jacobian, Dual, Scalar};
-use crate::model::{SeiRef, System, Topology, NI};
+use crate::dynamics::Frames;
+use crate::model::{IbrModel, SeiRef, System, Topology};
+use crate::scenario::Fidelity;
 use faer::linalg::solvers::Solve;
 use faer::Mat;
 
 /// An operating point.
 #[derive(Clone, Debug)]
 pub struct Equilibrium {
-    /// Full state vector (open lines at zero).
+    /// Full state vector (open lines and disconnected IBRs' coupling currents at zero).
     pub x: Vec<f64>,
     /// Islands (bus indices) and their frequencies (rad/s).
     pub islands: Vec<Vec<usize>>,
     pub island_omega: Vec<f64>,
-    /// Frame frequency per bus (its island's ω).
-    pub omega_f: Vec<f64>,
+    /// Frame frequencies of the buses and IBRs (their island's ω).
+    pub frames: Frames<f64>,
     /// Newton iterations used and the final max-norm residual of ẋ.
     pub iterations: usize,
     pub residual: f64,
 }
 
-/// A flat start: rated voltage, load currents, controller integrators consistent with them.
+/// A flat start: rated voltage, each bus's load shared by the grid-forming IBRs connected
+/// there, controller integrators consistent with it. Newton takes it from there.
 fn initial_guess(sys: &System, topo: &Topology) -> Vec<f64> {
     let mut x = vec![0.0; sys.nstates()];
-    let _ = topo;
-    // Share each bus's load among the IBRs of its island in proportion to nothing better
-    // than equality: Newton takes it from there.
     for (k, ibr) in sys.ibrs.iter().enumerate() {
-        let p = &ibr.p;
-        let o = NI * k;
-        let n_at_bus = sys.ibrs.iter().filter(|j| j.bus == ibr.bus).count() as f64;
-        let b = &sys.buses[ibr.bus];
-        let g = b.g + b.cpl.as_ref().map_or(0.0, |l| l.p / (1.5 * p.v0 * p.v0));
-        let r = n_at_bus / g;
-        let i_d = p.v0 / (r + p.rc);
-        x[o + 1] = 1.5 * p.v0 * i_d;
-        x[o + 9] = p.v0;
-        x[o + 11] = i_d;
-        let ild = i_d;
-        let ilq = p.omega_0 * p.cf * p.v0;
-        x[o + 7] = ild;
-        x[o + 8] = ilq;
-        x[o + 3] = (ild - p.f * i_d) / p.kiv.max(1e-9);
-        x[o + 4] = (ilq - p.omega_0 * p.cf * p.v0) / p.kiv.max(1e-9);
-        x[o + 5] = (p.v0 + p.rf * ild) / p.kic.max(1e-9);
-        x[o + 6] = p.rf * ilq / p.kic.max(1e-9);
+        let o = sys.ibr_offset(k);
+        let v0 = ibr.model.v0();
+        let b = ibr.bus;
+        let formers = sys
+            .ibrs
+            .iter()
+            .enumerate()
+            .filter(|(j, y)| {
+                y.bus == b && topo.connected[*j] && matches!(y.model, IbrModel::Gfm(_))
+            })
+            .count()
+            .max(1) as f64;
+        let g = topo.g[b] + topo.p[b] / (1.5 * v0 * v0);
+        let i_d = match (&ibr.model, topo.connected[k]) {
+            (_, false) => 0.0,
+            (IbrModel::Gfm(_), true) => v0 * g / formers,
+            (IbrModel::Gfl(p), true) => 2.0 / 3.0 * p.p_ref / v0,
+        };
+        match (&ibr.model, sys.fidelity) {
+            (IbrModel::Gfm(_), Fidelity::Droop) => x[o + 1] = 1.5 * v0 * i_d,
+            (IbrModel::Gfm(p), Fidelity::Detailed) => {
+                let ilq = p.omega_0 * p.cf * v0;
+                x[o + 1] = 1.5 * v0 * i_d;
+                x[o + 3] = (i_d - p.f * i_d) / p.kiv.max(1e-9);
+                x[o + 4] = (ilq - p.omega_0 * p.cf * v0) / p.kiv.max(1e-9);
+                x[o + 5] = (v0 + p.rf * i_d) / p.kic.max(1e-9);
+                x[o + 6] = p.rf * ilq / p.kic.max(1e-9);
+                x[o + 7] = i_d;
+                x[o + 8] = ilq;
+            }
+            (IbrModel::Gfl(p), Fidelity::Detailed) => {
+                let ilq = -2.0 / 3.0 * p.q_ref / v0;
+                x[o + 2] = (v0 + p.rf * i_d) / p.kic.max(1e-9);
+                x[o + 3] = p.rf * ilq / p.kic.max(1e-9);
+                x[o + 4] = i_d;
+                x[o + 5] = ilq;
+            }
+            (IbrModel::Gfl(_), Fidelity::Droop) => {}
+        }
+        if let Some(v) = sys.vo_index(k) {
+            x[v] = v0;
+        }
+        if let (true, Some(g)) = (topo.connected[k], sys.ig_index(k)) {
+            x[g] = i_d;
+        }
     }
-    let v0 = sys.ibrs.first().map_or(311.0, |i| i.p.v0);
+    let v0 = sys.ibrs.first().map_or(311.0, |i| i.model.v0());
     for c in 0..sys.cpl_buses().len() {
         x[sys.cpl_offset(c)] = v0 * v0;
     }
     x
 }
 
-/// Solves ẋ = 0 for `topo` with SEI references `sei` (None: SEI inactive).
-pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> Result<Equilibrium, String> {
+/// Groups that share a frame frequency: islands of buses with their connected IBRs, and
+/// every disconnected IBR on its own. Each has a reference IBR whose δ is fixed at 0.
+struct Groups {
+    /// Group of each bus and of each IBR.
+    of_bus: Vec<usize>,
+    of_ibr: Vec<usize>,
+    /// Reference IBR of each group.
+    reference: Vec<usize>,
+    islands: Vec<Vec<usize>>,
+}
+
+fn groups(sys: &System, topo: &Topology) -> Result<Groups, String> {
     let islands = sys.islands(topo);
-    let mut island_of_bus = vec![0; sys.buses.len()];
+    let mut of_bus = vec![0; sys.buses.len()];
+    let mut reference = Vec::new();
     for (i, isl) in islands.iter().enumerate() {
         for &b in isl {
-            island_of_bus[b] = i;
+            of_bus[b] = i;
+        }
+        let r = sys
+            .ibrs
+            .iter()
+            .enumerate()
+            .position(|(k, ibr)| {
+                topo.connected[k] && isl.contains(&ibr.bus) && matches!(ibr.model, IbrModel::Gfm(_))
+            })
+            .ok_or_else(|| {
+                format!(
+                    "island {:?} has no connected grid-forming IBR",
+                    isl.iter().map(|&b| &sys.buses[b].name).collect::<Vec<_>>()
+                )
+            })?;
+        reference.push(r);
+    }
+    let mut of_ibr = vec![0; sys.ibrs.len()];
+    for (k, ibr) in sys.ibrs.iter().enumerate() {
+        if topo.connected[k] {
+            of_ibr[k] = of_bus[ibr.bus];
+        } else {
+            of_ibr[k] = reference.len();
+            reference.push(k);
         }
     }
-    // Reference angle of each island: its first IBR.
-    let refs: Vec<usize> = islands
-        .iter()
-        .map(|isl| {
-            sys.ibrs
-                .iter()
-                .position(|ibr| isl.contains(&ibr.bus))
-                .map(|k| NI * k)
-                .unwrap_or(usize::MAX)
-        })
-        .collect();
+    Ok(Groups {
+        of_bus,
+        of_ibr,
+        reference,
+        islands,
+    })
+}
+
+/// Solves ẋ = 0 for `topo` with SEI references `sei` (None: SEI inactive).
+pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> Result<Equilibrium, String> {
+    let gr = groups(sys, topo)?;
+    let ng = gr.reference.len();
+    let refs: Vec<usize> = gr.reference.iter().map(|&k| sys.ibr_offset(k)).collect();
     let active = sys.active_states(topo);
     let unknown: Vec<usize> = active
         .iter()
         .copied()
         .filter(|i| !refs.contains(i))
         .collect();
-    let nu = unknown.len() + islands.len();
+    let nu = unknown.len() + ng;
     let mut x = initial_guess(sys, topo);
-    let mut w: Vec<f64> = islands
-        .iter()
-        .map(|isl| {
-            let k = sys
-                .ibrs
-                .iter()
-                .position(|ibr| isl.contains(&ibr.bus))
-                .unwrap_or(0);
-            sys.ibrs[k].p.omega_0 - sys.ibrs[k].p.mp * x[NI * k + 1]
-        })
-        .collect();
+    let w0: Vec<f64> = gr.reference.iter().map(|&k| sys.omega_of(k, &x)).collect();
     let names = sys.state_names();
+    let frames_of = |w: &[Dual]| Frames {
+        bus: gr.of_bus.iter().map(|&g| w[g]).collect(),
+        ibr: gr.of_ibr.iter().map(|&g| w[g]).collect(),
+    };
 
     let eval = |u: &[Dual]| -> Vec<Dual> {
         let mut xs: Vec<Dual> = x.iter().map(|&v| Dual::c(v)).collect();
         for &r in &refs {
-            if r != usize::MAX {
-                xs[r] = Dual::c(0.0);
-            }
+            xs[r] = Dual::c(0.0);
         }
         for (k, &i) in unknown.iter().enumerate() {
             xs[i] = u[k];
         }
-        let wf: Vec<Dual> = island_of_bus
-            .iter()
-            .map(|&i| u[unknown.len() + i])
-            .collect();
-        let f = sys.rhs(topo, &wf, sei, &xs);
+        let f = sys.rhs(topo, &frames_of(&u[unknown.len()..]), sei, &xs);
         active.iter().map(|&i| f[i]).collect()
     };
     let mut u: Vec<f64> = unknown
         .iter()
         .map(|&i| x[i])
-        .chain(w.iter().copied())
+        .chain(w0.iter().copied())
         .collect();
     let resid = |u: &[f64]| -> Vec<f64> {
         let ud: Vec<Dual> = u.iter().map(|&v| Dual::c(v)).collect();
         eval(&ud).iter().map(|d| d.v).collect()
     };
-    // Residual scale per equation: what each term is made of, so convergence is relative.
     let mut f = resid(&u);
     let norm = |f: &[f64]| f.iter().map(|v| v.abs()).fold(0.0, f64::max);
     let mut iterations = 0;
@@ -144,9 +195,7 @@ pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> Result<Eq
         let step = jm.partial_piv_lu().solve(&rhs);
         let step: Vec<f64> = (0..nu).map(|r| step[(r, 0)]).collect();
         if step.iter().any(|v| !v.is_finite()) {
-            return Err(
-                "steady-state solve: singular Jacobian (is every island formed by an IBR?)".into(),
-            );
+            return Err("steady-state solve: singular Jacobian".into());
         }
         // Damped step: halve until the residual decreases.
         let f0 = norm(&f);
@@ -174,7 +223,6 @@ pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> Result<Eq
         }
     }
     let res = norm(&f);
-    // Converged if the residual is tiny against the size of the state derivatives' terms.
     let tol = 1e-6;
     if !(res <= tol) {
         let (k, v) =
@@ -191,19 +239,19 @@ pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> Result<Eq
         x[i] = u[k];
     }
     for &r in &refs {
-        if r != usize::MAX {
-            x[r] = 0.0;
-        }
+        x[r] = 0.0;
     }
-    for (i, wi) in w.iter_mut().enumerate() {
-        *wi = u[unknown.len() + i];
-    }
-    let omega_f = island_of_bus.iter().map(|&i| w[i]).collect();
+    let w: Vec<f64> = u[unknown.len()..].to_vec();
+    let frames = Frames {
+        bus: gr.of_bus.iter().map(|&g| w[g]).collect(),
+        ibr: gr.of_ibr.iter().map(|&g| w[g]).collect(),
+    };
+    let island_omega = w[..gr.islands.len()].to_vec();
     Ok(Equilibrium {
         x,
-        islands,
-        island_omega: w,
-        omega_f,
+        islands: gr.islands,
+        island_omega,
+        frames,
         iterations,
         residual: res,
     })

@@ -3,15 +3,21 @@
 //! | module | concept |
 //! |---|---|
 //! | [`scenario`] | the scenario file format |
-//! | [`model`] | the nonlinear model: GFM inverters, coupling inductors, lines, loads, SEIs |
+//! | [`model`] | the system a scenario describes: inverters, buses, lines, loads, SEIs, events, state layout |
+//! | [`dynamics`] | the model equations ẋ = f(x): GFM, GFL and droop-only inverters, network, SEI law |
 //! | [`dual`] | forward-mode automatic differentiation for exact Jacobians |
 //! | [`equilibrium`] | the operating point of a topology (Newton, one frequency per island) |
 //! | [`analysis`] | eigenvalues, damping, participation factors at an equilibrium |
-//!
-//! Time-domain simulation (`grid-sim run`, `reproduce`) is not implemented yet.
+//! | [`sim`] | time-domain simulation (diffsol BDF, restarted at every event) |
+//! | [`noise`] | seeded sensor noise on the SEI measurements |
+//! | [`output`] | time series, stage verdicts, envelopes, SEI energies |
+//! | [`plots`] | the figures |
+//! | [`run`] | a whole run written to a directory |
+//! | [`paper`] | the seed's embedded case studies |
 
 pub mod analysis;
 pub mod dual;
+pub mod dynamics;
 pub mod equilibrium;
 pub mod model;
 pub mod noise;

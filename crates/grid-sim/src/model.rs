@@ -1,39 +1,37 @@
-//! The networked-microgrid model: GFM droop inverters (the seed's Appendix `app: GFM_IBR`,
-//! full nonlinear, 11 states), their coupling inductors and the RL lines in a common frame,
-//! resistive loads, and SEIs (eq. `source_control_law`).
-//!
-//! ## Frames
-//! Network quantities live in a common D-Q frame rotating at a constant frame frequency
-//! ω_f (ω₀ in a simulation; an island's own steady-state frequency when solving for its
-//! equilibrium and linearising). IBR n's own d-q frame is rotated by δ_n (eq. `dq2DQ`),
-//! δ̇_n = ω_n − ω_f. Inverter-internal equations use ω_n in the LC-filter physics and the
-//! nominal ω₀ in the controllers' decoupling terms.
-//!
-//! ## SEI
-//! The law Δv'' = (1−κ)Δv − βΔi, Δi'' = −αΔv multiplies d-q vectors by scalars, so it
-//! commutes with any rotation: it is evaluated in the IBR's own frame, where the references
-//! v̂, î (the operating point when the SEI is armed) are constant even when the island runs
-//! off ω₀. The shunt source feeds the IBR-side node, the series source sits between it and
-//! the coupling inductor: i_into_IBR = −i_g + i'', v' = v − v''.
+//! The networked-microgrid model as a scenario describes it: inverters (GFM or GFL) on
+//! buses, RL lines, loads, SEIs, the timed events, and the layout of the state vector.
+//! The equations themselves are in [`crate::dynamics`].
 //!
 //! ## State vector
-//! Per IBR (13): `delta, P, Q, phi_d, phi_q, gamma_d, gamma_q, i_ld, i_lq, v_od, v_oq` and
-//! the coupling-inductor current `i_gD, i_gQ` (common frame, from the IBR to its bus). Per
-//! line (2): `i_D, i_Q` (from → to). An open line keeps zero current and is left out of the
-//! equilibrium and the linearisation; a line closes with zero current.
+//! Per IBR, a block whose first state is its angle `delta` and, in the detailed model,
+//! whose last four are `v_od, v_oq` and the coupling-inductor current `i_gD, i_gQ` (common
+//! frame, from the IBR to its bus):
+//! - GFM, detailed (13): `delta, P, Q, phi_d, phi_q, gamma_d, gamma_q, i_ld, i_lq, v_od,
+//!   v_oq, i_gD, i_gQ` (Appendix `app: GFM_IBR`);
+//! - GFL, detailed (10): `delta, eta, gamma_d, gamma_q, i_ld, i_lq, v_od, v_oq, i_gD, i_gQ`
+//!   (Appendix `app: GFL_IBR`; `delta` is the PLL angle, `eta` its integrator);
+//! - GFM, droop-only (3): `delta, P, Q`.
+//!
+//! Then per line (detailed model only) `i_D, i_Q` (from → to), and per bus that ever has a
+//! constant-power load its filtered squared voltage magnitude `V_f`. An open line or a
+//! disconnected IBR keeps zero current and is left out of the equilibrium and the
+//! linearisation; a line or an IBR connects with zero current.
 
-use crate::dual::Scalar;
-use crate::scenario::{resolve, Scenario};
-use sei_ibr::params::GfmParams;
+use crate::scenario::{resolve, Fidelity, LoadSpec, Scenario};
+use sei_ibr::params::{GflParams, GfmParams};
 use std::path::Path;
 
-/// Names of an IBR's states, in order.
-pub const IBR_STATES: [&str; 13] = [
+/// State names of a detailed GFM block.
+pub const GFM_STATES: [&str; 13] = [
     "delta", "P", "Q", "phi_d", "phi_q", "gamma_d", "gamma_q", "i_ld", "i_lq", "v_od", "v_oq",
     "i_gD", "i_gQ",
 ];
-/// Number of states per IBR.
-pub const NI: usize = 13;
+/// State names of a detailed GFL block.
+pub const GFL_STATES: [&str; 10] = [
+    "delta", "eta", "gamma_d", "gamma_q", "i_ld", "i_lq", "v_od", "v_oq", "i_gD", "i_gQ",
+];
+/// State names of a droop-only GFM block.
+pub const DROOP_STATES: [&str; 3] = ["delta", "P", "Q"];
 
 /// SEI parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -53,31 +51,79 @@ pub struct Noise {
     pub rate_hz: f64,
 }
 
+/// An inverter's model and parameters.
+#[derive(Clone, Debug)]
+pub enum IbrModel {
+    Gfm(GfmParams),
+    Gfl(GflParams),
+}
+
+impl IbrModel {
+    pub fn omega_0(&self) -> f64 {
+        match self {
+            IbrModel::Gfm(p) => p.omega_0,
+            IbrModel::Gfl(p) => p.omega_0,
+        }
+    }
+    pub fn v0(&self) -> f64 {
+        match self {
+            IbrModel::Gfm(p) => p.v0,
+            IbrModel::Gfl(p) => p.v0,
+        }
+    }
+    /// Coupling inductor (r_c, L_c).
+    pub fn coupling(&self) -> (f64, f64) {
+        match self {
+            IbrModel::Gfm(p) => (p.rc, p.lc),
+            IbrModel::Gfl(p) => (p.rc, p.lc),
+        }
+    }
+    /// The names of its states under `fidelity`.
+    pub fn state_names(&self, fidelity: Fidelity) -> &'static [&'static str] {
+        match (self, fidelity) {
+            (IbrModel::Gfm(_), Fidelity::Detailed) => &GFM_STATES,
+            (IbrModel::Gfl(_), Fidelity::Detailed) => &GFL_STATES,
+            (_, Fidelity::Droop) => &DROOP_STATES,
+        }
+    }
+}
+
 /// An inverter on a bus.
 #[derive(Clone, Debug)]
 pub struct Ibr {
     pub name: String,
-    pub p: GfmParams,
+    pub model: IbrModel,
     pub bus: usize,
+    /// Connected to its bus at t = 0.
+    pub connected0: bool,
     pub sei: Option<Sei>,
 }
 
-/// A constant-power load: conductance P/(3/2·V_f) from the filtered squared voltage
-/// magnitude V_f (a state), constant impedance below v_min.
-#[derive(Clone, Debug)]
-pub struct Cpl {
-    pub p: f64,
+/// The measurement filter of a constant-power load: conductance P/(3/2·V_f) from the
+/// filtered squared voltage magnitude V_f (a state), constant impedance below v_min.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CplFilter {
     pub v_min: f64,
     pub tau: f64,
 }
 
-/// A bus: the fixed conductance to the neutral seen there (resistive load ∥ r_N) and an
-/// optional constant-power load.
+/// A load: conductance to the neutral (resistive part, S) and constant power (W).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Load {
+    pub g: f64,
+    pub p: f64,
+}
+
+/// A bus.
 #[derive(Clone, Debug)]
 pub struct Bus {
     pub name: String,
-    pub g: f64,
-    pub cpl: Option<Cpl>,
+    /// Conductance of the virtual node resistor r_N (0 without one).
+    pub g_n: f64,
+    /// The load at t = 0.
+    pub load0: Load,
+    /// Present when the bus has a constant-power load at some time.
+    pub cpl: Option<CplFilter>,
 }
 
 /// An RL line.
@@ -91,12 +137,22 @@ pub struct Line {
     pub closed0: bool,
 }
 
-/// A switching event.
+/// What an event does.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Action {
+    /// Close (true) or open a line.
+    Line { line: usize, close: bool },
+    /// Replace a bus's load.
+    Load { bus: usize, load: Load },
+    /// Connect (true) or disconnect an IBR from its bus.
+    Ibr { ibr: usize, connect: bool },
+}
+
+/// A timed event.
 #[derive(Clone, Debug)]
 pub struct Event {
     pub t: f64,
-    pub line: usize,
-    pub close: bool,
+    pub action: Action,
 }
 
 /// The assembled system.
@@ -104,6 +160,7 @@ pub struct Event {
 pub struct System {
     pub name: String,
     pub omega_0: f64,
+    pub fidelity: Fidelity,
     pub buses: Vec<Bus>,
     pub ibrs: Vec<Ibr>,
     pub lines: Vec<Line>,
@@ -111,12 +168,26 @@ pub struct System {
     pub t_end: f64,
     /// Windows for the SEI energy report.
     pub energy_windows: Vec<[f64; 2]>,
+    /// Integration settings from the scenario (`None`: the tool's default).
+    pub rtol: Option<f64>,
+    pub atol: Option<f64>,
+    pub output_step: Option<f64>,
+    /// Time-series columns to write (`None`: all).
+    pub record: Option<Vec<String>>,
+    /// First state of each IBR's block.
+    offsets: Vec<usize>,
+    /// Number of IBR states.
+    n_ibr_states: usize,
 }
 
-/// Which lines are closed.
-#[derive(Clone, Debug, PartialEq, Eq)]
+/// The network in force during a stage: which lines are closed, which IBRs connected, and
+/// every bus's conductance to the neutral (load ∥ r_N) and constant power.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Topology {
     pub closed: Vec<bool>,
+    pub connected: Vec<bool>,
+    pub g: Vec<f64>,
+    pub p: Vec<f64>,
 }
 
 /// SEI references of one IBR (own frame, current into the IBR).
@@ -141,6 +212,50 @@ fn pos(field: String, x: f64) -> Result<(), String> {
     }
 }
 
+/// Validates a load (`field` names it) into its conductance, power and CPL filter.
+fn load_from(field: &str, l: &LoadSpec) -> Result<(Load, Option<CplFilter>), String> {
+    match (l.r, l.p) {
+        (Some(r), None) => {
+            pos(format!("{field}.r"), r)?;
+            if l.q.is_some() || l.v_min.is_some() || l.tau.is_some() {
+                return Err(bad(
+                    field.into(),
+                    "q, v_min and tau belong to a constant-power load (p)",
+                ));
+            }
+            Ok((Load { g: 1.0 / r, p: 0.0 }, None))
+        }
+        (None, Some(pw)) => {
+            pos(format!("{field}.p"), pw)?;
+            if l.q.is_some_and(|q| q != 0.0) {
+                return Err(bad(
+                    format!("{field}.q"),
+                    "reactive constant-power loads are not supported yet",
+                ));
+            }
+            let v_min = l.v_min.unwrap_or(0.7 * 220.0 * 2f64.sqrt());
+            pos(format!("{field}.v_min"), v_min)?;
+            let tau = l.tau.unwrap_or(0.02);
+            pos(format!("{field}.tau"), tau)?;
+            Ok((Load { g: 0.0, p: pw }, Some(CplFilter { v_min, tau })))
+        }
+        (None, None) if l.q.is_none() && l.v_min.is_none() && l.tau.is_none() => {
+            Ok((Load { g: 0.0, p: 0.0 }, None))
+        }
+        _ => Err(bad(
+            field.into(),
+            "give exactly one of \"r\" (constant impedance) or \"p\" (constant power)",
+        )),
+    }
+}
+
+fn opt_pos(field: &str, x: Option<f64>) -> Result<Option<f64>, String> {
+    if let Some(v) = x {
+        pos(field.into(), v)?;
+    }
+    Ok(x)
+}
+
 impl System {
     /// Validates a scenario and assembles the system; `base` resolves relative paths.
     pub fn build(sc: &Scenario, base: &Path) -> Result<System, String> {
@@ -154,148 +269,98 @@ impl System {
         read: &dyn Fn(&Path) -> std::io::Result<String>,
     ) -> Result<System, String> {
         pos("omega_0".into(), sc.omega_0)?;
-        pos("simulation.t_end".into(), sc.simulation.t_end)?;
-        let mut buses = Vec::new();
+        let sim = &sc.simulation;
+        pos("simulation.t_end".into(), sim.t_end)?;
+        let fidelity = sim.model;
+        let mut buses: Vec<Bus> = Vec::new();
         for (i, b) in sc.buses.iter().enumerate() {
-            if buses.iter().any(|x: &Bus| x.name == b.name) {
+            if buses.iter().any(|x| x.name == b.name) {
                 return Err(bad(
                     format!("buses[{i}].name"),
                     format!("duplicate bus \"{}\"", b.name),
                 ));
             }
-            let mut g = 0.0;
-            let mut cpl = None;
-            if let Some(l) = &b.load {
-                match (l.r, l.p) {
-                    (Some(r), None) => {
-                        pos(format!("buses[{i}].load.r"), r)?;
-                        g += 1.0 / r;
-                        if l.q.is_some() || l.v_min.is_some() || l.tau.is_some() {
-                            return Err(bad(
-                                format!("buses[{i}].load"),
-                                "q, v_min and tau belong to a constant-power load (p)",
-                            ));
-                        }
-                    }
-                    (None, Some(pw)) => {
-                        pos(format!("buses[{i}].load.p"), pw)?;
-                        if l.q.is_some_and(|q| q != 0.0) {
-                            return Err(bad(
-                                format!("buses[{i}].load.q"),
-                                "reactive constant-power loads are not supported yet",
-                            ));
-                        }
-                        let v_min = l.v_min.unwrap_or(0.7 * 220.0 * 2f64.sqrt());
-                        pos(format!("buses[{i}].load.v_min"), v_min)?;
-                        let tau = l.tau.unwrap_or(0.02);
-                        pos(format!("buses[{i}].load.tau"), tau)?;
-                        cpl = Some(Cpl { p: pw, v_min, tau });
-                    }
-                    _ => return Err(bad(
-                        format!("buses[{i}].load"),
-                        "give exactly one of \"r\" (constant impedance) or \"p\" (constant power)",
-                    )),
+            let (load0, cpl) = match &b.load {
+                Some(l) => load_from(&format!("buses[{i}].load"), l)?,
+                None => (Load { g: 0.0, p: 0.0 }, None),
+            };
+            let g_n = match b.r_n {
+                Some(rn) => {
+                    pos(format!("buses[{i}].r_n"), rn)?;
+                    1.0 / rn
                 }
-            }
-            if let Some(rn) = b.r_n {
-                pos(format!("buses[{i}].r_n"), rn)?;
-                g += 1.0 / rn;
-            }
-            if g == 0.0 && cpl.is_none() {
-                return Err(bad(
-                    format!("buses[{i}]"),
-                    format!("bus \"{}\" has no load and no r_n: its voltage would be undefined (inductors only)", b.name),
-                ));
-            }
+                None => 0.0,
+            };
             buses.push(Bus {
                 name: b.name.clone(),
-                g,
+                g_n,
+                load0,
                 cpl,
             });
         }
-        let bus_of = |field: String, name: &str| -> Result<usize, String> {
+        let bus_of = |buses: &[Bus], field: String, name: &str| -> Result<usize, String> {
             buses
                 .iter()
                 .position(|b| b.name == name)
                 .ok_or_else(|| bad(field, format!("bus \"{name}\" does not exist")))
         };
-        let mut ibrs = Vec::new();
+        let mut ibrs: Vec<Ibr> = Vec::new();
         for (i, s) in sc.ibrs.iter().enumerate() {
-            if ibrs.iter().any(|x: &Ibr| x.name == s.name) {
+            if ibrs.iter().any(|x| x.name == s.name) {
                 return Err(bad(
                     format!("ibrs[{i}].name"),
                     format!("duplicate IBR \"{}\"", s.name),
                 ));
             }
-            let path = resolve(base, &s.params);
-            let text = read(&path).map_err(|e| {
-                bad(
+            let model = ibr_model(s, i, base, read)?;
+            if let (IbrModel::Gfl(_), Fidelity::Droop) = (&model, fidelity) {
+                return Err(bad(
                     format!("ibrs[{i}].params"),
-                    format!("cannot read {}: {e}", path.display()),
-                )
-            })?;
-            let mut v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
-                bad(
-                    format!("ibrs[{i}].params"),
-                    format!("{}: {e}", path.display()),
-                )
-            })?;
-            if let Some(obj) = v.as_object_mut() {
-                for (k, val) in &s.overrides {
-                    if k == "kind" {
-                        return Err(bad(
-                            format!("ibrs[{i}].overrides.kind"),
-                            "the kind cannot be overridden",
-                        ));
-                    }
-                    obj.insert(k.clone(), val.clone());
-                }
+                    "the droop-only model (simulation.model = \"droop\") covers grid-forming IBRs only",
+                ));
             }
-            let p = sei_ibr::parse_ibr(&v.to_string()).map_err(|e| {
-                bad(
-                    format!("ibrs[{i}].params/overrides"),
-                    format!("{} ({})", e, path.display()),
-                )
-            })?;
-            let p = match p {
-                sei_ibr::IbrParams::Gfm(g) => g,
-                sei_ibr::IbrParams::Gfl(_) => {
-                    return Err(bad(
-                        format!("ibrs[{i}].params"),
-                        "grid-following IBRs are not simulated by grid-sim yet",
-                    ))
-                }
-            };
-            let sei = match &s.sei {
-                None => None,
-                Some(z) => Some(sei_from(
-                    z,
-                    base,
-                    read,
-                    &format!("ibrs[{i}].sei"),
-                    sc.simulation.t_end,
-                )?),
-            };
+            if let (IbrModel::Gfl(_), false) = (&model, s.connected) {
+                return Err(bad(
+                    format!("ibrs[{i}].connected"),
+                    "a grid-following IBR cannot run without a grid to follow; start it connected",
+                ));
+            }
+            let sei =
+                match &s.sei {
+                    None => None,
+                    Some(_) if fidelity == Fidelity::Droop => return Err(bad(
+                        format!("ibrs[{i}].sei"),
+                        "an SEI acts in the EMT time scale, which the droop-only model leaves out",
+                    )),
+                    Some(z) => Some(sei_from(
+                        z,
+                        base,
+                        read,
+                        &format!("ibrs[{i}].sei"),
+                        sim.t_end,
+                    )?),
+                };
             ibrs.push(Ibr {
                 name: s.name.clone(),
-                p,
-                bus: bus_of(format!("ibrs[{i}].bus"), &s.bus)?,
+                model,
+                bus: bus_of(&buses, format!("ibrs[{i}].bus"), &s.bus)?,
+                connected0: s.connected,
                 sei,
             });
         }
         if ibrs.is_empty() {
             return Err(bad("ibrs".into(), "a scenario needs at least one IBR"));
         }
-        let mut lines = Vec::new();
+        let mut lines: Vec<Line> = Vec::new();
         for (i, l) in sc.lines.iter().enumerate() {
-            if lines.iter().any(|x: &Line| x.name == l.name) {
+            if lines.iter().any(|x| x.name == l.name) {
                 return Err(bad(
                     format!("lines[{i}].name"),
                     format!("duplicate line \"{}\"", l.name),
                 ));
             }
-            let from = bus_of(format!("lines[{i}].from"), &l.from)?;
-            let to = bus_of(format!("lines[{i}].to"), &l.to)?;
+            let from = bus_of(&buses, format!("lines[{i}].from"), &l.from)?;
+            let to = bus_of(&buses, format!("lines[{i}].to"), &l.to)?;
             if from == to {
                 return Err(bad(format!("lines[{i}]"), "from and to are the same bus"));
             }
@@ -312,53 +377,119 @@ impl System {
         }
         let mut events = Vec::new();
         for (i, e) in sc.events.iter().enumerate() {
+            let field = format!("events[{i}]");
             if !(e.t.is_finite() && e.t >= 0.0) {
-                return Err(bad(format!("events[{i}].t"), "must be a finite time >= 0"));
+                return Err(bad(format!("{field}.t"), "must be a finite time >= 0"));
             }
-            if e.t > sc.simulation.t_end {
+            if e.t > sim.t_end {
                 return Err(bad(
-                    format!("events[{i}].t"),
-                    format!(
-                        "{} is after simulation.t_end = {}",
-                        e.t, sc.simulation.t_end
-                    ),
+                    format!("{field}.t"),
+                    format!("{} is after simulation.t_end = {}", e.t, sim.t_end),
                 ));
             }
-            let (name, close) = match (&e.close, &e.open) {
-                (Some(n), None) => (n, true),
-                (None, Some(n)) => (n, false),
-                _ => {
-                    return Err(bad(
-                        format!("events[{i}]"),
-                        "give exactly one of \"close\" or \"open\" (a line name)",
-                    ))
-                }
+            let given = [
+                e.close.is_some(),
+                e.open.is_some(),
+                e.load.is_some(),
+                e.connect.is_some(),
+                e.disconnect.is_some(),
+            ];
+            if given.iter().filter(|g| **g).count() != 1 {
+                return Err(bad(
+                    field,
+                    "give exactly one of \"close\", \"open\" (a line), \"load\" (a load step), \"connect\", \"disconnect\" (an IBR)",
+                ));
+            }
+            let line_of = |key: &str, name: &str| {
+                lines.iter().position(|l| l.name == name).ok_or_else(|| {
+                    bad(
+                        format!("{field}.{key}"),
+                        format!("line \"{name}\" does not exist"),
+                    )
+                })
             };
-            let line = lines.iter().position(|l| &l.name == name).ok_or_else(|| {
-                bad(
-                    format!("events[{i}].{}", if close { "close" } else { "open" }),
-                    format!("line \"{name}\" does not exist"),
-                )
-            })?;
-            events.push(Event {
-                t: e.t,
-                line,
-                close,
-            });
+            let ibr_of = |key: &str, name: &str| {
+                ibrs.iter().position(|x| x.name == name).ok_or_else(|| {
+                    bad(
+                        format!("{field}.{key}"),
+                        format!("IBR \"{name}\" does not exist"),
+                    )
+                })
+            };
+            let action = if let Some(n) = &e.close {
+                Action::Line {
+                    line: line_of("close", n)?,
+                    close: true,
+                }
+            } else if let Some(n) = &e.open {
+                Action::Line {
+                    line: line_of("open", n)?,
+                    close: false,
+                }
+            } else if let Some(n) = &e.connect {
+                Action::Ibr {
+                    ibr: ibr_of("connect", n)?,
+                    connect: true,
+                }
+            } else if let Some(n) = &e.disconnect {
+                let k = ibr_of("disconnect", n)?;
+                if matches!(ibrs[k].model, IbrModel::Gfl(_)) {
+                    return Err(bad(
+                        format!("{field}.disconnect"),
+                        format!(
+                            "\"{n}\" is grid-following: it cannot run without a grid to follow"
+                        ),
+                    ));
+                }
+                Action::Ibr {
+                    ibr: k,
+                    connect: false,
+                }
+            } else if let Some(ls) = &e.load {
+                let b = bus_of(&buses, format!("{field}.load.bus"), &ls.bus)?;
+                let (load, filter) = load_from(&format!("{field}.load"), &ls.load())?;
+                if let Some(f) = filter {
+                    match buses[b].cpl {
+                        Some(old) if old != f => {
+                            return Err(bad(
+                                format!("{field}.load"),
+                                format!("bus \"{}\" already has a constant-power load with v_min = {}, tau = {}; a load step keeps them", ls.bus, old.v_min, old.tau),
+                            ))
+                        }
+                        _ => buses[b].cpl = Some(f),
+                    }
+                }
+                Action::Load { bus: b, load }
+            } else {
+                unreachable!("exactly one action was checked above")
+            };
+            events.push(Event { t: e.t, action });
         }
         events.sort_by(|a, b| a.t.total_cmp(&b.t));
-        let sys = System {
+        let mut offsets = Vec::new();
+        let mut n_ibr_states = 0;
+        for ibr in &ibrs {
+            offsets.push(n_ibr_states);
+            n_ibr_states += ibr.model.state_names(fidelity).len();
+        }
+        let mut sys = System {
             name: sc.name.clone().unwrap_or_default(),
             omega_0: sc.omega_0,
+            fidelity,
             buses,
             ibrs,
             lines,
             events,
-            t_end: sc.simulation.t_end,
+            t_end: sim.t_end,
             energy_windows: Vec::new(),
+            rtol: opt_pos("simulation.rtol", sim.rtol)?,
+            atol: opt_pos("simulation.atol", sim.atol)?,
+            output_step: opt_pos("simulation.output_step", sim.output_step)?,
+            record: None,
+            offsets,
+            n_ibr_states,
         };
-        let mut sys = sys;
-        for (i, w) in sc.simulation.energy_windows.iter().enumerate() {
+        for (i, w) in sim.energy_windows.iter().enumerate() {
             if !(w[0].is_finite()
                 && w[1].is_finite()
                 && 0.0 <= w[0]
@@ -372,15 +503,42 @@ impl System {
             }
             sys.energy_windows.push(*w);
         }
-        // Every bus must reach an IBR in every topology the scenario goes through.
+        if let Some(rec) = &sim.record {
+            let cols = crate::output::all_columns(&sys);
+            for (i, r) in rec.iter().enumerate() {
+                if !cols.iter().any(|c| crate::output::column_matches(r, c)) {
+                    return Err(bad(
+                        format!("simulation.record[{i}]"),
+                        format!(
+                            "\"{r}\" matches no column; columns are like {}",
+                            cols.iter().take(8).cloned().collect::<Vec<_>>().join(", ")
+                        ),
+                    ));
+                }
+            }
+            sys.record = Some(rec.clone());
+        }
+        // Every stage: every bus has something to the neutral, and every island a
+        // connected grid-forming IBR to form its voltage.
         for (k, (t0, topo)) in sys.stages().iter().enumerate() {
+            for (b, bus) in sys.buses.iter().enumerate() {
+                if topo.g[b] == 0.0 && topo.p[b] == 0.0 {
+                    return Err(bad(
+                        format!("buses[{b}]"),
+                        format!("bus \"{}\" has no load and no r_n in topology stage {k} (from t = {t0}): its voltage would be undefined (inductors only)", bus.name),
+                    ));
+                }
+            }
             for isl in sys.islands(topo) {
-                if !sys.ibrs.iter().any(|x| isl.contains(&x.bus)) {
+                let formed = sys.ibrs.iter().enumerate().any(|(j, x)| {
+                    topo.connected[j] && isl.contains(&x.bus) && matches!(x.model, IbrModel::Gfm(_))
+                });
+                if !formed {
                     let names: Vec<&str> =
                         isl.iter().map(|&b| sys.buses[b].name.as_str()).collect();
                     return Err(bad(
                         "buses".into(),
-                        format!("buses {names:?} have no IBR in topology stage {k} (from t = {t0}): nothing forms their voltage"),
+                        format!("buses {names:?} have no connected grid-forming IBR in topology stage {k} (from t = {t0}): nothing forms their voltage"),
                     ));
                 }
             }
@@ -390,37 +548,66 @@ impl System {
 
     /// Number of states.
     pub fn nstates(&self) -> usize {
-        NI * self.ibrs.len() + 2 * self.lines.len() + self.cpl_buses().len()
+        self.n_ibr_states + self.n_line_states() + self.cpl_buses().len()
     }
 
-    /// Buses with a constant-power load, in order; their filter states follow the lines'.
+    fn n_line_states(&self) -> usize {
+        match self.fidelity {
+            Fidelity::Detailed => 2 * self.lines.len(),
+            Fidelity::Droop => 0,
+        }
+    }
+
+    /// First state of IBR `k`'s block (its `delta`).
+    pub fn ibr_offset(&self, k: usize) -> usize {
+        self.offsets[k]
+    }
+
+    /// Number of states of IBR `k`'s block.
+    pub fn ibr_len(&self, k: usize) -> usize {
+        self.ibrs[k].model.state_names(self.fidelity).len()
+    }
+
+    /// Index of IBR `k`'s `v_od` (detailed model).
+    pub fn vo_index(&self, k: usize) -> Option<usize> {
+        (self.fidelity == Fidelity::Detailed).then(|| self.offsets[k] + self.ibr_len(k) - 4)
+    }
+
+    /// Index of IBR `k`'s `i_gD` (detailed model).
+    pub fn ig_index(&self, k: usize) -> Option<usize> {
+        (self.fidelity == Fidelity::Detailed).then(|| self.offsets[k] + self.ibr_len(k) - 2)
+    }
+
+    /// Index of line `j`'s `i_D` (detailed model).
+    pub fn line_state(&self, j: usize) -> Option<usize> {
+        (self.fidelity == Fidelity::Detailed).then(|| self.n_ibr_states + 2 * j)
+    }
+
+    /// Buses with a constant-power load at some time, in order; their filter states come last.
     pub fn cpl_buses(&self) -> Vec<usize> {
         (0..self.buses.len())
             .filter(|&b| self.buses[b].cpl.is_some())
             .collect()
     }
 
-    /// State index of the filtered voltage of the c-th constant-power load.
+    /// State index of the filtered voltage of the c-th constant-power-load bus.
     pub fn cpl_offset(&self, c: usize) -> usize {
-        NI * self.ibrs.len() + 2 * self.lines.len() + c
+        self.n_ibr_states + self.n_line_states() + c
     }
 
-    /// Index of line `j`'s first state.
-    pub fn line_offset(&self, j: usize) -> usize {
-        NI * self.ibrs.len() + 2 * j
-    }
-
-    /// State names like `IBR2.phi_d`, `line tie.i_D`.
+    /// State names like `IBR2.phi_d`, `line tie.i_D`, `bus 1.V_f`.
     pub fn state_names(&self) -> Vec<String> {
         let mut v = Vec::new();
         for ibr in &self.ibrs {
-            for s in IBR_STATES {
+            for s in ibr.model.state_names(self.fidelity) {
                 v.push(format!("{}.{s}", ibr.name));
             }
         }
-        for l in &self.lines {
-            v.push(format!("line {}.i_D", l.name));
-            v.push(format!("line {}.i_Q", l.name));
+        if self.fidelity == Fidelity::Detailed {
+            for l in &self.lines {
+                v.push(format!("line {}.i_D", l.name));
+                v.push(format!("line {}.i_Q", l.name));
+            }
         }
         for b in self.cpl_buses() {
             v.push(format!("bus {}.V_f", self.buses[b].name));
@@ -430,22 +617,42 @@ impl System {
 
     /// The topology in force at time t (events at exactly t have happened).
     pub fn topology_at(&self, t: f64) -> Topology {
-        let mut closed: Vec<bool> = self.lines.iter().map(|l| l.closed0).collect();
+        let mut topo = Topology {
+            closed: self.lines.iter().map(|l| l.closed0).collect(),
+            connected: self.ibrs.iter().map(|x| x.connected0).collect(),
+            g: self.buses.iter().map(|b| b.g_n + b.load0.g).collect(),
+            p: self.buses.iter().map(|b| b.load0.p).collect(),
+        };
         for e in self.events.iter().filter(|e| e.t <= t) {
-            closed[e.line] = e.close;
+            match e.action {
+                Action::Line { line, close } => topo.closed[line] = close,
+                Action::Ibr { ibr, connect } => topo.connected[ibr] = connect,
+                Action::Load { bus, load } => {
+                    topo.g[bus] = self.buses[bus].g_n + load.g;
+                    topo.p[bus] = load.p;
+                }
+            }
         }
-        Topology { closed }
+        topo
     }
 
     /// Topology stages: (start time, topology), one per distinct event time.
     pub fn stages(&self) -> Vec<(f64, Topology)> {
+        self.stage_times()
+            .iter()
+            .map(|&t| (t, self.topology_at(t)))
+            .collect()
+    }
+
+    /// Start times of the stages: 0 and every distinct event time.
+    pub fn stage_times(&self) -> Vec<f64> {
         let mut times = vec![0.0];
         for e in &self.events {
             if times.last().is_none_or(|&t| e.t > t) {
                 times.push(e.t);
             }
         }
-        times.iter().map(|&t| (t, self.topology_at(t))).collect()
+        times
     }
 
     /// Islands: sets of buses connected by closed lines.
@@ -486,188 +693,87 @@ impl System {
         out
     }
 
-    /// Indices of the states that evolve in `topo` (open lines are frozen at zero).
+    /// Indices of the states that evolve in `topo` (open lines and the coupling currents of
+    /// disconnected IBRs are frozen at zero).
     pub fn active_states(&self, topo: &Topology) -> Vec<usize> {
-        let mut v: Vec<usize> = (0..NI * self.ibrs.len()).collect();
+        let mut v = Vec::new();
+        for k in 0..self.ibrs.len() {
+            let o = self.offsets[k];
+            let n = self.ibr_len(k);
+            let frozen = if topo.connected[k] {
+                None
+            } else {
+                self.ig_index(k)
+            };
+            v.extend((o..o + n).filter(|&i| frozen.is_none_or(|g| i != g && i != g + 1)));
+        }
         for (j, &c) in topo.closed.iter().enumerate() {
-            if c {
-                v.extend([self.line_offset(j), self.line_offset(j) + 1]);
+            if let (true, Some(o)) = (c, self.line_state(j)) {
+                v.extend([o, o + 1]);
             }
         }
         v.extend((0..self.cpl_buses().len()).map(|c| self.cpl_offset(c)));
         v
     }
 
-    /// The right-hand side ẋ = f(x). `omega_f[b]` is the frame frequency used for bus b's
-    /// island; `sei[k]` the references of IBR k's SEI when it is active.
-    pub fn rhs<S: Scalar>(
-        &self,
-        topo: &Topology,
-        omega_f: &[S],
-        sei: &[Option<SeiRef>],
-        x: &[S],
-    ) -> Vec<S> {
-        let mut dx = vec![S::c(0.0); x.len()];
-        // Bus voltages from KCL: v_b = R_b · (currents into b).
-        let nb = self.buses.len();
-        let mut inj = vec![[S::c(0.0), S::c(0.0)]; nb];
-        for (k, ibr) in self.ibrs.iter().enumerate() {
-            let o = NI * k;
-            inj[ibr.bus][0] = inj[ibr.bus][0] + x[o + 11];
-            inj[ibr.bus][1] = inj[ibr.bus][1] + x[o + 12];
-        }
-        for (j, l) in self.lines.iter().enumerate() {
-            if !topo.closed[j] {
-                continue;
-            }
-            let o = self.line_offset(j);
-            inj[l.to][0] = inj[l.to][0] + x[o];
-            inj[l.to][1] = inj[l.to][1] + x[o + 1];
-            inj[l.from][0] = inj[l.from][0] - x[o];
-            inj[l.from][1] = inj[l.from][1] - x[o + 1];
-        }
-        // Conductance at each bus: fixed part plus the constant-power load's P/(3/2·V_f),
-        // V_f floored at v_min² (constant impedance below v_min).
-        let cpl = self.cpl_buses();
-        let mut gb: Vec<S> = self.buses.iter().map(|b| S::c(b.g)).collect();
-        for (c, &b) in cpl.iter().enumerate() {
-            if let Some(l) = &self.buses[b].cpl {
-                let vf = x[self.cpl_offset(c)];
-                let vf = if vf.v() < l.v_min * l.v_min {
-                    S::c(l.v_min * l.v_min)
-                } else {
-                    vf
-                };
-                gb[b] = gb[b] + S::c(l.p / 1.5) / vf;
+    /// The states that a topology change resets to zero: currents of lines that are open
+    /// and of IBRs that are disconnected in `topo`.
+    pub fn zeroed_states(&self, topo: &Topology) -> Vec<usize> {
+        let mut v = Vec::new();
+        for (j, &c) in topo.closed.iter().enumerate() {
+            if let (false, Some(o)) = (c, self.line_state(j)) {
+                v.extend([o, o + 1]);
             }
         }
-        let vb: Vec<[S; 2]> = (0..nb)
-            .map(|b| [inj[b][0] / gb[b], inj[b][1] / gb[b]])
-            .collect();
-        for (c, &b) in cpl.iter().enumerate() {
-            if let Some(l) = &self.buses[b].cpl {
-                let o = self.cpl_offset(c);
-                dx[o] = (vb[b][0] * vb[b][0] + vb[b][1] * vb[b][1] - x[o]) / l.tau;
+        for (k, &c) in topo.connected.iter().enumerate() {
+            if let (false, Some(o)) = (c, self.ig_index(k)) {
+                v.extend([o, o + 1]);
             }
         }
-
-        for (k, ibr) in self.ibrs.iter().enumerate() {
-            let p = &ibr.p;
-            let o = NI * k;
-            let (delta, pf, qf) = (x[o], x[o + 1], x[o + 2]);
-            let (phid, phiq, gamd, gamq) = (x[o + 3], x[o + 4], x[o + 5], x[o + 6]);
-            let (ild, ilq, vod, voq) = (x[o + 7], x[o + 8], x[o + 9], x[o + 10]);
-            let (igd_c, igq_c) = (x[o + 11], x[o + 12]);
-            let wf = omega_f[ibr.bus];
-            let (c, s) = (delta.cos(), delta.sin());
-            // Coupling current in the IBR's own frame: T(δ)^{-1} i_gDQ.
-            let ig_d = c * igd_c + s * igq_c;
-            let ig_q = -s * igd_c + c * igq_c;
-            // SEI: current into the IBR and grid-side voltage, own frame.
-            let (i_out_d, i_out_q, vp_d, vp_q) = match (&ibr.sei, sei[k]) {
-                (Some(z), Some(r)) => {
-                    let dv_d = vod - r.v_hat[0];
-                    let dv_q = voq - r.v_hat[1];
-                    // i_into = −i_g + i'',  i'' = −αΔv
-                    let i_in_d = -ig_d - dv_d * z.alpha;
-                    let i_in_q = -ig_q - dv_q * z.alpha;
-                    let di_d = i_in_d - r.i_hat[0];
-                    let di_q = i_in_q - r.i_hat[1];
-                    let vpp_d = dv_d * (1.0 - z.kappa) - di_d * z.beta;
-                    let vpp_q = dv_q * (1.0 - z.kappa) - di_q * z.beta;
-                    (-i_in_d, -i_in_q, vod - vpp_d, voq - vpp_q)
-                }
-                _ => (ig_d, ig_q, vod, voq),
-            };
-            // Power calculation (eq. inst_pq), with i_o into the IBR = −i_out.
-            let p_inst = (vod * i_out_d + voq * i_out_q) * 1.5;
-            let q_inst = (voq * i_out_d - vod * i_out_q) * 1.5;
-            let wn = -(pf * p.mp) + p.omega_0;
-            let vref_d = -(qf * p.nq) + p.v0;
-            // Voltage and current controllers (eqs. v_controller, I_controller).
-            let ild_ref =
-                (vref_d - vod) * p.kpv + i_out_d * p.f - voq * (p.omega_0 * p.cf) + phid * p.kiv;
-            let ilq_ref = -(voq * p.kpv) + i_out_q * p.f + vod * (p.omega_0 * p.cf) + phiq * p.kiv;
-            let vid = (ild_ref - ild) * p.kpc - ilq * (p.omega_0 * p.lf) + gamd * p.kic;
-            let viq = (ilq_ref - ilq) * p.kpc + ild * (p.omega_0 * p.lf) + gamq * p.kic;
-            dx[o] = wn - wf;
-            dx[o + 1] = (p_inst - pf) * p.omega_c;
-            dx[o + 2] = (q_inst - qf) * p.omega_c;
-            dx[o + 3] = vref_d - vod;
-            dx[o + 4] = -voq;
-            dx[o + 5] = ild_ref - ild;
-            dx[o + 6] = ilq_ref - ilq;
-            dx[o + 7] = (-(ild * p.rf) + wn * ilq * p.lf + vid - vod) / p.lf;
-            dx[o + 8] = (-(ilq * p.rf) - wn * ild * p.lf + viq - voq) / p.lf;
-            dx[o + 9] = wn * voq + (ild - i_out_d) / p.cf;
-            dx[o + 10] = -(wn * vod) + (ilq - i_out_q) / p.cf;
-            // Coupling inductor, common frame: L di/dt = v' − v_bus − r i + ω_f L J i.
-            let vpd_c = c * vp_d - s * vp_q;
-            let vpq_c = s * vp_d + c * vp_q;
-            let b = ibr.bus;
-            dx[o + 11] = (vpd_c - vb[b][0] - igd_c * p.rc) / p.lc + igq_c * wf;
-            dx[o + 12] = (vpq_c - vb[b][1] - igq_c * p.rc) / p.lc - igd_c * wf;
-        }
-        for (j, l) in self.lines.iter().enumerate() {
-            if !topo.closed[j] {
-                continue;
-            }
-            let o = self.line_offset(j);
-            let wf = omega_f[l.from];
-            dx[o] = (vb[l.from][0] - vb[l.to][0] - x[o] * l.r) / l.l + x[o + 1] * wf;
-            dx[o + 1] = (vb[l.from][1] - vb[l.to][1] - x[o + 1] * l.r) / l.l - x[o] * wf;
-        }
-        dx
+        v
     }
 }
 
-/// Terminal quantities of IBR k at state x, own frame: (v_o, i_out of the IBR, SEI series
-/// source voltage v'', SEI shunt source current i'' into the IBR side, grid-side current i_g).
-pub struct Terminal {
-    pub v: [f64; 2],
-    pub i_out: [f64; 2],
-    pub v_series: [f64; 2],
-    pub i_shunt: [f64; 2],
-    pub i_g: [f64; 2],
-}
-
-impl System {
-    /// The terminal quantities of IBR `k` (SEI sources zero when `sei` is None).
-    pub fn terminal(&self, k: usize, x: &[f64], sei: Option<SeiRef>) -> Terminal {
-        let o = NI * k;
-        let (c, s) = (x[o].cos(), x[o].sin());
-        let i_g = [
-            c * x[o + 11] + s * x[o + 12],
-            -s * x[o + 11] + c * x[o + 12],
-        ];
-        let v = [x[o + 9], x[o + 10]];
-        match (&self.ibrs[k].sei, sei) {
-            (Some(z), Some(r)) => {
-                let dv = [v[0] - r.v_hat[0], v[1] - r.v_hat[1]];
-                let i_shunt = [-z.alpha * dv[0], -z.alpha * dv[1]];
-                let i_in = [-i_g[0] + i_shunt[0], -i_g[1] + i_shunt[1]];
-                let di = [i_in[0] - r.i_hat[0], i_in[1] - r.i_hat[1]];
-                let v_series = [
-                    (1.0 - z.kappa) * dv[0] - z.beta * di[0],
-                    (1.0 - z.kappa) * dv[1] - z.beta * di[1],
-                ];
-                Terminal {
-                    v,
-                    i_out: [-i_in[0], -i_in[1]],
-                    v_series,
-                    i_shunt,
-                    i_g,
-                }
+fn ibr_model(
+    s: &crate::scenario::IbrSpec,
+    i: usize,
+    base: &Path,
+    read: &dyn Fn(&Path) -> std::io::Result<String>,
+) -> Result<IbrModel, String> {
+    let path = resolve(base, &s.params);
+    let text = read(&path).map_err(|e| {
+        bad(
+            format!("ibrs[{i}].params"),
+            format!("cannot read {}: {e}", path.display()),
+        )
+    })?;
+    let mut v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+        bad(
+            format!("ibrs[{i}].params"),
+            format!("{}: {e}", path.display()),
+        )
+    })?;
+    if let Some(obj) = v.as_object_mut() {
+        for (k, val) in &s.overrides {
+            if k == "kind" {
+                return Err(bad(
+                    format!("ibrs[{i}].overrides.kind"),
+                    "the kind cannot be overridden",
+                ));
             }
-            _ => Terminal {
-                v,
-                i_out: i_g,
-                v_series: [0.0; 2],
-                i_shunt: [0.0; 2],
-                i_g,
-            },
+            obj.insert(k.clone(), val.clone());
         }
     }
+    let p = sei_ibr::parse_ibr(&v.to_string()).map_err(|e| {
+        bad(
+            format!("ibrs[{i}].params/overrides"),
+            format!("{} ({})", e, path.display()),
+        )
+    })?;
+    Ok(match p {
+        sei_ibr::IbrParams::Gfm(g) => IbrModel::Gfm(g),
+        sei_ibr::IbrParams::Gfl(g) => IbrModel::Gfl(g),
+    })
 }
 
 fn sei_from(

@@ -1,37 +1,46 @@
 //! What a run writes: named time series (CSV) and a per-stage summary (JSON).
 
 use crate::analysis::{analyse, sei_refs};
-use crate::model::{System, NI};
+use crate::model::{IbrModel, SeiRef, System};
 use crate::sim::{boundaries, Trace};
 use serde::Serialize;
 
-/// Column names and values of one sample.
-pub fn signals(sys: &System, x: &[f64]) -> Vec<f64> {
+/// Values of the columns of [`header`] at time t, state x: per IBR its terminal current
+/// into the IBR `i_od, i_oq` (grid side of the SEI, own frame), terminal voltage
+/// `v_od, v_oq`, `P, Q` (the filtered measurements of a GFM; the instantaneous values of a
+/// GFL) and `omega`; then every line's current.
+pub fn signals(sys: &System, t: f64, x: &[f64]) -> Vec<f64> {
+    let topo = sys.topology_at(t);
+    let net = sys.network(&topo, x);
+    let none = vec![None; sys.ibrs.len()];
     let mut v = Vec::new();
     for (k, ibr) in sys.ibrs.iter().enumerate() {
-        let o = NI * k;
-        let (c, s) = (x[o].cos(), x[o].sin());
-        // Current into the IBR terminal (the seed's i_o), own frame.
-        let ig_d = c * x[o + 11] + s * x[o + 12];
-        let ig_q = -s * x[o + 11] + c * x[o + 12];
+        let o = sys.ibr_offset(k);
+        let term = sys.terminal_at(k, x, &net, &none);
+        let (p, q) = match &ibr.model {
+            IbrModel::Gfm(_) => (x[o + 1], x[o + 2]),
+            IbrModel::Gfl(_) => (
+                1.5 * (term.v[0] * term.i_g[0] + term.v[1] * term.i_g[1]),
+                1.5 * (term.v[1] * term.i_g[0] - term.v[0] * term.i_g[1]),
+            ),
+        };
         v.extend([
-            -ig_d,
-            -ig_q,
-            x[o + 9],
-            x[o + 10],
-            x[o + 1],
-            x[o + 2],
-            ibr.p.omega_0 - ibr.p.mp * x[o + 1],
+            -term.i_g[0],
+            -term.i_g[1],
+            term.v[0],
+            term.v[1],
+            p,
+            q,
+            sys.omega_of(k, x),
         ]);
     }
-    for j in 0..sys.lines.len() {
-        let o = sys.line_offset(j);
-        v.extend([x[o], x[o + 1]]);
+    for i in &net.i_line {
+        v.extend(i.iter().copied());
     }
     v
 }
 
-/// The CSV header matching [`signals`].
+/// The column names matching [`signals`].
 pub fn header(sys: &System) -> Vec<String> {
     let mut h = Vec::new();
     for ibr in &sys.ibrs {
@@ -46,34 +55,64 @@ pub fn header(sys: &System) -> Vec<String> {
     h
 }
 
-/// The time series as CSV text: `t`, the columns of [`header`], then for each IBR its
-/// produced power `P_out` and, with an SEI, the powers consumed by its series voltage source
-/// `P_v` and shunt current source `P_c` (W). Full precision.
+/// Every column a run can write, `t` excluded: [`header`], then per IBR `P_out` and, with
+/// an SEI, `P_v` and `P_c`.
+pub fn all_columns(sys: &System) -> Vec<String> {
+    let mut h = header(sys);
+    for ibr in &sys.ibrs {
+        h.push(format!("{}.P_out", ibr.name));
+        if ibr.sei.is_some() {
+            h.push(format!("{}.P_v", ibr.name));
+            h.push(format!("{}.P_c", ibr.name));
+        }
+    }
+    h
+}
+
+/// Whether a `simulation.record` entry selects a column: equal to it, or a prefix of it
+/// when it ends in `*`.
+pub fn column_matches(pattern: &str, column: &str) -> bool {
+    match pattern.strip_suffix('*') {
+        Some(prefix) => column.starts_with(prefix),
+        None => pattern == column,
+    }
+}
+
+/// The time series as CSV text: `t`, then the columns of [`all_columns`] that
+/// `simulation.record` selects (all by default), in that order. Full precision.
 pub fn csv(sys: &System, trace: &Trace) -> Result<String, String> {
     let timeline = RefTimeline::new(sys)?;
+    let cols = all_columns(sys);
+    let keep: Vec<bool> = cols
+        .iter()
+        .map(|c| {
+            sys.record
+                .as_ref()
+                .is_none_or(|r| r.iter().any(|p| column_matches(p, c)))
+        })
+        .collect();
     let mut s = String::from("t");
-    for h in header(sys) {
-        s.push(',');
-        s.push_str(&h);
-    }
-    for ibr in &sys.ibrs {
-        s.push_str(&format!(",{}.P_out", ibr.name));
-        if ibr.sei.is_some() {
-            s.push_str(&format!(",{0}.P_v,{0}.P_c", ibr.name));
+    for (c, k) in cols.iter().zip(&keep) {
+        if *k {
+            s.push(',');
+            s.push_str(c);
         }
     }
     s.push('\n');
     for (t, x) in trace.t.iter().zip(&trace.x) {
         s.push_str(&format!("{t}"));
-        for v in signals(sys, x) {
-            s.push_str(&format!(",{v}"));
-        }
+        let mut vals = signals(sys, *t, x);
         let refs = timeline.at(*t);
         for (k, ibr) in sys.ibrs.iter().enumerate() {
-            let p = powers(sys, k, x, refs.get(k).copied().flatten());
-            s.push_str(&format!(",{}", p[0]));
+            let p = powers(sys, k, *t, x, refs);
+            vals.push(p[0]);
             if ibr.sei.is_some() {
-                s.push_str(&format!(",{},{}", p[2], p[1]));
+                vals.extend([p[2], p[1]]);
+            }
+        }
+        for (v, k) in vals.iter().zip(&keep) {
+            if *k {
+                s.push_str(&format!(",{v}"));
             }
         }
         s.push('\n');
@@ -117,8 +156,17 @@ pub struct Energy {
 }
 
 /// Instantaneous powers (W) of IBR k: (P_n produced, P_cn shunt consumed, P_vn series consumed).
-fn powers(sys: &System, k: usize, x: &[f64], r: Option<crate::model::SeiRef>) -> [f64; 3] {
-    let t = sys.terminal(k, x, r);
+fn powers(sys: &System, k: usize, t: f64, x: &[f64], refs: &[Option<SeiRef>]) -> [f64; 3] {
+    let topo = sys.topology_at(t);
+    let net = sys.network(&topo, x);
+    let none;
+    let refs = if refs.len() == sys.ibrs.len() {
+        refs
+    } else {
+        none = vec![None; sys.ibrs.len()];
+        &none
+    };
+    let t = sys.terminal_at(k, x, &net, refs);
     let dot = |a: [f64; 2], b: [f64; 2]| 1.5 * (a[0] * b[0] + a[1] * b[1]);
     [
         dot(t.v, t.i_out),
@@ -128,7 +176,7 @@ fn powers(sys: &System, k: usize, x: &[f64], r: Option<crate::model::SeiRef>) ->
 }
 
 /// The SEI references in force over the run, per segment start.
-struct RefTimeline(Vec<(f64, Vec<Option<crate::model::SeiRef>>)>);
+struct RefTimeline(Vec<(f64, Vec<Option<SeiRef>>)>);
 
 impl RefTimeline {
     fn new(sys: &System) -> Result<Self, String> {
@@ -139,8 +187,8 @@ impl RefTimeline {
             .map(RefTimeline)
     }
     /// The references of the last segment that started at or before t.
-    fn at(&self, t: f64) -> &[Option<crate::model::SeiRef>] {
-        let mut r: &[Option<crate::model::SeiRef>] = self.0.first().map_or(&[], |x| &x.1);
+    fn at(&self, t: f64) -> &[Option<SeiRef>] {
+        let mut r: &[Option<SeiRef>] = self.0.first().map_or(&[], |x| &x.1);
         for (tb, rr) in &self.0 {
             if *tb <= t {
                 r = rr;
@@ -163,7 +211,7 @@ pub fn energies(sys: &System, trace: &Trace, windows: &[[f64; 2]]) -> Result<Vec
                 if *t < w[0] || *t > w[1] {
                     continue;
                 }
-                let p = powers(sys, k, x, refs_at(*t).get(k).copied().flatten());
+                let p = powers(sys, k, *t, x, refs_at(*t));
                 if let Some((tp, pp)) = prev {
                     for j in 0..3 {
                         e[j] += 0.5 * (p[j] + pp[j]) * (t - tp);
@@ -207,7 +255,7 @@ pub fn power_series(sys: &System, trace: &Trace) -> Result<Vec<PowerSeries>, Str
         .map(|k| {
             let mut s = PowerSeries::default();
             for (t, x) in trace.t.iter().zip(&trace.x) {
-                let p = powers(sys, k, x, timeline.at(*t).get(k).copied().flatten());
+                let p = powers(sys, k, *t, x, timeline.at(*t));
                 s.p_out.push(p[0]);
                 s.p_v.push(p[2]);
                 s.p_c.push(p[1]);
@@ -243,8 +291,10 @@ pub struct Summary {
 const WINDOW: f64 = 0.05;
 
 fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope {
-    let o = NI * k;
-    let mag = |x: &[f64]| (x[o + 11] * x[o + 11] + x[o + 12] * x[o + 12]).sqrt();
+    let mag = |t: f64, x: &[f64]| {
+        let i = sys.network(&sys.topology_at(t), x).i_g[k];
+        i[0].hypot(i[1])
+    };
     let mut windows: Vec<(f64, f64)> = Vec::new();
     let nw = ((tb - ta) / WINDOW).floor() as usize;
     for w in 0..nw {
@@ -254,7 +304,7 @@ fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope
             .iter()
             .zip(&trace.x)
             .filter(|(t, _)| **t >= wa && **t < wb)
-            .map(|(_, x)| mag(x))
+            .map(|(t, x)| mag(*t, x))
             .collect();
         if vals.len() < 2 {
             continue;
@@ -266,9 +316,10 @@ fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope
     // Skip the first window (the switching transient itself) in the fit, and report no trend
     // when the oscillation is below 1e-6 of the current itself (numerically constant).
     let level = trace
-        .x
+        .t
         .iter()
-        .map(|x| mag(x))
+        .zip(&trace.x)
+        .map(|(t, x)| mag(*t, x))
         .fold(0.0, f64::max)
         .max(1e-12);
     let pts: Vec<(f64, f64)> = windows
@@ -295,7 +346,7 @@ fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope
         .iter()
         .zip(&trace.x)
         .filter(|(t, _)| **t >= ta && **t <= tb)
-        .map(|(t, x)| (*t, mag(x)))
+        .map(|(t, x)| (*t, mag(*t, x)))
         .collect();
     let tail: Vec<f64> = series
         .iter()
@@ -335,8 +386,7 @@ fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope
 
 /// Stage verdicts (eigenvalues) and envelope trends (time series).
 pub fn summary(sys: &System, trace: &Trace) -> Result<Summary, String> {
-    let mut times: Vec<f64> = vec![0.0];
-    times.extend(sys.events.iter().map(|e| e.t));
+    let mut times = sys.stage_times();
     times.push(sys.t_end);
     times.dedup();
     let mut stages = Vec::new();

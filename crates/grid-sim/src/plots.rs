@@ -69,9 +69,10 @@ pub fn figures(sys: &System, trace: &Trace) -> Result<Vec<(String, String)>, Str
     let header = crate::output::header(sys);
     let col = |name: &str| header.iter().position(|h| h == name);
     let rows: Vec<Vec<f64>> = trace
-        .x
+        .t
         .iter()
-        .map(|x| crate::output::signals(sys, x))
+        .zip(&trace.x)
+        .map(|(t, x)| crate::output::signals(sys, *t, x))
         .collect();
     let series = |c: usize| rows.iter().map(|r| r[c]).collect::<Vec<f64>>();
     let mut out = Vec::new();

@@ -92,6 +92,9 @@ pub struct IbrSpec {
     pub overrides: serde_json::Map<String, serde_json::Value>,
     /// The bus its coupling inductor connects to.
     pub bus: String,
+    /// Connected to its bus at t = 0 (default true); see the `connect`/`disconnect` events.
+    #[serde(default = "yes")]
+    pub connected: bool,
     #[serde(default)]
     pub sei: Option<SeiSpec>,
 }
@@ -114,7 +117,8 @@ fn yes() -> bool {
     true
 }
 
-/// A timed switching event.
+/// A timed event: exactly one of close/open (a line), load (a load step at a bus),
+/// connect/disconnect (an IBR's breaker to its bus).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EventSpec {
@@ -123,6 +127,57 @@ pub struct EventSpec {
     pub close: Option<String>,
     #[serde(default)]
     pub open: Option<String>,
+    #[serde(default)]
+    pub load: Option<LoadStepSpec>,
+    #[serde(default)]
+    pub connect: Option<String>,
+    #[serde(default)]
+    pub disconnect: Option<String>,
+}
+
+/// A load step: the bus's load is replaced by this one (no `r` and no `p`: the load is
+/// removed).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadStepSpec {
+    pub bus: String,
+    #[serde(default)]
+    pub r: Option<f64>,
+    #[serde(default)]
+    pub p: Option<f64>,
+    #[serde(default)]
+    pub q: Option<f64>,
+    #[serde(default)]
+    pub v_min: Option<f64>,
+    #[serde(default)]
+    pub tau: Option<f64>,
+}
+
+impl LoadStepSpec {
+    /// The new load, as a bus's `load` would give it.
+    pub fn load(&self) -> LoadSpec {
+        LoadSpec {
+            r: self.r,
+            p: self.p,
+            q: self.q,
+            v_min: self.v_min,
+            tau: self.tau,
+        }
+    }
+}
+
+/// Which model of the inverters and the network a run uses.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Fidelity {
+    /// The full nonlinear model: every inverter state, RL lines and coupling inductors
+    /// with their dynamics (the seed's Appendix A).
+    #[default]
+    Detailed,
+    /// Droop controllers only (δ, P, Q per inverter): each inverter an ideal voltage source
+    /// V₀ − n_q Q at angle δ behind its coupling impedance, the network in phasors at ω₀
+    /// (the seed's "simplified model", Fig. `detailVSsimple`).
+    Droop,
 }
 
 /// Simulation settings.
@@ -133,6 +188,22 @@ pub struct SimSpec {
     /// Windows [t_a, t_b] over which SEI energies are reported (default: each stage).
     #[serde(default)]
     pub energy_windows: Vec<[f64; 2]>,
+    /// `detailed` (default) or `droop`.
+    #[serde(default)]
+    pub model: Fidelity,
+    /// Relative local-error tolerance of the integrator (default 1e-6).
+    #[serde(default)]
+    pub rtol: Option<f64>,
+    /// Absolute local-error tolerance (default 1e-6).
+    #[serde(default)]
+    pub atol: Option<f64>,
+    /// Output sampling step in s (default 1e-4).
+    #[serde(default)]
+    pub output_step: Option<f64>,
+    /// Time-series columns to write: names from `docs/scenario.md`, or prefixes ending in
+    /// `*` (e.g. `"IBR1.*"`). Default: every column.
+    #[serde(default)]
+    pub record: Option<Vec<String>>,
 }
 
 /// A scenario file.

@@ -8,7 +8,8 @@
 //! in steady state.
 
 use crate::analysis::sei_refs;
-use crate::dual::{Dual, Scalar};
+use crate::dual::Dual;
+use crate::dynamics::Frames;
 use crate::equilibrium::solve;
 use crate::model::System;
 use crate::noise::NoiseTable;
@@ -43,6 +44,18 @@ impl Default for SimOptions {
             rtol: 1e-6,
             atol: 1e-6,
             output_step: 1e-4,
+        }
+    }
+}
+
+impl SimOptions {
+    /// The scenario's `simulation.rtol`, `atol`, `output_step`, the defaults where it is silent.
+    pub fn for_system(sys: &System) -> Self {
+        let d = Self::default();
+        Self {
+            rtol: sys.rtol.unwrap_or(d.rtol),
+            atol: sys.atol.unwrap_or(d.atol),
+            output_step: sys.output_step.unwrap_or(d.output_step),
         }
     }
 }
@@ -92,8 +105,8 @@ pub fn simulate(
         .collect();
     let mut next = 0;
     let mut trace = Trace::default();
-    let wf = vec![sys.omega_0; sys.buses.len()];
-    let wfd: Vec<Dual> = wf.iter().map(|&w| Dual::c(w)).collect();
+    let wf: Frames<f64> = Frames::uniform(sys, sys.omega_0);
+    let wfd: Frames<Dual> = Frames::uniform(sys, sys.omega_0);
     let bounds = boundaries(sys);
     // Sensor noise tables, drawn once per SEI from its seed.
     let mut tables: Vec<Option<NoiseTable>> = vec![None; sys.ibrs.len()];
@@ -119,6 +132,11 @@ pub fn simulate(
         let (ta, tb) = (seg[0], seg[1]);
         let topo = sys.topology_at(ta);
         let refs = sei_refs(sys, ta)?;
+        // Lines that open and IBRs that disconnect here drop their current to zero; those
+        // that close or connect start from zero.
+        for i in sys.zeroed_states(&topo) {
+            x[i] = 0.0;
+        }
         let x_start = x.clone();
         let problem = OdeBuilder::<M>::new()
             .t0(ta)

@@ -61,7 +61,7 @@ fn refusals() {
         &format!(
             r#"{{"buses": [{{"name": "1", "load": {{"r": 25}}}}, {{"name": "2", "load": {{"r": 20}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
         ),
-        "have no IBR",
+        "have no connected grid-forming IBR in topology stage 0",
     );
     refuse(
         &format!(r#"{{{BUSES}, {IBRS}, {sim}, "colour": "red"}}"#),
@@ -107,5 +107,56 @@ fn refusals() {
             r#"{{"buses": [{{"name": "1", "load": {{"p": -100}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
         ),
         "buses[0].load.p: must be a finite positive",
+    );
+    // Events beyond lines: load steps and IBR breakers.
+    refuse(
+        &format!(
+            r#"{{{BUSES}, {IBRS}, "events": [{{"t": 0.5, "load": {{"bus": "7", "r": 10}}}}], {sim}}}"#
+        ),
+        "events[0].load.bus: bus \"7\" does not exist",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, {IBRS}, "events": [{{"t": 0.5, "load": {{"bus": "1", "r": 0}}}}], {sim}}}"#
+        ),
+        "events[0].load.r: must be a finite positive",
+    );
+    refuse(
+        &format!(r#"{{{BUSES}, {IBRS}, "events": [{{"t": 0.5, "load": {{"bus": "1"}}}}], {sim}}}"#),
+        "bus \"1\" has no load and no r_n in topology stage 1 (from t = 0.5)",
+    );
+    refuse(
+        &format!(r#"{{{BUSES}, {IBRS}, "events": [{{"t": 0.5, "connect": "Z"}}], {sim}}}"#),
+        "events[0].connect: IBR \"Z\" does not exist",
+    );
+    refuse(
+        &format!(r#"{{{BUSES}, {IBRS}, "events": [{{"t": 0.5, "disconnect": "B"}}], {sim}}}"#),
+        "buses [\"2\"] have no connected grid-forming IBR in topology stage 1",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, {IBRS}, {line}, "events": [{{"t": 0.5, "close": "tie", "disconnect": "B"}}], {sim}}}"#
+        ),
+        "events[0]: give exactly one of",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, {IBRS}, "simulation": {{"t_end": 1, "record": ["A.i_od", "Z.*"]}}}}"#
+        ),
+        "simulation.record[1]: \"Z.*\" matches no column",
+    );
+    refuse(
+        &format!(r#"{{{BUSES}, {IBRS}, "simulation": {{"t_end": 1, "rtol": 0}}}}"#),
+        "simulation.rtol: must be a finite positive",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1", "sei": {{"alpha": 0.1, "beta": 1, "kappa": 0.3}}}}, {{"name": "B", "params": "IBR_FILE", "bus": "2"}}], "simulation": {{"t_end": 1, "model": "droop"}}}}"#
+        ),
+        "ibrs[0].sei: an SEI acts in the EMT time scale",
+    );
+    refuse(
+        &format!(r#"{{{BUSES}, {IBRS}, "simulation": {{"t_end": 1, "model": "phasor"}}}}"#),
+        "unknown variant `phasor`",
     );
 }

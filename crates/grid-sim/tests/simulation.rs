@@ -255,12 +255,12 @@ fn seis_are_robust_to_sensor_noise() {
     clean.t_end = 0.8;
     let c = simulate(&clean, &SimOptions::default(), &mut |_| {}).unwrap();
     let mean_tail = |sys: &grid_sim::model::System, tr: &grid_sim::sim::Trace, k: usize| {
-        let o = grid_sim::model::NI * k;
+        let o = sys.ig_index(k).unwrap();
         let v: Vec<f64> =
             tr.t.iter()
                 .zip(&tr.x)
                 .filter(|(t, _)| **t >= sys.t_end - 0.2)
-                .map(|(_, x)| x[o + 11].hypot(x[o + 12]))
+                .map(|(_, x)| x[o].hypot(x[o + 1]))
                 .collect();
         let mean = v.iter().sum::<f64>() / v.len() as f64;
         let p2p = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max)

@@ -22,21 +22,24 @@ enum Cmd {
         scenario: PathBuf,
         #[arg(long)]
         out: PathBuf,
-        /// Output sampling step (s).
-        #[arg(long, default_value_t = 1e-4)]
-        output_step: f64,
-        #[arg(long, default_value_t = 1e-6)]
-        rtol: f64,
-        #[arg(long, default_value_t = 1e-6)]
-        atol: f64,
+        /// Output sampling step (s); overrides the scenario's `simulation.output_step` (default 1e-4).
+        #[arg(long)]
+        output_step: Option<f64>,
+        /// Relative tolerance; overrides `simulation.rtol` (default 1e-6).
+        #[arg(long)]
+        rtol: Option<f64>,
+        /// Absolute tolerance; overrides `simulation.atol` (default 1e-6).
+        #[arg(long)]
+        atol: Option<f64>,
     },
     /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone, two-ibr-cpl, two-ibr-cpl-sei, two-ibr-noise-50db, two-ibr-noise-30db).
     Reproduce {
         name: String,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, default_value_t = 1e-4)]
-        output_step: f64,
+        /// Output sampling step (s); overrides the case's (default 1e-4).
+        #[arg(long)]
+        output_step: Option<f64>,
     },
     /// Eigenvalues of the linearisation at the equilibrium of the topology in force at time T.
     Eig {
@@ -135,12 +138,13 @@ fn main() -> ExitCode {
             rtol,
             atol,
         } => {
-            let opts = grid_sim::sim::SimOptions {
-                rtol,
-                atol,
-                output_step,
-            };
             let r = grid_sim::load(&scenario).and_then(|sys| {
+                let d = grid_sim::sim::SimOptions::for_system(&sys);
+                let opts = grid_sim::sim::SimOptions {
+                    rtol: rtol.unwrap_or(d.rtol),
+                    atol: atol.unwrap_or(d.atol),
+                    output_step: output_step.unwrap_or(d.output_step),
+                };
                 with_progress(&sys, |tick| {
                     grid_sim::run::run_to_dir(&sys, &opts, &out, tick)
                 })
@@ -153,11 +157,12 @@ fn main() -> ExitCode {
             out,
             output_step,
         } => {
-            let opts = grid_sim::sim::SimOptions {
-                output_step,
-                ..Default::default()
-            };
             let r = grid_sim::paper::load(&name).and_then(|sys| {
+                let d = grid_sim::sim::SimOptions::for_system(&sys);
+                let opts = grid_sim::sim::SimOptions {
+                    output_step: output_step.unwrap_or(d.output_step),
+                    ..d
+                };
                 with_progress(&sys, |tick| {
                     grid_sim::run::run_to_dir(&sys, &opts, &out, tick)
                 })

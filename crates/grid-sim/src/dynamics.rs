@@ -1,0 +1,503 @@
+//! The model equations ẋ = f(x), written once over [`Scalar`] so that the same code runs on
+//! `f64` (simulation) and on dual numbers (exact Jacobians).
+//!
+//! ## Frames
+//! Network quantities live in a common D-Q frame rotating at a frame frequency ω_f: ω₀ in
+//! a simulation, an island's own steady-state frequency when solving for its equilibrium
+//! and linearising ([`Frames`]). IBR n's own d-q frame is rotated by δ_n (eq. `dq2DQ`),
+//! δ̇_n = ω_n − ω_f. Inverter-internal equations use ω_n in the LC-filter physics and the
+//! nominal ω₀ in the controllers' decoupling terms.
+//!
+//! ## SEI
+//! The law Δv'' = (1−κ)Δv − βΔi, Δi'' = −αΔv (eq. `source_control_law`) multiplies d-q
+//! vectors by scalars, so it commutes with any rotation: it is evaluated in the IBR's own
+//! frame, where the references v̂, î (the operating point when the SEI is armed) are
+//! constant even when the island runs off ω₀. The shunt source feeds the IBR-side node, the
+//! series source sits between it and the coupling inductor: i_into_IBR = −i_g + i'',
+//! v' = v − v''.
+//!
+//! ## Network
+//! Detailed model: every coupling inductor and line is an RL branch in the common frame,
+//! L di/dt = v_a − v_b − r i + ω_f L J i, and the bus voltages follow from KCL against the
+//! bus's conductance to the neutral, v_b = (Σ currents into b)/G_b. Droop-only model: the
+//! same branches as phasors at ω₀ (admittance 1/(r + jω₀L)), solved for the bus voltages
+//! with each inverter an ideal source V₀ − n_q Q at angle δ.
+//!
+//! A constant-power load at bus b adds the conductance P/(3/2·max(V_f, v_min²)), V_f the
+//! filtered squared voltage magnitude (Simulink's Three-Phase Dynamic Load).
+
+use crate::dual::Scalar;
+use crate::model::{IbrModel, Sei, SeiRef, System, Topology};
+use crate::scenario::Fidelity;
+use sei_ibr::params::{GflParams, GfmParams};
+
+/// Frame frequencies (rad/s): `bus[b]` for the island of bus b, `ibr[k]` for IBR k's δ
+/// (equal to its bus's when it is connected).
+#[derive(Clone, Debug)]
+pub struct Frames<S> {
+    pub bus: Vec<S>,
+    pub ibr: Vec<S>,
+}
+
+impl<S: Scalar> Frames<S> {
+    /// Every frame at ω.
+    pub fn uniform(sys: &System, w: f64) -> Self {
+        Frames {
+            bus: vec![S::c(w); sys.buses.len()],
+            ibr: vec![S::c(w); sys.ibrs.len()],
+        }
+    }
+}
+
+/// Network quantities in the common frame.
+#[derive(Clone, Debug)]
+pub struct Network<S> {
+    /// Bus voltages.
+    pub v_bus: Vec<[S; 2]>,
+    /// Coupling current of each IBR into its bus (zero when disconnected).
+    pub i_g: Vec<[S; 2]>,
+    /// Line currents, from → to (zero when open).
+    pub i_line: Vec<[S; 2]>,
+}
+
+/// Terminal quantities of an IBR in its own frame.
+#[derive(Clone, Copy, Debug)]
+pub struct Terminal<S> {
+    /// Capacitor (terminal) voltage v_o.
+    pub v: [S; 2],
+    /// Current out of the IBR (−i_o of the seed).
+    pub i_out: [S; 2],
+    /// Grid-side voltage v' = v − v''.
+    pub v_grid: [S; 2],
+    /// SEI series source voltage v''.
+    pub v_series: [S; 2],
+    /// SEI shunt source current i'' (into the IBR side).
+    pub i_shunt: [S; 2],
+    /// Grid-side current (towards the bus).
+    pub i_g: [S; 2],
+}
+
+/// The SEI at a terminal (eq. `source_control_law`), or none: from the IBR-side voltage v
+/// and the grid-side current i_g, everything else at the terminal.
+pub fn terminal<S: Scalar>(sei: Option<(&Sei, &SeiRef)>, v: [S; 2], i_g: [S; 2]) -> Terminal<S> {
+    match sei {
+        Some((z, r)) => {
+            let dv = [v[0] - r.v_hat[0], v[1] - r.v_hat[1]];
+            let i_shunt = [dv[0] * -z.alpha, dv[1] * -z.alpha];
+            let i_in = [-i_g[0] + i_shunt[0], -i_g[1] + i_shunt[1]];
+            let di = [i_in[0] - r.i_hat[0], i_in[1] - r.i_hat[1]];
+            let v_series = [
+                dv[0] * (1.0 - z.kappa) - di[0] * z.beta,
+                dv[1] * (1.0 - z.kappa) - di[1] * z.beta,
+            ];
+            Terminal {
+                v,
+                i_out: [-i_in[0], -i_in[1]],
+                v_grid: [v[0] - v_series[0], v[1] - v_series[1]],
+                v_series,
+                i_shunt,
+                i_g,
+            }
+        }
+        None => Terminal {
+            v,
+            i_out: i_g,
+            v_grid: v,
+            v_series: [S::c(0.0); 2],
+            i_shunt: [S::c(0.0); 2],
+            i_g,
+        },
+    }
+}
+
+/// Rotation by δ: own frame → common frame.
+fn to_common<S: Scalar>(c: S, s: S, a: [S; 2]) -> [S; 2] {
+    [c * a[0] - s * a[1], s * a[0] + c * a[1]]
+}
+
+/// Rotation by −δ: common frame → own frame.
+fn to_own<S: Scalar>(c: S, s: S, a: [S; 2]) -> [S; 2] {
+    [c * a[0] + s * a[1], -s * a[0] + c * a[1]]
+}
+
+/// Solves the dense real system M y = b by Gaussian elimination with partial pivoting on
+/// the values (the derivative parts follow along).
+fn solve_dense<S: Scalar>(mut m: Vec<Vec<S>>, mut b: Vec<S>) -> Vec<S> {
+    let n = b.len();
+    for col in 0..n {
+        let piv = (col..n)
+            .max_by(|&i, &j| m[i][col].v().abs().total_cmp(&m[j][col].v().abs()))
+            .unwrap_or(col);
+        m.swap(col, piv);
+        b.swap(col, piv);
+        let (top, rest) = m.split_at_mut(col + 1);
+        let pivot_row = &top[col];
+        for (r, row) in rest.iter_mut().enumerate() {
+            let f = row[col] / pivot_row[col];
+            for (a, p) in row[col..].iter_mut().zip(&pivot_row[col..]) {
+                *a = *a - f * *p;
+            }
+            b[col + 1 + r] = b[col + 1 + r] - f * b[col];
+        }
+    }
+    let mut y = vec![S::c(0.0); n];
+    for r in (0..n).rev() {
+        let mut acc = b[r];
+        for c in r + 1..n {
+            acc = acc - m[r][c] * y[c];
+        }
+        y[r] = acc / m[r][r];
+    }
+    y
+}
+
+impl System {
+    /// SEI parameters and references of IBR k when its SEI is active.
+    fn sei_of<'a>(&'a self, k: usize, sei: &'a [Option<SeiRef>]) -> Option<(&'a Sei, &'a SeiRef)> {
+        match (&self.ibrs[k].sei, &sei[k]) {
+            (Some(z), Some(r)) => Some((z, r)),
+            _ => None,
+        }
+    }
+
+    /// Conductance to the neutral at each bus, constant-power loads included.
+    fn bus_conductance<S: Scalar>(&self, topo: &Topology, x: &[S]) -> Vec<S> {
+        let mut g: Vec<S> = topo.g.iter().map(|&v| S::c(v)).collect();
+        for (c, &b) in self.cpl_buses().iter().enumerate() {
+            if let (Some(f), true) = (&self.buses[b].cpl, topo.p[b] > 0.0) {
+                let vf = x[self.cpl_offset(c)];
+                let vmin2 = f.v_min * f.v_min;
+                let vf = if vf.v() < vmin2 { S::c(vmin2) } else { vf };
+                g[b] = g[b] + S::c(topo.p[b] / 1.5) / vf;
+            }
+        }
+        g
+    }
+
+    /// Voltage behind the coupling impedance of droop-only IBR k, own frame.
+    fn droop_source<S: Scalar>(&self, k: usize, x: &[S]) -> [S; 2] {
+        let o = self.ibr_offset(k);
+        match &self.ibrs[k].model {
+            IbrModel::Gfm(p) => [-(x[o + 2] * p.nq) + p.v0, S::c(0.0)],
+            IbrModel::Gfl(_) => [S::c(0.0); 2], // refused at build
+        }
+    }
+
+    /// Bus voltages and branch currents at state x.
+    pub fn network<S: Scalar>(&self, topo: &Topology, x: &[S]) -> Network<S> {
+        let nb = self.buses.len();
+        let g = self.bus_conductance(topo, x);
+        match self.fidelity {
+            Fidelity::Detailed => {
+                let zero = [S::c(0.0); 2];
+                let i_g: Vec<[S; 2]> = (0..self.ibrs.len())
+                    .map(|k| match (topo.connected[k], self.ig_index(k)) {
+                        (true, Some(o)) => [x[o], x[o + 1]],
+                        _ => zero,
+                    })
+                    .collect();
+                let i_line: Vec<[S; 2]> = (0..self.lines.len())
+                    .map(|j| match (topo.closed[j], self.line_state(j)) {
+                        (true, Some(o)) => [x[o], x[o + 1]],
+                        _ => zero,
+                    })
+                    .collect();
+                let mut inj = vec![zero; nb];
+                for (k, ibr) in self.ibrs.iter().enumerate() {
+                    inj[ibr.bus][0] = inj[ibr.bus][0] + i_g[k][0];
+                    inj[ibr.bus][1] = inj[ibr.bus][1] + i_g[k][1];
+                }
+                for (l, i) in self.lines.iter().zip(&i_line) {
+                    inj[l.to][0] = inj[l.to][0] + i[0];
+                    inj[l.to][1] = inj[l.to][1] + i[1];
+                    inj[l.from][0] = inj[l.from][0] - i[0];
+                    inj[l.from][1] = inj[l.from][1] - i[1];
+                }
+                let v_bus = (0..nb)
+                    .map(|b| [inj[b][0] / g[b], inj[b][1] / g[b]])
+                    .collect();
+                Network { v_bus, i_g, i_line }
+            }
+            Fidelity::Droop => {
+                // Y V = J in real form [[Yr, −Yi], [Yi, Yr]] [Vr; Vi] = [Jr; Ji].
+                let w = self.omega_0;
+                let adm = |r: f64, l: f64| {
+                    let d = r * r + w * w * l * l;
+                    (r / d, -w * l / d)
+                };
+                let mut yr = vec![vec![S::c(0.0); nb]; nb];
+                let mut yi = vec![vec![0.0; nb]; nb];
+                let mut jr = vec![S::c(0.0); nb];
+                let mut ji = vec![S::c(0.0); nb];
+                for b in 0..nb {
+                    yr[b][b] = g[b];
+                }
+                let mut e_common = Vec::new();
+                for (k, ibr) in self.ibrs.iter().enumerate() {
+                    let o = self.ibr_offset(k);
+                    let (c, s) = (x[o].cos(), x[o].sin());
+                    let e = to_common(c, s, self.droop_source(k, x));
+                    e_common.push(e);
+                    if !topo.connected[k] {
+                        continue;
+                    }
+                    let (rc, lc) = ibr.model.coupling();
+                    let (a, bb) = adm(rc, lc);
+                    let b = ibr.bus;
+                    yr[b][b] = yr[b][b] + a;
+                    yi[b][b] += bb;
+                    jr[b] = jr[b] + e[0] * a - e[1] * bb;
+                    ji[b] = ji[b] + e[0] * bb + e[1] * a;
+                }
+                for (j, l) in self.lines.iter().enumerate() {
+                    if !topo.closed[j] {
+                        continue;
+                    }
+                    let (a, bb) = adm(l.r, l.l);
+                    for (p, q) in [(l.from, l.to), (l.to, l.from)] {
+                        yr[p][p] = yr[p][p] + a;
+                        yi[p][p] += bb;
+                        yr[p][q] = yr[p][q] - a;
+                        yi[p][q] -= bb;
+                    }
+                }
+                let m: Vec<Vec<S>> = (0..2 * nb)
+                    .map(|r| {
+                        (0..2 * nb)
+                            .map(|c| match (r < nb, c < nb) {
+                                (true, true) => yr[r][c],
+                                (true, false) => S::c(-yi[r][c - nb]),
+                                (false, true) => S::c(yi[r - nb][c]),
+                                (false, false) => yr[r - nb][c - nb],
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let rhs: Vec<S> = jr.into_iter().chain(ji).collect();
+                let v = solve_dense(m, rhs);
+                let v_bus: Vec<[S; 2]> = (0..nb).map(|b| [v[b], v[nb + b]]).collect();
+                let cmul =
+                    |y: (f64, f64), d: [S; 2]| [d[0] * y.0 - d[1] * y.1, d[0] * y.1 + d[1] * y.0];
+                let i_g = self
+                    .ibrs
+                    .iter()
+                    .enumerate()
+                    .map(|(k, ibr)| {
+                        if !topo.connected[k] {
+                            return [S::c(0.0); 2];
+                        }
+                        let (rc, lc) = ibr.model.coupling();
+                        let vb = v_bus[ibr.bus];
+                        cmul(
+                            adm(rc, lc),
+                            [e_common[k][0] - vb[0], e_common[k][1] - vb[1]],
+                        )
+                    })
+                    .collect();
+                let i_line = self
+                    .lines
+                    .iter()
+                    .enumerate()
+                    .map(|(j, l)| {
+                        if !topo.closed[j] {
+                            return [S::c(0.0); 2];
+                        }
+                        let (a, b) = (v_bus[l.from], v_bus[l.to]);
+                        cmul(adm(l.r, l.l), [a[0] - b[0], a[1] - b[1]])
+                    })
+                    .collect();
+                Network { v_bus, i_g, i_line }
+            }
+        }
+    }
+
+    /// The terminal of IBR k at state x (own frame), given the network solution.
+    pub fn terminal_at<S: Scalar>(
+        &self,
+        k: usize,
+        x: &[S],
+        net: &Network<S>,
+        sei: &[Option<SeiRef>],
+    ) -> Terminal<S> {
+        let o = self.ibr_offset(k);
+        let (c, s) = (x[o].cos(), x[o].sin());
+        let i_g = to_own(c, s, net.i_g[k]);
+        let v = match self.vo_index(k) {
+            Some(i) => [x[i], x[i + 1]],
+            None => self.droop_source(k, x),
+        };
+        terminal(self.sei_of(k, sei), v, i_g)
+    }
+
+    /// The right-hand side ẋ = f(x) in topology `topo`, frame frequencies `frames`, SEI
+    /// references `sei[k]` for the SEIs that are armed.
+    pub fn rhs<S: Scalar>(
+        &self,
+        topo: &Topology,
+        frames: &Frames<S>,
+        sei: &[Option<SeiRef>],
+        x: &[S],
+    ) -> Vec<S> {
+        let mut dx = vec![S::c(0.0); x.len()];
+        let net = self.network(topo, x);
+        for (c, &b) in self.cpl_buses().iter().enumerate() {
+            if let Some(f) = &self.buses[b].cpl {
+                let o = self.cpl_offset(c);
+                let v = net.v_bus[b];
+                dx[o] = (v[0] * v[0] + v[1] * v[1] - x[o]) / f.tau;
+            }
+        }
+        for (k, ibr) in self.ibrs.iter().enumerate() {
+            let o = self.ibr_offset(k);
+            let t = self.terminal_at(k, x, &net, sei);
+            let wf = frames.ibr[k];
+            let n = self.ibr_len(k);
+            let d = &mut dx[o..o + n];
+            let xs = &x[o..o + n];
+            match (&ibr.model, self.fidelity) {
+                (IbrModel::Gfm(p), Fidelity::Detailed) => gfm(p, xs, &t, wf, d),
+                (IbrModel::Gfl(p), Fidelity::Detailed) => gfl(p, xs, &t, wf, d),
+                (IbrModel::Gfm(p), Fidelity::Droop) => droop(p, xs, &t, wf, d),
+                (IbrModel::Gfl(_), Fidelity::Droop) => {} // refused at build
+            }
+            // Coupling inductor, common frame: L di/dt = v' − v_bus − r i + ω_f L J i.
+            if let (true, Some(g)) = (topo.connected[k], self.ig_index(k)) {
+                let (c, s) = (x[o].cos(), x[o].sin());
+                let vp = to_common(c, s, t.v_grid);
+                let vb = net.v_bus[ibr.bus];
+                let wb = frames.bus[ibr.bus];
+                let (rc, lc) = ibr.model.coupling();
+                let i = [x[g], x[g + 1]];
+                dx[g] = (vp[0] - vb[0] - i[0] * rc) / lc + i[1] * wb;
+                dx[g + 1] = (vp[1] - vb[1] - i[1] * rc) / lc - i[0] * wb;
+            }
+        }
+        for (j, l) in self.lines.iter().enumerate() {
+            if let (true, Some(o)) = (topo.closed[j], self.line_state(j)) {
+                let (va, vb) = (net.v_bus[l.from], net.v_bus[l.to]);
+                let w = frames.bus[l.from];
+                dx[o] = (va[0] - vb[0] - x[o] * l.r) / l.l + x[o + 1] * w;
+                dx[o + 1] = (va[1] - vb[1] - x[o + 1] * l.r) / l.l - x[o] * w;
+            }
+        }
+        dx
+    }
+
+    /// The frequency ω_n of IBR k at state x (rad/s).
+    pub fn omega_of<S: Scalar>(&self, k: usize, x: &[S]) -> S {
+        let o = self.ibr_offset(k);
+        match &self.ibrs[k].model {
+            IbrModel::Gfm(p) => -(x[o + 1] * p.mp) + p.omega_0,
+            IbrModel::Gfl(p) => x[o + 1] + x[o + 7] * p.kpp + p.omega_0,
+        }
+    }
+}
+
+/// Instantaneous real and reactive power out of the IBR (eq. `inst_pq`, 3/2 factor).
+fn pq<S: Scalar>(t: &Terminal<S>) -> (S, S) {
+    let (v, i) = (t.v, t.i_out);
+    (
+        (v[0] * i[0] + v[1] * i[1]) * 1.5,
+        (v[1] * i[0] - v[0] * i[1]) * 1.5,
+    )
+}
+
+/// LC filter (eq. `LC_filter`) in the inverter's frame at ω_n: writes d/dt of
+/// `i_ld, i_lq, v_od, v_oq` (at `d[0..4]`) from the inverter voltage v_i.
+#[allow(clippy::too_many_arguments)]
+fn lc_filter<S: Scalar>(
+    lf: f64,
+    rf: f64,
+    cf: f64,
+    wn: S,
+    il: [S; 2],
+    vo: [S; 2],
+    vi: [S; 2],
+    i_out: [S; 2],
+    d: &mut [S],
+) {
+    d[0] = (-(il[0] * rf) + wn * il[1] * lf + vi[0] - vo[0]) / lf;
+    d[1] = (-(il[1] * rf) - wn * il[0] * lf + vi[1] - vo[1]) / lf;
+    d[2] = wn * vo[1] + (il[0] - i_out[0]) / cf;
+    d[3] = -(wn * vo[0]) + (il[1] - i_out[1]) / cf;
+}
+
+/// Grid-forming inverter (Appendix `app: GFM_IBR`): power calculation and filter
+/// (eq. `inst_pq`), droop (eq. `droop`), voltage and current PI controllers with
+/// feed-forward (eqs. `v_controller`, `I_controller`), LC filter.
+fn gfm<S: Scalar>(p: &GfmParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
+    let (pf, qf) = (x[1], x[2]);
+    let (phid, phiq, gamd, gamq) = (x[3], x[4], x[5], x[6]);
+    let (ild, ilq, vod, voq) = (x[7], x[8], x[9], x[10]);
+    let io = t.i_out;
+    let (p_inst, q_inst) = pq(t);
+    let wn = -(pf * p.mp) + p.omega_0;
+    let vref_d = -(qf * p.nq) + p.v0;
+    let ild_ref = (vref_d - vod) * p.kpv + io[0] * p.f - voq * (p.omega_0 * p.cf) + phid * p.kiv;
+    let ilq_ref = -(voq * p.kpv) + io[1] * p.f + vod * (p.omega_0 * p.cf) + phiq * p.kiv;
+    let vid = (ild_ref - ild) * p.kpc - ilq * (p.omega_0 * p.lf) + gamd * p.kic;
+    let viq = (ilq_ref - ilq) * p.kpc + ild * (p.omega_0 * p.lf) + gamq * p.kic;
+    d[0] = wn - wf;
+    d[1] = (p_inst - pf) * p.omega_c;
+    d[2] = (q_inst - qf) * p.omega_c;
+    d[3] = vref_d - vod;
+    d[4] = -voq;
+    d[5] = ild_ref - ild;
+    d[6] = ilq_ref - ilq;
+    lc_filter(
+        p.lf,
+        p.rf,
+        p.cf,
+        wn,
+        [ild, ilq],
+        [vod, voq],
+        [vid, viq],
+        io,
+        &mut d[7..11],
+    );
+}
+
+/// Grid-following inverter (Appendix `app: GFL_IBR`): PLL (eq. `PLL`), set-point block
+/// (eq. `set_point_gen` with the physically consistent sign, see `sei_ibr::gfl`), current PI
+/// (eq. `I_controller`), LC filter. The set-point block divides by v_od; below 0.1·V₀ it
+/// holds the current at its 0.1·V₀ value (a current limit), so a collapsing voltage is
+/// simulated, not divided by zero.
+fn gfl<S: Scalar>(p: &GflParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
+    let eta = x[1];
+    let (gamd, gamq) = (x[2], x[3]);
+    let (ild, ilq, vod, voq) = (x[4], x[5], x[6], x[7]);
+    let wn = eta + voq * p.kpp + p.omega_0;
+    let v_floor = 0.1 * p.v0;
+    let vd = if vod.v() < v_floor {
+        S::c(v_floor)
+    } else {
+        vod
+    };
+    let ild_ref = S::c(2.0 / 3.0 * p.p_ref) / vd;
+    let ilq_ref = S::c(-2.0 / 3.0 * p.q_ref) / vd;
+    let vid = (ild_ref - ild) * p.kpc - ilq * (p.omega_0 * p.lf) + gamd * p.kic;
+    let viq = (ilq_ref - ilq) * p.kpc + ild * (p.omega_0 * p.lf) + gamq * p.kic;
+    d[0] = wn - wf;
+    d[1] = voq * p.kip;
+    d[2] = ild_ref - ild;
+    d[3] = ilq_ref - ilq;
+    lc_filter(
+        p.lf,
+        p.rf,
+        p.cf,
+        wn,
+        [ild, ilq],
+        [vod, voq],
+        [vid, viq],
+        t.i_out,
+        &mut d[4..8],
+    );
+}
+
+/// Droop-only grid-forming inverter: δ, P, Q with every faster state at steady state.
+fn droop<S: Scalar>(p: &GfmParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
+    let (p_inst, q_inst) = pq(t);
+    d[0] = -(x[1] * p.mp) + p.omega_0 - wf;
+    d[1] = (p_inst - x[1]) * p.omega_c;
+    d[2] = (q_inst - x[2]) * p.omega_c;
+}
