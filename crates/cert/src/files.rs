@@ -50,3 +50,16 @@ pub fn write_atomic(
         Overwrite::Refuse => tmp.persist_noclobber(path).map(|_| ()).map_err(|e| e.error),
     }
 }
+
+/// `println!` for the command-line tools: a line to standard output, and when the reader
+/// has gone (a closed pipe, `| head`) the program ends quietly with status 0 instead of
+/// panicking.
+#[macro_export]
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if writeln!(std::io::stdout(), $($t)*).is_err() {
+            std::process::exit(0);
+        }
+    }};
+}

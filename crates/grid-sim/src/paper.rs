@@ -5,7 +5,7 @@ use crate::model::System;
 use std::path::Path;
 
 /// Embedded scenarios: (name, scenario text).
-pub const CASES: [(&str, &str); 8] = [
+pub const CASES: [(&str, &str); 9] = [
     (
         "two-ibr",
         include_str!("../../../specs/scenarios/two-ibr.json"),
@@ -38,7 +38,44 @@ pub const CASES: [(&str, &str); 8] = [
         "two-ibr-noise-30db",
         include_str!("../../../specs/scenarios/two-ibr-noise-30db.json"),
     ),
+    (
+        "two-ibr-simplified",
+        include_str!("../../../specs/scenarios/two-ibr-simplified.json"),
+    ),
 ];
+
+/// Cases whose figure overlays another case (the seed's Fig. `detailVSsimple`):
+/// (case, the other case, column, figure stem).
+pub const COMPARISONS: [(&str, &str, &str, &str); 1] = [(
+    "two-ibr-simplified",
+    "two-ibr",
+    "IBR1.P",
+    "IBR1_P_detailed_vs_simplified",
+)];
+
+/// Runs an embedded case into `out` as `grid-sim run` would; a case in [`COMPARISONS`]
+/// also runs its other case and draws the overlay.
+pub fn reproduce(
+    name: &str,
+    opts: &crate::sim::SimOptions,
+    out: &Path,
+    progress: &mut dyn FnMut(f64),
+) -> Result<crate::output::Summary, String> {
+    let sys = load(name)?;
+    let (summary, trace) = crate::run::run_to_dir_keep(&sys, opts, out, progress)?;
+    for (case, other, column, stem) in COMPARISONS.iter().filter(|c| c.0 == name) {
+        let sys_b = load(other)?;
+        let trace_b = crate::sim::simulate(&sys_b, opts, &mut |_| {})?;
+        let svg = crate::plots::overlay(
+            &format!("{column}: {case} vs {other}"),
+            column,
+            [(&sys, &trace, *case), (&sys_b, &trace_b, *other)],
+        )?;
+        crate::run::write_file(out, &format!("{stem}.svg"), svg.as_bytes())?;
+        crate::run::write_file(out, &format!("{stem}.png"), &crate::plots::png(&svg)?)?;
+    }
+    Ok(summary)
+}
 
 /// Embedded files the scenarios reference, by the path they use.
 const FILES: [(&str, &str); 2] = [

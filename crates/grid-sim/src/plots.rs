@@ -1,11 +1,51 @@
-//! SVG figures that mirror the seed's: the terminal currents i_odq of each IBR, and each
-//! SEI-equipped IBR's produced power P with the SEI sources' P_v and P_c.
+//! Figures that mirror the seed's: the terminal currents i_odq of each IBR, and each
+//! SEI-equipped IBR's produced power P with the SEI sources' P_v and P_c. Drawn as SVG
+//! (plotters) and rendered to PNG by resvg with an embedded DejaVu Sans, so a PNG looks the
+//! same on every machine, with or without system fonts.
 
 use crate::model::System;
 use crate::sim::Trace;
 use plotters::prelude::*;
 
-fn figure(
+/// Width of a figure (px).
+const WIDTH: u32 = 1200;
+
+/// Min–max decimation to about two points per pixel column: in each of `buckets` equal
+/// time slices keep the first sample, the smallest and largest (in time order) and the
+/// last, so the drawn envelope of an oscillation is exactly the data's.
+fn decimate(t: &[f64], y: &[f64], buckets: usize) -> Vec<(f64, f64)> {
+    let n = t.len().min(y.len());
+    if n <= 4 * buckets {
+        return t.iter().copied().zip(y.iter().copied()).take(n).collect();
+    }
+    let mut out = Vec::with_capacity(4 * buckets);
+    let per = n.div_ceil(buckets);
+    for start in (0..n).step_by(per) {
+        let end = (start + per).min(n);
+        let (mut lo, mut hi) = (start, start);
+        for i in start..end {
+            if y[i] < y[lo] {
+                lo = i;
+            }
+            if y[i] > y[hi] {
+                hi = i;
+            }
+        }
+        let mut idx = [start, lo, hi, end - 1];
+        idx.sort_unstable();
+        let mut last = usize::MAX;
+        for i in idx {
+            if i != last {
+                out.push((t[i], y[i]));
+                last = i;
+            }
+        }
+    }
+    out
+}
+
+/// A line chart of `series` against t, as SVG text.
+pub fn figure(
     title: &str,
     t: &[f64],
     series: &[(&str, Vec<f64>, RGBColor)],
@@ -13,7 +53,7 @@ fn figure(
 ) -> Result<String, String> {
     let mut out = String::new();
     {
-        let root = SVGBackend::with_string(&mut out, (1200, 480)).into_drawing_area();
+        let root = SVGBackend::with_string(&mut out, (WIDTH, 480)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         let (t0, t1) = (
             t.first().copied().unwrap_or(0.0),
@@ -46,7 +86,7 @@ fn figure(
         for (name, ys, colour) in series {
             chart
                 .draw_series(LineSeries::new(
-                    t.iter().copied().zip(ys.iter().copied()),
+                    decimate(t, ys, WIDTH as usize),
                     colour.stroke_width(1),
                 ))
                 .map_err(|e| e.to_string())?
@@ -64,7 +104,27 @@ fn figure(
     Ok(out)
 }
 
-/// (file name, SVG text) for every figure of a run.
+/// Renders an SVG figure to PNG (deterministic: embedded font, no system state).
+pub fn png(svg: &str) -> Result<Vec<u8>, String> {
+    use resvg::{tiny_skia, usvg};
+    let mut opt = usvg::Options {
+        font_family: "DejaVu Sans".into(),
+        ..Default::default()
+    };
+    let db = opt.fontdb_mut();
+    db.load_font_data(dejavu::sans::regular().to_vec());
+    db.set_sans_serif_family("DejaVu Sans");
+    let tree = usvg::Tree::from_str(svg, &opt).map_err(|e| format!("figure SVG: {e}"))?;
+    let size = tree.size().to_int_size();
+    let mut pixmap = tiny_skia::Pixmap::new(size.width(), size.height())
+        .ok_or_else(|| "figure has an empty size".to_string())?;
+    resvg::render(&tree, tiny_skia::Transform::default(), &mut pixmap.as_mut());
+    pixmap
+        .encode_png()
+        .map_err(|e| format!("PNG encoding: {e}"))
+}
+
+/// (file stem, SVG text) for every figure of a run.
 pub fn figures(sys: &System, trace: &Trace) -> Result<Vec<(String, String)>, String> {
     let header = crate::output::header(sys);
     let col = |name: &str| header.iter().position(|h| h == name);
@@ -89,7 +149,7 @@ pub fn figures(sys: &System, trace: &Trace) -> Result<Vec<(String, String)>, Str
             &[("i_od", series(d), BLUE), ("i_oq", series(q), RED)],
             "A",
         )?;
-        out.push((format!("{}_i_odq.svg", ibr.name), svg));
+        out.push((format!("{}_i_odq", ibr.name), svg));
     }
     let powers = crate::output::power_series(sys, trace)?;
     for (k, ibr) in sys.ibrs.iter().enumerate() {
@@ -110,7 +170,33 @@ pub fn figures(sys: &System, trace: &Trace) -> Result<Vec<(String, String)>, Str
             ],
             "W",
         )?;
-        out.push((format!("{}_power.svg", ibr.name), svg));
+        out.push((format!("{}_power", ibr.name), svg));
     }
     Ok(out)
+}
+
+/// One column of two runs on the same time grid, overlaid (truncated to the shorter run).
+pub fn overlay(
+    title: &str,
+    column: &str,
+    runs: [(&System, &Trace, &str); 2],
+) -> Result<String, String> {
+    let mut series = Vec::new();
+    let n = runs.iter().map(|r| r.1.t.len()).min().unwrap_or(0);
+    for ((sys, trace, label), colour) in runs.iter().zip([BLUE, RED]) {
+        let c = crate::output::header(sys)
+            .iter()
+            .position(|h| h == column)
+            .ok_or_else(|| format!("{label}: no column {column}"))?;
+        let y: Vec<f64> = trace
+            .t
+            .iter()
+            .zip(&trace.x)
+            .take(n)
+            .map(|(t, x)| crate::output::signals(sys, *t, x)[c])
+            .collect();
+        series.push((*label, y, colour));
+    }
+    let t = &runs[0].1.t[..n];
+    figure(title, t, &series, column)
 }

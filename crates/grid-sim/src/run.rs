@@ -3,11 +3,11 @@
 
 use crate::model::System;
 use crate::output::{csv, summary, Summary};
-use crate::sim::{simulate, SimOptions};
+use crate::sim::{simulate, SimOptions, Trace};
 use sei_cert::files::{write_atomic, Overwrite};
 use std::path::Path;
 
-/// Simulates `sys` and writes `timeseries.csv`, `summary.json` and the SVG figures into
+/// Simulates `sys` and writes `timeseries.csv`, `summary.json` and the figures (SVG and PNG) into
 /// `out`. A run that stopped early still writes what it computed; its summary says why.
 pub fn run_to_dir(
     sys: &System,
@@ -15,23 +15,37 @@ pub fn run_to_dir(
     out: &Path,
     progress: &mut dyn FnMut(f64),
 ) -> Result<Summary, String> {
+    run_to_dir_keep(sys, opts, out, progress).map(|(s, _)| s)
+}
+
+/// Writes one file of a run's directory atomically.
+pub fn write_file(out: &Path, name: &str, bytes: &[u8]) -> Result<(), String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let p = out.join(name);
+    write_atomic(&p, bytes, 0o644, Overwrite::Replace)
+        .map_err(|e| format!("{}: cannot write: {e}", p.display()))
+}
+
+/// As [`run_to_dir`], also returning the sampled trace.
+pub fn run_to_dir_keep(
+    sys: &System,
+    opts: &SimOptions,
+    out: &Path,
+    progress: &mut dyn FnMut(f64),
+) -> Result<(Summary, Trace), String> {
     let trace = simulate(sys, opts, progress)?;
     let s = summary(sys, &trace)?;
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
-    let w = |name: &str, text: &str| {
-        let p = out.join(name);
-        write_atomic(&p, text.as_bytes(), 0o644, Overwrite::Replace)
-            .map_err(|e| format!("{}: cannot write: {e}", p.display()))
-    };
-    w("timeseries.csv", &csv(sys, &trace)?)?;
+    let w = |name: &str, bytes: &[u8]| write_file(out, name, bytes);
+    w("timeseries.csv", csv(sys, &trace)?.as_bytes())?;
     w(
         "summary.json",
-        &(serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n"),
+        (serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n").as_bytes(),
     )?;
     if !trace.t.is_empty() {
-        for (name, svg) in crate::plots::figures(sys, &trace)? {
-            w(&name, &svg)?;
+        for (stem, svg) in crate::plots::figures(sys, &trace)? {
+            w(&format!("{stem}.svg"), svg.as_bytes())?;
+            w(&format!("{stem}.png"), &crate::plots::png(&svg)?)?;
         }
     }
-    Ok(s)
+    Ok((s, trace))
 }

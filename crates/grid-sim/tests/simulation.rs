@@ -83,11 +83,30 @@ fn seis_make_the_oscillation_decay_at_the_predicted_rate() {
     }
 }
 
+/// Every file a run writes (CSV, summary, SVG and PNG figures) is the same, byte for
+/// byte, run after run.
 #[test]
 fn same_scenario_same_bytes() {
-    let (sys, a) = run("two-ibr-sei");
-    let (_, b) = run("two-ibr-sei");
-    assert_eq!(csv(&sys, &a).unwrap(), csv(&sys, &b).unwrap());
+    let mut sys = load("two-ibr-sei");
+    sys.t_end = 0.6;
+    let dir = tempfile::tempdir().unwrap();
+    let opts = SimOptions::default();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    grid_sim::run::run_to_dir(&sys, &opts, &a, &mut |_| {}).unwrap();
+    grid_sim::run::run_to_dir(&sys, &opts, &b, &mut |_| {}).unwrap();
+    let mut names: Vec<_> = std::fs::read_dir(&a)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    names.sort();
+    assert!(names.len() >= 6, "{names:?}");
+    for n in names {
+        assert_eq!(
+            std::fs::read(a.join(&n)).unwrap(),
+            std::fs::read(b.join(&n)).unwrap(),
+            "{n:?} differs"
+        );
+    }
 }
 
 /// The seed's energy table (two IBRs with SEIs): steady-state rows 1.5–2 s, E_n within 15%
@@ -200,12 +219,40 @@ fn reproduce_runs_the_embedded_cases_and_draws_figures() {
         "IBR2_i_odq.svg",
         "IBR1_power.svg",
         "IBR2_power.svg",
+        "IBR1_i_odq.png",
+        "IBR1_power.png",
     ] {
         let p = out.join(f);
         assert!(p.exists(), "{f} missing");
         if f.ends_with(".svg") {
             assert!(std::fs::read_to_string(&p).unwrap().starts_with("<svg"));
         }
+        if f.ends_with(".png") {
+            let b = std::fs::read(&p).unwrap();
+            assert!(b.starts_with(b"\x89PNG\r\n\x1a\n"), "{f} is not a PNG");
+            // 1200 x 480 px (IHDR width and height, big-endian)
+            assert_eq!(&b[16..24], &[0, 0, 4, 176, 0, 0, 1, 224]);
+        }
+    }
+    // Case 6 draws the seed's detailed-vs-simplified figure.
+    let simp = dir.path().join("simp");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .args([
+            "reproduce",
+            "two-ibr-simplified",
+            "--out",
+            simp.to_str().unwrap(),
+            "--output-step",
+            "1e-3",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "IBR1_P_detailed_vs_simplified.svg",
+        "IBR1_P_detailed_vs_simplified.png",
+    ] {
+        assert!(simp.join(f).exists(), "{f} missing");
     }
     // the embedded case is the committed scenario file
     let embedded = grid_sim::paper::load("two-ibr").unwrap();

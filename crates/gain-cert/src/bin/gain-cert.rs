@@ -144,7 +144,7 @@ fn print_one_or_many<T: serde::Serialize>(items: &[T]) {
         [one] => serde_json::json!(one),
         many => serde_json::json!(many),
     };
-    println!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+    sei_cert::outln!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
 }
 
 fn valid_name(name: &str) -> bool {
@@ -197,9 +197,9 @@ fn run(cli: Cli) -> Result<()> {
                 use std::os::unix::fs::PermissionsExt;
                 let _ = std::fs::set_permissions(&pp, std::fs::Permissions::from_mode(0o644));
             }
-            println!("secret key: {} (mode 0600, keep it private)", kp.display());
-            println!("public key: {}", pp.display());
-            println!("key id:     {}", key.key_id());
+            sei_cert::outln!("secret key: {} (mode 0600, keep it private)", kp.display());
+            sei_cert::outln!("public key: {}", pp.display());
+            sei_cert::outln!("key id:     {}", key.key_id());
         }
         Cmd::Model { ibr, out } => {
             let p = io::read_ibr(&ibr)?;
@@ -217,7 +217,7 @@ fn run(cli: Cli) -> Result<()> {
                 &out,
                 &(serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"),
             )?;
-            println!(
+            sei_cert::outln!(
                 "wrote {} ({} states, private: it is the manufacturer's model)",
                 out.display(),
                 sys.nstates()
@@ -271,12 +271,12 @@ fn run(cli: Cli) -> Result<()> {
             let opening = opening.unwrap_or_else(|| out.with_extension("opening.json"));
             io::write_private(&opening, &issued.opening)?;
             io::write_public(&out, &issued.certificate)?;
-            println!(
+            sei_cert::outln!(
                 "certificate: {} (gamma = {} ohm)",
                 out.display(),
                 issued.payload.gamma
             );
-            println!(
+            sei_cert::outln!(
                 "opening:     {} (secret: keep it to open the model commitment to an auditor)",
                 opening.display()
             );
@@ -299,7 +299,7 @@ fn run(cli: Cli) -> Result<()> {
                 None => OffsetDateTime::now_utc(),
             };
             let v = check::verify_file(&cert, &keys, now)?;
-            println!(
+            sei_cert::outln!(
                 "valid: {} — product \"{}\", issuer \"{}\", gamma = {} ohm, key id {}",
                 cert.display(),
                 v.payload.product,
@@ -326,7 +326,7 @@ fn run(cli: Cli) -> Result<()> {
                 print_one_or_many(&checks);
             } else {
                 for c in &checks {
-                    println!(
+                    sei_cert::outln!(
                         "{}{}",
                         c.name
                             .as_ref()
@@ -346,7 +346,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Paper { json } => {
             let rows = gain_cert::paper::reproduce()?;
             if json {
-                println!(
+                sei_cert::outln!(
                     "{}",
                     serde_json::to_string_pretty(&rows).unwrap_or_default()
                 );
@@ -356,7 +356,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Inspect { cert } => {
             eprintln!("note: inspect does not verify the signature; use `gain-cert verify`");
-            println!("{}", check::inspect_file(&cert)?);
+            sei_cert::outln!("{}", check::inspect_file(&cert)?);
         }
         Cmd::Audit {
             cert,
@@ -369,7 +369,7 @@ fn run(cli: Cli) -> Result<()> {
             let models = io::read_models(&model, usize::MAX)?;
             let text = io::read_text(&opening)?;
             if issue::audit(&opening, &text, &v.payload, &models)? {
-                println!("the opening and the model match the certificate's commitment");
+                sei_cert::outln!("the opening and the model match the certificate's commitment");
             } else {
                 return Err(Error::Refused {
                     path: cert,

@@ -32,7 +32,7 @@ enum Cmd {
         #[arg(long)]
         atol: Option<f64>,
     },
-    /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone, two-ibr-cpl, two-ibr-cpl-sei, two-ibr-noise-50db, two-ibr-noise-30db).
+    /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone, two-ibr-cpl, two-ibr-cpl-sei, two-ibr-noise-50db, two-ibr-noise-30db, two-ibr-simplified).
     Reproduce {
         name: String,
         #[arg(long)]
@@ -92,7 +92,7 @@ fn report(r: Result<grid_sim::output::Summary, String>, out: &std::path::Path) -
                         )
                     })
                     .collect();
-                println!(
+                sei_cert::outln!(
                     "stage [{:.3}, {:.3}] s: {} (max Re λ {:+.4}); envelope growth {}",
                     st.t_start,
                     st.t_end,
@@ -102,12 +102,12 @@ fn report(r: Result<grid_sim::output::Summary, String>, out: &std::path::Path) -
                 );
             }
             for e in s.energy.iter().filter(|e| e.e_vn != 0.0 || e.e_cn != 0.0) {
-                println!(
+                sei_cert::outln!(
                     "energy {} [{:.2}, {:.2}] s: E = {:.1} J, E_c = {:.2} J, E_v = {:.2} J, |E_I/E| = {:.2}%",
                     e.ibr, e.t_start, e.t_end, e.e_n, e.e_cn, e.e_vn, e.ratio_percent
                 );
             }
-            println!(
+            sei_cert::outln!(
                 "{} steps, {} samples -> {}",
                 s.steps,
                 s.samples,
@@ -164,7 +164,7 @@ fn main() -> ExitCode {
                     ..d
                 };
                 with_progress(&sys, |tick| {
-                    grid_sim::run::run_to_dir(&sys, &opts, &out, tick)
+                    grid_sim::paper::reproduce(&name, &opts, &out, tick)
                 })
             });
             report(r, &out)
@@ -180,14 +180,20 @@ fn main() -> ExitCode {
             match r {
                 Ok(a) => {
                     if json {
-                        println!("{}", serde_json::to_string_pretty(&a).unwrap_or_default());
+                        sei_cert::outln!(
+                            "{}",
+                            serde_json::to_string_pretty(&a).unwrap_or_default()
+                        );
                     } else {
                         for isl in &a.islands {
-                            println!("island {:?}: {:.6} Hz", isl.buses, isl.freq_hz);
+                            sei_cert::outln!("island {:?}: {:.6} Hz", isl.buses, isl.freq_hz);
                         }
-                        println!(
+                        sei_cert::outln!(
                             "{:>14} {:>14} {:>9} {:>10}  dominant states",
-                            "re", "im", "damping", "freq (Hz)"
+                            "re",
+                            "im",
+                            "damping",
+                            "freq (Hz)"
                         );
                         for m in &a.eigenvalues {
                             let dom: Vec<String> = m
@@ -196,7 +202,7 @@ fn main() -> ExitCode {
                                 .take(3)
                                 .map(|p| format!("{} {:.2}", p.state, p.factor))
                                 .collect();
-                            println!(
+                            sei_cert::outln!(
                                 "{:>14.4} {:>14.4} {:>9.4} {:>10.3}  {}{}",
                                 m.re,
                                 m.im,
@@ -210,9 +216,10 @@ fn main() -> ExitCode {
                                 }
                             );
                         }
-                        println!(
+                        sei_cert::outln!(
                             "stable: {} (max real part {:.4} 1/s, angle references excluded)",
-                            a.stable, a.max_real_eig
+                            a.stable,
+                            a.max_real_eig
                         );
                     }
                     ExitCode::SUCCESS

@@ -135,9 +135,9 @@ fn run(cli: Cli) -> Result<i32> {
             if json {
                 print!("{}", pretty(&c));
             } else {
-                println!("feasible: {}", c.feasible);
+                sei_cert::outln!("feasible: {}", c.feasible);
                 if let Some(s) = c.sigma {
-                    println!(
+                    sei_cert::outln!(
                         "sigma = 0.5 (1/beta + alpha/kappa) = {s:.6} S{}",
                         if c.feasible {
                             ""
@@ -147,7 +147,7 @@ fn run(cli: Cli) -> Result<i32> {
                     );
                 }
                 for k in &c.constraints {
-                    println!(
+                    sei_cert::outln!(
                         "  {:<22} slack {:+.6e} (relative {:+.3e})  {}",
                         k.name,
                         k.slack,
@@ -156,7 +156,7 @@ fn run(cli: Cli) -> Result<i32> {
                     );
                 }
                 if !c.failing.is_empty() {
-                    println!("violated: {}", c.failing.join(", "));
+                    sei_cert::outln!("violated: {}", c.failing.join(", "));
                 }
             }
             Ok(if c.feasible { 0 } else { 1 })
@@ -245,7 +245,7 @@ fn run(cli: Cli) -> Result<i32> {
                 if json {
                     print!("{}", pretty(d));
                 } else {
-                    println!(
+                    sei_cert::outln!(
                         "{}: {} ({}): gamma = {} ohm -> alpha = {:.6e}, beta = {:.6}, kappa = {:.6}, sigma = {:.6} S, effort = {:.4} [{}]",
                         r.out.display(),
                         d.certificate.product,
@@ -293,11 +293,13 @@ fn run(cli: Cli) -> Result<i32> {
             if json {
                 print!("{}", pretty(&rows));
             } else {
-                println!(
+                sei_cert::outln!(
                     "gamma = {} ohm ({}); least-effort sigma = {s0:.6} S (effort {:.4})",
-                    t.provenance.gamma, t.provenance.product, best.effort
+                    t.provenance.gamma,
+                    t.provenance.product,
+                    best.effort
                 );
-                println!(
+                sei_cert::outln!(
                     "{:>12} | {:>10} {:>10} {:>10} {:>8} | {:>10} {:>10} {:>10} {:>8}",
                     "sigma (S)",
                     "alpha",
@@ -309,10 +311,10 @@ fn run(cli: Cli) -> Result<i32> {
                     "kappa",
                     "effort"
                 );
-                println!("{:>12} | {:^42} | {:^42}", "", "min-effort", "paper rule");
+                sei_cert::outln!("{:>12} | {:^42} | {:^42}", "", "min-effort", "paper rule");
                 for r in &rows {
                     let (m, p) = (&r.min_effort, &r.paper);
-                    println!(
+                    sei_cert::outln!(
                         "{:>12.6} | {:>10.3e} {:>10.5} {:>10.5} {:>8.4} | {:>10.3e} {:>10.5} {:>10.5} {:>8.4}",
                         r.sigma, m.alpha, m.beta, m.kappa, m.effort, p.alpha, p.beta, p.kappa, p.effort
                     );
@@ -339,7 +341,7 @@ fn run(cli: Cli) -> Result<i32> {
             if json {
                 print!("{}", pretty(&idx));
             } else {
-                println!(
+                sei_cert::outln!(
                     "network passivity index = lambda_Rmin / lambda_Cmax = {:.6} / {:.6} = {:.6} S ({} nodes, {} branches; smallest r on {})",
                     idx.lambda_r_min, idx.lambda_c_max, idx.passivity_index, idx.nodes, idx.branches, idx.limiting_branch
                 );
