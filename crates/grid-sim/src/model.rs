@@ -178,6 +178,8 @@ pub struct System {
     offsets: Vec<usize>,
     /// Number of IBR states.
     n_ibr_states: usize,
+    /// Buses with a constant-power load at some time.
+    cpl_buses: Vec<usize>,
 }
 
 /// The network in force during a stage: which lines are closed, which IBRs connected, and
@@ -488,7 +490,11 @@ impl System {
             record: None,
             offsets,
             n_ibr_states,
+            cpl_buses: Vec::new(),
         };
+        sys.cpl_buses = (0..sys.buses.len())
+            .filter(|&b| sys.buses[b].cpl.is_some())
+            .collect();
         for (i, w) in sim.energy_windows.iter().enumerate() {
             if !(w[0].is_finite()
                 && w[1].is_finite()
@@ -584,10 +590,8 @@ impl System {
     }
 
     /// Buses with a constant-power load at some time, in order; their filter states come last.
-    pub fn cpl_buses(&self) -> Vec<usize> {
-        (0..self.buses.len())
-            .filter(|&b| self.buses[b].cpl.is_some())
-            .collect()
+    pub fn cpl_buses(&self) -> &[usize] {
+        &self.cpl_buses
     }
 
     /// State index of the filtered voltage of the c-th constant-power-load bus.
@@ -610,7 +614,7 @@ impl System {
             }
         }
         for b in self.cpl_buses() {
-            v.push(format!("bus {}.V_f", self.buses[b].name));
+            v.push(format!("bus {}.V_f", self.buses[*b].name));
         }
         v
     }

@@ -1,17 +1,16 @@
 //! What a run writes: named time series (CSV) and a per-stage summary (JSON).
 
 use crate::analysis::{analyse, sei_refs};
-use crate::model::{IbrModel, SeiRef, System};
+use crate::model::{IbrModel, SeiRef, System, Topology};
 use crate::sim::{boundaries, Trace};
 use serde::Serialize;
 
-/// Values of the columns of [`header`] at time t, state x: per IBR its terminal current
-/// into the IBR `i_od, i_oq` (grid side of the SEI, own frame), terminal voltage
+/// Values of the columns of [`header`] at state x in topology `topo`: per IBR its terminal
+/// current into the IBR `i_od, i_oq` (grid side of the SEI, own frame), terminal voltage
 /// `v_od, v_oq`, `P, Q` (the filtered measurements of a GFM; the instantaneous values of a
 /// GFL) and `omega`; then every line's current.
-pub fn signals(sys: &System, t: f64, x: &[f64]) -> Vec<f64> {
-    let topo = sys.topology_at(t);
-    let net = sys.network(&topo, x);
+pub fn signals_in(sys: &System, topo: &Topology, x: &[f64]) -> Vec<f64> {
+    let net = sys.network(topo, x);
     let none = vec![None; sys.ibrs.len()];
     let mut v = Vec::new();
     for (k, ibr) in sys.ibrs.iter().enumerate() {
@@ -40,6 +39,11 @@ pub fn signals(sys: &System, t: f64, x: &[f64]) -> Vec<f64> {
     v
 }
 
+/// [`signals_in`] at time t (the topology in force then).
+pub fn signals(sys: &System, t: f64, x: &[f64]) -> Vec<f64> {
+    signals_in(sys, &sys.topology_at(t), x)
+}
+
 /// The column names matching [`signals`].
 pub fn header(sys: &System) -> Vec<String> {
     let mut h = Vec::new();
@@ -55,8 +59,9 @@ pub fn header(sys: &System) -> Vec<String> {
     h
 }
 
-/// Every column a run can write, `t` excluded: [`header`], then per IBR `P_out` and, with
-/// an SEI, `P_v` and `P_c`.
+/// Every column a run can write, `t` excluded: [`header`], then per IBR `P_out` (produced,
+/// 3/2 v·i_out) and, with an SEI, `P_v` (consumed by its series voltage source, 3/2 v''·i_g)
+/// and `P_c` (consumed by its shunt current source, −3/2 v·i'').
 pub fn all_columns(sys: &System) -> Vec<String> {
     let mut h = header(sys);
     for ibr in &sys.ibrs {
@@ -78,46 +83,97 @@ pub fn column_matches(pattern: &str, column: &str) -> bool {
     }
 }
 
-/// The time series as CSV text: `t`, then the columns of [`all_columns`] that
-/// `simulation.record` selects (all by default), in that order. Full precision.
-pub fn csv(sys: &System, trace: &Trace) -> Result<String, String> {
+/// Every column of [`all_columns`] at every sample, computed once per run and shared by
+/// the CSV, the summary and the figures.
+#[derive(Clone, Debug)]
+pub struct Table {
+    pub columns: Vec<String>,
+    pub t: Vec<f64>,
+    pub rows: Vec<Vec<f64>>,
+}
+
+impl Table {
+    /// Index of a column.
+    pub fn col(&self, name: &str) -> Option<usize> {
+        self.columns.iter().position(|c| c == name)
+    }
+
+    /// One column over all samples.
+    pub fn series(&self, c: usize) -> Vec<f64> {
+        self.rows.iter().map(|r| r[c]).collect()
+    }
+}
+
+/// Builds the [`Table`] of a trace.
+pub fn table(sys: &System, trace: &Trace) -> Result<Table, String> {
     let timeline = RefTimeline::new(sys)?;
-    let cols = all_columns(sys);
-    let keep: Vec<bool> = cols
-        .iter()
-        .map(|c| {
+    let stages = sys.stages();
+    let mut rows = Vec::with_capacity(trace.t.len());
+    for (t, x) in trace.t.iter().zip(&trace.x) {
+        let topo = stages
+            .iter()
+            .rev()
+            .find(|(ts, _)| *ts <= *t)
+            .map_or(&stages[0].1, |s| &s.1);
+        let mut row = signals_in(sys, topo, x);
+        let net = sys.network(topo, x);
+        let refs = timeline.at(*t);
+        for (k, ibr) in sys.ibrs.iter().enumerate() {
+            let p = powers(sys, k, x, &net, refs);
+            row.push(p[0]);
+            if ibr.sei.is_some() {
+                row.extend([p[2], p[1]]);
+            }
+        }
+        rows.push(row);
+    }
+    Ok(Table {
+        columns: all_columns(sys),
+        t: trace.t.clone(),
+        rows,
+    })
+}
+
+/// The time series as CSV text: `t`, then the columns of [`all_columns`] that
+/// `simulation.record` selects (all by default), in that order. Full precision (the
+/// shortest decimal that reads back to the same `f64`).
+pub fn csv_of(sys: &System, table: &Table) -> String {
+    let keep: Vec<usize> = (0..table.columns.len())
+        .filter(|&c| {
             sys.record
                 .as_ref()
-                .is_none_or(|r| r.iter().any(|p| column_matches(p, c)))
+                .is_none_or(|r| r.iter().any(|p| column_matches(p, &table.columns[c])))
         })
         .collect();
     let mut s = String::from("t");
-    for (c, k) in cols.iter().zip(&keep) {
-        if *k {
-            s.push(',');
-            s.push_str(c);
-        }
+    for &c in &keep {
+        s.push(',');
+        s.push_str(&table.columns[c]);
     }
     s.push('\n');
-    for (t, x) in trace.t.iter().zip(&trace.x) {
-        s.push_str(&format!("{t}"));
-        let mut vals = signals(sys, *t, x);
-        let refs = timeline.at(*t);
-        for (k, ibr) in sys.ibrs.iter().enumerate() {
-            let p = powers(sys, k, *t, x, refs);
-            vals.push(p[0]);
-            if ibr.sei.is_some() {
-                vals.extend([p[2], p[1]]);
-            }
+    let mut buf = ryu::Buffer::new();
+    let mut num = |s: &mut String, v: f64| {
+        if v == v.trunc() && v.abs() < 1e15 {
+            // ryu writes "1.0"; integral values are written as integers.
+            s.push_str(&format!("{}", v as i64));
+        } else {
+            s.push_str(buf.format(v));
         }
-        for (v, k) in vals.iter().zip(&keep) {
-            if *k {
-                s.push_str(&format!(",{v}"));
-            }
+    };
+    for (t, row) in table.t.iter().zip(&table.rows) {
+        num(&mut s, *t);
+        for &c in &keep {
+            s.push(',');
+            num(&mut s, row[c]);
         }
         s.push('\n');
     }
-    Ok(s)
+    s
+}
+
+/// [`csv_of`] of a trace's [`table`].
+pub fn csv(sys: &System, trace: &Trace) -> Result<String, String> {
+    Ok(csv_of(sys, &table(sys, trace)?))
 }
 
 /// Envelope trend of one IBR's terminal current magnitude over a stage.
@@ -156,17 +212,14 @@ pub struct Energy {
 }
 
 /// Instantaneous powers (W) of IBR k: (P_n produced, P_cn shunt consumed, P_vn series consumed).
-fn powers(sys: &System, k: usize, t: f64, x: &[f64], refs: &[Option<SeiRef>]) -> [f64; 3] {
-    let topo = sys.topology_at(t);
-    let net = sys.network(&topo, x);
-    let none;
-    let refs = if refs.len() == sys.ibrs.len() {
-        refs
-    } else {
-        none = vec![None; sys.ibrs.len()];
-        &none
-    };
-    let t = sys.terminal_at(k, x, &net, refs);
+fn powers(
+    sys: &System,
+    k: usize,
+    x: &[f64],
+    net: &crate::dynamics::Network<f64>,
+    refs: &[Option<SeiRef>],
+) -> [f64; 3] {
+    let t = sys.terminal_at(k, x, net, refs);
     let dot = |a: [f64; 2], b: [f64; 2]| 1.5 * (a[0] * b[0] + a[1] * b[1]);
     [
         dot(t.v, t.i_out),
@@ -198,20 +251,23 @@ impl RefTimeline {
     }
 }
 
-/// SEI energies over `windows`, trapezoidal rule on the samples.
-pub fn energies(sys: &System, trace: &Trace, windows: &[[f64; 2]]) -> Result<Vec<Energy>, String> {
-    let timeline = RefTimeline::new(sys)?;
-    let refs_at = |t: f64| timeline.at(t);
+/// SEI energies over `windows`, trapezoidal rule on the samples of the table's `P_out`,
+/// `P_c` and `P_v` columns.
+pub fn energies(sys: &System, table: &Table, windows: &[[f64; 2]]) -> Vec<Energy> {
     let mut out = Vec::new();
     for w in windows {
-        for k in 0..sys.ibrs.len() {
+        for ibr in &sys.ibrs {
+            let cols: Vec<Option<usize>> = ["P_out", "P_c", "P_v"]
+                .iter()
+                .map(|c| table.col(&format!("{}.{c}", ibr.name)))
+                .collect();
             let mut e = [0.0f64; 3];
             let mut prev: Option<(f64, [f64; 3])> = None;
-            for (t, x) in trace.t.iter().zip(&trace.x) {
+            for (t, row) in table.t.iter().zip(&table.rows) {
                 if *t < w[0] || *t > w[1] {
                     continue;
                 }
-                let p = powers(sys, k, *t, x, refs_at(*t));
+                let p = [0, 1, 2].map(|j| cols[j].map_or(0.0, |c| row[c]));
                 if let Some((tp, pp)) = prev {
                     for j in 0..3 {
                         e[j] += 0.5 * (p[j] + pp[j]) * (t - tp);
@@ -220,7 +276,7 @@ pub fn energies(sys: &System, trace: &Trace, windows: &[[f64; 2]]) -> Result<Vec
                 prev = Some((*t, p));
             }
             out.push(Energy {
-                ibr: sys.ibrs[k].name.clone(),
+                ibr: ibr.name.clone(),
                 t_start: w[0],
                 t_end: w[1],
                 e_n: e[0],
@@ -234,35 +290,7 @@ pub fn energies(sys: &System, trace: &Trace, windows: &[[f64; 2]]) -> Result<Vec
             });
         }
     }
-    Ok(out)
-}
-
-/// Power series of one IBR over the samples (W).
-#[derive(Clone, Debug, Default)]
-pub struct PowerSeries {
-    /// Produced by the IBR.
-    pub p_out: Vec<f64>,
-    /// Consumed by the SEI's series voltage source.
-    pub p_v: Vec<f64>,
-    /// Consumed by the SEI's shunt current source.
-    pub p_c: Vec<f64>,
-}
-
-/// Per IBR: its [`PowerSeries`].
-pub fn power_series(sys: &System, trace: &Trace) -> Result<Vec<PowerSeries>, String> {
-    let timeline = RefTimeline::new(sys)?;
-    Ok((0..sys.ibrs.len())
-        .map(|k| {
-            let mut s = PowerSeries::default();
-            for (t, x) in trace.t.iter().zip(&trace.x) {
-                let p = powers(sys, k, *t, x, timeline.at(*t));
-                s.p_out.push(p[0]);
-                s.p_v.push(p[2]);
-                s.p_c.push(p[1]);
-            }
-            s
-        })
-        .collect())
+    out
 }
 
 /// One topology stage.
@@ -290,21 +318,28 @@ pub struct Summary {
 
 const WINDOW: f64 = 0.05;
 
-fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope {
-    let mag = |t: f64, x: &[f64]| {
-        let i = sys.network(&sys.topology_at(t), x).i_g[k];
-        i[0].hypot(i[1])
-    };
+/// |i_o| of IBR `k` at every sample.
+fn current_magnitude(sys: &System, table: &Table, k: usize) -> Vec<f64> {
+    let name = &sys.ibrs[k].name;
+    match (
+        table.col(&format!("{name}.i_od")),
+        table.col(&format!("{name}.i_oq")),
+    ) {
+        (Some(d), Some(q)) => table.rows.iter().map(|r| r[d].hypot(r[q])).collect(),
+        _ => vec![0.0; table.rows.len()],
+    }
+}
+
+fn envelope(sys: &System, table: &Table, k: usize, ta: f64, tb: f64) -> Envelope {
+    let mags = current_magnitude(sys, table, k);
+    let samples = || table.t.iter().copied().zip(mags.iter().copied());
     let mut windows: Vec<(f64, f64)> = Vec::new();
     let nw = ((tb - ta) / WINDOW).floor() as usize;
     for w in 0..nw {
         let (wa, wb) = (ta + w as f64 * WINDOW, ta + (w + 1) as f64 * WINDOW);
-        let vals: Vec<f64> = trace
-            .t
-            .iter()
-            .zip(&trace.x)
-            .filter(|(t, _)| **t >= wa && **t < wb)
-            .map(|(t, x)| mag(*t, x))
+        let vals: Vec<f64> = samples()
+            .filter(|(t, _)| *t >= wa && *t < wb)
+            .map(|(_, m)| m)
             .collect();
         if vals.len() < 2 {
             continue;
@@ -315,13 +350,7 @@ fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope
     }
     // Skip the first window (the switching transient itself) in the fit, and report no trend
     // when the oscillation is below 1e-6 of the current itself (numerically constant).
-    let level = trace
-        .t
-        .iter()
-        .zip(&trace.x)
-        .map(|(t, x)| mag(*t, x))
-        .fold(0.0, f64::max)
-        .max(1e-12);
+    let level = mags.iter().copied().fold(0.0, f64::max).max(1e-12);
     let pts: Vec<(f64, f64)> = windows
         .iter()
         .skip(1)
@@ -341,13 +370,7 @@ fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope
         None
     };
     // Step response metrics on |i_o| over the stage.
-    let series: Vec<(f64, f64)> = trace
-        .t
-        .iter()
-        .zip(&trace.x)
-        .filter(|(t, _)| **t >= ta && **t <= tb)
-        .map(|(t, x)| (*t, mag(*t, x)))
-        .collect();
+    let series: Vec<(f64, f64)> = samples().filter(|(t, _)| *t >= ta && *t <= tb).collect();
     let tail: Vec<f64> = series
         .iter()
         .filter(|(t, _)| *t >= tb - WINDOW)
@@ -384,8 +407,13 @@ fn envelope(sys: &System, trace: &Trace, k: usize, ta: f64, tb: f64) -> Envelope
     }
 }
 
-/// Stage verdicts (eigenvalues) and envelope trends (time series).
+/// Stage verdicts (eigenvalues) and envelope trends (time series) of a trace's [`table`].
 pub fn summary(sys: &System, trace: &Trace) -> Result<Summary, String> {
+    summary_of(sys, trace, &table(sys, trace)?)
+}
+
+/// [`summary`] from an already built table.
+pub fn summary_of(sys: &System, trace: &Trace, table: &Table) -> Result<Summary, String> {
     let mut times = sys.stage_times();
     times.push(sys.t_end);
     times.dedup();
@@ -402,7 +430,7 @@ pub fn summary(sys: &System, trace: &Trace) -> Result<Summary, String> {
             stable: a.stable,
             max_real_eig: a.max_real_eig,
             envelopes: (0..sys.ibrs.len())
-                .map(|k| envelope(sys, trace, k, ta, tb))
+                .map(|k| envelope(sys, table, k, ta, tb))
                 .collect(),
         });
     }
@@ -411,7 +439,7 @@ pub fn summary(sys: &System, trace: &Trace) -> Result<Summary, String> {
     } else {
         sys.energy_windows.clone()
     };
-    let energy = energies(sys, trace, &windows)?;
+    let energy = energies(sys, table, &windows);
     Ok(Summary {
         scenario: sys.name.clone(),
         stages,

@@ -4,6 +4,7 @@
 //! same on every machine, with or without system fonts.
 
 use crate::model::System;
+use crate::output::Table;
 use crate::sim::Trace;
 use plotters::prelude::*;
 
@@ -124,49 +125,44 @@ pub fn png(svg: &str) -> Result<Vec<u8>, String> {
         .map_err(|e| format!("PNG encoding: {e}"))
 }
 
-/// (file stem, SVG text) for every figure of a run.
-pub fn figures(sys: &System, trace: &Trace) -> Result<Vec<(String, String)>, String> {
-    let header = crate::output::header(sys);
-    let col = |name: &str| header.iter().position(|h| h == name);
-    let rows: Vec<Vec<f64>> = trace
-        .t
-        .iter()
-        .zip(&trace.x)
-        .map(|(t, x)| crate::output::signals(sys, *t, x))
-        .collect();
-    let series = |c: usize| rows.iter().map(|r| r[c]).collect::<Vec<f64>>();
+/// (file stem, SVG text) for every figure of a run, from its [`Table`].
+pub fn figures(sys: &System, table: &Table) -> Result<Vec<(String, String)>, String> {
     let mut out = Vec::new();
     for ibr in &sys.ibrs {
         let (Some(d), Some(q)) = (
-            col(&format!("{}.i_od", ibr.name)),
-            col(&format!("{}.i_oq", ibr.name)),
+            table.col(&format!("{}.i_od", ibr.name)),
+            table.col(&format!("{}.i_oq", ibr.name)),
         ) else {
             continue;
         };
         let svg = figure(
             &format!("{}: terminal current i_odq ({})", ibr.name, sys.name),
-            &trace.t,
-            &[("i_od", series(d), BLUE), ("i_oq", series(q), RED)],
+            &table.t,
+            &[
+                ("i_od", table.series(d), BLUE),
+                ("i_oq", table.series(q), RED),
+            ],
             "A",
         )?;
         out.push((format!("{}_i_odq", ibr.name), svg));
     }
-    let powers = crate::output::power_series(sys, trace)?;
-    for (k, ibr) in sys.ibrs.iter().enumerate() {
-        if ibr.sei.is_none() {
-            continue;
-        }
-        let p = &powers[k];
+    for ibr in sys.ibrs.iter().filter(|i| i.sei.is_some()) {
+        let col = |c: &str| {
+            table
+                .col(&format!("{}.{c}", ibr.name))
+                .map(|i| table.series(i))
+                .ok_or_else(|| format!("no column {}.{c}", ibr.name))
+        };
         let svg = figure(
             &format!(
                 "{}: produced power P and SEI powers P_v, P_c ({})",
                 ibr.name, sys.name
             ),
-            &trace.t,
+            &table.t,
             &[
-                ("P", p.p_out.clone(), BLUE),
-                ("P_v", p.p_v.clone(), RED),
-                ("P_c", p.p_c.clone(), GREEN),
+                ("P", col("P_out")?, BLUE),
+                ("P_v", col("P_v")?, RED),
+                ("P_c", col("P_c")?, GREEN),
             ],
             "W",
         )?;

@@ -2,7 +2,7 @@
 //! directory (each file atomically).
 
 use crate::model::System;
-use crate::output::{csv, summary, Summary};
+use crate::output::{csv_of, summary_of, table, Summary};
 use crate::sim::{simulate, SimOptions, Trace};
 use sei_cert::files::{write_atomic, Overwrite};
 use std::path::Path;
@@ -34,15 +34,16 @@ pub fn run_to_dir_keep(
     progress: &mut dyn FnMut(f64),
 ) -> Result<(Summary, Trace), String> {
     let trace = simulate(sys, opts, progress)?;
-    let s = summary(sys, &trace)?;
+    let table = table(sys, &trace)?;
+    let s = summary_of(sys, &trace, &table)?;
     let w = |name: &str, bytes: &[u8]| write_file(out, name, bytes);
-    w("timeseries.csv", csv(sys, &trace)?.as_bytes())?;
+    w("timeseries.csv", csv_of(sys, &table).as_bytes())?;
     w(
         "summary.json",
         (serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n").as_bytes(),
     )?;
     if !trace.t.is_empty() {
-        for (stem, svg) in crate::plots::figures(sys, &trace)? {
+        for (stem, svg) in crate::plots::figures(sys, &table)? {
             w(&format!("{stem}.svg"), svg.as_bytes())?;
             w(&format!("{stem}.png"), &crate::plots::png(&svg)?)?;
         }

@@ -13,7 +13,7 @@ use crate::dynamics::Frames;
 use crate::equilibrium::solve;
 use crate::model::System;
 use crate::noise::NoiseTable;
-use diffsol::{FaerLU, FaerMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
+use diffsol::{NalgebraLU, NalgebraMat, OdeBuilder, OdeSolverMethod, OdeSolverStopReason, Vector};
 
 /// The most integrator steps a run may take (a step-size collapse stops it there).
 pub const MAX_STEPS: usize = 2_000_000;
@@ -24,8 +24,8 @@ pub const MIN_MEAN_STEP: f64 = 1e-7;
 /// Steps over which the mean step is measured.
 pub const COLLAPSE_WINDOW: usize = 20_000;
 
-type M = FaerMat<f64>;
-type LS = FaerLU<f64>;
+type M = NalgebraMat<f64>;
+type LS = NalgebraLU<f64>;
 
 /// Integration settings.
 #[derive(Clone, Copy, Debug)]
@@ -177,14 +177,15 @@ pub fn simulate(
         // generous bound on the whole run instead.
         solver.config_mut().maximum_number_timesteps = MAX_STEPS;
         let mut window_start = (trace.steps, ta);
+        let mut sample = solver.state().y.clone();
         loop {
             let r = solver.step();
             let t_now = solver.state().t;
             // Sample every output time the step has passed.
             while next < out_times.len() && out_times[next] <= t_now && out_times[next] >= ta {
-                match solver.interpolate(out_times[next]) {
-                    Ok(y) => {
-                        let v: Vec<f64> = (0..n).map(|i| y.get_index(i)).collect();
+                match solver.interpolate_inplace(out_times[next], &mut sample) {
+                    Ok(()) => {
+                        let v: Vec<f64> = (0..n).map(|i| sample.get_index(i)).collect();
                         if v.iter().any(|z| !z.is_finite()) {
                             trace.failure =
                                 Some(format!("non-finite state at t = {}", out_times[next]));
