@@ -23,8 +23,10 @@
 //! same branches as phasors at ω₀ (admittance 1/(r + jω₀L)), solved for the bus voltages
 //! with each inverter an ideal source V₀ − n_q Q at angle δ.
 //!
-//! A constant-power load at bus b adds the conductance P/(3/2·max(V_f, v_min²)), V_f the
-//! filtered squared voltage magnitude (Simulink's Three-Phase Dynamic Load).
+//! A constant-power load at bus b adds the admittance (P − jQ)/(3/2·max(V_f, v_min²)), V_f
+//! the filtered squared voltage magnitude (Simulink's Three-Phase Dynamic Load); the bus
+//! voltage is then v_b = (Σ currents into b)/(G_b − jB_b). An R + L load is an RL branch to
+//! the neutral with its own current (detailed model) or the admittance 1/(r + jω₀L) (droop).
 
 use crate::dual::Scalar;
 use crate::model::{IbrModel, Sei, SeiRef, System, Topology};
@@ -160,18 +162,21 @@ impl System {
         }
     }
 
-    /// Conductance to the neutral at each bus, constant-power loads included.
-    fn bus_conductance<S: Scalar>(&self, topo: &Topology, x: &[S]) -> Vec<S> {
+    /// Admittance G − jB to the neutral at each bus (the algebraic part: resistive load,
+    /// r_N, constant-power load P/(3/2·V_f) − jQ/(3/2·V_f)), as (G, B).
+    fn bus_admittance<S: Scalar>(&self, topo: &Topology, x: &[S]) -> (Vec<S>, Vec<S>) {
         let mut g: Vec<S> = topo.g.iter().map(|&v| S::c(v)).collect();
+        let mut bb: Vec<S> = vec![S::c(0.0); g.len()];
         for (c, &b) in self.cpl_buses().iter().enumerate() {
             if let (Some(f), true) = (&self.buses[b].cpl, topo.p[b] > 0.0) {
                 let vf = x[self.cpl_offset(c)];
                 let vmin2 = f.v_min * f.v_min;
                 let vf = if vf.v() < vmin2 { S::c(vmin2) } else { vf };
                 g[b] = g[b] + S::c(topo.p[b] / 1.5) / vf;
+                bb[b] = bb[b] + S::c(topo.q[b] / 1.5) / vf;
             }
         }
-        g
+        (g, bb)
     }
 
     /// Voltage behind the coupling impedance of droop-only IBR k, own frame.
@@ -186,7 +191,7 @@ impl System {
     /// Bus voltages and branch currents at state x.
     pub fn network<S: Scalar>(&self, topo: &Topology, x: &[S]) -> Network<S> {
         let nb = self.buses.len();
-        let g = self.bus_conductance(topo, x);
+        let (g, bsus) = self.bus_admittance(topo, x);
         match self.fidelity {
             Fidelity::Detailed => {
                 let zero = [S::c(0.0); 2];
@@ -213,8 +218,22 @@ impl System {
                     inj[l.from][0] = inj[l.from][0] - i[0];
                     inj[l.from][1] = inj[l.from][1] - i[1];
                 }
+                for (b, rl) in topo.rl.iter().enumerate() {
+                    if let (Some(_), Some(o)) = (rl, self.rl_state(b)) {
+                        inj[b][0] = inj[b][0] - x[o];
+                        inj[b][1] = inj[b][1] - x[o + 1];
+                    }
+                }
+                // v = inj / (G − jB) = inj (G + jB) / (G² + B²).
                 let v_bus = (0..nb)
-                    .map(|b| [inj[b][0] / g[b], inj[b][1] / g[b]])
+                    .map(|b| {
+                        let (gg, bv) = (g[b], bsus[b]);
+                        let d = gg * gg + bv * bv;
+                        [
+                            (gg * inj[b][0] - bv * inj[b][1]) / d,
+                            (bv * inj[b][0] + gg * inj[b][1]) / d,
+                        ]
+                    })
                     .collect();
                 Network { v_bus, i_g, i_line }
             }
@@ -226,11 +245,17 @@ impl System {
                     (r / d, -w * l / d)
                 };
                 let mut yr = vec![vec![S::c(0.0); nb]; nb];
-                let mut yi = vec![vec![0.0; nb]; nb];
+                let mut yi = vec![vec![S::c(0.0); nb]; nb];
                 let mut jr = vec![S::c(0.0); nb];
                 let mut ji = vec![S::c(0.0); nb];
                 for b in 0..nb {
                     yr[b][b] = g[b];
+                    yi[b][b] = -bsus[b];
+                    if let Some((r, l)) = topo.rl[b] {
+                        let (a, bb) = adm(r, l);
+                        yr[b][b] = yr[b][b] + a;
+                        yi[b][b] = yi[b][b] + bb;
+                    }
                 }
                 let mut e_common = Vec::new();
                 for (k, ibr) in self.ibrs.iter().enumerate() {
@@ -245,7 +270,7 @@ impl System {
                     let (a, bb) = adm(rc, lc);
                     let b = ibr.bus;
                     yr[b][b] = yr[b][b] + a;
-                    yi[b][b] += bb;
+                    yi[b][b] = yi[b][b] + bb;
                     jr[b] = jr[b] + e[0] * a - e[1] * bb;
                     ji[b] = ji[b] + e[0] * bb + e[1] * a;
                 }
@@ -256,9 +281,9 @@ impl System {
                     let (a, bb) = adm(l.r, l.l);
                     for (p, q) in [(l.from, l.to), (l.to, l.from)] {
                         yr[p][p] = yr[p][p] + a;
-                        yi[p][p] += bb;
+                        yi[p][p] = yi[p][p] + bb;
                         yr[p][q] = yr[p][q] - a;
-                        yi[p][q] -= bb;
+                        yi[p][q] = yi[p][q] - bb;
                     }
                 }
                 let m: Vec<Vec<S>> = (0..2 * nb)
@@ -266,8 +291,8 @@ impl System {
                         (0..2 * nb)
                             .map(|c| match (r < nb, c < nb) {
                                 (true, true) => yr[r][c],
-                                (true, false) => S::c(-yi[r][c - nb]),
-                                (false, true) => S::c(yi[r - nb][c]),
+                                (true, false) => -yi[r][c - nb],
+                                (false, true) => yi[r - nb][c],
                                 (false, false) => yr[r - nb][c - nb],
                             })
                             .collect()
@@ -378,6 +403,15 @@ impl System {
                 let w = frames.bus[l.from];
                 dx[o] = (va[0] - vb[0] - x[o] * l.r) / l.l + x[o + 1] * w;
                 dx[o + 1] = (va[1] - vb[1] - x[o + 1] * l.r) / l.l - x[o] * w;
+            }
+        }
+        // R + L loads: the same branch to the neutral.
+        for (b, rl) in topo.rl.iter().enumerate() {
+            if let (Some((r, l)), Some(o)) = (rl, self.rl_state(b)) {
+                let v = net.v_bus[b];
+                let w = frames.bus[b];
+                dx[o] = (v[0] - x[o] * *r) / *l + x[o + 1] * w;
+                dx[o + 1] = (v[1] - x[o + 1] * *r) / *l - x[o] * w;
             }
         }
         dx

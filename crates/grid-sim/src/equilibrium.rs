@@ -47,7 +47,11 @@ fn initial_guess(sys: &System, topo: &Topology) -> Vec<f64> {
             })
             .count()
             .max(1) as f64;
-        let g = topo.g[b] + topo.p[b] / (1.5 * v0 * v0);
+        let g_rl = topo.rl[b].map_or(0.0, |(r, l)| {
+            let x = ibr.model.omega_0() * l;
+            r / (r * r + x * x)
+        });
+        let g = topo.g[b] + g_rl + topo.p[b] / (1.5 * v0 * v0);
         let i_d = match (&ibr.model, topo.connected[k]) {
             (_, false) => 0.0,
             (IbrModel::Gfm(_), true) => v0 * g / formers,

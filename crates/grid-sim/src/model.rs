@@ -107,11 +107,23 @@ pub struct CplFilter {
     pub tau: f64,
 }
 
-/// A load: conductance to the neutral (resistive part, S) and constant power (W).
+/// A load: a conductance to the neutral (a resistive load, S), an R + L branch (Ω, H),
+/// or a constant power P (W) + jQ (var).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Load {
     pub g: f64,
+    pub rl: Option<(f64, f64)>,
     pub p: f64,
+    pub q: f64,
+}
+
+impl Load {
+    const NONE: Load = Load {
+        g: 0.0,
+        rl: None,
+        p: 0.0,
+        q: 0.0,
+    };
 }
 
 /// A bus.
@@ -124,6 +136,8 @@ pub struct Bus {
     pub load0: Load,
     /// Present when the bus has a constant-power load at some time.
     pub cpl: Option<CplFilter>,
+    /// The bus has an R + L load at some time (its branch current is a state).
+    pub rl: bool,
 }
 
 /// An RL line.
@@ -180,16 +194,21 @@ pub struct System {
     n_ibr_states: usize,
     /// Buses with a constant-power load at some time.
     cpl_buses: Vec<usize>,
+    /// Buses with an R + L load at some time.
+    rl_buses: Vec<usize>,
 }
 
 /// The network in force during a stage: which lines are closed, which IBRs connected, and
-/// every bus's conductance to the neutral (load ∥ r_N) and constant power.
+/// every bus's conductance to the neutral (resistive load ∥ r_N), R + L load branch and
+/// constant power P + jQ.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Topology {
     pub closed: Vec<bool>,
     pub connected: Vec<bool>,
     pub g: Vec<f64>,
+    pub rl: Vec<Option<(f64, f64)>>,
     pub p: Vec<f64>,
+    pub q: Vec<f64>,
 }
 
 /// SEI references of one IBR (own frame, current into the IBR).
@@ -214,39 +233,62 @@ fn pos(field: String, x: f64) -> Result<(), String> {
     }
 }
 
-/// Validates a load (`field` names it) into its conductance, power and CPL filter.
+/// Validates a load (`field` names it) into a [`Load`] and, for a constant-power load, its
+/// measurement filter.
 fn load_from(field: &str, l: &LoadSpec) -> Result<(Load, Option<CplFilter>), String> {
+    let cpl_only = l.q.is_some() || l.v_min.is_some() || l.tau.is_some();
     match (l.r, l.p) {
         (Some(r), None) => {
             pos(format!("{field}.r"), r)?;
-            if l.q.is_some() || l.v_min.is_some() || l.tau.is_some() {
+            if cpl_only {
                 return Err(bad(
                     field.into(),
                     "q, v_min and tau belong to a constant-power load (p)",
                 ));
             }
-            Ok((Load { g: 1.0 / r, p: 0.0 }, None))
+            match l.l {
+                None => Ok((Load { g: 1.0 / r, ..Load::NONE }, None)),
+                Some(ind) => {
+                    pos(format!("{field}.l"), ind)?;
+                    Ok((
+                        Load {
+                            rl: Some((r, ind)),
+                            ..Load::NONE
+                        },
+                        None,
+                    ))
+                }
+            }
         }
         (None, Some(pw)) => {
             pos(format!("{field}.p"), pw)?;
-            if l.q.is_some_and(|q| q != 0.0) {
+            if l.l.is_some() {
                 return Err(bad(
-                    format!("{field}.q"),
-                    "reactive constant-power loads are not supported yet",
+                    format!("{field}.l"),
+                    "l belongs to a constant-impedance load (r)",
                 ));
+            }
+            let q = l.q.unwrap_or(0.0);
+            if !q.is_finite() {
+                return Err(bad(format!("{field}.q"), "must be finite"));
             }
             let v_min = l.v_min.unwrap_or(0.7 * 220.0 * 2f64.sqrt());
             pos(format!("{field}.v_min"), v_min)?;
             let tau = l.tau.unwrap_or(0.02);
             pos(format!("{field}.tau"), tau)?;
-            Ok((Load { g: 0.0, p: pw }, Some(CplFilter { v_min, tau })))
+            Ok((
+                Load {
+                    p: pw,
+                    q,
+                    ..Load::NONE
+                },
+                Some(CplFilter { v_min, tau }),
+            ))
         }
-        (None, None) if l.q.is_none() && l.v_min.is_none() && l.tau.is_none() => {
-            Ok((Load { g: 0.0, p: 0.0 }, None))
-        }
+        (None, None) if !cpl_only && l.l.is_none() => Ok((Load::NONE, None)),
         _ => Err(bad(
             field.into(),
-            "give exactly one of \"r\" (constant impedance) or \"p\" (constant power)",
+            "give exactly one of \"r\" (constant impedance, with \"l\" for R + L) or \"p\" (constant power)",
         )),
     }
 }
@@ -284,7 +326,7 @@ impl System {
             }
             let (load0, cpl) = match &b.load {
                 Some(l) => load_from(&format!("buses[{i}].load"), l)?,
-                None => (Load { g: 0.0, p: 0.0 }, None),
+                None => (Load::NONE, None),
             };
             let g_n = match b.r_n {
                 Some(rn) => {
@@ -298,6 +340,7 @@ impl System {
                 g_n,
                 load0,
                 cpl,
+                rl: load0.rl.is_some(),
             });
         }
         let bus_of = |buses: &[Bus], field: String, name: &str| -> Result<usize, String> {
@@ -461,6 +504,7 @@ impl System {
                         _ => buses[b].cpl = Some(f),
                     }
                 }
+                buses[b].rl |= load.rl.is_some();
                 Action::Load { bus: b, load }
             } else {
                 unreachable!("exactly one action was checked above")
@@ -491,7 +535,9 @@ impl System {
             offsets,
             n_ibr_states,
             cpl_buses: Vec::new(),
+            rl_buses: Vec::new(),
         };
+        sys.rl_buses = (0..sys.buses.len()).filter(|&b| sys.buses[b].rl).collect();
         sys.cpl_buses = (0..sys.buses.len())
             .filter(|&b| sys.buses[b].cpl.is_some())
             .collect();
@@ -531,7 +577,7 @@ impl System {
                 if topo.g[b] == 0.0 && topo.p[b] == 0.0 {
                     return Err(bad(
                         format!("buses[{b}]"),
-                        format!("bus \"{}\" has no load and no r_n in topology stage {k} (from t = {t0}): its voltage would be undefined (inductors only)", bus.name),
+                        format!("bus \"{}\" has no resistive or constant-power load and no r_n in topology stage {k} (from t = {t0}): with inductive branches only its voltage would be undefined", bus.name),
                     ));
                 }
             }
@@ -554,7 +600,22 @@ impl System {
 
     /// Number of states.
     pub fn nstates(&self) -> usize {
-        self.n_ibr_states + self.n_line_states() + self.cpl_buses().len()
+        self.n_ibr_states + self.n_line_states() + self.n_rl_states() + self.cpl_buses().len()
+    }
+
+    fn n_rl_states(&self) -> usize {
+        match self.fidelity {
+            Fidelity::Detailed => 2 * self.rl_buses.len(),
+            Fidelity::Droop => 0,
+        }
+    }
+
+    /// Index of the `i_D` of bus `b`'s R + L load branch (detailed model, buses that have
+    /// one at some time).
+    pub fn rl_state(&self, b: usize) -> Option<usize> {
+        let c = self.rl_buses.iter().position(|&x| x == b)?;
+        (self.fidelity == Fidelity::Detailed)
+            .then(|| self.n_ibr_states + self.n_line_states() + 2 * c)
     }
 
     fn n_line_states(&self) -> usize {
@@ -596,7 +657,7 @@ impl System {
 
     /// State index of the filtered voltage of the c-th constant-power-load bus.
     pub fn cpl_offset(&self, c: usize) -> usize {
-        self.n_ibr_states + self.n_line_states() + c
+        self.n_ibr_states + self.n_line_states() + self.n_rl_states() + c
     }
 
     /// State names like `IBR2.phi_d`, `line tie.i_D`, `bus 1.V_f`.
@@ -612,6 +673,10 @@ impl System {
                 v.push(format!("line {}.i_D", l.name));
                 v.push(format!("line {}.i_Q", l.name));
             }
+            for &b in &self.rl_buses {
+                v.push(format!("bus {}.load_i_D", self.buses[b].name));
+                v.push(format!("bus {}.load_i_Q", self.buses[b].name));
+            }
         }
         for b in self.cpl_buses() {
             v.push(format!("bus {}.V_f", self.buses[*b].name));
@@ -625,7 +690,9 @@ impl System {
             closed: self.lines.iter().map(|l| l.closed0).collect(),
             connected: self.ibrs.iter().map(|x| x.connected0).collect(),
             g: self.buses.iter().map(|b| b.g_n + b.load0.g).collect(),
+            rl: self.buses.iter().map(|b| b.load0.rl).collect(),
             p: self.buses.iter().map(|b| b.load0.p).collect(),
+            q: self.buses.iter().map(|b| b.load0.q).collect(),
         };
         for e in self.events.iter().filter(|e| e.t <= t) {
             match e.action {
@@ -633,7 +700,9 @@ impl System {
                 Action::Ibr { ibr, connect } => topo.connected[ibr] = connect,
                 Action::Load { bus, load } => {
                     topo.g[bus] = self.buses[bus].g_n + load.g;
+                    topo.rl[bus] = load.rl;
                     topo.p[bus] = load.p;
+                    topo.q[bus] = load.q;
                 }
             }
         }
@@ -716,12 +785,17 @@ impl System {
                 v.extend([o, o + 1]);
             }
         }
+        for &b in &self.rl_buses {
+            if let (Some(_), Some(o)) = (topo.rl[b], self.rl_state(b)) {
+                v.extend([o, o + 1]);
+            }
+        }
         v.extend((0..self.cpl_buses().len()).map(|c| self.cpl_offset(c)));
         v
     }
 
-    /// The states that a topology change resets to zero: currents of lines that are open
-    /// and of IBRs that are disconnected in `topo`.
+    /// The states that a topology change resets to zero: currents of lines that are open,
+    /// of IBRs that are disconnected and of R + L loads that are removed in `topo`.
     pub fn zeroed_states(&self, topo: &Topology) -> Vec<usize> {
         let mut v = Vec::new();
         for (j, &c) in topo.closed.iter().enumerate() {
@@ -731,6 +805,11 @@ impl System {
         }
         for (k, &c) in topo.connected.iter().enumerate() {
             if let (false, Some(o)) = (c, self.ig_index(k)) {
+                v.extend([o, o + 1]);
+            }
+        }
+        for &b in &self.rl_buses {
+            if let (None, Some(o)) = (topo.rl[b], self.rl_state(b)) {
                 v.extend([o, o + 1]);
             }
         }

@@ -16,11 +16,14 @@ pub struct LoadSpec {
     /// Constant per-phase resistance (Ω).
     #[serde(default)]
     pub r: Option<f64>,
+    /// Inductance in series with `r` (H): an R + L load, a branch with its own current.
+    #[serde(default)]
+    pub l: Option<f64>,
     /// Constant real power (W, three-phase), drawn as in Simulink's Three-Phase Dynamic Load:
     /// a conductance recomputed from a filtered voltage measurement.
     #[serde(default)]
     pub p: Option<f64>,
-    /// Constant reactive power (var); only 0 is supported yet.
+    /// Constant reactive power (var, > 0 inductive) of a constant-power load.
     #[serde(default)]
     pub q: Option<f64>,
     /// Below this peak phase voltage (V) the constant-power load becomes a constant
@@ -144,6 +147,8 @@ pub struct LoadStepSpec {
     #[serde(default)]
     pub r: Option<f64>,
     #[serde(default)]
+    pub l: Option<f64>,
+    #[serde(default)]
     pub p: Option<f64>,
     #[serde(default)]
     pub q: Option<f64>,
@@ -158,6 +163,7 @@ impl LoadStepSpec {
     pub fn load(&self) -> LoadSpec {
         LoadSpec {
             r: self.r,
+            l: self.l,
             p: self.p,
             q: self.q,
             v_min: self.v_min,

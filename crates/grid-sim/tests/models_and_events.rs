@@ -167,3 +167,72 @@ fn record_selects_columns() {
         "t,IBR1.i_od,IBR1.i_oq,IBR1.v_od,IBR1.v_oq,IBR1.P,IBR1.Q,IBR1.omega,line tie.i_D,IBR1.P_out"
     );
 }
+
+fn build(json: &str) -> grid_sim::model::System {
+    let sc = grid_sim::scenario::parse(json).unwrap();
+    let base = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/scenarios");
+    grid_sim::model::System::build(&sc, &base).unwrap()
+}
+
+/// An R + L load is a branch to the neutral with its own current: at steady state, in the
+/// island's frame, its current is v_b/(r + jω_isl L) (to 1e-9), and the reactive power it
+/// absorbs, 3/2·ω L|i|², is what the inverter delivers less the reactive power of its
+/// coupling inductor, within 1% (the rest is r_N and the capacitor's share).
+/// A reactive constant-power load draws P + jQ at its bus: the inverter's Q covers the
+/// load's Q plus the coupling inductor's, within 1%.
+#[test]
+fn rl_and_reactive_constant_power_loads() {
+    let rl = build(
+        r#"{"buses": [{"name": "1", "load": {"r": 20.0, "l": 0.02}, "r_n": 1000.0}],
+            "ibrs": [{"name": "G", "params": "../ibr/gfm-kiv78.json", "bus": "1"}],
+            "simulation": {"t_end": 0.1}}"#,
+    );
+    let a = analyse(&rl, 0.0).unwrap();
+    assert!(a.stable);
+    let w = a.islands[0].omega;
+    let val = |a: &grid_sim::analysis::Analysis, n: &str| {
+        a.equilibrium
+            .iter()
+            .find(|(k, _)| k == n)
+            .map(|(_, v)| *v)
+            .unwrap()
+    };
+    let (i_d, i_q) = (val(&a, "bus 1.load_i_D"), val(&a, "bus 1.load_i_Q"));
+    let x: Vec<f64> = {
+        let eq = grid_sim::equilibrium::solve(&rl, &rl.topology_at(0.0), &[None]).unwrap();
+        eq.x
+    };
+    let net = rl.network(&rl.topology_at(0.0), &x);
+    let v = net.v_bus[0];
+    // i = v / (r + jωL)
+    let (zr, zi) = (20.0, w * 0.02);
+    let d = zr * zr + zi * zi;
+    let i_exp = [(v[0] * zr + v[1] * zi) / d, (v[1] * zr - v[0] * zi) / d];
+    assert!((i_d - i_exp[0]).hypot(i_q - i_exp[1]) < 1e-9 * i_exp[0].hypot(i_exp[1]));
+    let i2 = i_d * i_d + i_q * i_q;
+    let q_load = 1.5 * w * 0.02 * i2;
+    let ig = net.i_g[0];
+    let q_lc = 1.5 * w * 0.00035 * (ig[0] * ig[0] + ig[1] * ig[1]);
+    let q_gfm = val(&a, "G.Q");
+    assert!(
+        (q_gfm - q_lc - q_load).abs() < 0.01 * q_load,
+        "{q_gfm} vs {q_load} + {q_lc}"
+    );
+
+    let cpl = build(
+        r#"{"buses": [{"name": "1", "load": {"p": 5000.0, "q": 2000.0}}],
+            "ibrs": [{"name": "G", "params": "../ibr/gfm-kiv78.json", "bus": "1"}],
+            "simulation": {"t_end": 0.1}}"#,
+    );
+    let a = analyse(&cpl, 0.0).unwrap();
+    assert!(a.stable);
+    let eq = grid_sim::equilibrium::solve(&cpl, &cpl.topology_at(0.0), &[None]).unwrap();
+    let net = cpl.network(&cpl.topology_at(0.0), &eq.x);
+    let ig = net.i_g[0];
+    let w = a.islands[0].omega;
+    let q_lc = 1.5 * w * 0.00035 * (ig[0] * ig[0] + ig[1] * ig[1]);
+    let p_rc = 1.5 * 0.03 * (ig[0] * ig[0] + ig[1] * ig[1]);
+    let (p, q) = (val(&a, "G.P"), val(&a, "G.Q"));
+    assert!((p - p_rc - 5000.0).abs() < 0.01 * 5000.0, "P {p}");
+    assert!((q - q_lc - 2000.0).abs() < 0.01 * 2000.0, "Q {q}");
+}

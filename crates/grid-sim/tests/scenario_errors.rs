@@ -55,7 +55,7 @@ fn refusals() {
         &format!(
             r#"{{"buses": [{{"name": "1", "load": {{"r": 25}}}}, {{"name": "2"}}], {IBRS}, {sim}}}"#
         ),
-        "buses[1]: bus \"2\" has no load and no r_n",
+        "buses[1]: bus \"2\" has no resistive or constant-power load and no r_n",
     );
     refuse(
         &format!(
@@ -98,15 +98,27 @@ fn refusals() {
     );
     refuse(
         &format!(
-            r#"{{"buses": [{{"name": "1", "load": {{"p": 100, "q": 5}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
+            r#"{{"buses": [{{"name": "1", "load": {{"p": 100, "l": 0.01}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
         ),
-        "buses[0].load.q: reactive constant-power loads are not supported yet",
+        "buses[0].load.l: l belongs to a constant-impedance load",
     );
     refuse(
         &format!(
             r#"{{"buses": [{{"name": "1", "load": {{"p": -100}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
         ),
         "buses[0].load.p: must be a finite positive",
+    );
+    refuse(
+        &format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"r": 10, "l": -0.01}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
+        ),
+        "buses[0].load.l: must be a finite positive",
+    );
+    refuse(
+        &format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"r": 10, "l": 0.01}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
+        ),
+        "with inductive branches only its voltage would be undefined",
     );
     // Events beyond lines: load steps and IBR breakers.
     refuse(
@@ -123,7 +135,7 @@ fn refusals() {
     );
     refuse(
         &format!(r#"{{{BUSES}, {IBRS}, "events": [{{"t": 0.5, "load": {{"bus": "1"}}}}], {sim}}}"#),
-        "bus \"1\" has no load and no r_n in topology stage 1 (from t = 0.5)",
+        "bus \"1\" has no resistive or constant-power load and no r_n in topology stage 1 (from t = 0.5)",
     );
     refuse(
         &format!(r#"{{{BUSES}, {IBRS}, "events": [{{"t": 0.5, "connect": "Z"}}], {sim}}}"#),
