@@ -301,6 +301,10 @@ pub struct Stage {
     /// Small-signal verdict at the stage's equilibrium (angle references excluded).
     pub stable: bool,
     pub max_real_eig: f64,
+    /// The stage's islands and their steady-state frequencies.
+    pub islands: Vec<crate::analysis::IslandInfo>,
+    /// The stage's equilibrium (the operating point its eigenvalues are taken at), by state.
+    pub equilibrium: Vec<(String, f64)>,
     pub envelopes: Vec<Envelope>,
 }
 
@@ -429,6 +433,8 @@ pub fn summary_of(sys: &System, trace: &Trace, table: &Table) -> Result<Summary,
             t_end: tb,
             stable: a.stable,
             max_real_eig: a.max_real_eig,
+            islands: a.islands,
+            equilibrium: a.equilibrium,
             envelopes: (0..sys.ibrs.len())
                 .map(|k| envelope(sys, table, k, ta, tb))
                 .collect(),
