@@ -380,8 +380,7 @@ impl System {
             let d = &mut dx[o..o + n];
             let xs = &x[o..o + n];
             match (&ibr.model, self.fidelity) {
-                (IbrModel::Gfm(p), Fidelity::Detailed) => gfm(p, xs, &t, wf, d),
-                (IbrModel::Gfl(p), Fidelity::Detailed) => gfl(p, xs, &t, wf, d),
+                (m, Fidelity::Detailed) => detailed(m, xs, &t, wf, d),
                 (IbrModel::Gfm(p), Fidelity::Droop) => droop(p, xs, &t, wf, d),
                 (IbrModel::Gfl(_), Fidelity::Droop) => {} // refused at build
             }
@@ -456,15 +455,60 @@ fn lc_filter<S: Scalar>(
     d[3] = -(wn * vo[0]) + (il[1] - i_out[1]) / cf;
 }
 
-/// Grid-forming inverter (Appendix `app: GFM_IBR`): power calculation and filter
-/// (eq. `inst_pq`), droop (eq. `droop`), voltage and current PI controllers with
-/// feed-forward (eqs. `v_controller`, `I_controller`), LC filter.
-fn gfm<S: Scalar>(p: &GfmParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
-    let (pf, qf) = (x[1], x[2]);
-    let (phid, phiq, gamd, gamq) = (x[3], x[4], x[5], x[6]);
-    let (ild, ilq, vod, voq) = (x[7], x[8], x[9], x[10]);
-    let io = t.i_out;
-    let (p_inst, q_inst) = pq(t);
+/// What an inverter's controllers command, in its own frame.
+#[derive(Clone, Copy, Debug)]
+pub struct Command<S> {
+    /// Its frequency ω_n (rad/s).
+    pub omega: S,
+    /// The inverter (bridge) voltage reference v_i.
+    pub v_i: [S; 2],
+}
+
+/// Number of controller states of an inverter (its block minus the filter and coupling
+/// states `i_ldq, v_odq, i_gDQ`).
+pub fn n_control(model: &IbrModel) -> usize {
+    match model {
+        IbrModel::Gfm(_) => 7,
+        IbrModel::Gfl(_) => 4,
+    }
+}
+
+/// The controllers of an inverter (Appendices `app: GFM_IBR`, `app: GFL_IBR`): from its
+/// controller states `c` (first of them δ), filter current i_l, terminal voltage v_o and
+/// output current i_out (own frame) and the frame frequency, writes d/dt of the controller
+/// states into `d` and returns ω_n and v_i. Shared by the d-q model and the EMT model.
+pub fn control<S: Scalar>(
+    model: &IbrModel,
+    c: &[S],
+    il: [S; 2],
+    vo: [S; 2],
+    io: [S; 2],
+    wf: S,
+    d: &mut [S],
+) -> Command<S> {
+    match model {
+        IbrModel::Gfm(p) => gfm_control(p, c, il, vo, io, wf, d),
+        IbrModel::Gfl(p) => gfl_control(p, c, il, vo, wf, d),
+    }
+}
+
+/// GFM: power calculation and filter (eq. `inst_pq`), droop (eq. `droop`), voltage and
+/// current PI controllers with feed-forward (eqs. `v_controller`, `I_controller`).
+/// States `delta, P, Q, phi_d, phi_q, gamma_d, gamma_q`.
+fn gfm_control<S: Scalar>(
+    p: &GfmParams,
+    c: &[S],
+    il: [S; 2],
+    vo: [S; 2],
+    io: [S; 2],
+    wf: S,
+    d: &mut [S],
+) -> Command<S> {
+    let (pf, qf) = (c[1], c[2]);
+    let (phid, phiq, gamd, gamq) = (c[3], c[4], c[5], c[6]);
+    let (ild, ilq, vod, voq) = (il[0], il[1], vo[0], vo[1]);
+    let p_inst = (vod * io[0] + voq * io[1]) * 1.5;
+    let q_inst = (voq * io[0] - vod * io[1]) * 1.5;
     let wn = -(pf * p.mp) + p.omega_0;
     let vref_d = -(qf * p.nq) + p.v0;
     let ild_ref = (vref_d - vod) * p.kpv + io[0] * p.f - voq * (p.omega_0 * p.cf) + phid * p.kiv;
@@ -478,35 +522,31 @@ fn gfm<S: Scalar>(p: &GfmParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
     d[4] = -voq;
     d[5] = ild_ref - ild;
     d[6] = ilq_ref - ilq;
-    lc_filter(
-        p.lf,
-        p.rf,
-        p.cf,
-        wn,
-        [ild, ilq],
-        [vod, voq],
-        [vid, viq],
-        io,
-        &mut d[7..11],
-    );
+    Command {
+        omega: wn,
+        v_i: [vid, viq],
+    }
 }
 
-/// Grid-following inverter (Appendix `app: GFL_IBR`): PLL (eq. `PLL`), set-point block
-/// (eq. `set_point_gen` with the physically consistent sign, see `sei_ibr::gfl`), current PI
-/// (eq. `I_controller`), LC filter. The set-point block divides by v_od; below 0.1·V₀ it
-/// holds the current at its 0.1·V₀ value (a current limit), so a collapsing voltage is
-/// simulated, not divided by zero.
-fn gfl<S: Scalar>(p: &GflParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
-    let eta = x[1];
-    let (gamd, gamq) = (x[2], x[3]);
-    let (ild, ilq, vod, voq) = (x[4], x[5], x[6], x[7]);
+/// GFL: PLL (eq. `PLL`), set-point block (eq. `set_point_gen` with the physically
+/// consistent sign, see `sei_ibr::gfl`), current PI (eq. `I_controller`). The set-point
+/// block divides by v_od; below 0.1·V₀ it holds the current at its 0.1·V₀ value (a current
+/// limit), so a collapsing voltage is simulated, not divided by zero.
+/// States `delta, eta, gamma_d, gamma_q`.
+fn gfl_control<S: Scalar>(
+    p: &GflParams,
+    c: &[S],
+    il: [S; 2],
+    vo: [S; 2],
+    wf: S,
+    d: &mut [S],
+) -> Command<S> {
+    let eta = c[1];
+    let (gamd, gamq) = (c[2], c[3]);
+    let (ild, ilq, vod, voq) = (il[0], il[1], vo[0], vo[1]);
     let wn = eta + voq * p.kpp + p.omega_0;
     let v_floor = 0.1 * p.v0;
-    let vd = if vod.v() < v_floor {
-        S::c(v_floor)
-    } else {
-        vod
-    };
+    let vd = if vod.v() < v_floor { S::c(v_floor) } else { vod };
     let ild_ref = S::c(2.0 / 3.0 * p.p_ref) / vd;
     let ilq_ref = S::c(-2.0 / 3.0 * p.q_ref) / vd;
     let vid = (ild_ref - ild) * p.kpc - ilq * (p.omega_0 * p.lf) + gamd * p.kic;
@@ -515,16 +555,38 @@ fn gfl<S: Scalar>(p: &GflParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
     d[1] = voq * p.kip;
     d[2] = ild_ref - ild;
     d[3] = ilq_ref - ilq;
+    Command {
+        omega: wn,
+        v_i: [vid, viq],
+    }
+}
+
+/// LC filter parameters (L_f, r_f, C_f) of an inverter.
+pub fn filter(model: &IbrModel) -> (f64, f64, f64) {
+    match model {
+        IbrModel::Gfm(p) => (p.lf, p.rf, p.cf),
+        IbrModel::Gfl(p) => (p.lf, p.rf, p.cf),
+    }
+}
+
+/// A detailed inverter block in the d-q model: controllers, then the LC filter in its own
+/// frame at ω_n.
+fn detailed<S: Scalar>(model: &IbrModel, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
+    let nc = n_control(model);
+    let il = [x[nc], x[nc + 1]];
+    let vo = [x[nc + 2], x[nc + 3]];
+    let cmd = control(model, &x[..nc], il, vo, t.i_out, wf, &mut d[..nc]);
+    let (lf, rf, cf) = filter(model);
     lc_filter(
-        p.lf,
-        p.rf,
-        p.cf,
-        wn,
-        [ild, ilq],
-        [vod, voq],
-        [vid, viq],
+        lf,
+        rf,
+        cf,
+        cmd.omega,
+        il,
+        vo,
+        cmd.v_i,
         t.i_out,
-        &mut d[4..8],
+        &mut d[nc..nc + 4],
     );
 }
 
