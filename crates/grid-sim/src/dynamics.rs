@@ -546,7 +546,11 @@ fn gfl_control<S: Scalar>(
     let (ild, ilq, vod, voq) = (il[0], il[1], vo[0], vo[1]);
     let wn = eta + voq * p.kpp + p.omega_0;
     let v_floor = 0.1 * p.v0;
-    let vd = if vod.v() < v_floor { S::c(v_floor) } else { vod };
+    let vd = if vod.v() < v_floor {
+        S::c(v_floor)
+    } else {
+        vod
+    };
     let ild_ref = S::c(2.0 / 3.0 * p.p_ref) / vd;
     let ilq_ref = S::c(-2.0 / 3.0 * p.q_ref) / vd;
     let vid = (ild_ref - ild) * p.kpc - ilq * (p.omega_0 * p.lf) + gamd * p.kic;

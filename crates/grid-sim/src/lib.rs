@@ -9,6 +9,7 @@
 //! | [`equilibrium`] | the operating point of a topology (Newton, one frequency per island) |
 //! | [`analysis`] | eigenvalues, damping, participation factors at an equilibrium |
 //! | [`sim`] | time-domain simulation (diffsol BDF, restarted at every event) |
+//! | [`emt`] | the three-phase EMT mode: abc circuit, switching or averaged converters, RK4 |
 //! | [`noise`] | seeded sensor noise on the SEI measurements |
 //! | [`output`] | time series, stage verdicts, envelopes, SEI energies |
 //! | [`plots`] | the figures |
@@ -18,6 +19,7 @@
 pub mod analysis;
 pub mod dual;
 pub mod dynamics;
+pub mod emt;
 pub mod equilibrium;
 pub mod model;
 pub mod noise;

@@ -556,7 +556,8 @@ impl System {
             sys.energy_windows.push(*w);
         }
         if let Some(rec) = &sim.record {
-            let cols = crate::output::all_columns(&sys);
+            let mut cols = crate::output::all_columns(&sys);
+            cols.extend(crate::emt::abc_columns(&sys));
             for (i, r) in rec.iter().enumerate() {
                 if !cols.iter().any(|c| crate::output::column_matches(r, c)) {
                     return Err(bad(

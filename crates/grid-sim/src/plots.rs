@@ -196,3 +196,79 @@ pub fn overlay(
     let t = &runs[0].1.t[..n];
     figure(title, t, &series, column)
 }
+
+/// The EMT mode's three-phase figures: per IBR its terminal currents `IBRk_iabc`, voltages
+/// `IBRk_vabc` and instantaneous power `IBRk_p`; and the first IBR's currents in each zoom
+/// window at every integration step, `IBRk_iabc_zoom_T` (T the window's centre, ms).
+pub fn emt_figures(
+    sys: &System,
+    table: &Table,
+    tr: &crate::emt::EmtTrace,
+) -> Result<Vec<(String, String)>, String> {
+    let mut out = Vec::new();
+    let col = |n: &str| {
+        table
+            .col(n)
+            .map(|c| table.series(c))
+            .ok_or_else(|| format!("no column {n}"))
+    };
+    for ibr in &sys.ibrs {
+        let name = &ibr.name;
+        for (what, cols, unit, label) in [
+            ("iabc", ["i_a", "i_b", "i_c"], "A", "terminal currents"),
+            ("vabc", ["v_a", "v_b", "v_c"], "V", "terminal voltages"),
+        ] {
+            let series = [
+                (cols[0], col(&format!("{name}.{}", cols[0]))?, BLUE),
+                (cols[1], col(&format!("{name}.{}", cols[1]))?, RED),
+                (cols[2], col(&format!("{name}.{}", cols[2]))?, GREEN),
+            ];
+            out.push((
+                format!("{name}_{what}"),
+                figure(
+                    &format!("{name}: three-phase {label} ({}, EMT)", sys.name),
+                    &table.t,
+                    &series,
+                    unit,
+                )?,
+            ));
+        }
+        out.push((
+            format!("{name}_p"),
+            figure(
+                &format!("{name}: instantaneous power ({}, EMT)", sys.name),
+                &table.t,
+                &[("p", col(&format!("{name}.p"))?, BLUE)],
+                "W",
+            )?,
+        ));
+    }
+    if let Some(first) = sys.ibrs.first() {
+        for z in &tr.zooms {
+            let (a, b, samples) = (&z.start, &z.end, &z.samples);
+            if samples.len() < 2 {
+                continue;
+            }
+            let t: Vec<f64> = samples.iter().map(|s| s.0).collect();
+            let ph = |p: usize| samples.iter().map(|s| s.1[p]).collect::<Vec<f64>>();
+            let centre_ms = (0.5 * (a + b) * 1000.0).round() as i64;
+            out.push((
+                format!("{}_iabc_zoom_{centre_ms}ms", first.name),
+                figure(
+                    &format!(
+                        "{}: three-phase currents, {:.3}-{:.3} s ({}, EMT, every step)",
+                        first.name, a, b, sys.name
+                    ),
+                    &t,
+                    &[
+                        ("i_a", ph(0), BLUE),
+                        ("i_b", ph(1), RED),
+                        ("i_c", ph(2), GREEN),
+                    ],
+                    "A",
+                )?,
+            ));
+        }
+    }
+    Ok(out)
+}

@@ -50,3 +50,44 @@ pub fn run_to_dir_keep(
     }
     Ok((s, trace))
 }
+
+/// An EMT run written to `out` like [`run_to_dir`]: `timeseries.csv` (the three-phase
+/// columns and the d-q columns recovered from them, at the output step), `summary.json`
+/// (stage verdicts from the d-q eigenvalues, envelopes and energies from the EMT
+/// waveforms) and the figures, plus the three-phase figures of [`crate::plots::emt_figures`].
+pub fn run_emt_to_dir(
+    sys: &System,
+    opts: &crate::emt::EmtOptions,
+    out: &Path,
+    progress: &mut dyn FnMut(f64),
+) -> Result<(Summary, crate::emt::EmtTrace), String> {
+    let tr = crate::emt::simulate(sys, opts, progress)?;
+    let model = crate::emt::EmtModel::new(sys)?;
+    let table = crate::output::Table {
+        columns: model.columns(),
+        t: tr.t.clone(),
+        rows: tr.rows.clone(),
+    };
+    let stub = Trace {
+        t: tr.t.clone(),
+        x: Vec::new(),
+        steps: tr.steps,
+        failure: tr.failure.clone(),
+    };
+    let s = summary_of(sys, &stub, &table)?;
+    let w = |name: &str, bytes: &[u8]| write_file(out, name, bytes);
+    w("timeseries.csv", csv_of(sys, &table).as_bytes())?;
+    w(
+        "summary.json",
+        (serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n").as_bytes(),
+    )?;
+    if !table.t.is_empty() {
+        let mut figs = crate::plots::figures(sys, &table)?;
+        figs.extend(crate::plots::emt_figures(sys, &table, &tr)?);
+        for (stem, svg) in figs {
+            w(&format!("{stem}.svg"), svg.as_bytes())?;
+            w(&format!("{stem}.png"), &crate::plots::png(&svg)?)?;
+        }
+    }
+    Ok((s, tr))
+}

@@ -31,6 +31,8 @@ enum Cmd {
         /// Absolute tolerance; overrides `simulation.atol` (default 1e-6).
         #[arg(long)]
         atol: Option<f64>,
+        #[command(flatten)]
+        emt: EmtArgs,
     },
     /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone, two-ibr-cpl, two-ibr-cpl-sei, two-ibr-noise-50db, two-ibr-noise-30db, two-ibr-simplified).
     Reproduce {
@@ -40,6 +42,8 @@ enum Cmd {
         /// Output sampling step (s); overrides the case's (default 1e-4).
         #[arg(long)]
         output_step: Option<f64>,
+        #[command(flatten)]
+        emt: EmtArgs,
     },
     /// Eigenvalues of the linearisation at the equilibrium of the topology in force at time T.
     Eig {
@@ -49,6 +53,54 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// The model a run uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Mode {
+    /// The d-q average model, BDF (the seed's equations).
+    Dq,
+    /// Three-phase EMT: abc circuit, PWM converters, fixed-step RK4.
+    Emt,
+}
+
+/// The EMT converter model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ConverterArg {
+    /// Sine-triangle PWM at the carrier frequency.
+    Switching,
+    /// Averaged converter.
+    Average,
+}
+
+#[derive(clap::Args)]
+struct EmtArgs {
+    /// `dq` (default) or `emt`.
+    #[arg(long, value_enum, default_value_t = Mode::Dq)]
+    mode: Mode,
+    /// EMT converter: `switching` (default) or `average`.
+    #[arg(long, value_enum, default_value_t = ConverterArg::Switching)]
+    converter: ConverterArg,
+    /// EMT integration step (s); default 1/(20·f_s) = 6.25 µs at 8 kHz.
+    #[arg(long)]
+    step: Option<f64>,
+    /// EMT DC-link voltage (V).
+    #[arg(long, default_value_t = 800.0)]
+    v_dc: f64,
+}
+
+impl EmtArgs {
+    fn options(&self, output_step: f64) -> grid_sim::emt::EmtOptions {
+        grid_sim::emt::EmtOptions {
+            converter: match self.converter {
+                ConverterArg::Switching => grid_sim::emt::Converter::Switching,
+                ConverterArg::Average => grid_sim::emt::Converter::Average,
+            },
+            step: self.step,
+            output_step,
+            v_dc: self.v_dc,
+        }
+    }
 }
 
 /// Runs `f` with a progress callback that drives a bar on stderr when it is a terminal
@@ -137,6 +189,7 @@ fn main() -> ExitCode {
             output_step,
             rtol,
             atol,
+            emt,
         } => {
             let r = grid_sim::load(&scenario).and_then(|sys| {
                 let d = grid_sim::sim::SimOptions::for_system(&sys);
@@ -145,8 +198,15 @@ fn main() -> ExitCode {
                     atol: atol.unwrap_or(d.atol),
                     output_step: output_step.unwrap_or(d.output_step),
                 };
-                with_progress(&sys, |tick| {
-                    grid_sim::run::run_to_dir(&sys, &opts, &out, tick)
+                with_progress(&sys, |tick| match emt.mode {
+                    Mode::Dq => grid_sim::run::run_to_dir(&sys, &opts, &out, tick),
+                    Mode::Emt => grid_sim::run::run_emt_to_dir(
+                        &sys,
+                        &emt.options(opts.output_step),
+                        &out,
+                        tick,
+                    )
+                    .map(|(s, _)| s),
                 })
                 .map_err(|e| format!("{}: {e}", scenario.display()))
             });
@@ -156,6 +216,7 @@ fn main() -> ExitCode {
             name,
             out,
             output_step,
+            emt,
         } => {
             let r = grid_sim::paper::load(&name).and_then(|sys| {
                 let d = grid_sim::sim::SimOptions::for_system(&sys);
@@ -163,8 +224,15 @@ fn main() -> ExitCode {
                     output_step: output_step.unwrap_or(d.output_step),
                     ..d
                 };
-                with_progress(&sys, |tick| {
-                    grid_sim::paper::reproduce(&name, &opts, &out, tick)
+                with_progress(&sys, |tick| match emt.mode {
+                    Mode::Dq => grid_sim::paper::reproduce(&name, &opts, &out, tick),
+                    Mode::Emt => grid_sim::run::run_emt_to_dir(
+                        &sys,
+                        &emt.options(opts.output_step),
+                        &out,
+                        tick,
+                    )
+                    .map(|(s, _)| s),
                 })
             });
             report(r, &out)

@@ -1,0 +1,699 @@
+//! Three-phase electromagnetic-transient (EMT) mode (`grid-sim run --mode emt`).
+//!
+//! ## Circuit
+//! Every electrical quantity is a three-phase abc waveform in the stationary frame: each
+//! inverter's LC filter (L_f di_l/dt = v_i − v_o − r_f i_l, C_f dv_o/dt = i_l − i_out), its
+//! coupling inductor, the RL lines and R + L loads (L di/dt = v_a − v_b − r i), and the bus
+//! voltages from KCL against each bus's admittance. The network is three-wire and balanced:
+//! no element offers a zero-sequence path, so every current and voltage has zero sum and the
+//! converter's common-mode voltage drives nothing; it is removed from the pole voltages
+//! (v_k − (v_a + v_b + v_c)/3), which is exact for such a network. A constant-power load's
+//! reactive part Q is the susceptance B = Q/(3/2·V_f) acting on the voltage rotated by −90°,
+//! for phase a (v_b − v_c)/√3: exact for balanced waveforms.
+//!
+//! ## Converter
+//! A two-level three-phase voltage-source converter on an ideal DC link of `v_dc` volts
+//! (default 800 V: the inverter voltage of the benchmark inverters peaks near 330 V, so the
+//! modulation index is about 0.8 and sine-triangle PWM stays linear through transients of
+//! 20%), pole voltages ±v_dc/2. With `Converter::Switching` each phase compares its
+//! reference v_i/(v_dc/2) with a triangle carrier at f_s (the parameter file's `fs`, default
+//! 8 kHz; the carrier starts at −1 at t = 0); the integrator's step resolves the carrier and
+//! over each step the pole applies the exact time average of its switch function for the
+//! reference held at the step's start, so the volt-seconds of every pulse are applied without
+//! locating each crossing. `Converter::Average` applies the reference itself (the averaged
+//! converter model); both clip the reference at ±v_dc/2 (saturation).
+//!
+//! ## Control
+//! The controllers are the d-q model's ([`crate::dynamics::control`]), run in each
+//! inverter's own frame at θ_n = ω₀t + δ_n through the amplitude-invariant Park transform
+//! x_d = ⅔Σ x_k cos(θ − 2πk/3), x_q = −⅔Σ x_k sin(θ − 2πk/3) and its inverse. The SEI law is
+//! evaluated in d-q as in the d-q model and its sources act in abc.
+//!
+//! ## Integration
+//! Classical fourth-order Runge–Kutta at a fixed step (default T_s/20 = 6.25 µs at 8 kHz:
+//! 20 steps per carrier period, inside RK4's stability bound 2.78/|λ_max| for the ten-IBR
+//! system's fastest network mode |λ| ≈ 4·10⁵ /s), shortened to land exactly on events and
+//! output times. The run starts at the d-q model's equilibrium mapped to abc; a line or an
+//! inverter connects with zero current. Only the samples at the output step are kept
+//! (`simulation.output_step`, default 1e-4 s) plus every step inside the zoom windows
+//! (±10 ms around each event and the last 20 ms), so memory does not grow with the step count.
+
+use crate::analysis::sei_refs;
+use crate::dynamics::{control, filter, n_control, terminal};
+use crate::equilibrium::solve;
+use crate::model::{IbrModel, SeiRef, System, Topology};
+use crate::noise::NoiseTable;
+use crate::scenario::Fidelity;
+use std::f64::consts::PI;
+
+/// Which converter model the EMT mode uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Converter {
+    /// Sine-triangle PWM, the pole voltages switching between ±v_dc/2.
+    Switching,
+    /// The averaged converter: the pole voltages are the (clipped) references.
+    Average,
+}
+
+/// EMT settings.
+#[derive(Clone, Copy, Debug)]
+pub struct EmtOptions {
+    pub converter: Converter,
+    /// Integration step (s); `None`: 1/(20 f_s).
+    pub step: Option<f64>,
+    /// Output sampling step (s).
+    pub output_step: f64,
+    /// DC-link voltage (V).
+    pub v_dc: f64,
+}
+
+impl Default for EmtOptions {
+    fn default() -> Self {
+        Self {
+            converter: Converter::Switching,
+            step: None,
+            output_step: 1e-4,
+            v_dc: 800.0,
+        }
+    }
+}
+
+/// Default carrier frequency (Hz) when the parameter files do not give `fs`.
+pub const DEFAULT_FS: f64 = 8000.0;
+
+/// A zoom window: its start and end (s) and, at every integration step inside it, the time
+/// and the three-phase terminal currents of every IBR (3 per IBR).
+#[derive(Clone, Debug, Default)]
+pub struct Zoom {
+    pub start: f64,
+    pub end: f64,
+    pub samples: Vec<(f64, Vec<f64>)>,
+}
+
+/// The samples an EMT run keeps.
+#[derive(Clone, Debug, Default)]
+pub struct EmtTrace {
+    /// Sample times (every output step).
+    pub t: Vec<f64>,
+    /// Per sample, the columns of [`EmtModel::columns`].
+    pub rows: Vec<Vec<f64>>,
+    /// Zoom windows, sampled at every step.
+    pub zooms: Vec<Zoom>,
+    /// Integration steps taken.
+    pub steps: usize,
+    /// The step used (s) and the carrier frequency (Hz).
+    pub step: f64,
+    pub f_s: f64,
+    /// Why the run stopped early, if it did.
+    pub failure: Option<String>,
+}
+
+/// Phase angles 0, −2π/3, +2π/3.
+const PHASE: [f64; 3] = [0.0, -2.0 * PI / 3.0, 2.0 * PI / 3.0];
+
+/// Park transform at θ (amplitude-invariant): abc → dq.
+pub fn park(theta: f64, x: &[f64]) -> [f64; 2] {
+    let mut d = 0.0;
+    let mut q = 0.0;
+    for k in 0..3 {
+        let (s, c) = (theta + PHASE[k]).sin_cos();
+        d += x[k] * c;
+        q -= x[k] * s;
+    }
+    [2.0 / 3.0 * d, 2.0 / 3.0 * q]
+}
+
+/// Inverse Park transform at θ: dq → abc.
+pub fn inv_park(theta: f64, dq: [f64; 2]) -> [f64; 3] {
+    let mut out = [0.0; 3];
+    for k in 0..3 {
+        let (s, c) = (theta + PHASE[k]).sin_cos();
+        out[k] = dq[0] * c - dq[1] * s;
+    }
+    out
+}
+
+/// Fraction of [t0, t1] during which the triangle carrier (period `period`, −1 at t = 0,
+/// +1 at half period) is below m ∈ [−1, 1]: the duty of a pole switched up while its
+/// reference exceeds the carrier.
+pub fn duty(t0: f64, t1: f64, m: f64, period: f64) -> f64 {
+    let m = m.clamp(-1.0, 1.0);
+    let up = (m + 1.0) / 4.0; // rising edge crosses m at this phase
+    let down = (3.0 - m) / 4.0; // falling edge crosses m at this phase
+    let cum = |t: f64| {
+        let n = (t / period).floor();
+        let phi = t / period - n;
+        n * (m + 1.0) / 2.0 + phi.min(up) + (phi - down).max(0.0)
+    };
+    if t1 <= t0 {
+        return (m + 1.0) / 2.0;
+    }
+    ((cum(t1) - cum(t0)) * period / (t1 - t0)).clamp(0.0, 1.0)
+}
+
+/// The EMT model of a system: its state layout and equations.
+pub struct EmtModel<'a> {
+    pub sys: &'a System,
+    /// First state of each IBR block: controller states, then i_l, v_o, i_g (abc each).
+    ibr_off: Vec<usize>,
+    line_off: usize,
+    rl_off: usize,
+    cpl_off: usize,
+    n: usize,
+    rl_buses: Vec<usize>,
+}
+
+/// Per-evaluation scratch, so the right-hand side allocates nothing.
+struct Scratch {
+    inj: Vec<[f64; 3]>,
+    v_bus: Vec<[f64; 3]>,
+    /// Pole voltages (common mode removed) applied over the current step, per IBR.
+    poles: Vec<[f64; 3]>,
+    refs: Vec<Option<SeiRef>>,
+    dctrl: Vec<f64>,
+}
+
+impl<'a> EmtModel<'a> {
+    /// Lays out the EMT state of `sys` (the detailed model; the droop-only model has no
+    /// EMT form).
+    pub fn new(sys: &'a System) -> Result<Self, String> {
+        if sys.fidelity == Fidelity::Droop {
+            return Err(
+                "simulation.model: the droop-only model has no EMT form; use the detailed model"
+                    .into(),
+            );
+        }
+        let mut ibr_off = Vec::new();
+        let mut n = 0;
+        for ibr in &sys.ibrs {
+            ibr_off.push(n);
+            n += n_control(&ibr.model) + 9;
+        }
+        let line_off = n;
+        n += 3 * sys.lines.len();
+        let rl_buses: Vec<usize> = (0..sys.buses.len()).filter(|&b| sys.buses[b].rl).collect();
+        let rl_off = n;
+        n += 3 * rl_buses.len();
+        let cpl_off = n;
+        n += sys.cpl_buses().len();
+        Ok(EmtModel {
+            sys,
+            ibr_off,
+            line_off,
+            rl_off,
+            cpl_off,
+            n,
+            rl_buses,
+        })
+    }
+
+    /// Number of EMT states.
+    pub fn nstates(&self) -> usize {
+        self.n
+    }
+
+    /// The carrier frequency: the first parameter file's `fs` (they must agree), else 8 kHz.
+    pub fn carrier(&self) -> Result<f64, String> {
+        let mut fs = None;
+        for ibr in &self.sys.ibrs {
+            if let IbrModel::Gfm(p) = &ibr.model {
+                if let Some(f) = p.fs {
+                    match fs {
+                        Some(g) if g != f => {
+                            return Err(format!(
+                                "{}: fs = {f} Hz differs from another inverter's {g} Hz; one carrier frequency per run",
+                                ibr.name
+                            ))
+                        }
+                        _ => fs = Some(f),
+                    }
+                }
+            }
+        }
+        Ok(fs.unwrap_or(DEFAULT_FS))
+    }
+
+    /// Columns of a sample: per IBR its three-phase terminal current into the IBR `i_a, i_b,
+    /// i_c` (grid side of the SEI), terminal voltage `v_a, v_b, v_c` and instantaneous power
+    /// out of it `p` (W); then the d-q model's columns ([`crate::output::all_columns`])
+    /// recovered from the waveforms by the Park transform at each inverter's angle (lines:
+    /// at ω₀t).
+    pub fn columns(&self) -> Vec<String> {
+        let mut c = abc_columns(self.sys);
+        c.extend(crate::output::all_columns(self.sys));
+        c
+    }
+
+    fn scratch(&self) -> Scratch {
+        let nb = self.sys.buses.len();
+        let ni = self.sys.ibrs.len();
+        Scratch {
+            inj: vec![[0.0; 3]; nb],
+            v_bus: vec![[0.0; 3]; nb],
+            poles: vec![[0.0; 3]; ni],
+            refs: vec![None; ni],
+            dctrl: vec![0.0; 8],
+        }
+    }
+
+    /// The EMT state at t = 0 from a d-q state (common frame at angle ω₀·0 = 0).
+    pub fn from_dq(&self, x: &[f64]) -> Vec<f64> {
+        let sys = self.sys;
+        let mut e = vec![0.0; self.n];
+        let abc = |dq: [f64; 2]| inv_park(0.0, dq);
+        for (k, ibr) in sys.ibrs.iter().enumerate() {
+            let o = sys.ibr_offset(k);
+            let nc = n_control(&ibr.model);
+            let eo = self.ibr_off[k];
+            e[eo..eo + nc].copy_from_slice(&x[o..o + nc]);
+            let (c, s) = (x[o].cos(), x[o].sin());
+            let rot = |a: f64, b: f64| [c * a - s * b, s * a + c * b];
+            let il = abc(rot(x[o + nc], x[o + nc + 1]));
+            let vo = abc(rot(x[o + nc + 2], x[o + nc + 3]));
+            let ig = abc([x[o + nc + 4], x[o + nc + 5]]);
+            e[eo + nc..eo + nc + 3].copy_from_slice(&il);
+            e[eo + nc + 3..eo + nc + 6].copy_from_slice(&vo);
+            e[eo + nc + 6..eo + nc + 9].copy_from_slice(&ig);
+        }
+        for j in 0..sys.lines.len() {
+            if let Some(o) = sys.line_state(j) {
+                let v = abc([x[o], x[o + 1]]);
+                e[self.line_off + 3 * j..self.line_off + 3 * j + 3].copy_from_slice(&v);
+            }
+        }
+        for (c, &b) in self.rl_buses.iter().enumerate() {
+            if let Some(o) = sys.rl_state(b) {
+                let v = abc([x[o], x[o + 1]]);
+                e[self.rl_off + 3 * c..self.rl_off + 3 * c + 3].copy_from_slice(&v);
+            }
+        }
+        for c in 0..sys.cpl_buses().len() {
+            e[self.cpl_off + c] = x[sys.cpl_offset(c)];
+        }
+        e
+    }
+
+    /// The EMT states a topology resets to zero (currents of open lines, disconnected IBRs,
+    /// removed R + L loads).
+    fn zeroed(&self, topo: &Topology) -> Vec<usize> {
+        let mut v = Vec::new();
+        for (j, &c) in topo.closed.iter().enumerate() {
+            if !c {
+                v.extend(self.line_off + 3 * j..self.line_off + 3 * j + 3);
+            }
+        }
+        for (k, ibr) in self.sys.ibrs.iter().enumerate() {
+            if !topo.connected[k] {
+                let g = self.ibr_off[k] + n_control(&ibr.model) + 6;
+                v.extend(g..g + 3);
+            }
+        }
+        for (c, &b) in self.rl_buses.iter().enumerate() {
+            if topo.rl[b].is_none() {
+                v.extend(self.rl_off + 3 * c..self.rl_off + 3 * c + 3);
+            }
+        }
+        v
+    }
+
+    /// Bus voltages (abc) from KCL: v = (G·inj − B·T inj)/(G² + B²), T the −90° rotation.
+    fn bus_voltages(&self, topo: &Topology, x: &[f64], sc: &mut Scratch) {
+        let sys = self.sys;
+        for a in sc.inj.iter_mut() {
+            *a = [0.0; 3];
+        }
+        for (k, ibr) in sys.ibrs.iter().enumerate() {
+            if topo.connected[k] {
+                let g = self.ibr_off[k] + n_control(&ibr.model) + 6;
+                for p in 0..3 {
+                    sc.inj[ibr.bus][p] += x[g + p];
+                }
+            }
+        }
+        for (j, l) in sys.lines.iter().enumerate() {
+            if topo.closed[j] {
+                let o = self.line_off + 3 * j;
+                for p in 0..3 {
+                    sc.inj[l.to][p] += x[o + p];
+                    sc.inj[l.from][p] -= x[o + p];
+                }
+            }
+        }
+        for (c, &b) in self.rl_buses.iter().enumerate() {
+            if topo.rl[b].is_some() {
+                let o = self.rl_off + 3 * c;
+                for p in 0..3 {
+                    sc.inj[b][p] -= x[o + p];
+                }
+            }
+        }
+        let s3 = 3f64.sqrt();
+        for b in 0..sys.buses.len() {
+            let mut g = topo.g[b];
+            let mut bs = 0.0;
+            if let (Some(f), true) = (&sys.buses[b].cpl, topo.p[b] > 0.0) {
+                let c = sys.cpl_buses().iter().position(|&z| z == b).unwrap_or(0);
+                let vf = x[self.cpl_off + c].max(f.v_min * f.v_min);
+                g += topo.p[b] / (1.5 * vf);
+                bs = topo.q[b] / (1.5 * vf);
+            }
+            let i = sc.inj[b];
+            let t = [(i[1] - i[2]) / s3, (i[2] - i[0]) / s3, (i[0] - i[1]) / s3];
+            let d = g * g + bs * bs;
+            for p in 0..3 {
+                sc.v_bus[b][p] = (g * i[p] - bs * t[p]) / d;
+            }
+        }
+    }
+
+    /// ẋ at time t. `switching_window`: in switching mode, the step [t0, t1] over which the
+    /// poles are averaged, given at a step's first evaluation (the poles are then computed
+    /// from the references at this state and kept for the step's other evaluations).
+    #[allow(clippy::too_many_arguments)]
+    fn rhs(
+        &self,
+        t: f64,
+        topo: &Topology,
+        opts: &EmtOptions,
+        period: f64,
+        switching_window: Option<(f64, f64)>,
+        x: &[f64],
+        dx: &mut [f64],
+        sc: &mut Scratch,
+    ) {
+        let sys = self.sys;
+        let w0 = sys.omega_0;
+        for v in dx.iter_mut() {
+            *v = 0.0;
+        }
+        self.bus_voltages(topo, x, sc);
+        for (c, &b) in sys.cpl_buses().iter().enumerate() {
+            if let Some(f) = &sys.buses[b].cpl {
+                let v = sc.v_bus[b];
+                let mag2 = 2.0 / 3.0 * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+                dx[self.cpl_off + c] = (mag2 - x[self.cpl_off + c]) / f.tau;
+            }
+        }
+        let half = opts.v_dc / 2.0;
+        for (k, ibr) in sys.ibrs.iter().enumerate() {
+            let eo = self.ibr_off[k];
+            let nc = n_control(&ibr.model);
+            let theta = w0 * t + x[eo];
+            let il_abc = &x[eo + nc..eo + nc + 3];
+            let vo_abc = &x[eo + nc + 3..eo + nc + 6];
+            let ig_abc = &x[eo + nc + 6..eo + nc + 9];
+            let il = park(theta, il_abc);
+            let vo = park(theta, vo_abc);
+            let ig = park(theta, ig_abc);
+            let sei = match (&ibr.sei, &sc.refs[k]) {
+                (Some(z), Some(r)) => Some((z, r)),
+                _ => None,
+            };
+            let term = terminal(sei, vo, ig);
+            let cmd = control(
+                &ibr.model,
+                &x[eo..eo + nc],
+                il,
+                vo,
+                term.i_out,
+                w0,
+                &mut sc.dctrl[..nc],
+            );
+            dx[eo..eo + nc].copy_from_slice(&sc.dctrl[..nc]);
+            // Converter: pole voltages, clipped, common mode removed.
+            let vref = inv_park(theta, cmd.v_i);
+            match (opts.converter, switching_window) {
+                (Converter::Average, _) => {
+                    let v = vref.map(|r| r.clamp(-half, half));
+                    let cm = (v[0] + v[1] + v[2]) / 3.0;
+                    sc.poles[k] = v.map(|z| z - cm);
+                }
+                (Converter::Switching, Some((t0, t1))) => {
+                    let v = vref.map(|r| (2.0 * duty(t0, t1, r / half, period) - 1.0) * half);
+                    let cm = (v[0] + v[1] + v[2]) / 3.0;
+                    sc.poles[k] = v.map(|z| z - cm);
+                }
+                (Converter::Switching, None) => {} // this step's poles are kept
+            }
+            let (lf, rf, cf) = filter(&ibr.model);
+            let (rc, lc) = ibr.model.coupling();
+            let i_out = inv_park(theta, term.i_out);
+            let v_grid = inv_park(theta, term.v_grid);
+            let vb = sc.v_bus[ibr.bus];
+            for p in 0..3 {
+                dx[eo + nc + p] = (sc.poles[k][p] - vo_abc[p] - rf * il_abc[p]) / lf;
+                dx[eo + nc + 3 + p] = (il_abc[p] - i_out[p]) / cf;
+                if topo.connected[k] {
+                    dx[eo + nc + 6 + p] = (v_grid[p] - vb[p] - rc * ig_abc[p]) / lc;
+                }
+            }
+        }
+        for (j, l) in sys.lines.iter().enumerate() {
+            if topo.closed[j] {
+                let o = self.line_off + 3 * j;
+                let (va, vb) = (sc.v_bus[l.from], sc.v_bus[l.to]);
+                for p in 0..3 {
+                    dx[o + p] = (va[p] - vb[p] - l.r * x[o + p]) / l.l;
+                }
+            }
+        }
+        for (c, &b) in self.rl_buses.iter().enumerate() {
+            if let Some((r, l)) = topo.rl[b] {
+                let o = self.rl_off + 3 * c;
+                let v = sc.v_bus[b];
+                for p in 0..3 {
+                    dx[o + p] = (v[p] - r * x[o + p]) / l;
+                }
+            }
+        }
+    }
+
+    /// One output row (the columns of [`EmtModel::columns`]) at time t.
+    fn row(&self, t: f64, topo: &Topology, x: &[f64], sc: &mut Scratch) -> Vec<f64> {
+        let sys = self.sys;
+        let w0 = sys.omega_0;
+        self.bus_voltages(topo, x, sc);
+        let mut abc = Vec::new();
+        let mut dq = Vec::new();
+        let mut pw = Vec::new();
+        for (k, ibr) in sys.ibrs.iter().enumerate() {
+            let eo = self.ibr_off[k];
+            let nc = n_control(&ibr.model);
+            let theta = w0 * t + x[eo];
+            let vo_abc = &x[eo + nc + 3..eo + nc + 6];
+            let ig_abc = &x[eo + nc + 6..eo + nc + 9];
+            let vo = park(theta, vo_abc);
+            let ig = park(theta, ig_abc);
+            let sei = match (&ibr.sei, &sc.refs[k]) {
+                (Some(z), Some(r)) => Some((z, r)),
+                _ => None,
+            };
+            let term = terminal(sei, vo, ig);
+            let i_out = inv_park(theta, term.i_out);
+            let p_inst: f64 = (0..3).map(|p| vo_abc[p] * i_out[p]).sum();
+            abc.extend([
+                -ig_abc[0], -ig_abc[1], -ig_abc[2], vo_abc[0], vo_abc[1], vo_abc[2], p_inst,
+            ]);
+            let (p, q, omega) = match &ibr.model {
+                IbrModel::Gfm(g) => (x[eo + 1], x[eo + 2], g.omega_0 - g.mp * x[eo + 1]),
+                IbrModel::Gfl(g) => (
+                    1.5 * (vo[0] * ig[0] + vo[1] * ig[1]),
+                    1.5 * (vo[1] * ig[0] - vo[0] * ig[1]),
+                    x[eo + 1] + g.kpp * vo[1] + g.omega_0,
+                ),
+            };
+            dq.extend([-ig[0], -ig[1], vo[0], vo[1], p, q, omega]);
+            let dot = |a: [f64; 2], b: [f64; 2]| 1.5 * (a[0] * b[0] + a[1] * b[1]);
+            pw.push(dot(term.v, term.i_out));
+            if ibr.sei.is_some() {
+                pw.push(dot(term.v_series, term.i_g));
+                pw.push(-dot(term.v, term.i_shunt));
+            }
+        }
+        for j in 0..sys.lines.len() {
+            let o = self.line_off + 3 * j;
+            dq.extend(park(w0 * t, &x[o..o + 3]));
+        }
+        abc.extend(dq);
+        abc.extend(pw);
+        abc
+    }
+
+    /// The three-phase terminal currents into every IBR (3 per IBR).
+    fn currents(&self, x: &[f64]) -> Vec<f64> {
+        let mut v = Vec::with_capacity(3 * self.sys.ibrs.len());
+        for (k, ibr) in self.sys.ibrs.iter().enumerate() {
+            let g = self.ibr_off[k] + n_control(&ibr.model) + 6;
+            v.extend([-x[g], -x[g + 1], -x[g + 2]]);
+        }
+        v
+    }
+}
+
+/// The three-phase columns of an EMT run (per IBR `i_a, i_b, i_c, v_a, v_b, v_c, p`).
+pub fn abc_columns(sys: &System) -> Vec<String> {
+    let mut c = Vec::new();
+    for ibr in &sys.ibrs {
+        for s in ["i_a", "i_b", "i_c", "v_a", "v_b", "v_c", "p"] {
+            c.push(format!("{}.{s}", ibr.name));
+        }
+    }
+    c
+}
+
+/// Zoom windows of a run: ±10 ms around each distinct event time and the last 20 ms.
+pub fn zoom_windows(sys: &System) -> Vec<(f64, f64)> {
+    let mut w: Vec<(f64, f64)> = Vec::new();
+    for t in sys.stage_times().into_iter().skip(1) {
+        w.push(((t - 0.01).max(0.0), (t + 0.01).min(sys.t_end)));
+    }
+    w.push(((sys.t_end - 0.02).max(0.0), sys.t_end));
+    w
+}
+
+/// Runs the EMT model of `sys` from its t = 0 equilibrium to t_end.
+pub fn simulate(
+    sys: &System,
+    opts: &EmtOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<EmtTrace, String> {
+    let model = EmtModel::new(sys)?;
+    let f_s = model.carrier()?;
+    let period = 1.0 / f_s;
+    let h = opts.step.unwrap_or(period / 20.0);
+    if !(h > 0.0 && h.is_finite() && opts.output_step > 0.0 && opts.v_dc > 0.0) {
+        return Err("EMT: the step, output step and DC-link voltage must be positive".into());
+    }
+    if opts.output_step < h {
+        return Err(format!(
+            "EMT: the output step {} s is shorter than the integration step {h} s",
+            opts.output_step
+        ));
+    }
+    let eq0 = solve(sys, &sys.topology_at(0.0), &sei_refs(sys, 0.0)?)
+        .map_err(|e| format!("initial equilibrium: {e}"))?;
+    let mut x = model.from_dq(&eq0.x);
+    let n = model.nstates();
+    let mut sc = model.scratch();
+    // Sensor noise as in the d-q model: a seeded, time-varying shift of the references.
+    let refs_end = sei_refs(sys, sys.t_end)?;
+    let tables: Vec<Option<NoiseTable>> = sys
+        .ibrs
+        .iter()
+        .enumerate()
+        .map(|(k, ibr)| match (&ibr.sei, refs_end[k]) {
+            (Some(z), Some(r)) => z
+                .noise
+                .as_ref()
+                .map(|nz| NoiseTable::new(nz, &r, sys.t_end)),
+            _ => None,
+        })
+        .collect();
+    let mut tr = EmtTrace {
+        step: h,
+        f_s,
+        ..Default::default()
+    };
+    tr.zooms = zoom_windows(sys)
+        .into_iter()
+        .map(|(start, end)| Zoom {
+            start,
+            end,
+            samples: Vec::new(),
+        })
+        .collect();
+    let nout = (sys.t_end / opts.output_step).round() as usize;
+    let bounds = crate::sim::boundaries(sys);
+    let (mut k1, mut k2, mut k3, mut k4, mut xs) = (
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0.0; n],
+        vec![0.0; n],
+    );
+    let mut next_out = 0usize;
+    let mut t = 0.0;
+    for seg in bounds.windows(2) {
+        let (ta, tb) = (seg[0], seg[1]);
+        let topo = sys.topology_at(ta);
+        let refs = sei_refs(sys, ta)?;
+        for i in model.zeroed(&topo) {
+            x[i] = 0.0;
+        }
+        let set_refs = |sc: &mut Scratch, time: f64| {
+            for (k, r) in refs.iter().enumerate() {
+                sc.refs[k] = match (r, &tables[k]) {
+                    (Some(r), Some(tab)) => Some(tab.shifted(r, time)),
+                    (r, _) => *r,
+                };
+            }
+        };
+        t = ta;
+        loop {
+            // Record the samples due at t.
+            let out_t = |i: usize| (i as f64 * opts.output_step).min(sys.t_end);
+            while next_out <= nout && out_t(next_out) <= t + 1e-12 {
+                set_refs(&mut sc, t);
+                let row = model.row(t, &topo, &x, &mut sc);
+                if row.iter().any(|v| !v.is_finite()) {
+                    tr.failure = Some(format!("non-finite state at t = {t:.6} s"));
+                    return Ok(tr);
+                }
+                tr.t.push(out_t(next_out));
+                tr.rows.push(row);
+                next_out += 1;
+            }
+            for z in tr.zooms.iter_mut() {
+                if t >= z.start - 1e-12 && t <= z.end + 1e-12 {
+                    z.samples.push((t, model.currents(&x)));
+                }
+            }
+            if t >= tb - 1e-12 {
+                break;
+            }
+            // The step: h, shortened to land on the segment end and the next output time.
+            let mut t1 = (t + h).min(tb);
+            if next_out <= nout {
+                let to = out_t(next_out);
+                if to > t + 1e-12 && to < t1 {
+                    t1 = to;
+                }
+            }
+            if t1 > tb - 1e-3 * h {
+                t1 = tb;
+            }
+            let dt = t1 - t;
+            let tm = t + 0.5 * dt;
+            set_refs(&mut sc, t);
+            model.rhs(t, &topo, opts, period, Some((t, t1)), &x, &mut k1, &mut sc);
+            for i in 0..n {
+                xs[i] = x[i] + 0.5 * dt * k1[i];
+            }
+            set_refs(&mut sc, tm);
+            model.rhs(tm, &topo, opts, period, None, &xs, &mut k2, &mut sc);
+            for i in 0..n {
+                xs[i] = x[i] + 0.5 * dt * k2[i];
+            }
+            model.rhs(tm, &topo, opts, period, None, &xs, &mut k3, &mut sc);
+            for i in 0..n {
+                xs[i] = x[i] + dt * k3[i];
+            }
+            set_refs(&mut sc, t1);
+            model.rhs(t1, &topo, opts, period, None, &xs, &mut k4, &mut sc);
+            for i in 0..n {
+                x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+            tr.steps += 1;
+            t = t1;
+            if x.iter().any(|v| !v.is_finite()) {
+                tr.failure = Some(format!("non-finite state at t = {t:.6} s"));
+                return Ok(tr);
+            }
+            if tr.steps % 2000 == 0 {
+                progress(t);
+            }
+        }
+    }
+    let _ = t;
+    Ok(tr)
+}
