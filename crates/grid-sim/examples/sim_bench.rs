@@ -1,20 +1,23 @@
-//! Bench binary: the integration alone (`grid_sim::sim::simulate`, from the t = 0
-//! equilibrium to t_end), median of repeated runs. Used by `scripts/bench_grid_scipy.py`.
+//! Bench binary: the integration alone, median of repeated runs. Used by
+//! `scripts/bench_grid_scipy.py` and `docs/performance.md`.
 //!
 //! `cargo build --release -p grid-sim --example sim_bench`
-//! `target/release/examples/sim_bench SCENARIO [REPEATS]`
+//! `target/release/examples/sim_bench SCENARIO [REPEATS] [dq|switching|average]`
+//!
+//! `dq` (default): `grid_sim::sim::simulate` (BDF) from the t = 0 equilibrium to t_end.
+//! `switching`, `average`: `grid_sim::emt::simulate` with that converter, default step.
 
-use grid_sim::sim::{simulate, SimOptions};
 use std::time::Instant;
 
 fn main() {
     faer::set_global_parallelism(faer::Par::Seq);
     let args: Vec<String> = std::env::args().collect();
     let Some(path) = args.get(1) else {
-        eprintln!("usage: sim_bench SCENARIO [REPEATS]");
+        eprintln!("usage: sim_bench SCENARIO [REPEATS] [dq|switching|average]");
         std::process::exit(2);
     };
     let repeats: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(11);
+    let mode = args.get(3).map_or("dq", |s| s.as_str());
     let sys = match grid_sim::load(std::path::Path::new(path)) {
         Ok(s) => s,
         Err(e) => {
@@ -22,12 +25,36 @@ fn main() {
             std::process::exit(3);
         }
     };
+    let converter = match mode {
+        "dq" => None,
+        "switching" => Some(grid_sim::emt::Converter::Switching),
+        "average" => Some(grid_sim::emt::Converter::Average),
+        m => {
+            eprintln!("unknown mode {m}");
+            std::process::exit(2);
+        }
+    };
     let mut times = Vec::new();
     let mut steps = 0;
     for _ in 0..repeats {
         let t = Instant::now();
-        match simulate(&sys, &SimOptions::default(), &mut |_| {}) {
-            Ok(tr) => steps = tr.steps,
+        let r = match converter {
+            None => {
+                grid_sim::sim::simulate(&sys, &grid_sim::sim::SimOptions::default(), &mut |_| {})
+                    .map(|tr| tr.steps)
+            }
+            Some(c) => grid_sim::emt::simulate(
+                &sys,
+                &grid_sim::emt::EmtOptions {
+                    converter: c,
+                    ..Default::default()
+                },
+                &mut |_| {},
+            )
+            .map(|tr| tr.steps),
+        };
+        match r {
+            Ok(s) => steps = s,
             Err(e) => {
                 eprintln!("{e}");
                 std::process::exit(4);
@@ -38,6 +65,6 @@ fn main() {
     times.sort_by(f64::total_cmp);
     println!(
         "{}",
-        serde_json::json!({"scenario": path, "states": sys.nstates(), "ibrs": sys.ibrs.len(), "median_s": times[times.len() / 2], "steps": steps, "repeats": repeats})
+        serde_json::json!({"scenario": path, "mode": mode, "ibrs": sys.ibrs.len(), "median_s": times[times.len() / 2], "steps": steps, "repeats": repeats, "t_end": sys.t_end})
     );
 }

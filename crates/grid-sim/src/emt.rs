@@ -44,7 +44,6 @@ use crate::equilibrium::solve;
 use crate::model::{IbrModel, SeiRef, System, Topology};
 use crate::noise::NoiseTable;
 use crate::scenario::Fidelity;
-use std::f64::consts::PI;
 
 /// Which converter model the EMT mode uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -108,29 +107,45 @@ pub struct EmtTrace {
     pub failure: Option<String>,
 }
 
-/// Phase angles 0, −2π/3, +2π/3.
-const PHASE: [f64; 3] = [0.0, -2.0 * PI / 3.0, 2.0 * PI / 3.0];
+/// cos θ_k and sin θ_k of the three phase angles θ_k = θ − 2πk/3, from one sin_cos.
+#[derive(Clone, Copy, Debug)]
+pub struct Angle {
+    c: [f64; 3],
+    s: [f64; 3],
+}
 
-/// Park transform at θ (amplitude-invariant): abc → dq.
-pub fn park(theta: f64, x: &[f64]) -> [f64; 2] {
-    let mut d = 0.0;
-    let mut q = 0.0;
-    for k in 0..3 {
-        let (s, c) = (theta + PHASE[k]).sin_cos();
-        d += x[k] * c;
-        q -= x[k] * s;
+impl Angle {
+    pub fn new(theta: f64) -> Self {
+        let (s, c) = theta.sin_cos();
+        let h = 3f64.sqrt() / 2.0;
+        // cos(θ ∓ 2π/3) = −c/2 ± (√3/2)s,  sin(θ ∓ 2π/3) = −s/2 ∓ (√3/2)c
+        Angle {
+            c: [c, -0.5 * c + h * s, -0.5 * c - h * s],
+            s: [s, -0.5 * s - h * c, -0.5 * s + h * c],
+        }
     }
-    [2.0 / 3.0 * d, 2.0 / 3.0 * q]
+
+    /// Park transform (amplitude-invariant): abc → dq.
+    pub fn park(&self, x: &[f64]) -> [f64; 2] {
+        let d = x[0] * self.c[0] + x[1] * self.c[1] + x[2] * self.c[2];
+        let q = x[0] * self.s[0] + x[1] * self.s[1] + x[2] * self.s[2];
+        [2.0 / 3.0 * d, -2.0 / 3.0 * q]
+    }
+
+    /// Inverse Park transform: dq → abc.
+    pub fn inv_park(&self, dq: [f64; 2]) -> [f64; 3] {
+        [0, 1, 2].map(|k| dq[0] * self.c[k] - dq[1] * self.s[k])
+    }
+}
+
+/// Park transform at θ: abc → dq.
+pub fn park(theta: f64, x: &[f64]) -> [f64; 2] {
+    Angle::new(theta).park(x)
 }
 
 /// Inverse Park transform at θ: dq → abc.
 pub fn inv_park(theta: f64, dq: [f64; 2]) -> [f64; 3] {
-    let mut out = [0.0; 3];
-    for k in 0..3 {
-        let (s, c) = (theta + PHASE[k]).sin_cos();
-        out[k] = dq[0] * c - dq[1] * s;
-    }
-    out
+    Angle::new(theta).inv_park(dq)
 }
 
 /// Fraction of [t0, t1] during which the triangle carrier (period `period`, −1 at t = 0,
@@ -398,13 +413,13 @@ impl<'a> EmtModel<'a> {
         for (k, ibr) in sys.ibrs.iter().enumerate() {
             let eo = self.ibr_off[k];
             let nc = n_control(&ibr.model);
-            let theta = w0 * t + x[eo];
+            let ang = Angle::new(w0 * t + x[eo]);
             let il_abc = &x[eo + nc..eo + nc + 3];
             let vo_abc = &x[eo + nc + 3..eo + nc + 6];
             let ig_abc = &x[eo + nc + 6..eo + nc + 9];
-            let il = park(theta, il_abc);
-            let vo = park(theta, vo_abc);
-            let ig = park(theta, ig_abc);
+            let il = ang.park(il_abc);
+            let vo = ang.park(vo_abc);
+            let ig = ang.park(ig_abc);
             let sei = match (&ibr.sei, &sc.refs[k]) {
                 (Some(z), Some(r)) => Some((z, r)),
                 _ => None,
@@ -421,7 +436,7 @@ impl<'a> EmtModel<'a> {
             );
             dx[eo..eo + nc].copy_from_slice(&sc.dctrl[..nc]);
             // Converter: pole voltages, clipped, common mode removed.
-            let vref = inv_park(theta, cmd.v_i);
+            let vref = ang.inv_park(cmd.v_i);
             match (opts.converter, switching_window) {
                 (Converter::Average, _) => {
                     let v = vref.map(|r| r.clamp(-half, half));
@@ -437,8 +452,8 @@ impl<'a> EmtModel<'a> {
             }
             let (lf, rf, cf) = filter(&ibr.model);
             let (rc, lc) = ibr.model.coupling();
-            let i_out = inv_park(theta, term.i_out);
-            let v_grid = inv_park(theta, term.v_grid);
+            let i_out = ang.inv_park(term.i_out);
+            let v_grid = ang.inv_park(term.v_grid);
             let vb = sc.v_bus[ibr.bus];
             for p in 0..3 {
                 dx[eo + nc + p] = (sc.poles[k][p] - vo_abc[p] - rf * il_abc[p]) / lf;

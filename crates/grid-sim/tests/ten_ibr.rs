@@ -84,3 +84,65 @@ fn ten_ibr_sei5_design_provenance() {
         sei_design::constraints::check(t.gamma, design.alpha, design.beta, design.kappa).feasible
     );
 }
+
+/// The same verdicts in the three-phase EMT mode, with the averaged and the switching
+/// converter: without SEI the current envelope at IBR 1 grows after 0.4 s (the
+/// inverters' clipping at ±v_dc/2 then bounds it); with the SEI at IBR 5 no envelope grows
+/// in any stage after an event (growth rate ≤ 0.05/s: with switching the 50 ms windows'
+/// peak-to-peak includes the constant carrier ripple, so a settled envelope fits a slope
+/// near 0 rather than a negative one) and, averaged, every envelope decays.
+#[test]
+fn emt_modes_give_the_same_verdicts() {
+    use grid_sim::emt::{simulate, Converter, EmtModel, EmtOptions};
+    for converter in [Converter::Average, Converter::Switching] {
+        for name in ["ten-ibr", "ten-ibr-sei5"] {
+            let sys = load(name);
+            let tr = simulate(
+                &sys,
+                &EmtOptions {
+                    converter,
+                    ..Default::default()
+                },
+                &mut |_| {},
+            )
+            .unwrap();
+            assert!(
+                tr.failure.is_none(),
+                "{name} {converter:?}: {:?}",
+                tr.failure
+            );
+            let table = grid_sim::output::Table {
+                columns: EmtModel::new(&sys).unwrap().columns(),
+                t: tr.t.clone(),
+                rows: tr.rows.clone(),
+            };
+            let stub = grid_sim::sim::Trace {
+                t: tr.t.clone(),
+                x: vec![],
+                steps: tr.steps,
+                failure: None,
+            };
+            let s = grid_sim::output::summary_of(&sys, &stub, &table).unwrap();
+            assert_eq!(s.stages.len(), 4);
+            if name == "ten-ibr" {
+                let g = s.stages[1].envelopes[0].growth_rate.unwrap();
+                assert!(g > 1.0, "{converter:?}: IBR1 growth {g}");
+            } else {
+                for st in &s.stages[1..] {
+                    for e in &st.envelopes {
+                        let g = e.growth_rate.unwrap_or(f64::NEG_INFINITY);
+                        assert!(
+                            g <= 0.05,
+                            "{converter:?} t = {}: {} grows at {g}",
+                            st.t_start,
+                            e.ibr
+                        );
+                        if converter == Converter::Average && e.growth_rate.is_some() {
+                            assert!(g < 0.0, "t = {}: {} at {g}", st.t_start, e.ibr);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
