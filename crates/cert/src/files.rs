@@ -22,6 +22,17 @@ pub fn write_atomic(
     mode: u32,
     overwrite: Overwrite,
 ) -> std::io::Result<()> {
+    write_atomic_with(path, mode, overwrite, &mut |w| w.write_all(bytes))
+}
+
+/// As [`write_atomic`], the content written by `fill` through a buffered writer (for large
+/// outputs that should not be held in memory whole).
+pub fn write_atomic_with(
+    path: &Path,
+    mode: u32,
+    overwrite: Overwrite,
+    fill: &mut dyn FnMut(&mut dyn Write) -> std::io::Result<()>,
+) -> std::io::Result<()> {
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => std::path::PathBuf::from("."),
@@ -35,7 +46,11 @@ pub fn write_atomic(
     let mut tmp = tempfile::Builder::new()
         .prefix(".sei-tmp-")
         .tempfile_in(&dir)?;
-    tmp.write_all(bytes)?;
+    {
+        let mut w = std::io::BufWriter::with_capacity(1 << 16, tmp.as_file_mut());
+        fill(&mut w)?;
+        w.flush()?;
+    }
     tmp.as_file().sync_all()?;
     #[cfg(unix)]
     {

@@ -134,10 +134,10 @@ pub fn table(sys: &System, trace: &Trace) -> Result<Table, String> {
     })
 }
 
-/// The time series as CSV text: `t`, then the columns of [`all_columns`] that
-/// `simulation.record` selects (all by default), in that order. Full precision (the
-/// shortest decimal that reads back to the same `f64`).
-pub fn csv_of(sys: &System, table: &Table) -> String {
+/// Writes the time series as CSV: `t`, then the columns of the table that
+/// `simulation.record` selects (all by default), in order. Full precision (the shortest
+/// decimal that reads back to the same `f64`, integral values as integers).
+pub fn write_csv(sys: &System, table: &Table, w: &mut dyn std::io::Write) -> std::io::Result<()> {
     let keep: Vec<usize> = (0..table.columns.len())
         .filter(|&c| {
             sys.record
@@ -145,12 +145,13 @@ pub fn csv_of(sys: &System, table: &Table) -> String {
                 .is_none_or(|r| r.iter().any(|p| column_matches(p, &table.columns[c])))
         })
         .collect();
-    let mut s = String::from("t");
+    let mut line = String::from("t");
     for &c in &keep {
-        s.push(',');
-        s.push_str(&table.columns[c]);
+        line.push(',');
+        line.push_str(&table.columns[c]);
     }
-    s.push('\n');
+    line.push('\n');
+    w.write_all(line.as_bytes())?;
     let mut buf = ryu::Buffer::new();
     let mut num = |s: &mut String, v: f64| {
         if v == v.trunc() && v.abs() < 1e15 {
@@ -161,14 +162,24 @@ pub fn csv_of(sys: &System, table: &Table) -> String {
         }
     };
     for (t, row) in table.t.iter().zip(&table.rows) {
-        num(&mut s, *t);
+        line.clear();
+        num(&mut line, *t);
         for &c in &keep {
-            s.push(',');
-            num(&mut s, row[c]);
+            line.push(',');
+            num(&mut line, row[c]);
         }
-        s.push('\n');
+        line.push('\n');
+        w.write_all(line.as_bytes())?;
     }
-    s
+    Ok(())
+}
+
+/// [`write_csv`] into a string.
+pub fn csv_of(sys: &System, table: &Table) -> String {
+    let mut v = Vec::new();
+    // Writing to a Vec cannot fail, and the text is ASCII.
+    let _ = write_csv(sys, table, &mut v);
+    String::from_utf8_lossy(&v).into_owned()
 }
 
 /// [`csv_of`] of a trace's [`table`].

@@ -2,7 +2,7 @@
 //! directory (each file atomically).
 
 use crate::model::System;
-use crate::output::{csv_of, summary_of, table, Summary};
+use crate::output::{summary_of, table, Summary};
 use crate::sim::{simulate, SimOptions, Trace};
 use sei_cert::files::{write_atomic, Overwrite};
 use std::path::Path;
@@ -16,6 +16,20 @@ pub fn run_to_dir(
     progress: &mut dyn FnMut(f64),
 ) -> Result<Summary, String> {
     run_to_dir_keep(sys, opts, out, progress).map(|(s, _)| s)
+}
+
+/// Writes a run's `timeseries.csv` atomically, streamed (the text is never held whole).
+pub fn write_csv_file(
+    out: &Path,
+    sys: &System,
+    table: &crate::output::Table,
+) -> Result<(), String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let p = out.join("timeseries.csv");
+    sei_cert::files::write_atomic_with(&p, 0o644, Overwrite::Replace, &mut |w| {
+        crate::output::write_csv(sys, table, w)
+    })
+    .map_err(|e| format!("{}: cannot write: {e}", p.display()))
 }
 
 /// Writes one file of a run's directory atomically.
@@ -37,7 +51,7 @@ pub fn run_to_dir_keep(
     let table = table(sys, &trace)?;
     let s = summary_of(sys, &trace, &table)?;
     let w = |name: &str, bytes: &[u8]| write_file(out, name, bytes);
-    w("timeseries.csv", csv_of(sys, &table).as_bytes())?;
+    write_csv_file(out, sys, &table)?;
     w(
         "summary.json",
         (serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n").as_bytes(),
@@ -60,13 +74,13 @@ pub fn run_emt_to_dir(
     opts: &crate::emt::EmtOptions,
     out: &Path,
     progress: &mut dyn FnMut(f64),
-) -> Result<(Summary, crate::emt::EmtTrace), String> {
-    let tr = crate::emt::simulate(sys, opts, progress)?;
+) -> Result<Summary, String> {
+    let mut tr = crate::emt::simulate(sys, opts, progress)?;
     let model = crate::emt::EmtModel::new(sys)?;
     let table = crate::output::Table {
         columns: model.columns(),
         t: tr.t.clone(),
-        rows: tr.rows.clone(),
+        rows: std::mem::take(&mut tr.rows),
     };
     let stub = Trace {
         t: tr.t.clone(),
@@ -76,7 +90,7 @@ pub fn run_emt_to_dir(
     };
     let s = summary_of(sys, &stub, &table)?;
     let w = |name: &str, bytes: &[u8]| write_file(out, name, bytes);
-    w("timeseries.csv", csv_of(sys, &table).as_bytes())?;
+    write_csv_file(out, sys, &table)?;
     w(
         "summary.json",
         (serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n").as_bytes(),
@@ -89,5 +103,5 @@ pub fn run_emt_to_dir(
             w(&format!("{stem}.png"), &crate::plots::png(&svg)?)?;
         }
     }
-    Ok((s, tr))
+    Ok(s)
 }

@@ -220,3 +220,62 @@ fn emt_converges_when_the_step_halves() {
     assert!(d24 < 0.7 * d12, "{d12} then {d24}");
     assert!(d12 < 0.02 * amp(&s1), "{d12}");
 }
+
+/// `grid-sim run --mode emt` writes the three-phase figures, the zoom windows and the CSV
+/// with both the abc and the recovered d-q columns; the droop-only model is refused.
+#[test]
+fn cli_emt_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("emt");
+    let scen = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/scenarios");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .args([
+            "run",
+            scen.join("two-ibr-sei.json").to_str().unwrap(),
+            "--out",
+        ])
+        .arg(&out)
+        .args([
+            "--mode",
+            "emt",
+            "--converter",
+            "average",
+            "--output-step",
+            "1e-3",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "summary.json",
+        "IBR1_iabc.png",
+        "IBR2_vabc.svg",
+        "IBR1_p.png",
+        "IBR1_iabc_zoom_400ms.png",
+        "IBR1_iabc_zoom_1990ms.svg",
+        "IBR1_i_odq.png",
+        "IBR1_power.png",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let head = csv.lines().next().unwrap();
+    assert!(
+        head.starts_with("t,IBR1.i_a,IBR1.i_b,IBR1.i_c,IBR1.v_a"),
+        "{head}"
+    );
+    assert!(head.contains("IBR1.i_od") && head.contains("IBR2.P_v"));
+    assert_eq!(csv.lines().count(), 2002);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .args([
+            "run",
+            scen.join("two-ibr-simplified.json").to_str().unwrap(),
+            "--out",
+        ])
+        .arg(dir.path().join("x"))
+        .args(["--mode", "emt"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("droop-only model has no EMT form"));
+}

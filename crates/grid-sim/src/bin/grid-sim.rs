@@ -205,8 +205,7 @@ fn main() -> ExitCode {
                         &emt.options(opts.output_step),
                         &out,
                         tick,
-                    )
-                    .map(|(s, _)| s),
+                    ),
                 })
                 .map_err(|e| format!("{}: {e}", scenario.display()))
             });
@@ -231,8 +230,7 @@ fn main() -> ExitCode {
                         &emt.options(opts.output_step),
                         &out,
                         tick,
-                    )
-                    .map(|(s, _)| s),
+                    ),
                 })
             });
             report(r, &out)
