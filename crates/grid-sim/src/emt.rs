@@ -36,7 +36,8 @@
 //! output times. The run starts at the d-q model's equilibrium mapped to abc; a line or an
 //! inverter connects with zero current. Only the samples at the output step are kept
 //! (`simulation.output_step`, default 1e-4 s) plus every step inside the zoom windows
-//! (±10 ms around each event and the last 20 ms), so memory does not grow with the step count.
+//! (±10 ms around each of `simulation.zoom`, by default each event and the end), so memory
+//! does not grow with the step count.
 
 use crate::analysis::sei_refs;
 use crate::dynamics::{control, filter, n_control, terminal};
@@ -556,14 +557,18 @@ pub fn abc_columns(sys: &System) -> Vec<String> {
     c
 }
 
-/// Zoom windows of a run: ±10 ms around each distinct event time and the last 20 ms.
+/// Zoom windows of a run: ±10 ms around each of `simulation.zoom`, by default around each
+/// distinct event time and the end, clipped to [0, t_end].
 pub fn zoom_windows(sys: &System) -> Vec<(f64, f64)> {
-    let mut w: Vec<(f64, f64)> = Vec::new();
-    for t in sys.stage_times().into_iter().skip(1) {
-        w.push(((t - 0.01).max(0.0), (t + 0.01).min(sys.t_end)));
-    }
-    w.push(((sys.t_end - 0.02).max(0.0), sys.t_end));
-    w
+    let centres = sys.zoom.clone().unwrap_or_else(|| {
+        let mut c: Vec<f64> = sys.stage_times().into_iter().skip(1).collect();
+        c.push(sys.t_end);
+        c
+    });
+    centres
+        .iter()
+        .map(|&t| ((t - 0.01).max(0.0), (t + 0.01).min(sys.t_end)))
+        .collect()
 }
 
 /// Runs the EMT model of `sys` from its t = 0 equilibrium to t_end.

@@ -188,6 +188,8 @@ pub struct System {
     pub output_step: Option<f64>,
     /// Time-series columns to write (`None`: all).
     pub record: Option<Vec<String>>,
+    /// Centres of the EMT zoom windows (`None`: the events and the end).
+    pub zoom: Option<Vec<f64>>,
     /// First state of each IBR's block.
     offsets: Vec<usize>,
     /// Number of IBR states.
@@ -532,6 +534,7 @@ impl System {
             atol: opt_pos("simulation.atol", sim.atol)?,
             output_step: opt_pos("simulation.output_step", sim.output_step)?,
             record: None,
+            zoom: None,
             offsets,
             n_ibr_states,
             cpl_buses: Vec::new(),
@@ -554,6 +557,17 @@ impl System {
                 ));
             }
             sys.energy_windows.push(*w);
+        }
+        if let Some(z) = &sim.zoom {
+            for (i, &c) in z.iter().enumerate() {
+                if !(c.is_finite() && (0.0..=sys.t_end).contains(&c)) {
+                    return Err(bad(
+                        format!("simulation.zoom[{i}]"),
+                        format!("{c} is outside [0, t_end = {}]", sys.t_end),
+                    ));
+                }
+            }
+            sys.zoom = Some(z.clone());
         }
         if let Some(rec) = &sim.record {
             let mut cols = crate::output::all_columns(&sys);

@@ -206,6 +206,10 @@ pub struct SimSpec {
     /// Output sampling step in s (default 1e-4).
     #[serde(default)]
     pub output_step: Option<f64>,
+    /// Centres (s) of the EMT mode's zoom windows (±10 ms, sampled at every step); default:
+    /// every event time and the end.
+    #[serde(default)]
+    pub zoom: Option<Vec<f64>>,
     /// Time-series columns to write: names from `docs/scenario.md`, or prefixes ending in
     /// `*` (e.g. `"IBR1.*"`). Default: every column.
     #[serde(default)]

@@ -138,7 +138,7 @@ fn emt_tracks_the_dq_model_on_two_ibr() {
 }
 
 /// The switching converter adds ripple at the carrier frequency: the phase-a current of the
-/// switching run, sampled at every step over the last 20 ms, has its largest DFT amplitude
+/// switching run, sampled at every step over 20 ms, has its largest DFT amplitude
 /// above 1 kHz (50 Hz bins up to 20 kHz, Hann window) in the carrier group f_s ± 100 Hz or
 /// 2 f_s ± 100 Hz (for three-phase sine-triangle PWM the carrier itself is common-mode and
 /// cancels; its sidebands f_s ± 2f₀ remain), small (below 5% of the 50 Hz amplitude); the
@@ -147,6 +147,7 @@ fn emt_tracks_the_dq_model_on_two_ibr() {
 fn switching_ripple_is_at_the_carrier_frequency() {
     let mut sys = load("mg2-alone");
     sys.t_end = 0.1;
+    sys.zoom = Some(vec![0.08]); // 20 ms at every step: 0.07 to 0.09 s
     let sw = emt(&sys, Converter::Switching, None);
     let av = emt(&sys, Converter::Average, None);
     let (zs, za) = (sw.zooms.last().unwrap(), av.zooms.last().unwrap());
@@ -252,7 +253,7 @@ fn cli_emt_run() {
         "IBR2_vabc.svg",
         "IBR1_p.png",
         "IBR1_iabc_zoom_400ms.png",
-        "IBR1_iabc_zoom_1990ms.svg",
+        "IBR1_iabc_zoom_1995ms.svg",
         "IBR1_i_odq.png",
         "IBR1_power.png",
     ] {
