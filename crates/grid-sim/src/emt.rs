@@ -81,10 +81,12 @@ impl Default for EmtOptions {
 /// Default carrier frequency (Hz) when the parameter files do not give `fs`.
 pub const DEFAULT_FS: f64 = 8000.0;
 
-/// A zoom window: its start and end (s) and, at every integration step inside it, the time
+/// A zoom window: its centre, start and end (s) and, at every integration step inside it, the time
 /// and the three-phase terminal currents of every IBR (3 per IBR).
 #[derive(Clone, Debug, Default)]
 pub struct Zoom {
+    /// The requested centre (s).
+    pub centre: f64,
     pub start: f64,
     pub end: f64,
     pub samples: Vec<(f64, Vec<f64>)>,
@@ -559,7 +561,7 @@ pub fn abc_columns(sys: &System) -> Vec<String> {
 
 /// Zoom windows of a run: ±10 ms around each of `simulation.zoom`, by default around each
 /// distinct event time and the end, clipped to [0, t_end].
-pub fn zoom_windows(sys: &System) -> Vec<(f64, f64)> {
+pub fn zoom_windows(sys: &System) -> Vec<(f64, f64, f64)> {
     let centres = sys.zoom.clone().unwrap_or_else(|| {
         let mut c: Vec<f64> = sys.stage_times().into_iter().skip(1).collect();
         c.push(sys.t_end);
@@ -567,7 +569,7 @@ pub fn zoom_windows(sys: &System) -> Vec<(f64, f64)> {
     });
     centres
         .iter()
-        .map(|&t| ((t - 0.01).max(0.0), (t + 0.01).min(sys.t_end)))
+        .map(|&t| (t, (t - 0.01).max(0.0), (t + 0.01).min(sys.t_end)))
         .collect()
 }
 
@@ -616,7 +618,8 @@ pub fn simulate(
     };
     tr.zooms = zoom_windows(sys)
         .into_iter()
-        .map(|(start, end)| Zoom {
+        .map(|(centre, start, end)| Zoom {
+            centre,
             start,
             end,
             samples: Vec::new(),

@@ -199,7 +199,7 @@ pub fn overlay(
 
 /// The EMT mode's three-phase figures: per IBR its terminal currents `IBRk_iabc`, voltages
 /// `IBRk_vabc` and instantaneous power `IBRk_p`; and the first IBR's currents in each zoom
-/// window at every integration step, `IBRk_iabc_zoom_T` (T the window's centre, ms).
+/// window at every integration step, `IBRk_iabc_zoom_Tms` (T the window's centre).
 pub fn emt_figures(
     sys: &System,
     table: &Table,
@@ -251,7 +251,7 @@ pub fn emt_figures(
             }
             let t: Vec<f64> = samples.iter().map(|s| s.0).collect();
             let ph = |p: usize| samples.iter().map(|s| s.1[p]).collect::<Vec<f64>>();
-            let centre_ms = (0.5 * (a + b) * 1000.0).round() as i64;
+            let centre_ms = (z.centre * 1000.0).round() as i64;
             out.push((
                 format!("{}_iabc_zoom_{centre_ms}ms", first.name),
                 figure(

@@ -253,7 +253,7 @@ fn cli_emt_run() {
         "IBR2_vabc.svg",
         "IBR1_p.png",
         "IBR1_iabc_zoom_400ms.png",
-        "IBR1_iabc_zoom_1995ms.svg",
+        "IBR1_iabc_zoom_2000ms.svg",
         "IBR1_i_odq.png",
         "IBR1_power.png",
     ] {
