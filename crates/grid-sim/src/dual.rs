@@ -23,6 +23,7 @@ pub trait Scalar:
     fn v(self) -> f64;
     fn sin(self) -> Self;
     fn cos(self) -> Self;
+    fn sqrt(self) -> Self;
 }
 
 impl Scalar for f64 {
@@ -37,6 +38,9 @@ impl Scalar for f64 {
     }
     fn cos(self) -> Self {
         f64::cos(self)
+    }
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
     }
 }
 
@@ -146,6 +150,13 @@ impl Scalar for Dual {
         Dual {
             v: self.v.cos(),
             d: -self.d * self.v.sin(),
+        }
+    }
+    fn sqrt(self) -> Self {
+        let r = self.v.sqrt();
+        Dual {
+            v: r,
+            d: if r > 0.0 { self.d / (2.0 * r) } else { 0.0 },
         }
     }
 }

@@ -380,7 +380,7 @@ impl System {
             let d = &mut dx[o..o + n];
             let xs = &x[o..o + n];
             match (&ibr.model, self.fidelity) {
-                (m, Fidelity::Detailed) => detailed(m, xs, &t, wf, d),
+                (m, Fidelity::Detailed) => detailed(m, self.v_dc, xs, &t, wf, d),
                 (IbrModel::Gfm(p), Fidelity::Droop) => droop(p, xs, &t, wf, d),
                 (IbrModel::Gfl(_), Fidelity::Droop) => {} // refused at build
             }
@@ -575,11 +575,26 @@ pub fn filter(model: &IbrModel) -> (f64, f64, f64) {
 
 /// A detailed inverter block in the d-q model: controllers, then the LC filter in its own
 /// frame at ω_n.
-fn detailed<S: Scalar>(model: &IbrModel, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
+/// The bridge voltage of a converter on a DC link of `v_dc` volts in its linear PWM range:
+/// a sinusoidal phase voltage peaks at |v_i|, so |v_i| is limited to v_dc/2 (the EMT
+/// mode clips each phase at ±v_dc/2 instead; the two agree below the limit).
+pub fn bridge_limit<S: Scalar>(v_i: [S; 2], v_dc: f64) -> [S; 2] {
+    let m2 = v_i[0] * v_i[0] + v_i[1] * v_i[1];
+    let vmax = 0.5 * v_dc;
+    if m2.v() > vmax * vmax {
+        let k = S::c(vmax) / m2.sqrt();
+        [v_i[0] * k, v_i[1] * k]
+    } else {
+        v_i
+    }
+}
+
+fn detailed<S: Scalar>(model: &IbrModel, v_dc: f64, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
     let nc = n_control(model);
     let il = [x[nc], x[nc + 1]];
     let vo = [x[nc + 2], x[nc + 3]];
-    let cmd = control(model, &x[..nc], il, vo, t.i_out, wf, &mut d[..nc]);
+    let mut cmd = control(model, &x[..nc], il, vo, t.i_out, wf, &mut d[..nc]);
+    cmd.v_i = bridge_limit(cmd.v_i, v_dc);
     let (lf, rf, cf) = filter(model);
     lc_filter(
         lf,

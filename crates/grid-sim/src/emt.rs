@@ -12,10 +12,9 @@
 //! for phase a (v_b − v_c)/√3: exact for balanced waveforms.
 //!
 //! ## Converter
-//! A two-level three-phase voltage-source converter on an ideal DC link of `v_dc` volts
-//! (default 800 V: the inverter voltage of the benchmark inverters peaks near 330 V, so the
-//! modulation index is about 0.8 and sine-triangle PWM stays linear through transients of
-//! 20%), pole voltages ±v_dc/2. With `Converter::Switching` each phase compares its
+//! A two-level three-phase voltage-source converter on an ideal DC link of
+//! `simulation.v_dc` volts (default 800 V, [`crate::model::DEFAULT_V_DC`]), pole voltages
+//! ±v_dc/2. With `Converter::Switching` each phase compares its
 //! reference v_i/(v_dc/2) with a triangle carrier at f_s (the parameter file's `fs`, default
 //! 8 kHz; the carrier starts at −1 at t = 0); the integrator's step resolves the carrier and
 //! over each step the pole applies the exact time average of its switch function for the
@@ -63,8 +62,6 @@ pub struct EmtOptions {
     pub step: Option<f64>,
     /// Output sampling step (s).
     pub output_step: f64,
-    /// DC-link voltage (V).
-    pub v_dc: f64,
 }
 
 impl Default for EmtOptions {
@@ -73,7 +70,6 @@ impl Default for EmtOptions {
             converter: Converter::Switching,
             step: None,
             output_step: 1e-4,
-            v_dc: 800.0,
         }
     }
 }
@@ -412,7 +408,7 @@ impl<'a> EmtModel<'a> {
                 dx[self.cpl_off + c] = (mag2 - x[self.cpl_off + c]) / f.tau;
             }
         }
-        let half = opts.v_dc / 2.0;
+        let half = sys.v_dc / 2.0;
         for (k, ibr) in sys.ibrs.iter().enumerate() {
             let eo = self.ibr_off[k];
             let nc = n_control(&ibr.model);
@@ -583,8 +579,8 @@ pub fn simulate(
     let f_s = model.carrier()?;
     let period = 1.0 / f_s;
     let h = opts.step.unwrap_or(period / 20.0);
-    if !(h > 0.0 && h.is_finite() && opts.output_step > 0.0 && opts.v_dc > 0.0) {
-        return Err("EMT: the step, output step and DC-link voltage must be positive".into());
+    if !(h > 0.0 && h.is_finite() && opts.output_step > 0.0) {
+        return Err("EMT: the step and the output step must be positive".into());
     }
     if opts.output_step < h {
         return Err(format!(

@@ -21,6 +21,10 @@ use crate::scenario::{resolve, Fidelity, LoadSpec, Scenario};
 use sei_ibr::params::{GflParams, GfmParams};
 use std::path::Path;
 
+/// Default DC-link voltage (V): the benchmark inverters' bridge voltage peaks near 330 V, so
+/// the modulation index is about 0.8 and sine-triangle PWM stays linear through 20% transients.
+pub const DEFAULT_V_DC: f64 = 800.0;
+
 /// State names of a detailed GFM block.
 pub const GFM_STATES: [&str; 13] = [
     "delta", "P", "Q", "phi_d", "phi_q", "gamma_d", "gamma_q", "i_ld", "i_lq", "v_od", "v_oq",
@@ -190,6 +194,8 @@ pub struct System {
     pub record: Option<Vec<String>>,
     /// Centres of the EMT zoom windows (`None`: the events and the end).
     pub zoom: Option<Vec<f64>>,
+    /// DC-link voltage of the converters (V).
+    pub v_dc: f64,
     /// First state of each IBR's block.
     offsets: Vec<usize>,
     /// Number of IBR states.
@@ -535,6 +541,7 @@ impl System {
             output_step: opt_pos("simulation.output_step", sim.output_step)?,
             record: None,
             zoom: None,
+            v_dc: opt_pos("simulation.v_dc", sim.v_dc)?.unwrap_or(DEFAULT_V_DC),
             offsets,
             n_ibr_states,
             cpl_buses: Vec::new(),

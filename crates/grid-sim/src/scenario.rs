@@ -206,6 +206,10 @@ pub struct SimSpec {
     /// Output sampling step in s (default 1e-4).
     #[serde(default)]
     pub output_step: Option<f64>,
+    /// DC-link voltage of every converter (V, default 800): the bridge voltage is limited
+    /// to ±v_dc/2 (d-q: its magnitude; EMT: each phase, and the PWM pole voltages).
+    #[serde(default)]
+    pub v_dc: Option<f64>,
     /// Centres (s) of the EMT mode's zoom windows (±10 ms, sampled at every step); default:
     /// every event time and the end.
     #[serde(default)]

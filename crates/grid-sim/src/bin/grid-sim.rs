@@ -84,9 +84,6 @@ struct EmtArgs {
     /// EMT integration step (s); default 1/(20·f_s) = 6.25 µs at 8 kHz.
     #[arg(long)]
     step: Option<f64>,
-    /// EMT DC-link voltage (V).
-    #[arg(long, default_value_t = 800.0)]
-    v_dc: f64,
 }
 
 impl EmtArgs {
@@ -98,7 +95,6 @@ impl EmtArgs {
             },
             step: self.step,
             output_step,
-            v_dc: self.v_dc,
         }
     }
 }
