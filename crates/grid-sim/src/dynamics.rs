@@ -573,8 +573,6 @@ pub fn filter(model: &IbrModel) -> (f64, f64, f64) {
     }
 }
 
-/// A detailed inverter block in the d-q model: controllers, then the LC filter in its own
-/// frame at ω_n.
 /// The bridge voltage of a converter on a DC link of `v_dc` volts in its linear PWM range:
 /// a sinusoidal phase voltage peaks at |v_i|, so |v_i| is limited to v_dc/2 (the EMT
 /// mode clips each phase at ±v_dc/2 instead; the two agree below the limit).
@@ -589,7 +587,16 @@ pub fn bridge_limit<S: Scalar>(v_i: [S; 2], v_dc: f64) -> [S; 2] {
     }
 }
 
-fn detailed<S: Scalar>(model: &IbrModel, v_dc: f64, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
+/// A detailed inverter block of the d-q model (controllers, bridge limit, LC filter) for
+/// terminal current `t.i_out` and frame frequency `wf`: writes ẋ of the block into `d`.
+pub fn detailed<S: Scalar>(
+    model: &IbrModel,
+    v_dc: f64,
+    x: &[S],
+    t: &Terminal<S>,
+    wf: S,
+    d: &mut [S],
+) {
     let nc = n_control(model);
     let il = [x[nc], x[nc + 1]];
     let vo = [x[nc + 2], x[nc + 3]];

@@ -13,8 +13,10 @@
 //! | [`noise`] | seeded sensor noise on the SEI measurements |
 //! | [`output`] | time series, stage verdicts, envelopes, SEI energies |
 //! | [`plots`] | the figures |
+//! | [`probe`] | the black-box gain probe: terminal injections → empirical L2 gain |
 //! | [`run`] | a whole run written to a directory |
 //! | [`paper`] | the seed's embedded case studies |
+//! | [`validate`] | `grid-sim validate`: certificates, gain probes, designs, scenarios → reports |
 
 pub mod analysis;
 pub mod dual;
@@ -26,9 +28,11 @@ pub mod noise;
 pub mod output;
 pub mod paper;
 pub mod plots;
+pub mod probe;
 pub mod run;
 pub mod scenario;
 pub mod sim;
+pub mod validate;
 
 /// Reads and assembles a scenario file.
 pub fn load(path: &std::path::Path) -> Result<model::System, String> {

@@ -839,6 +839,25 @@ impl System {
     }
 }
 
+/// Reads an IBR parameter file with per-field overrides (errors name the file).
+pub fn ibr_from_file(
+    path: &Path,
+    overrides: &serde_json::Map<String, serde_json::Value>,
+) -> Result<IbrModel, String> {
+    let spec = crate::scenario::IbrSpec {
+        name: String::new(),
+        params: path.to_path_buf(),
+        overrides: overrides.clone(),
+        bus: String::new(),
+        connected: true,
+        sei: None,
+    };
+    ibr_model(&spec, 0, Path::new("."), &|p: &Path| {
+        std::fs::read_to_string(p)
+    })
+    .map_err(|e| e.replacen("ibrs[0].", "", 1))
+}
+
 fn ibr_model(
     s: &crate::scenario::IbrSpec,
     i: usize,

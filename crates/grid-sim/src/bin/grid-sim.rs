@@ -45,6 +45,54 @@ enum Cmd {
         #[command(flatten)]
         emt: EmtArgs,
     },
+    /// Black-box gain probe: an inverter's empirical L2 gain from terminal current injections
+    /// and voltage measurements over the EMT band; compared with a certificate when given.
+    ProbeGain {
+        /// The inverter's parameter file (the black box).
+        ibr: PathBuf,
+        /// Override a parameter, e.g. `--set kiv=600` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+        /// A certificate to compare with (needs --pub or --trust).
+        #[arg(long)]
+        cert: Option<PathBuf>,
+        /// A trusted public key file (repeatable).
+        #[arg(long = "pub")]
+        pubs: Vec<PathBuf>,
+        /// A directory of trusted public keys.
+        #[arg(long)]
+        trust: Option<PathBuf>,
+        /// Measurement tolerance: the check fails when the probe exceeds the certified γ by
+        /// more than this fraction.
+        #[arg(long, default_value_t = 0.02)]
+        tol: f64,
+        /// Injection amplitude (A).
+        #[arg(long, default_value_t = 0.5)]
+        amplitude: f64,
+        /// Real power drawn at the operating point (W).
+        #[arg(long, default_value_t = 0.0)]
+        p_op: f64,
+        /// Points of the logarithmic frequency grid.
+        #[arg(long, default_value_t = 28)]
+        points: usize,
+    },
+    /// Validate a manifest before deployment: certificates genuine, black-box gains not
+    /// above their certificates, designs valid for them, every scenario stable.
+    Validate {
+        manifest: PathBuf,
+        /// Write DIR/report.json and DIR/junit.xml.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the JSON report instead of the summary.
+        #[arg(long)]
+        json: bool,
+        /// Check certificate validity at this time (RFC 3339) instead of now.
+        #[arg(long)]
+        now: Option<String>,
+    },
     /// Eigenvalues of the linearisation at the equilibrium of the topology in force at time T.
     Eig {
         scenario: PathBuf,
@@ -231,6 +279,38 @@ fn main() -> ExitCode {
             });
             report(r, &out)
         }
+        Cmd::ProbeGain {
+            ibr,
+            set,
+            json,
+            cert,
+            pubs,
+            trust,
+            tol,
+            amplitude,
+            p_op,
+            points,
+        } => probe_gain(
+            &ibr,
+            &set,
+            json,
+            cert.as_deref(),
+            &pubs,
+            trust.as_deref(),
+            tol,
+            grid_sim::probe::ProbeOptions {
+                amplitude,
+                p_op,
+                points,
+                ..Default::default()
+            },
+        ),
+        Cmd::Validate {
+            manifest,
+            out,
+            json,
+            now,
+        } => validate(&manifest, out.as_deref(), json, now.as_deref()),
         Cmd::Eig { scenario, at, json } => {
             let r = grid_sim::load(&scenario).and_then(|sys| {
                 if !(at.is_finite() && at >= 0.0 && at <= sys.t_end) {
@@ -292,5 +372,174 @@ fn main() -> ExitCode {
                 }
             }
         }
+    }
+}
+
+/// `grid-sim probe-gain`: exit 0 when consistent (or no certificate), 1 when the probe
+/// contradicts the certificate, 3 on bad input.
+#[allow(clippy::too_many_arguments)]
+fn probe_gain(
+    ibr: &std::path::Path,
+    set: &[String],
+    json: bool,
+    cert: Option<&std::path::Path>,
+    pubs: &[PathBuf],
+    trust: Option<&std::path::Path>,
+    tol: f64,
+    opts: grid_sim::probe::ProbeOptions,
+) -> ExitCode {
+    let fail = |e: String| {
+        eprintln!("grid-sim: error: {e}");
+        ExitCode::from(3)
+    };
+    let overrides = match grid_sim::validate::parse_overrides(set) {
+        Ok(o) => o,
+        Err(e) => return fail(e),
+    };
+    if !(tol >= 0.0 && tol.is_finite()) {
+        return fail(format!("--tol: {tol} must be a finite fraction >= 0"));
+    }
+    let certified = match cert {
+        None => None,
+        Some(c) => match grid_sim::validate::certified_gamma(c, pubs, trust) {
+            Ok(g) => Some(g),
+            Err(e) => return fail(e),
+        },
+    };
+    let model = match grid_sim::model::ibr_from_file(ibr, &overrides) {
+        Ok(m) => m,
+        Err(e) => return fail(format!("{}: {e}", ibr.display())),
+    };
+    let r = match grid_sim::probe::probe(&model, &opts) {
+        Ok(r) => r,
+        Err(e) => return fail(format!("{}: {e}", ibr.display())),
+    };
+    let verdict = certified.map(|g| (g, r.gamma_max <= g * (1.0 + tol)));
+    if json {
+        let mut v = serde_json::to_value(&r).unwrap_or_default();
+        if let (Some((g, ok)), Some(obj)) = (verdict, v.as_object_mut()) {
+            obj.insert("certified_gamma".into(), g.into());
+            obj.insert("tolerance".into(), tol.into());
+            obj.insert("consistent".into(), ok.into());
+        }
+        sei_cert::outln!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+    } else {
+        sei_cert::outln!(
+            "band {:.1} to {:.1} rad/s, {} frequencies, amplitude {} A, operating power {} W",
+            r.band[0],
+            r.band[1],
+            r.curve.len(),
+            r.amplitude,
+            r.p_op
+        );
+        sei_cert::outln!(
+            "gamma_max = {:.6} ohm at {:.2} rad/s ({:.1} Hz): an empirical lower bound on the L2 gain",
+            r.gamma_max,
+            r.peak_rad_s,
+            r.peak_rad_s / (2.0 * std::f64::consts::PI)
+        );
+        sei_cert::outln!(
+            "half the amplitude: {:.6} ({:.2e} relative); twice the settling: {:.6} ({:.2e} relative)",
+            r.gamma_half_amplitude,
+            r.amplitude_effect,
+            r.gamma_double_settle,
+            r.settle_effect
+        );
+        if let Some((g, ok)) = verdict {
+            sei_cert::outln!(
+                "certified gamma = {g}: {}",
+                if ok {
+                    format!("consistent (probe <= certified x (1 + {tol}))")
+                } else {
+                    format!(
+                        "CONTRADICTED: the probe exceeds it by {:.2}% (tolerance {:.2}%)",
+                        100.0 * (r.gamma_max / g - 1.0),
+                        100.0 * tol
+                    )
+                }
+            );
+        }
+    }
+    match verdict {
+        Some((_, false)) => ExitCode::from(1),
+        _ => ExitCode::SUCCESS,
+    }
+}
+
+/// `grid-sim validate`: exit 0 when every check passes, 1 when one fails, 3 when the
+/// manifest cannot be run (unreadable, a missing file, no trusted key).
+fn validate(
+    manifest: &std::path::Path,
+    out: Option<&std::path::Path>,
+    json: bool,
+    now: Option<&str>,
+) -> ExitCode {
+    let fail = |e: String| {
+        eprintln!("grid-sim: error: {e}");
+        ExitCode::from(3)
+    };
+    let now = match now {
+        None => time::OffsetDateTime::now_utc(),
+        Some(s) => match sei_cert::certificate::parse_time("--now", s) {
+            Ok(t) => t,
+            Err(e) => return fail(e.to_string()),
+        },
+    };
+    let mut note = |c: &grid_sim::validate::Check| {
+        if !json {
+            sei_cert::outln!(
+                "{} {:<11} {}: {}",
+                if c.passed { "PASS" } else { "FAIL" },
+                c.kind,
+                c.name,
+                c.detail
+            );
+        }
+    };
+    let r = match grid_sim::validate::run(
+        manifest,
+        now,
+        &grid_sim::probe::ProbeOptions::default(),
+        &mut note,
+    ) {
+        Ok(r) => r,
+        Err(e) => return fail(e),
+    };
+    let text = serde_json::to_string_pretty(&r).unwrap_or_default() + "\n";
+    if let Some(dir) = out {
+        for (name, body) in [
+            ("report.json", text.clone()),
+            ("junit.xml", grid_sim::validate::junit(&r)),
+        ] {
+            if let Err(e) = grid_sim::run::write_file(dir, name, body.as_bytes()) {
+                return fail(e);
+            }
+        }
+    }
+    if json {
+        sei_cert::outln!("{}", text.trim_end());
+    } else {
+        let failed: Vec<String> = r
+            .checks
+            .iter()
+            .filter(|c| !c.passed)
+            .map(|c| format!("{} {}", c.kind, c.name))
+            .collect();
+        sei_cert::outln!(
+            "{}: {} of {} checks passed{}",
+            r.manifest,
+            r.checks.len() - failed.len(),
+            r.checks.len(),
+            if failed.is_empty() {
+                String::new()
+            } else {
+                format!("; failed: {}", failed.join(", "))
+            }
+        );
+    }
+    if r.passed {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
     }
 }

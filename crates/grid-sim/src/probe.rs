@@ -1,0 +1,432 @@
+//! Black-box gain probe (`grid-sim probe-gain`): the empirical L2 gain of an inverter from
+//! terminal injections and measurements only.
+//!
+//! ## The test bench
+//! The inverter's full nonlinear model (its parameter file: droop, power filter, voltage and
+//! current loops, LC filter, bridge limit) is a black box with one port, its filter
+//! capacitor's terminal: the bench imposes the terminal current and reads the terminal
+//! voltage, nothing else. At the operating point the bench draws a constant current î (real
+//! power `p_op` at unity power factor; default 0, no load) in a synchronous frame locked once
+//! to the terminal voltage at steady state (frequency and phase, as a tester's PLL would
+//! find them, then held), so the inverter's own angle is never read. The bench then adds a
+//! small sinusoidal current Δi_d = A cos ωt (then, separately, Δi_q) in that frame, ramped in
+//! with a raised cosine over 10 periods, waits for the transients to decay and takes the
+//! Fourier coefficients at ω of Δv_d and Δv_q over whole periods: one column each of the 2×2
+//! frequency response G(jω) (current into the inverter → terminal voltage, the certificate's
+//! convention), whose σ_max is the gain at ω.
+//!
+//! ## The band
+//! The certificate's γ is the gain of the seed's linearised model with δ, P, Q frozen: the
+//! EMT time scale. The probe therefore sweeps ω from 5 ω_c (above the power filter's
+//! corner ω_c, where the droop loop, which the bench cannot freeze, is attenuated by
+//! ω_c/ω < 0.2) to π f_s (half the switching frequency f_s, the parameter file's `fs` or
+//! 8 kHz: the averaged converter the certificate assumes is valid below it), on a
+//! logarithmic grid, then refines the largest response by golden-section search in log ω.
+//! The largest measured σ_max is a lower bound on γ, up to the measurement error: the
+//! nonlinearity (O(A)), the droop loop's residual response (O(ω_c/ω)) and the finite
+//! settling. The report gives the effect of halving A and of doubling the settling at the
+//! peak, so the error is shown, not assumed.
+
+use crate::dual::{jacobian, Dual, Scalar};
+use crate::dynamics::{detailed, n_control, terminal};
+use crate::model::IbrModel;
+use faer::linalg::solvers::Solve;
+use serde::Serialize;
+
+/// Probe settings.
+#[derive(Clone, Debug)]
+pub struct ProbeOptions {
+    /// Injection amplitude (A, peak, d-q).
+    pub amplitude: f64,
+    /// Real power drawn at the operating point (W).
+    pub p_op: f64,
+    /// Band (rad/s); `None`: [5 ω_c, π f_s].
+    pub band: Option<(f64, f64)>,
+    /// Points of the logarithmic grid.
+    pub points: usize,
+    /// Periods waited before measuring (at least `min_settle` seconds).
+    pub settle_periods: f64,
+    pub min_settle: f64,
+    /// Whole periods measured.
+    pub measure_periods: usize,
+    /// Golden-section iterations around the largest grid response.
+    pub refine: usize,
+    /// DC-link voltage of the converter (V): the bridge limit, as in the scenarios.
+    pub v_dc: f64,
+}
+
+impl Default for ProbeOptions {
+    fn default() -> Self {
+        Self {
+            amplitude: 0.5,
+            p_op: 0.0,
+            band: None,
+            points: 28,
+            settle_periods: 30.0,
+            min_settle: 0.06,
+            measure_periods: 20,
+            refine: 10,
+            v_dc: crate::model::DEFAULT_V_DC,
+        }
+    }
+}
+
+/// One measured frequency.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct ProbePoint {
+    pub omega: f64,
+    pub sigma_max: f64,
+}
+
+/// What the probe found.
+#[derive(Clone, Debug, Serialize)]
+pub struct ProbeResult {
+    /// The largest σ_max measured: an empirical lower bound on γ (Ω).
+    pub gamma_max: f64,
+    /// Where it was measured (rad/s).
+    pub peak_rad_s: f64,
+    /// The band swept (rad/s).
+    pub band: [f64; 2],
+    /// Injection amplitude (A) and operating power (W).
+    pub amplitude: f64,
+    pub p_op: f64,
+    /// Periods waited (at least `min_settle_s` seconds) and periods measured.
+    pub settle_periods: f64,
+    pub min_settle_s: f64,
+    pub measure_periods: usize,
+    /// σ_max at the peak with half the amplitude, and its relative change.
+    pub gamma_half_amplitude: f64,
+    pub amplitude_effect: f64,
+    /// σ_max at the peak with twice the settling, and its relative change.
+    pub gamma_double_settle: f64,
+    pub settle_effect: f64,
+    /// Every measured point, by frequency.
+    pub curve: Vec<ProbePoint>,
+}
+
+/// The black box at its operating point.
+struct Bench<'a> {
+    model: &'a IbrModel,
+    v_dc: f64,
+    /// Equilibrium state (own frame = the bench's frame), frame frequency, bench current.
+    x0: Vec<f64>,
+    omega: f64,
+    i_op: [f64; 2],
+}
+
+fn rot<S: Scalar>(c: S, s: S, a: [S; 2]) -> [S; 2] {
+    [c * a[0] - s * a[1], s * a[0] + c * a[1]]
+}
+
+impl<'a> Bench<'a> {
+    /// ẋ of the black box when the bench draws `i_bench` (its frame) out of the terminal.
+    fn rhs<S: Scalar>(&self, x: &[S], i_bench: [S; 2], wf: S) -> Vec<S> {
+        // The inverter's frame is rotated by δ from the bench's.
+        let (c, s) = (x[0].cos(), x[0].sin());
+        let i_own = rot(c, -s, i_bench);
+        let nc = n_control(self.model);
+        let vo = [x[nc + 2], x[nc + 3]];
+        let t = terminal(None, vo, i_own);
+        let mut d = vec![S::c(0.0); x.len()];
+        detailed(self.model, self.v_dc, x, &t, wf, &mut d);
+        d
+    }
+
+    /// Terminal voltage in the bench's frame.
+    fn voltage(&self, x: &[f64]) -> [f64; 2] {
+        let nc = n_control(self.model);
+        rot(x[0].cos(), x[0].sin(), [x[nc + 2], x[nc + 3]])
+    }
+
+    /// The operating point: Newton on ẋ = 0 with δ = 0 (the bench's frame locked to the
+    /// inverter's) and the frame frequency unknown. The bench current is P/(3/2·V₀) at unity
+    /// power factor, iterated once on the solved voltage.
+    fn new(model: &'a IbrModel, v_dc: f64, p_op: f64) -> Result<Self, String> {
+        let nc = n_control(model);
+        let n = nc + 4;
+        let v0 = model.v0();
+        let mut x = vec![0.0; n];
+        x[nc + 2] = v0;
+        let mut omega = model.omega_0();
+        let mut i_op = [p_op / (1.5 * v0), 0.0];
+        for _ in 0..2 {
+            let mut u: Vec<f64> = x[1..].iter().copied().chain([omega]).collect();
+            let mut converged = false;
+            for _ in 0..50 {
+                let f = |u: &[Dual]| {
+                    let mut xs = vec![Dual::c(0.0)];
+                    xs.extend_from_slice(&u[..n - 1]);
+                    let i = [Dual::c(i_op[0]), Dual::c(i_op[1])];
+                    let b = Bench {
+                        model,
+                        v_dc,
+                        x0: Vec::new(),
+                        omega: 0.0,
+                        i_op,
+                    };
+                    b.rhs(&xs, i, u[n - 1])
+                };
+                let ud: Vec<Dual> = u.iter().map(|&v| Dual::c(v)).collect();
+                let resid: Vec<f64> = f(&ud).iter().map(|d| d.v).collect();
+                let res = resid.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                if !res.is_finite() {
+                    break;
+                }
+                if res < 1e-8 {
+                    converged = true;
+                    break;
+                }
+                let j = jacobian(n, &u, &f);
+                let jm = faer::Mat::from_fn(n, n, |r, c| j[r][c]);
+                let rhs = faer::Mat::from_fn(n, 1, |r, _| -resid[r]);
+                let step = jm.partial_piv_lu().solve(&rhs);
+                for (k, v) in u.iter_mut().enumerate() {
+                    *v += step[(k, 0)];
+                }
+            }
+            if !converged {
+                return Err(format!(
+                    "the operating point (p_op = {p_op} W) has no steady state the Newton solve could find"
+                ));
+            }
+            x[1..].copy_from_slice(&u[..n - 1]);
+            omega = u[n - 1];
+            let v = x[nc + 2].hypot(x[nc + 3]);
+            i_op = [p_op / (1.5 * v), 0.0];
+        }
+        Ok(Bench {
+            model,
+            v_dc,
+            x0: x,
+            omega,
+            i_op,
+        })
+    }
+
+    /// The complex Fourier coefficients at ω of Δv_d, Δv_q for an injection along `axis`
+    /// (0: d, 1: q) of amplitude `a`: one column of G(jω).
+    fn column(
+        &self,
+        w: f64,
+        axis: usize,
+        a: f64,
+        settle_periods: f64,
+        min_settle: f64,
+        measure: usize,
+    ) -> [(f64, f64); 2] {
+        let period = 2.0 * std::f64::consts::PI / w;
+        let steps_per_period = ((period / 2e-5).ceil() as usize).max(200);
+        let h = period / steps_per_period as f64;
+        let settle = ((settle_periods * period).max(min_settle) / period).ceil() as usize;
+        let ramp = 10.0 * period;
+        let total = (settle + measure) * steps_per_period;
+        let n = self.x0.len();
+        let mut x = self.x0.clone();
+        let v_eq = self.voltage(&x);
+        let inj = |t: f64| {
+            let env = if t < ramp {
+                0.5 - 0.5 * (std::f64::consts::PI * t / ramp).cos()
+            } else {
+                1.0
+            };
+            let mut i = self.i_op;
+            // Current into the inverter is −i_bench; the sign does not change |G|.
+            i[axis] -= a * env * (w * t).cos();
+            i
+        };
+        let wf = self.omega;
+        let mut acc = [(0.0, 0.0); 2];
+        let mut xs = vec![0.0; n];
+        let start = settle * steps_per_period;
+        for k in 0..total {
+            let t = k as f64 * h;
+            if k >= start {
+                let v = self.voltage(&x);
+                let (c, s) = ((w * t).cos(), (w * t).sin());
+                for j in 0..2 {
+                    let dv = v[j] - v_eq[j];
+                    acc[j].0 += dv * c;
+                    acc[j].1 -= dv * s;
+                }
+            }
+            let k1 = self.rhs(&x, inj(t), wf);
+            for i in 0..n {
+                xs[i] = x[i] + 0.5 * h * k1[i];
+            }
+            let k2 = self.rhs(&xs, inj(t + 0.5 * h), wf);
+            for i in 0..n {
+                xs[i] = x[i] + 0.5 * h * k2[i];
+            }
+            let k3 = self.rhs(&xs, inj(t + 0.5 * h), wf);
+            for i in 0..n {
+                xs[i] = x[i] + h * k3[i];
+            }
+            let k4 = self.rhs(&xs, inj(t + h), wf);
+            for i in 0..n {
+                x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+        }
+        let m = (measure * steps_per_period) as f64;
+        // V = (2/N) Σ Δv e^{−jωt}; divided by the injected amplitude a.
+        acc.map(|(re, im)| (2.0 * re / m / a, 2.0 * im / m / a))
+    }
+
+    /// σ_max of the measured 2×2 G(jω).
+    fn sigma(&self, w: f64, a: f64, settle_periods: f64, min_settle: f64, measure: usize) -> f64 {
+        let c0 = self.column(w, 0, a, settle_periods, min_settle, measure);
+        let c1 = self.column(w, 1, a, settle_periods, min_settle, measure);
+        sigma_max_2x2([[c0[0], c1[0]], [c0[1], c1[1]]])
+    }
+}
+
+/// Largest singular value of a complex 2×2 matrix (entries (re, im)): the square root of the
+/// largest eigenvalue of GᴴG, in closed form.
+pub fn sigma_max_2x2(g: [[(f64, f64); 2]; 2]) -> f64 {
+    let abs2 = |z: (f64, f64)| z.0 * z.0 + z.1 * z.1;
+    // GᴴG = [[a, b], [b̄, d]]
+    let a = abs2(g[0][0]) + abs2(g[1][0]);
+    let d = abs2(g[0][1]) + abs2(g[1][1]);
+    // b = conj(g00) g01 + conj(g10) g11
+    let b = (
+        g[0][0].0 * g[0][1].0
+            + g[0][0].1 * g[0][1].1
+            + g[1][0].0 * g[1][1].0
+            + g[1][0].1 * g[1][1].1,
+        g[0][0].0 * g[0][1].1 - g[0][0].1 * g[0][1].0 + g[1][0].0 * g[1][1].1
+            - g[1][0].1 * g[1][1].0,
+    );
+    let tr = a + d;
+    let det = a * d - abs2(b);
+    let disc = (0.25 * tr * tr - det).max(0.0).sqrt();
+    (0.5 * tr + disc).max(0.0).sqrt()
+}
+
+/// The default band of an inverter: [5 ω_c, π f_s].
+pub fn default_band(model: &IbrModel) -> (f64, f64) {
+    match model {
+        IbrModel::Gfm(p) => (
+            5.0 * p.omega_c,
+            std::f64::consts::PI * p.fs.unwrap_or(crate::emt::DEFAULT_FS),
+        ),
+        // A GFL inverter has no power filter; its PLL sets the slow time scale.
+        IbrModel::Gfl(_) => (50.0, std::f64::consts::PI * crate::emt::DEFAULT_FS),
+    }
+}
+
+/// Probes an inverter's gain over its band.
+pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, String> {
+    let (lo, hi) = opts.band.unwrap_or_else(|| default_band(model));
+    if !(lo > 0.0 && hi > lo && hi.is_finite()) {
+        return Err(format!(
+            "band [{lo}, {hi}] rad/s must satisfy 0 < low < high"
+        ));
+    }
+    if !(opts.amplitude > 0.0 && opts.amplitude.is_finite()) {
+        return Err("the amplitude must be a positive number of amperes".into());
+    }
+    if opts.points < 3 || opts.measure_periods == 0 {
+        return Err("at least 3 grid points and 1 measured period".into());
+    }
+    let bench = Bench::new(model, opts.v_dc, opts.p_op)?;
+    let sig = |w: f64| {
+        bench.sigma(
+            w,
+            opts.amplitude,
+            opts.settle_periods,
+            opts.min_settle,
+            opts.measure_periods,
+        )
+    };
+    let mut curve: Vec<ProbePoint> = (0..opts.points)
+        .map(|k| {
+            let w = lo * (hi / lo).powf(k as f64 / (opts.points - 1) as f64);
+            ProbePoint {
+                omega: w,
+                sigma_max: sig(w),
+            }
+        })
+        .collect();
+    let best = curve.iter().enumerate().fold(0, |b, (k, p)| {
+        if p.sigma_max > curve[b].sigma_max {
+            k
+        } else {
+            b
+        }
+    });
+    // Golden-section search in log ω on the bracket around the best grid point.
+    let (mut a, mut b) = (
+        curve[best.saturating_sub(1)].omega.ln(),
+        curve[(best + 1).min(curve.len() - 1)].omega.ln(),
+    );
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut c, mut d) = (b - g * (b - a), a + g * (b - a));
+    let (mut fc, mut fd) = (sig(c.exp()), sig(d.exp()));
+    curve.push(ProbePoint {
+        omega: c.exp(),
+        sigma_max: fc,
+    });
+    curve.push(ProbePoint {
+        omega: d.exp(),
+        sigma_max: fd,
+    });
+    for _ in 0..opts.refine {
+        if fc > fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - g * (b - a);
+            fc = sig(c.exp());
+            curve.push(ProbePoint {
+                omega: c.exp(),
+                sigma_max: fc,
+            });
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + g * (b - a);
+            fd = sig(d.exp());
+            curve.push(ProbePoint {
+                omega: d.exp(),
+                sigma_max: fd,
+            });
+        }
+    }
+    curve.sort_by(|p, q| p.omega.total_cmp(&q.omega));
+    let peak = curve.iter().copied().fold(
+        curve[0],
+        |b, p| if p.sigma_max > b.sigma_max { p } else { b },
+    );
+    if !peak.sigma_max.is_finite() {
+        return Err("the measured response is not finite (the black box diverged)".into());
+    }
+    let half = bench.sigma(
+        peak.omega,
+        0.5 * opts.amplitude,
+        opts.settle_periods,
+        opts.min_settle,
+        opts.measure_periods,
+    );
+    let double = bench.sigma(
+        peak.omega,
+        opts.amplitude,
+        2.0 * opts.settle_periods,
+        2.0 * opts.min_settle,
+        opts.measure_periods,
+    );
+    Ok(ProbeResult {
+        gamma_max: peak.sigma_max,
+        peak_rad_s: peak.omega,
+        band: [lo, hi],
+        amplitude: opts.amplitude,
+        p_op: opts.p_op,
+        settle_periods: opts.settle_periods,
+        min_settle_s: opts.min_settle,
+        measure_periods: opts.measure_periods,
+        gamma_half_amplitude: half,
+        amplitude_effect: (half - peak.sigma_max).abs() / peak.sigma_max,
+        gamma_double_settle: double,
+        settle_effect: (double - peak.sigma_max).abs() / peak.sigma_max,
+        curve,
+    })
+}

@@ -1,0 +1,453 @@
+//! `grid-sim validate`: the operator's pre-deployment check of certificates, black-box
+//! inverters, SEI designs and scenarios, with machine-readable reports (`docs/ci.md`).
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use time::OffsetDateTime;
+
+/// `KEY=VALUE` parameter overrides (VALUE as JSON, e.g. `kiv=600`).
+pub fn parse_overrides(
+    set: &[String],
+) -> Result<serde_json::Map<String, serde_json::Value>, String> {
+    let mut m = serde_json::Map::new();
+    for s in set {
+        let (k, v) = s
+            .split_once('=')
+            .ok_or_else(|| format!("--set {s}: expected KEY=VALUE"))?;
+        let val: serde_json::Value = serde_json::from_str(v)
+            .map_err(|e| format!("--set {s}: the value is not a JSON number or string: {e}"))?;
+        m.insert(k.trim().to_string(), val);
+    }
+    Ok(m)
+}
+
+/// The γ of a certificate verified against the given keys, now.
+pub fn certified_gamma(cert: &Path, pubs: &[PathBuf], trust: Option<&Path>) -> Result<f64, String> {
+    let keys = sei_design::trust::load_keys(pubs, trust).map_err(|e| e.to_string())?;
+    let t = sei_design::trust::verify_certificate(cert, &keys, OffsetDateTime::now_utc())
+        .map_err(|e| e.to_string())?;
+    Ok(t.gamma)
+}
+
+/// A validation manifest (`specs/validate/*.json`); relative paths are relative to it.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Trusted public key files.
+    #[serde(default)]
+    pub trusted_keys: Vec<PathBuf>,
+    /// A directory of trusted public keys.
+    #[serde(default)]
+    pub trust_dir: Option<PathBuf>,
+    pub certificates: Vec<CertEntry>,
+    #[serde(default)]
+    pub designs: Vec<DesignEntry>,
+    #[serde(default)]
+    pub scenarios: Vec<ScenarioEntry>,
+    /// Gain-probe measurement tolerance (fraction, default 0.02).
+    #[serde(default)]
+    pub probe_tolerance: Option<f64>,
+    /// Largest envelope growth rate (1/s) a stable stage may show in the time series
+    /// (default 0.05: a settled envelope fits a slope near 0).
+    #[serde(default)]
+    pub max_growth_rate: Option<f64>,
+}
+
+/// A received certificate and, optionally, the manufacturer's black-box simulation model.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CertEntry {
+    pub name: String,
+    pub file: PathBuf,
+    /// The inverter's parameter file, used only as a black box by the gain probe.
+    #[serde(default)]
+    pub black_box: Option<PathBuf>,
+    /// Overrides of the black box's parameters.
+    #[serde(default)]
+    pub black_box_overrides: serde_json::Map<String, serde_json::Value>,
+}
+
+/// A design to check against the certificate it names.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DesignEntry {
+    pub file: PathBuf,
+    /// The `name` of a certificate entry.
+    pub certificate: String,
+}
+
+/// A scenario that must be stable at every topology stage.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioEntry {
+    pub file: PathBuf,
+}
+
+/// One check's outcome.
+#[derive(Clone, Debug, Serialize)]
+pub struct Check {
+    /// `certificate`, `gain-probe`, `design`, `scenario`.
+    pub kind: String,
+    pub name: String,
+    pub passed: bool,
+    /// Why it passed or failed, in one line.
+    pub detail: String,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+/// The report.
+#[derive(Clone, Debug, Serialize)]
+pub struct Report {
+    pub manifest: String,
+    pub passed: bool,
+    pub checks: Vec<Check>,
+}
+
+/// Reads a manifest and checks that every file it names exists, before anything runs.
+pub fn load(path: &Path) -> Result<(Manifest, PathBuf), String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let m: Manifest =
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let mut missing = Vec::new();
+    let mut need = |field: String, p: &Path| {
+        if !base.join(p).exists() {
+            missing.push(format!(
+                "{field}: {} does not exist",
+                base.join(p).display()
+            ));
+        }
+    };
+    for (i, k) in m.trusted_keys.iter().enumerate() {
+        need(format!("trusted_keys[{i}]"), k);
+    }
+    if let Some(d) = &m.trust_dir {
+        need("trust_dir".into(), d);
+    }
+    if m.trusted_keys.is_empty() && m.trust_dir.is_none() {
+        return Err(format!(
+            "{}: trusted_keys/trust_dir: no trusted key: no certificate could be accepted",
+            path.display()
+        ));
+    }
+    for (i, c) in m.certificates.iter().enumerate() {
+        need(format!("certificates[{i}].file"), &c.file);
+        if let Some(b) = &c.black_box {
+            need(format!("certificates[{i}].black_box"), b);
+        }
+    }
+    for (i, d) in m.designs.iter().enumerate() {
+        need(format!("designs[{i}].file"), &d.file);
+    }
+    for (i, s) in m.scenarios.iter().enumerate() {
+        need(format!("scenarios[{i}].file"), &s.file);
+    }
+    for (i, d) in m.designs.iter().enumerate() {
+        if !m.certificates.iter().any(|c| c.name == d.certificate) {
+            missing.push(format!(
+                "designs[{i}].certificate: no certificate entry is named \"{}\"",
+                d.certificate
+            ));
+        }
+    }
+    if !missing.is_empty() {
+        return Err(format!("{}: {}", path.display(), missing.join("; ")));
+    }
+    for (field, v) in [
+        ("probe_tolerance", m.probe_tolerance),
+        ("max_growth_rate", m.max_growth_rate),
+    ] {
+        if let Some(x) = v {
+            if !(x.is_finite() && x >= 0.0) {
+                return Err(format!(
+                    "{}: {field}: {x} must be finite and >= 0",
+                    path.display()
+                ));
+            }
+        }
+    }
+    Ok((m, base))
+}
+
+/// Runs every check of a manifest at time `now` (certificate validity), reporting progress
+/// through `note`.
+pub fn run(
+    path: &Path,
+    now: OffsetDateTime,
+    probe: &crate::probe::ProbeOptions,
+    note: &mut dyn FnMut(&Check),
+) -> Result<Report, String> {
+    let (m, base) = load(path)?;
+    let at = |p: &Path| base.join(p);
+    let mut checks = Vec::new();
+    let mut push = |c: Check, note: &mut dyn FnMut(&Check)| {
+        note(&c);
+        checks.push(c);
+    };
+    let pubs: Vec<PathBuf> = m.trusted_keys.iter().map(|p| at(p)).collect();
+    let dir = m.trust_dir.as_ref().map(|d| at(d));
+    let keys = sei_design::trust::load_keys(&pubs, dir.as_deref()).map_err(|e| e.to_string())?;
+    // 1. certificates
+    let mut gammas: Vec<(String, Option<(f64, String)>)> = Vec::new();
+    for c in &m.certificates {
+        let t0 = std::time::Instant::now();
+        let r = sei_design::trust::verify_certificate(&at(&c.file), &keys, now);
+        let (passed, detail, g) = match r {
+            Ok(t) => (
+                true,
+                format!(
+                    "genuine: issuer {}, product \"{}\", gamma = {} ohm, key {}",
+                    t.provenance.issuer,
+                    t.provenance.product,
+                    t.provenance.gamma,
+                    t.provenance.key_id
+                ),
+                Some((t.gamma, t.provenance.sha256.clone())),
+            ),
+            Err(e) => (false, format!("refused: {e}"), None),
+        };
+        gammas.push((c.name.clone(), g));
+        push(
+            Check {
+                kind: "certificate".into(),
+                name: c.name.clone(),
+                passed,
+                detail,
+                seconds: t0.elapsed().as_secs_f64(),
+            },
+            note,
+        );
+    }
+    let gamma_of = |name: &str| {
+        gammas
+            .iter()
+            .find(|g| g.0 == name)
+            .and_then(|g| g.1.clone())
+    };
+    // 2. black-box gain probes
+    let tol = m.probe_tolerance.unwrap_or(0.02);
+    for c in &m.certificates {
+        let Some(bb) = &c.black_box else { continue };
+        let t0 = std::time::Instant::now();
+        let (passed, detail) = match gamma_of(&c.name) {
+            None => (
+                false,
+                "not probed: its certificate was refused, so there is no γ to compare with".into(),
+            ),
+            Some((g, _)) => match crate::model::ibr_from_file(&at(bb), &c.black_box_overrides)
+                .and_then(|model| crate::probe::probe(&model, probe))
+            {
+                Err(e) => (false, format!("probe failed: {}: {e}", at(bb).display())),
+                Ok(r) => {
+                    let ok = r.gamma_max <= g * (1.0 + tol);
+                    (
+                        ok,
+                        format!(
+                            "probe gamma_max = {:.4} ohm at {:.1} rad/s vs certified {g} ohm: {} (tolerance {:.1}%, amplitude effect {:.1e})",
+                            r.gamma_max,
+                            r.peak_rad_s,
+                            if ok {
+                                "consistent".to_string()
+                            } else {
+                                format!("CONTRADICTED, {:.1}% above", 100.0 * (r.gamma_max / g - 1.0))
+                            },
+                            100.0 * tol,
+                            r.amplitude_effect
+                        ),
+                    )
+                }
+            },
+        };
+        push(
+            Check {
+                kind: "gain-probe".into(),
+                name: c.name.clone(),
+                passed,
+                detail,
+                seconds: t0.elapsed().as_secs_f64(),
+            },
+            note,
+        );
+    }
+    // 3. designs against their certificates
+    for d in &m.designs {
+        let t0 = std::time::Instant::now();
+        let name = d.file.display().to_string();
+        let (passed, detail) = match (
+            std::fs::read_to_string(at(&d.file))
+                .map_err(|e| e.to_string())
+                .and_then(|t| {
+                    sei_design::design_file::DesignFile::parse(&t).map_err(|e| e.to_string())
+                }),
+            gamma_of(&d.certificate),
+        ) {
+            (Err(e), _) => (false, format!("unreadable design: {e}")),
+            (_, None) => (
+                false,
+                format!("its certificate \"{}\" was refused", d.certificate),
+            ),
+            (Ok(df), Some((g, sha))) => design_check(&df, g, &sha),
+        };
+        push(
+            Check {
+                kind: "design".into(),
+                name,
+                passed,
+                detail,
+                seconds: t0.elapsed().as_secs_f64(),
+            },
+            note,
+        );
+    }
+    // 4. scenarios
+    let max_growth = m.max_growth_rate.unwrap_or(0.05);
+    for s in &m.scenarios {
+        let t0 = std::time::Instant::now();
+        let name = s.file.display().to_string();
+        let (passed, detail) = match scenario_check(&at(&s.file), max_growth) {
+            Ok(x) => x,
+            Err(e) => (false, e),
+        };
+        push(
+            Check {
+                kind: "scenario".into(),
+                name,
+                passed,
+                detail,
+                seconds: t0.elapsed().as_secs_f64(),
+            },
+            note,
+        );
+    }
+    Ok(Report {
+        manifest: m.name.clone().unwrap_or_else(|| path.display().to_string()),
+        passed: checks.iter().all(|c| c.passed),
+        checks,
+    })
+}
+
+/// A design holds for a certificate: it was made from that very certificate (its SHA-256),
+/// for its γ, and α, β, κ satisfy Lemma 2 at that γ with the σ the design claims.
+fn design_check(df: &sei_design::design_file::DesignFile, gamma: f64, sha: &str) -> (bool, String) {
+    if df.certificate.sha256 != sha {
+        return (
+            false,
+            format!(
+                "made from another certificate (sha256 {} ≠ {sha})",
+                df.certificate.sha256
+            ),
+        );
+    }
+    let c = sei_design::constraints::check(gamma, df.alpha, df.beta, df.kappa);
+    if !c.feasible {
+        return (
+            false,
+            format!(
+                "violates Lemma 2 at gamma = {gamma}: {}",
+                c.failing.join(", ")
+            ),
+        );
+    }
+    let sigma = c.sigma.unwrap_or(0.0);
+    if sigma < df.sigma * (1.0 - 1e-9) {
+        return (
+            false,
+            format!("claims sigma = {} but Lemma 2 gives {sigma}", df.sigma),
+        );
+    }
+    (
+        true,
+        format!(
+            "Lemma 2 holds at gamma = {gamma}: alpha = {}, beta = {}, kappa = {}, sigma = {sigma:.6} S",
+            df.alpha, df.beta, df.kappa
+        ),
+    )
+}
+
+/// A scenario is stable at every stage: every eigenvalue (but the angle references) in the
+/// open left half-plane, and no envelope growing faster than `max_growth` in the d-q run.
+fn scenario_check(path: &Path, max_growth: f64) -> Result<(bool, String), String> {
+    let sys = crate::load(path)?;
+    let tr = crate::sim::simulate(&sys, &crate::sim::SimOptions::for_system(&sys), &mut |_| {})?;
+    if let Some(f) = &tr.failure {
+        return Ok((false, format!("the simulation stopped early: {f}")));
+    }
+    let s = crate::output::summary(&sys, &tr)?;
+    let mut bad = Vec::new();
+    for st in &s.stages {
+        if !st.stable {
+            bad.push(format!(
+                "stage [{}, {}] s small-signal unstable (max Re λ = {:+.4}/s)",
+                st.t_start, st.t_end, st.max_real_eig
+            ));
+        }
+        for e in &st.envelopes {
+            if let Some(g) = e.growth_rate {
+                if g > max_growth {
+                    bad.push(format!(
+                        "stage [{}, {}] s: {} current envelope grows at {g:+.3}/s",
+                        st.t_start, st.t_end, e.ibr
+                    ));
+                }
+            }
+        }
+    }
+    let worst = s
+        .stages
+        .iter()
+        .map(|st| st.max_real_eig)
+        .fold(f64::NEG_INFINITY, f64::max);
+    Ok(if bad.is_empty() {
+        (
+            true,
+            format!(
+                "stable at all {} stages (max Re λ = {worst:+.4}/s, no envelope growth above {max_growth}/s)",
+                s.stages.len()
+            ),
+        )
+    } else {
+        (false, bad.join("; "))
+    })
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// The report as JUnit XML: one test suite, one test case per check, failures with their
+/// reason.
+pub fn junit(r: &Report) -> String {
+    let failures = r.checks.iter().filter(|c| !c.passed).count();
+    let total: f64 = r.checks.iter().map(|c| c.seconds).sum();
+    let mut s = format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuites>\n  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"0\" time=\"{total:.3}\">\n",
+        xml_escape(&r.manifest),
+        r.checks.len()
+    );
+    for c in &r.checks {
+        s.push_str(&format!(
+            "    <testcase classname=\"{}\" name=\"{}\" time=\"{:.3}\">",
+            xml_escape(&c.kind),
+            xml_escape(&c.name),
+            c.seconds
+        ));
+        if c.passed {
+            s.push_str(&format!(
+                "<system-out>{}</system-out>",
+                xml_escape(&c.detail)
+            ));
+        } else {
+            s.push_str(&format!("<failure message=\"{}\"/>", xml_escape(&c.detail)));
+        }
+        s.push_str("</testcase>\n");
+    }
+    s.push_str("  </testsuite>\n</testsuites>\n");
+    s
+}
