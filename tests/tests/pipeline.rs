@@ -2,43 +2,11 @@
 //! manufacturer again (`gain-cert check-sei`), for the seed's two inverters, and every way an
 //! operator must refuse a certificate.
 
+use sei_e2e::{ok, run, s};
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-/// The workspace's binaries sit next to this test's `deps/` directory.
-fn exe(name: &str) -> PathBuf {
-    let me = std::env::current_exe().unwrap();
-    let dir = me.parent().and_then(Path::parent).unwrap();
-    let p = dir.join(name);
-    assert!(
-        p.exists(),
-        "{} not built: run `cargo test --workspace`, which builds every binary",
-        p.display()
-    );
-    p
-}
-
-fn run(bin: &str, args: &[&str]) -> (i32, String, String) {
-    let o = Command::new(exe(bin)).args(args).output().unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stdout).into(),
-        String::from_utf8_lossy(&o.stderr).into(),
-    )
-}
-
-fn ok(bin: &str, args: &[&str]) -> String {
-    let (code, out, err) = run(bin, args);
-    assert_eq!(code, 0, "{bin} {args:?}: {err}");
-    out
-}
 
 fn spec(f: &str) -> String {
     format!("{}/../specs/ibr/{f}", env!("CARGO_MANIFEST_DIR"))
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 struct Maker {
