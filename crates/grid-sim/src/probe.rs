@@ -301,20 +301,23 @@ pub fn sigma_max_2x2(g: [[(f64, f64); 2]; 2]) -> f64 {
     (0.5 * tr + disc).max(0.0).sqrt()
 }
 
-/// The default band of an inverter: [5 ω_c, π f_s].
+/// The default band of a grid-forming inverter: [5 ω_c, π f_s].
 pub fn default_band(model: &IbrModel) -> (f64, f64) {
     match model {
         IbrModel::Gfm(p) => (
             5.0 * p.omega_c,
             std::f64::consts::PI * p.fs.unwrap_or(crate::emt::DEFAULT_FS),
         ),
-        // A GFL inverter has no power filter; its PLL sets the slow time scale.
+        // Not probed (see `probe`); a PLL-scale band for completeness.
         IbrModel::Gfl(_) => (50.0, std::f64::consts::PI * crate::emt::DEFAULT_FS),
     }
 }
 
 /// Probes an inverter's gain over its band.
 pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, String> {
+    if matches!(model, IbrModel::Gfl(_)) {
+        return Err("a grid-following inverter cannot be probed on this bench: it injects its set-point current and follows a voltage, so against a current-source bench its terminal voltage has no operating point; probe it against a grid (not implemented)".into());
+    }
     let (lo, hi) = opts.band.unwrap_or_else(|| default_band(model));
     if !(lo > 0.0 && hi > lo && hi.is_finite()) {
         return Err(format!(

@@ -82,3 +82,55 @@ fn probe_sees_a_changed_inverter() {
     assert!(r.gamma_max > 1.15 * g0, "{} vs certified {g0}", r.gamma_max);
     assert!((r.gamma_max - g1).abs() < 0.02 * g1);
 }
+
+/// `grid-sim probe-gain --json` prints the contract's fields; a grid-following inverter is
+/// refused with the reason (exit 3); a certificate it contradicts gives exit 1.
+#[test]
+fn cli_probe_gain() {
+    let bin = env!("CARGO_BIN_EXE_grid-sim");
+    let o = std::process::Command::new(bin)
+        .args([
+            "probe-gain",
+            ibr("gfm-kiv78").to_str().unwrap(),
+            "--json",
+            "--points",
+            "12",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for k in [
+        "gamma_max",
+        "peak_rad_s",
+        "curve",
+        "amplitude",
+        "amplitude_effect",
+        "band",
+    ] {
+        assert!(v.get(k).is_some(), "{k} missing: {v}");
+    }
+    assert!(v["curve"].as_array().unwrap().len() >= 12);
+    let o = std::process::Command::new(bin)
+        .args(["probe-gain", ibr("gfl-paper").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(3));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("grid-following"));
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/validate/two-ibr");
+    let o = std::process::Command::new(bin)
+        .args([
+            "probe-gain",
+            ibr("gfm-pogaku").to_str().unwrap(),
+            "--set",
+            "kiv=462",
+        ])
+        .arg("--cert")
+        .arg(dir.join("ibr1.cert.json"))
+        .arg("--pub")
+        .arg(dir.join("example-manufacturer.pub"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("CONTRADICTED"));
+}
