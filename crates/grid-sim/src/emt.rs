@@ -29,10 +29,11 @@
 //! evaluated in d-q as in the d-q model and its sources act in abc.
 //!
 //! ## Integration
-//! Classical fourth-order Runge–Kutta at a fixed step (default T_s/20 = 6.25 µs at 8 kHz:
-//! 20 steps per carrier period, inside RK4's stability bound 2.78/|λ_max| for the ten-IBR
-//! system's fastest network mode |λ| ≈ 4·10⁵ /s), shortened to land exactly on events and
-//! output times. The run starts at the d-q model's equilibrium mapped to abc; a line or an
+//! Classical fourth-order Runge–Kutta at a fixed step, shortened to land exactly on events
+//! and output times. Default T_s/20 = 6.25 µs at 8 kHz (20 steps per carrier period), or
+//! T_s/(20k) with the smallest k that keeps it within RK4's stability bound
+//! 2.7/|λ_max| over every stage's eigenvalues ([`stability_bound`]; the ten-IBR system's
+//! fastest mode, |λ| ≈ 4·10⁵/s, allows 6.7 µs); a requested step above the bound is refused. The run starts at the d-q model's equilibrium mapped to abc; a line or an
 //! inverter connects with zero current. Only the samples at the output step are kept
 //! (`simulation.output_step`, default 1e-4 s) plus every step inside the zoom windows
 //! (±10 ms around each of `simulation.zoom`, by default each event and the end), so memory
@@ -569,6 +570,37 @@ pub fn zoom_windows(sys: &System) -> Vec<(f64, f64, f64)> {
         .collect()
 }
 
+/// RK4's stability bound for a network: the largest step, 2.7/|λ|, over the eigenvalues of
+/// every topology stage's linearisation as the stationary abc frame sees them (|λ| + ω₀: the
+/// d-q eigenvalues shifted by ±jω₀). RK4's stability region reaches 2.78 on the negative real
+/// axis and 2.83 on the imaginary one; 2.7 stays inside both.
+#[derive(Clone, Copy, Debug)]
+pub struct StabilityBound {
+    pub step: f64,
+    /// The fastest |λ| (1/s) and the stage start where it occurs.
+    pub lambda: f64,
+    pub t: f64,
+}
+
+/// The [`StabilityBound`] of a system (one eigenanalysis per topology stage).
+pub fn stability_bound(sys: &System) -> Result<StabilityBound, String> {
+    let mut worst = (0.0f64, 0.0);
+    for t in sys.stage_times() {
+        let a = crate::analysis::analyse(sys, t)?;
+        for m in &a.eigenvalues {
+            let l = m.re.hypot(m.im) + sys.omega_0;
+            if l > worst.0 {
+                worst = (l, t);
+            }
+        }
+    }
+    Ok(StabilityBound {
+        step: 2.7 / worst.0.max(1.0),
+        lambda: worst.0,
+        t: worst.1,
+    })
+}
+
 /// Runs the EMT model of `sys` from its t = 0 equilibrium to t_end.
 pub fn simulate(
     sys: &System,
@@ -578,7 +610,23 @@ pub fn simulate(
     let model = EmtModel::new(sys)?;
     let f_s = model.carrier()?;
     let period = 1.0 / f_s;
-    let h = opts.step.unwrap_or(period / 20.0);
+    let bound = stability_bound(sys)?;
+    let h = match opts.step {
+        Some(h) => {
+            if h > bound.step {
+                return Err(format!(
+                    "EMT: --step {h} s exceeds RK4's stability bound for this network, {:.3e} s = 2.7/|λ| with |λ| = {:.4e}/s (its fastest mode, at t = {} s, seen in the stationary frame); use a smaller step",
+                    bound.step, bound.lambda, bound.t
+                ));
+            }
+            h
+        }
+        // T_s/20, or the largest T_s/(20k) within the bound.
+        None => {
+            let k = (period / 20.0 / bound.step).ceil().max(1.0);
+            period / (20.0 * k)
+        }
+    };
     if !(h > 0.0 && h.is_finite() && opts.output_step > 0.0) {
         return Err("EMT: the step and the output step must be positive".into());
     }

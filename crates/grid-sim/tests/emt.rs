@@ -280,3 +280,26 @@ fn cli_emt_run() {
     assert_eq!(o.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&o.stderr).contains("droop-only model has no EMT form"));
 }
+
+/// The step is checked against RK4's stability bound over every stage's eigenvalues: the
+/// ten-IBR system's fastest mode (|λ| + ω₀ ≈ 4.06·10⁵/s after the third tie closes) allows
+/// 6.66 µs, so the default 6.25 µs stands and 10 µs is refused with the bound named.
+#[test]
+fn the_step_respects_rk4s_stability_bound() {
+    let sys = load("ten-ibr-sei5");
+    let b = grid_sim::emt::stability_bound(&sys).unwrap();
+    assert!(b.step > 6.25e-6 && b.step < 7e-6, "{b:?}");
+    assert_eq!(b.t, 1.5);
+    let mut short = sys.clone();
+    short.t_end = 0.01;
+    let e = simulate(
+        &short,
+        &EmtOptions {
+            step: Some(1e-5),
+            ..Default::default()
+        },
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(e.contains("stability bound"), "{e}");
+}
