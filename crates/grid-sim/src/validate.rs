@@ -83,6 +83,19 @@ pub struct DesignEntry {
 #[serde(deny_unknown_fields)]
 pub struct ScenarioEntry {
     pub file: PathBuf,
+    /// How to simulate it: `dq` (default), `emt` (switching converters) or `emt-average`.
+    #[serde(default)]
+    pub mode: SimMode,
+}
+
+/// The simulation a scenario check runs.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum SimMode {
+    #[default]
+    Dq,
+    Emt,
+    EmtAverage,
 }
 
 /// One check's outcome.
@@ -307,8 +320,12 @@ pub fn run(
     let max_growth = m.max_growth_rate.unwrap_or(0.05);
     for s in &m.scenarios {
         let t0 = std::time::Instant::now();
-        let name = s.file.display().to_string();
-        let (passed, detail) = match scenario_check(&at(&s.file), max_growth) {
+        let name = match s.mode {
+            SimMode::Dq => s.file.display().to_string(),
+            SimMode::Emt => format!("{} (EMT, switching)", s.file.display()),
+            SimMode::EmtAverage => format!("{} (EMT, averaged)", s.file.display()),
+        };
+        let (passed, detail) = match scenario_check(&at(&s.file), s.mode, max_growth) {
             Ok(x) => x,
             Err(e) => (false, e),
         };
@@ -369,14 +386,44 @@ fn design_check(df: &sei_design::design_file::DesignFile, gamma: f64, sha: &str)
 }
 
 /// A scenario is stable at every stage: every eigenvalue (but the angle references) in the
-/// open left half-plane, and no envelope growing faster than `max_growth` in the d-q run.
-fn scenario_check(path: &Path, max_growth: f64) -> Result<(bool, String), String> {
+/// open left half-plane, and no envelope growing faster than `max_growth` in the simulated
+/// run (d-q or EMT).
+fn scenario_check(path: &Path, mode: SimMode, max_growth: f64) -> Result<(bool, String), String> {
     let sys = crate::load(path)?;
-    let tr = crate::sim::simulate(&sys, &crate::sim::SimOptions::for_system(&sys), &mut |_| {})?;
-    if let Some(f) = &tr.failure {
+    let (s, failure) = match mode {
+        SimMode::Dq => {
+            let tr =
+                crate::sim::simulate(&sys, &crate::sim::SimOptions::for_system(&sys), &mut |_| {})?;
+            (crate::output::summary(&sys, &tr)?, tr.failure)
+        }
+        SimMode::Emt | SimMode::EmtAverage => {
+            let opts = crate::emt::EmtOptions {
+                converter: if mode == SimMode::Emt {
+                    crate::emt::Converter::Switching
+                } else {
+                    crate::emt::Converter::Average
+                },
+                output_step: crate::sim::SimOptions::for_system(&sys).output_step,
+                ..Default::default()
+            };
+            let tr = crate::emt::simulate(&sys, &opts, &mut |_| {})?;
+            let table = crate::output::Table {
+                columns: crate::emt::EmtModel::new(&sys)?.columns(),
+                t: tr.t.clone(),
+                rows: tr.rows,
+            };
+            let stub = crate::sim::Trace {
+                t: tr.t,
+                x: Vec::new(),
+                steps: tr.steps,
+                failure: tr.failure.clone(),
+            };
+            (crate::output::summary_of(&sys, &stub, &table)?, tr.failure)
+        }
+    };
+    if let Some(f) = &failure {
         return Ok((false, format!("the simulation stopped early: {f}")));
     }
-    let s = crate::output::summary(&sys, &tr)?;
     let mut bad = Vec::new();
     for st in &s.stages {
         if !st.stable {
