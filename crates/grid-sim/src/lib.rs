@@ -3,6 +3,7 @@
 //! | module | concept |
 //! |---|---|
 //! | [`scenario`] | the scenario file format |
+//! | [`build`] | scenario → system: every field validated, files read, stages checked |
 //! | [`model`] | the system a scenario describes: inverters, buses, lines, loads, SEIs, events, state layout |
 //! | [`dynamics`] | the model equations ẋ = f(x): GFM, GFL and droop-only inverters, network, SEI law |
 //! | [`dual`] | forward-mode automatic differentiation for exact Jacobians |
@@ -19,6 +20,7 @@
 //! | [`validate`] | `grid-sim validate`: certificates, gain probes, designs, scenarios → reports |
 
 pub mod analysis;
+pub mod build;
 pub mod dual;
 pub mod dynamics;
 pub mod emt;

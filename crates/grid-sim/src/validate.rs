@@ -251,7 +251,7 @@ pub fn run(
                 false,
                 "not probed: its certificate was refused, so there is no γ to compare with".into(),
             ),
-            Some((g, _)) => match crate::model::ibr_from_file(&at(bb), &c.black_box_overrides)
+            Some((g, _)) => match crate::build::ibr_from_file(&at(bb), &c.black_box_overrides)
                 .and_then(|model| crate::probe::probe(&model, probe))
             {
                 Err(e) => (false, format!("probe failed: {}: {e}", at(bb).display())),

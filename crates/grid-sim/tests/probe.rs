@@ -49,7 +49,7 @@ fn probe_finds_the_certified_gain_at_its_peak() {
     for name in ["gfm-pogaku", "gfm-kiv78"] {
         let path = ibr(name);
         let (gamma, w_peak) = model_gamma(&path, &none);
-        let model = grid_sim::model::ibr_from_file(&path, &none).unwrap();
+        let model = grid_sim::build::ibr_from_file(&path, &none).unwrap();
         let r = probe(&model, &ProbeOptions::default()).unwrap();
         assert!(
             (r.gamma_max - gamma).abs() < 0.02 * gamma,
@@ -77,7 +77,7 @@ fn probe_sees_a_changed_inverter() {
     changed.insert("kiv".into(), 462.into());
     let (g1, _) = model_gamma(&path, &changed);
     assert!(g1 > 1.18 * g0 && g1 < 1.22 * g0, "{g0} -> {g1}");
-    let model = grid_sim::model::ibr_from_file(&path, &changed).unwrap();
+    let model = grid_sim::build::ibr_from_file(&path, &changed).unwrap();
     let r = probe(&model, &ProbeOptions::default()).unwrap();
     assert!(r.gamma_max > 1.15 * g0, "{} vs certified {g0}", r.gamma_max);
     assert!((r.gamma_max - g1).abs() < 0.02 * g1);

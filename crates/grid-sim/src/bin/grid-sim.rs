@@ -406,7 +406,7 @@ fn probe_gain(
             Err(e) => return fail(e),
         },
     };
-    let model = match grid_sim::model::ibr_from_file(ibr, &overrides) {
+    let model = match grid_sim::build::ibr_from_file(ibr, &overrides) {
         Ok(m) => m,
         Err(e) => return fail(format!("{}: {e}", ibr.display())),
     };

@@ -1,0 +1,530 @@
+//! From a scenario file to a [`System`]: every field validated, refused with its path
+//! named (`buses[1].load.r: must be a finite positive number`), referenced files read
+//! (parameter files with overrides, design files), events resolved, and the stage checks
+//! (every bus has a path to the neutral, every island a grid-forming IBR).
+
+use crate::model::{
+    Action, Bus, CplFilter, Event, Ibr, IbrModel, Line, Load, Noise, Sei, System, DEFAULT_V_DC,
+};
+use crate::scenario::{resolve, Fidelity, LoadSpec, Scenario};
+use std::path::Path;
+
+fn bad(field: String, detail: impl Into<String>) -> String {
+    format!("{field}: {}", detail.into())
+}
+
+fn pos(field: String, x: f64) -> Result<(), String> {
+    if x.is_finite() && x > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(
+            field,
+            format!("must be a finite positive number, got {x}"),
+        ))
+    }
+}
+
+/// Validates a load (`field` names it) into a [`Load`] and, for a constant-power load, its
+/// measurement filter.
+fn load_from(field: &str, l: &LoadSpec) -> Result<(Load, Option<CplFilter>), String> {
+    let cpl_only = l.q.is_some() || l.v_min.is_some() || l.tau.is_some();
+    match (l.r, l.p) {
+        (Some(r), None) => {
+            pos(format!("{field}.r"), r)?;
+            if cpl_only {
+                return Err(bad(
+                    field.into(),
+                    "q, v_min and tau belong to a constant-power load (p)",
+                ));
+            }
+            match l.l {
+                None => Ok((Load { g: 1.0 / r, ..Load::NONE }, None)),
+                Some(ind) => {
+                    pos(format!("{field}.l"), ind)?;
+                    Ok((
+                        Load {
+                            rl: Some((r, ind)),
+                            ..Load::NONE
+                        },
+                        None,
+                    ))
+                }
+            }
+        }
+        (None, Some(pw)) => {
+            pos(format!("{field}.p"), pw)?;
+            if l.l.is_some() {
+                return Err(bad(
+                    format!("{field}.l"),
+                    "l belongs to a constant-impedance load (r)",
+                ));
+            }
+            let q = l.q.unwrap_or(0.0);
+            if !q.is_finite() {
+                return Err(bad(format!("{field}.q"), "must be finite"));
+            }
+            let v_min = l.v_min.unwrap_or(0.7 * 220.0 * 2f64.sqrt());
+            pos(format!("{field}.v_min"), v_min)?;
+            let tau = l.tau.unwrap_or(0.02);
+            pos(format!("{field}.tau"), tau)?;
+            Ok((
+                Load {
+                    p: pw,
+                    q,
+                    ..Load::NONE
+                },
+                Some(CplFilter { v_min, tau }),
+            ))
+        }
+        (None, None) if !cpl_only && l.l.is_none() => Ok((Load::NONE, None)),
+        _ => Err(bad(
+            field.into(),
+            "give exactly one of \"r\" (constant impedance, with \"l\" for R + L) or \"p\" (constant power)",
+        )),
+    }
+}
+
+fn opt_pos(field: &str, x: Option<f64>) -> Result<Option<f64>, String> {
+    if let Some(v) = x {
+        pos(field.into(), v)?;
+    }
+    Ok(x)
+}
+
+impl System {
+    /// Validates a scenario and assembles the system; `base` resolves relative paths.
+    pub fn build(sc: &Scenario, base: &Path) -> Result<System, String> {
+        Self::build_with(sc, base, &|p: &Path| std::fs::read_to_string(p))
+    }
+
+    /// As [`System::build`], reading referenced files through `read` (e.g. embedded copies).
+    pub fn build_with(
+        sc: &Scenario,
+        base: &Path,
+        read: &dyn Fn(&Path) -> std::io::Result<String>,
+    ) -> Result<System, String> {
+        pos("omega_0".into(), sc.omega_0)?;
+        let sim = &sc.simulation;
+        pos("simulation.t_end".into(), sim.t_end)?;
+        let fidelity = sim.model;
+        let mut buses: Vec<Bus> = Vec::new();
+        for (i, b) in sc.buses.iter().enumerate() {
+            if buses.iter().any(|x| x.name == b.name) {
+                return Err(bad(
+                    format!("buses[{i}].name"),
+                    format!("duplicate bus \"{}\"", b.name),
+                ));
+            }
+            let (load0, cpl) = match &b.load {
+                Some(l) => load_from(&format!("buses[{i}].load"), l)?,
+                None => (Load::NONE, None),
+            };
+            let g_n = match b.r_n {
+                Some(rn) => {
+                    pos(format!("buses[{i}].r_n"), rn)?;
+                    1.0 / rn
+                }
+                None => 0.0,
+            };
+            buses.push(Bus {
+                name: b.name.clone(),
+                g_n,
+                load0,
+                cpl,
+                rl: load0.rl.is_some(),
+            });
+        }
+        let bus_of = |buses: &[Bus], field: String, name: &str| -> Result<usize, String> {
+            buses
+                .iter()
+                .position(|b| b.name == name)
+                .ok_or_else(|| bad(field, format!("bus \"{name}\" does not exist")))
+        };
+        let mut ibrs: Vec<Ibr> = Vec::new();
+        for (i, s) in sc.ibrs.iter().enumerate() {
+            if ibrs.iter().any(|x| x.name == s.name) {
+                return Err(bad(
+                    format!("ibrs[{i}].name"),
+                    format!("duplicate IBR \"{}\"", s.name),
+                ));
+            }
+            let model = ibr_model(s, i, base, read)?;
+            if let (IbrModel::Gfl(_), Fidelity::Droop) = (&model, fidelity) {
+                return Err(bad(
+                    format!("ibrs[{i}].params"),
+                    "the droop-only model (simulation.model = \"droop\") covers grid-forming IBRs only",
+                ));
+            }
+            if let (IbrModel::Gfl(_), false) = (&model, s.connected) {
+                return Err(bad(
+                    format!("ibrs[{i}].connected"),
+                    "a grid-following IBR cannot run without a grid to follow; start it connected",
+                ));
+            }
+            let sei =
+                match &s.sei {
+                    None => None,
+                    Some(_) if fidelity == Fidelity::Droop => return Err(bad(
+                        format!("ibrs[{i}].sei"),
+                        "an SEI acts in the EMT time scale, which the droop-only model leaves out",
+                    )),
+                    Some(z) => Some(sei_from(
+                        z,
+                        base,
+                        read,
+                        &format!("ibrs[{i}].sei"),
+                        sim.t_end,
+                    )?),
+                };
+            ibrs.push(Ibr {
+                name: s.name.clone(),
+                model,
+                bus: bus_of(&buses, format!("ibrs[{i}].bus"), &s.bus)?,
+                connected0: s.connected,
+                sei,
+            });
+        }
+        if ibrs.is_empty() {
+            return Err(bad("ibrs".into(), "a scenario needs at least one IBR"));
+        }
+        let mut lines: Vec<Line> = Vec::new();
+        for (i, l) in sc.lines.iter().enumerate() {
+            if lines.iter().any(|x| x.name == l.name) {
+                return Err(bad(
+                    format!("lines[{i}].name"),
+                    format!("duplicate line \"{}\"", l.name),
+                ));
+            }
+            let from = bus_of(&buses, format!("lines[{i}].from"), &l.from)?;
+            let to = bus_of(&buses, format!("lines[{i}].to"), &l.to)?;
+            if from == to {
+                return Err(bad(format!("lines[{i}]"), "from and to are the same bus"));
+            }
+            pos(format!("lines[{i}].r"), l.r)?;
+            pos(format!("lines[{i}].l"), l.l)?;
+            lines.push(Line {
+                name: l.name.clone(),
+                from,
+                to,
+                r: l.r,
+                l: l.l,
+                closed0: l.closed,
+            });
+        }
+        let mut events = Vec::new();
+        for (i, e) in sc.events.iter().enumerate() {
+            let field = format!("events[{i}]");
+            if !(e.t.is_finite() && e.t >= 0.0) {
+                return Err(bad(format!("{field}.t"), "must be a finite time >= 0"));
+            }
+            if e.t > sim.t_end {
+                return Err(bad(
+                    format!("{field}.t"),
+                    format!("{} is after simulation.t_end = {}", e.t, sim.t_end),
+                ));
+            }
+            let given = [
+                e.close.is_some(),
+                e.open.is_some(),
+                e.load.is_some(),
+                e.connect.is_some(),
+                e.disconnect.is_some(),
+            ];
+            if given.iter().filter(|g| **g).count() != 1 {
+                return Err(bad(
+                    field,
+                    "give exactly one of \"close\", \"open\" (a line), \"load\" (a load step), \"connect\", \"disconnect\" (an IBR)",
+                ));
+            }
+            let line_of = |key: &str, name: &str| {
+                lines.iter().position(|l| l.name == name).ok_or_else(|| {
+                    bad(
+                        format!("{field}.{key}"),
+                        format!("line \"{name}\" does not exist"),
+                    )
+                })
+            };
+            let ibr_of = |key: &str, name: &str| {
+                ibrs.iter().position(|x| x.name == name).ok_or_else(|| {
+                    bad(
+                        format!("{field}.{key}"),
+                        format!("IBR \"{name}\" does not exist"),
+                    )
+                })
+            };
+            let action = if let Some(n) = &e.close {
+                Action::Line {
+                    line: line_of("close", n)?,
+                    close: true,
+                }
+            } else if let Some(n) = &e.open {
+                Action::Line {
+                    line: line_of("open", n)?,
+                    close: false,
+                }
+            } else if let Some(n) = &e.connect {
+                Action::Ibr {
+                    ibr: ibr_of("connect", n)?,
+                    connect: true,
+                }
+            } else if let Some(n) = &e.disconnect {
+                let k = ibr_of("disconnect", n)?;
+                if matches!(ibrs[k].model, IbrModel::Gfl(_)) {
+                    return Err(bad(
+                        format!("{field}.disconnect"),
+                        format!(
+                            "\"{n}\" is grid-following: it cannot run without a grid to follow"
+                        ),
+                    ));
+                }
+                Action::Ibr {
+                    ibr: k,
+                    connect: false,
+                }
+            } else if let Some(ls) = &e.load {
+                let b = bus_of(&buses, format!("{field}.load.bus"), &ls.bus)?;
+                let (load, filter) = load_from(&format!("{field}.load"), &ls.load())?;
+                if let Some(f) = filter {
+                    match buses[b].cpl {
+                        Some(old) if old != f => {
+                            return Err(bad(
+                                format!("{field}.load"),
+                                format!("bus \"{}\" already has a constant-power load with v_min = {}, tau = {}; a load step keeps them", ls.bus, old.v_min, old.tau),
+                            ))
+                        }
+                        _ => buses[b].cpl = Some(f),
+                    }
+                }
+                buses[b].rl |= load.rl.is_some();
+                Action::Load { bus: b, load }
+            } else {
+                unreachable!("exactly one action was checked above")
+            };
+            events.push(Event { t: e.t, action });
+        }
+        events.sort_by(|a, b| a.t.total_cmp(&b.t));
+        let mut offsets = Vec::new();
+        let mut n_ibr_states = 0;
+        for ibr in &ibrs {
+            offsets.push(n_ibr_states);
+            n_ibr_states += ibr.model.state_names(fidelity).len();
+        }
+        let mut sys = System {
+            name: sc.name.clone().unwrap_or_default(),
+            omega_0: sc.omega_0,
+            fidelity,
+            buses,
+            ibrs,
+            lines,
+            events,
+            t_end: sim.t_end,
+            energy_windows: Vec::new(),
+            rtol: opt_pos("simulation.rtol", sim.rtol)?,
+            atol: opt_pos("simulation.atol", sim.atol)?,
+            output_step: opt_pos("simulation.output_step", sim.output_step)?,
+            record: None,
+            zoom: None,
+            v_dc: opt_pos("simulation.v_dc", sim.v_dc)?.unwrap_or(DEFAULT_V_DC),
+            offsets,
+            n_ibr_states,
+            cpl_buses: Vec::new(),
+            rl_buses: Vec::new(),
+        };
+        sys.rl_buses = (0..sys.buses.len()).filter(|&b| sys.buses[b].rl).collect();
+        sys.cpl_buses = (0..sys.buses.len())
+            .filter(|&b| sys.buses[b].cpl.is_some())
+            .collect();
+        for (i, w) in sim.energy_windows.iter().enumerate() {
+            if !(w[0].is_finite()
+                && w[1].is_finite()
+                && 0.0 <= w[0]
+                && w[0] < w[1]
+                && w[1] <= sys.t_end)
+            {
+                return Err(bad(
+                    format!("simulation.energy_windows[{i}]"),
+                    "must be [t_a, t_b] with 0 <= t_a < t_b <= t_end",
+                ));
+            }
+            sys.energy_windows.push(*w);
+        }
+        if let Some(z) = &sim.zoom {
+            for (i, &c) in z.iter().enumerate() {
+                if !(c.is_finite() && (0.0..=sys.t_end).contains(&c)) {
+                    return Err(bad(
+                        format!("simulation.zoom[{i}]"),
+                        format!("{c} is outside [0, t_end = {}]", sys.t_end),
+                    ));
+                }
+            }
+            sys.zoom = Some(z.clone());
+        }
+        if let Some(rec) = &sim.record {
+            let mut cols = crate::output::all_columns(&sys);
+            cols.extend(crate::emt::abc_columns(&sys));
+            for (i, r) in rec.iter().enumerate() {
+                if !cols.iter().any(|c| crate::output::column_matches(r, c)) {
+                    return Err(bad(
+                        format!("simulation.record[{i}]"),
+                        format!(
+                            "\"{r}\" matches no column; columns are like {}",
+                            cols.iter().take(8).cloned().collect::<Vec<_>>().join(", ")
+                        ),
+                    ));
+                }
+            }
+            sys.record = Some(rec.clone());
+        }
+        // Every stage: every bus has something to the neutral, and every island a
+        // connected grid-forming IBR to form its voltage.
+        for (k, (t0, topo)) in sys.stages().iter().enumerate() {
+            for (b, bus) in sys.buses.iter().enumerate() {
+                if topo.g[b] == 0.0 && topo.p[b] == 0.0 {
+                    return Err(bad(
+                        format!("buses[{b}]"),
+                        format!("bus \"{}\" has no resistive or constant-power load and no r_n in topology stage {k} (from t = {t0}): with inductive branches only its voltage would be undefined", bus.name),
+                    ));
+                }
+            }
+            for isl in sys.islands(topo) {
+                let formed = sys.ibrs.iter().enumerate().any(|(j, x)| {
+                    topo.connected[j] && isl.contains(&x.bus) && matches!(x.model, IbrModel::Gfm(_))
+                });
+                if !formed {
+                    let names: Vec<&str> =
+                        isl.iter().map(|&b| sys.buses[b].name.as_str()).collect();
+                    return Err(bad(
+                        "buses".into(),
+                        format!("buses {names:?} have no connected grid-forming IBR in topology stage {k} (from t = {t0}): nothing forms their voltage"),
+                    ));
+                }
+            }
+        }
+        Ok(sys)
+    }
+}
+
+/// Reads an IBR parameter file with per-field overrides (errors name the file).
+pub fn ibr_from_file(
+    path: &Path,
+    overrides: &serde_json::Map<String, serde_json::Value>,
+) -> Result<IbrModel, String> {
+    let spec = crate::scenario::IbrSpec {
+        name: String::new(),
+        params: path.to_path_buf(),
+        overrides: overrides.clone(),
+        bus: String::new(),
+        connected: true,
+        sei: None,
+    };
+    ibr_model(&spec, 0, Path::new("."), &|p: &Path| {
+        std::fs::read_to_string(p)
+    })
+    .map_err(|e| e.replacen("ibrs[0].", "", 1))
+}
+
+fn ibr_model(
+    s: &crate::scenario::IbrSpec,
+    i: usize,
+    base: &Path,
+    read: &dyn Fn(&Path) -> std::io::Result<String>,
+) -> Result<IbrModel, String> {
+    let path = resolve(base, &s.params);
+    let text = read(&path).map_err(|e| {
+        bad(
+            format!("ibrs[{i}].params"),
+            format!("cannot read {}: {e}", path.display()),
+        )
+    })?;
+    let mut v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+        bad(
+            format!("ibrs[{i}].params"),
+            format!("{}: {e}", path.display()),
+        )
+    })?;
+    if let Some(obj) = v.as_object_mut() {
+        for (k, val) in &s.overrides {
+            if k == "kind" {
+                return Err(bad(
+                    format!("ibrs[{i}].overrides.kind"),
+                    "the kind cannot be overridden",
+                ));
+            }
+            obj.insert(k.clone(), val.clone());
+        }
+    }
+    let p = sei_ibr::parse_ibr(&v.to_string()).map_err(|e| {
+        bad(
+            format!("ibrs[{i}].params/overrides"),
+            format!("{} ({})", e, path.display()),
+        )
+    })?;
+    Ok(match p {
+        sei_ibr::IbrParams::Gfm(g) => IbrModel::Gfm(g),
+        sei_ibr::IbrParams::Gfl(g) => IbrModel::Gfl(g),
+    })
+}
+
+fn sei_from(
+    z: &crate::scenario::SeiSpec,
+    base: &Path,
+    read: &dyn Fn(&Path) -> std::io::Result<String>,
+    field: &str,
+    t_end: f64,
+) -> Result<Sei, String> {
+    let (alpha, beta, kappa) = match (&z.design, z.alpha, z.beta, z.kappa) {
+        (Some(d), None, None, None) => {
+            let path = resolve(base, d);
+            let text = read(&path).map_err(|e| {
+                bad(
+                    format!("{field}.design"),
+                    format!("cannot read {}: {e}", path.display()),
+                )
+            })?;
+            let df = sei_design::design_file::DesignFile::parse(&text).map_err(|e| {
+                bad(
+                    format!("{field}.design"),
+                    format!("{}: {e}", path.display()),
+                )
+            })?;
+            (df.alpha, df.beta, df.kappa)
+        }
+        (None, Some(a), Some(b), Some(k)) => (a, b, k),
+        _ => return Err(bad(
+            field.into(),
+            "give either \"design\" (a sei-design file) or all of \"alpha\", \"beta\", \"kappa\"",
+        )),
+    };
+    for (f, v) in [("alpha", alpha), ("beta", beta), ("kappa", kappa)] {
+        if !v.is_finite() {
+            return Err(bad(format!("{field}.{f}"), "must be finite"));
+        }
+    }
+    if !(z.armed_at.is_finite() && z.armed_at >= 0.0 && z.armed_at <= t_end) {
+        return Err(bad(
+            format!("{field}.armed_at"),
+            format!("must be within [0, t_end = {t_end}]"),
+        ));
+    }
+    let noise = match &z.noise {
+        None => None,
+        Some(n) => {
+            if !n.snr_db.is_finite() {
+                return Err(bad(format!("{field}.noise.snr_db"), "must be finite"));
+            }
+            pos(format!("{field}.noise.rate_hz"), n.rate_hz)?;
+            Some(Noise {
+                snr_db: n.snr_db,
+                seed: n.seed,
+                rate_hz: n.rate_hz,
+            })
+        }
+    };
+    Ok(Sei {
+        alpha,
+        beta,
+        kappa,
+        armed_at: z.armed_at,
+        noise,
+    })
+}
