@@ -13,6 +13,23 @@ fn bad(field: String, detail: impl Into<String>) -> String {
     format!("{field}: {}", detail.into())
 }
 
+/// Refuses `name` at `list[i].name` if an earlier entry has it.
+fn unique<'a>(
+    mut earlier: impl Iterator<Item = &'a str>,
+    list: &str,
+    i: usize,
+    what: &str,
+    name: &str,
+) -> Result<(), String> {
+    if earlier.any(|x| x == name) {
+        return Err(bad(
+            format!("{list}[{i}].name"),
+            format!("duplicate {what} \"{name}\""),
+        ));
+    }
+    Ok(())
+}
+
 fn pos(field: String, x: f64) -> Result<(), String> {
     if x.is_finite() && x > 0.0 {
         Ok(())
@@ -109,12 +126,13 @@ impl System {
         let fidelity = sim.model;
         let mut buses: Vec<Bus> = Vec::new();
         for (i, b) in sc.buses.iter().enumerate() {
-            if buses.iter().any(|x| x.name == b.name) {
-                return Err(bad(
-                    format!("buses[{i}].name"),
-                    format!("duplicate bus \"{}\"", b.name),
-                ));
-            }
+            unique(
+                buses.iter().map(|x| x.name.as_str()),
+                "buses",
+                i,
+                "bus",
+                &b.name,
+            )?;
             let (load0, cpl) = match &b.load {
                 Some(l) => load_from(&format!("buses[{i}].load"), l)?,
                 None => (Load::NONE, None),
@@ -142,12 +160,13 @@ impl System {
         };
         let mut ibrs: Vec<Ibr> = Vec::new();
         for (i, s) in sc.ibrs.iter().enumerate() {
-            if ibrs.iter().any(|x| x.name == s.name) {
-                return Err(bad(
-                    format!("ibrs[{i}].name"),
-                    format!("duplicate IBR \"{}\"", s.name),
-                ));
-            }
+            unique(
+                ibrs.iter().map(|x| x.name.as_str()),
+                "ibrs",
+                i,
+                "IBR",
+                &s.name,
+            )?;
             let model = ibr_model(s, i, base, read)?;
             if let (IbrModel::Gfl(_), Fidelity::Droop) = (&model, fidelity) {
                 return Err(bad(
@@ -189,12 +208,13 @@ impl System {
         }
         let mut lines: Vec<Line> = Vec::new();
         for (i, l) in sc.lines.iter().enumerate() {
-            if lines.iter().any(|x| x.name == l.name) {
-                return Err(bad(
-                    format!("lines[{i}].name"),
-                    format!("duplicate line \"{}\"", l.name),
-                ));
-            }
+            unique(
+                lines.iter().map(|x| x.name.as_str()),
+                "lines",
+                i,
+                "line",
+                &l.name,
+            )?;
             let from = bus_of(&buses, format!("lines[{i}].from"), &l.from)?;
             let to = bus_of(&buses, format!("lines[{i}].to"), &l.to)?;
             if from == to {

@@ -120,6 +120,12 @@ fn refusals() {
         ),
         "with inductive branches only its voltage would be undefined",
     );
+    refuse(
+        &format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"r": 25}}}}, {{"name": "1", "load": {{"r": 20}}}}], {IBRS}, {sim}}}"#
+        ),
+        "buses[1].name: duplicate bus \"1\"",
+    );
     // Events beyond lines: load steps and IBR breakers.
     refuse(
         &format!(
