@@ -303,3 +303,25 @@ fn the_step_respects_rk4s_stability_bound() {
     .unwrap_err();
     assert!(e.contains("stability bound"), "{e}");
 }
+
+/// The grid-following inverter in the EMT mode (averaged) tracks the d-q model through the
+/// load step of `gfm-gfl`: recovered currents within 1e-4 of the largest current.
+#[test]
+fn emt_tracks_the_dq_model_with_a_gfl_inverter() {
+    let sys = load("gfm-gfl");
+    let dq = grid_sim::sim::simulate(&sys, &grid_sim::sim::SimOptions::default(), &mut |_| {})
+        .unwrap();
+    let tr = emt(&sys, Converter::Average, None);
+    let h = header(&sys);
+    for name in ["GFL.i_od", "GFL.i_oq", "GFM.i_od"] {
+        let (c_dq, c_emt) = (h.iter().position(|x| x == name).unwrap(), col(&sys, name));
+        let mut worst = 0.0f64;
+        let mut peak = 0.0f64;
+        for (k, x) in dq.x.iter().enumerate() {
+            let a = grid_sim::output::signals(&sys, dq.t[k], x)[c_dq];
+            worst = worst.max((a - tr.rows[k][c_emt]).abs());
+            peak = peak.max(a.abs());
+        }
+        assert!(worst < 1e-4 * peak.max(1.0), "{name}: {worst} vs {peak}");
+    }
+}
