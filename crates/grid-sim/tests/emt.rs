@@ -309,8 +309,8 @@ fn the_step_respects_rk4s_stability_bound() {
 #[test]
 fn emt_tracks_the_dq_model_with_a_gfl_inverter() {
     let sys = load("gfm-gfl");
-    let dq = grid_sim::sim::simulate(&sys, &grid_sim::sim::SimOptions::default(), &mut |_| {})
-        .unwrap();
+    let dq =
+        grid_sim::sim::simulate(&sys, &grid_sim::sim::SimOptions::default(), &mut |_| {}).unwrap();
     let tr = emt(&sys, Converter::Average, None);
     let h = header(&sys);
     for name in ["GFL.i_od", "GFL.i_oq", "GFM.i_od"] {
