@@ -1,11 +1,12 @@
-//! The seed's two-IBR case studies, embedded (`grid-sim reproduce NAME`): the scenario files
-//! of `specs/scenarios/` and the inverter files they reference, compiled in.
+//! The seed's case studies, embedded (`grid-sim reproduce NAME`): the scenario files of
+//! `specs/scenarios/` and the inverter and design files they reference, compiled in, and
+//! the seed's comparison figures.
 
 use crate::model::System;
 use std::path::Path;
 
 /// Embedded scenarios: (name, scenario text).
-pub const CASES: [(&str, &str); 9] = [
+pub const CASES: [(&str, &str); 11] = [
     (
         "two-ibr",
         include_str!("../../../specs/scenarios/two-ibr.json"),
@@ -42,16 +43,47 @@ pub const CASES: [(&str, &str); 9] = [
         "two-ibr-simplified",
         include_str!("../../../specs/scenarios/two-ibr-simplified.json"),
     ),
+    (
+        "ten-ibr",
+        include_str!("../../../specs/scenarios/ten-ibr.json"),
+    ),
+    (
+        "ten-ibr-sei5",
+        include_str!("../../../specs/scenarios/ten-ibr-sei5.json"),
+    ),
 ];
 
-/// Cases whose figure overlays another case (the seed's Fig. `detailVSsimple`):
-/// (case, the other case, column, figure stem).
-pub const COMPARISONS: [(&str, &str, &str, &str); 1] = [(
-    "two-ibr-simplified",
-    "two-ibr",
-    "IBR1.P",
-    "IBR1_P_detailed_vs_simplified",
-)];
+/// A figure overlaying one column of several cases, drawn by `reproduce` of its first case.
+pub struct Comparison {
+    /// The cases, the reproduced one first.
+    pub cases: &'static [&'static str],
+    pub column: &'static str,
+    pub stem: &'static str,
+    pub title: &'static str,
+}
+
+/// The seed's comparison figures: Fig. `detailVSsimple` (P₁ of the detailed and the
+/// droop-only model) and Fig. `SNR` (i_od2 with SEIs, with sensor noise at 50 and 30 dB,
+/// and with the SEI at IBR 2 only).
+pub const COMPARISONS: [Comparison; 2] = [
+    Comparison {
+        cases: &["two-ibr-simplified", "two-ibr"],
+        column: "IBR1.P",
+        stem: "IBR1_P_detailed_vs_simplified",
+        title: "P of IBR 1: droop-only (simplified) vs detailed model",
+    },
+    Comparison {
+        cases: &[
+            "two-ibr-noise-30db",
+            "two-ibr-noise-50db",
+            "two-ibr-sei",
+            "two-ibr-sei2",
+        ],
+        column: "IBR2.i_od",
+        stem: "IBR2_i_od_noise_study",
+        title: "i_od of IBR 2: sensor noise at 30 and 50 dB, noise-free, SEI at IBR 2 only",
+    },
+];
 
 /// Runs an embedded case into `out` as `grid-sim run` would; a case in [`COMPARISONS`]
 /// also runs its other case and draws the overlay.
@@ -63,22 +95,24 @@ pub fn reproduce(
 ) -> Result<crate::output::Summary, String> {
     let sys = load(name)?;
     let (summary, trace) = crate::run::run_to_dir_keep(&sys, opts, out, progress)?;
-    for (case, other, column, stem) in COMPARISONS.iter().filter(|c| c.0 == name) {
-        let sys_b = load(other)?;
-        let trace_b = crate::sim::simulate(&sys_b, opts, &mut |_| {})?;
-        let svg = crate::plots::overlay(
-            &format!("{column}: {case} vs {other}"),
-            column,
-            [(&sys, &trace, *case), (&sys_b, &trace_b, *other)],
-        )?;
-        crate::run::write_file(out, &format!("{stem}.svg"), svg.as_bytes())?;
-        crate::run::write_file(out, &format!("{stem}.png"), &crate::plots::png(&svg)?)?;
+    for c in COMPARISONS.iter().filter(|c| c.cases[0] == name) {
+        let mut runs = vec![(sys.clone(), trace.clone(), c.cases[0])];
+        for other in &c.cases[1..] {
+            let s = load(other)?;
+            let t = crate::sim::simulate(&s, opts, &mut |_| {})?;
+            runs.push((s, t, *other));
+        }
+        let refs: Vec<(&System, &crate::sim::Trace, &str)> =
+            runs.iter().map(|(s, t, n)| (s, t, *n)).collect();
+        let svg = crate::plots::overlay(c.title, c.column, &refs)?;
+        crate::run::write_file(out, &format!("{}.svg", c.stem), svg.as_bytes())?;
+        crate::run::write_file(out, &format!("{}.png", c.stem), &crate::plots::png(&svg)?)?;
     }
     Ok(summary)
 }
 
 /// Embedded files the scenarios reference, by the path they use.
-const FILES: [(&str, &str); 2] = [
+const FILES: [(&str, &str); 4] = [
     (
         "../ibr/gfm-pogaku.json",
         include_str!("../../../specs/ibr/gfm-pogaku.json"),
@@ -86,6 +120,14 @@ const FILES: [(&str, &str); 2] = [
     (
         "../ibr/gfm-kiv78.json",
         include_str!("../../../specs/ibr/gfm-kiv78.json"),
+    ),
+    (
+        "../ibr/gfm-kiv10.json",
+        include_str!("../../../specs/ibr/gfm-kiv10.json"),
+    ),
+    (
+        "ten-ibr-sei5/ibr5.design.json",
+        include_str!("../../../specs/scenarios/ten-ibr-sei5/ibr5.design.json"),
     ),
 ];
 

@@ -171,15 +171,16 @@ pub fn figures(sys: &System, table: &Table) -> Result<Vec<(String, String)>, Str
     Ok(out)
 }
 
-/// One column of two runs on the same time grid, overlaid (truncated to the shorter run).
+/// One column of several runs on the same time grid, overlaid (truncated to the shortest).
 pub fn overlay(
     title: &str,
     column: &str,
-    runs: [(&System, &Trace, &str); 2],
+    runs: &[(&System, &Trace, &str)],
 ) -> Result<String, String> {
+    let colours = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
     let mut series = Vec::new();
     let n = runs.iter().map(|r| r.1.t.len()).min().unwrap_or(0);
-    for ((sys, trace, label), colour) in runs.iter().zip([BLUE, RED]) {
+    for ((sys, trace, label), colour) in runs.iter().zip(colours.iter().cycle()) {
         let c = crate::output::header(sys)
             .iter()
             .position(|h| h == column)
@@ -191,9 +192,9 @@ pub fn overlay(
             .take(n)
             .map(|(t, x)| crate::output::signals(sys, *t, x)[c])
             .collect();
-        series.push((*label, y, colour));
+        series.push((*label, y, *colour));
     }
-    let t = &runs[0].1.t[..n];
+    let t = runs.first().map_or(&[][..], |r| &r.1.t[..n]);
     figure(title, t, &series, column)
 }
 

@@ -254,10 +254,16 @@ fn reproduce_runs_the_embedded_cases_and_draws_figures() {
     ] {
         assert!(simp.join(f).exists(), "{f} missing");
     }
-    // the embedded case is the committed scenario file
-    let embedded = grid_sim::paper::load("two-ibr").unwrap();
-    let committed = load("two-ibr");
-    assert_eq!(embedded.nstates(), committed.nstates());
+    // every embedded case is its committed scenario file
+    for name in grid_sim::paper::names() {
+        let embedded = grid_sim::paper::load(name).unwrap();
+        let committed = load(name);
+        assert_eq!(embedded.nstates(), committed.nstates(), "{name}");
+        assert_eq!(embedded.events.len(), committed.events.len(), "{name}");
+        let sei =
+            |s: &grid_sim::model::System| s.ibrs.iter().map(|i| i.sei.clone()).collect::<Vec<_>>();
+        assert_eq!(sei(&embedded), sei(&committed), "{name}");
+    }
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
         .args(["reproduce", "nope", "--out", out.to_str().unwrap()])
         .output()

@@ -34,7 +34,7 @@ enum Cmd {
         #[command(flatten)]
         emt: EmtArgs,
     },
-    /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone, two-ibr-cpl, two-ibr-cpl-sei, two-ibr-noise-50db, two-ibr-noise-30db, two-ibr-simplified).
+    /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone, two-ibr-cpl, two-ibr-cpl-sei, two-ibr-noise-50db, two-ibr-noise-30db, two-ibr-simplified, ten-ibr, ten-ibr-sei5).
     Reproduce {
         name: String,
         #[arg(long)]
