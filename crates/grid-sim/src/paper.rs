@@ -105,8 +105,7 @@ pub fn reproduce(
         let refs: Vec<(&System, &crate::sim::Trace, &str)> =
             runs.iter().map(|(s, t, n)| (s, t, *n)).collect();
         let svg = crate::plots::overlay(c.title, c.column, &refs)?;
-        crate::run::write_file(out, &format!("{}.svg", c.stem), svg.as_bytes())?;
-        crate::run::write_file(out, &format!("{}.png", c.stem), &crate::plots::png(&svg)?)?;
+        crate::run::write_figures(out, &[(c.stem.to_string(), svg)])?;
     }
     Ok(summary)
 }

@@ -32,6 +32,33 @@ pub fn write_csv_file(
     .map_err(|e| format!("{}: cannot write: {e}", p.display()))
 }
 
+/// Writes each figure as `STEM.svg` and `STEM.png`, rendering the PNGs on every core (each
+/// file is still written atomically, and its bytes do not depend on the thread that made it).
+pub fn write_figures(out: &Path, figs: &[(String, String)]) -> Result<(), String> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, figs.len().max(1));
+    let chunk = figs.len().div_ceil(threads).max(1);
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = figs
+            .chunks(chunk)
+            .map(|part| {
+                scope.spawn(move || -> Result<(), String> {
+                    for (stem, svg) in part {
+                        write_file(out, &format!("{stem}.svg"), svg.as_bytes())?;
+                        write_file(out, &format!("{stem}.png"), &crate::plots::png(svg)?)?;
+                    }
+                    Ok(())
+                })
+            })
+            .collect();
+        handles.into_iter().try_for_each(|h| {
+            h.join()
+                .map_err(|_| "a figure-rendering thread panicked".to_string())?
+        })
+    })
+}
+
 /// Writes one file of a run's directory atomically.
 pub fn write_file(out: &Path, name: &str, bytes: &[u8]) -> Result<(), String> {
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
@@ -57,10 +84,7 @@ pub fn run_to_dir_keep(
         (serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n").as_bytes(),
     )?;
     if !trace.t.is_empty() {
-        for (stem, svg) in crate::plots::figures(sys, &table)? {
-            w(&format!("{stem}.svg"), svg.as_bytes())?;
-            w(&format!("{stem}.png"), &crate::plots::png(&svg)?)?;
-        }
+        write_figures(out, &crate::plots::figures(sys, &table)?)?;
     }
     Ok((s, trace))
 }
@@ -98,10 +122,7 @@ pub fn run_emt_to_dir(
     if !table.t.is_empty() {
         let mut figs = crate::plots::figures(sys, &table)?;
         figs.extend(crate::plots::emt_figures(sys, &table, &tr)?);
-        for (stem, svg) in figs {
-            w(&format!("{stem}.svg"), svg.as_bytes())?;
-            w(&format!("{stem}.png"), &crate::plots::png(&svg)?)?;
-        }
+        write_figures(out, &figs)?;
     }
     Ok(s)
 }
