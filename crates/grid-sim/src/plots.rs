@@ -10,6 +10,8 @@ use plotters::prelude::*;
 
 /// Width of a figure (px).
 const WIDTH: u32 = 1200;
+/// Width of a two-column page of panels (px).
+const PANEL_WIDTH: u32 = 1600;
 
 /// Min–max decimation to about two points per pixel column: in each of `buckets` equal
 /// time slices keep the first sample, the smallest and largest (in time order) and the
@@ -45,61 +47,102 @@ fn decimate(t: &[f64], y: &[f64], buckets: usize) -> Vec<(f64, f64)> {
     out
 }
 
-/// A line chart of `series` against t, as SVG text.
-pub fn figure(
+/// One series of a chart: its label, values (one per time) and colour.
+pub type Series<'a> = (&'a str, Vec<f64>, RGBColor);
+
+/// Draws a line chart of `series` against t into `area` (`px`: its width in pixels, for
+/// the decimation).
+fn chart<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
     t: &[f64],
-    series: &[(&str, Vec<f64>, RGBColor)],
+    series: &[Series],
     ylabel: &str,
-) -> Result<String, String> {
+    px: usize,
+    caption_size: u32,
+) -> Result<(), String> {
+    let (t0, t1) = (
+        t.first().copied().unwrap_or(0.0),
+        t.last().copied().unwrap_or(1.0).max(1e-9),
+    );
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (_, ys, _) in series {
+        for &y in ys {
+            lo = lo.min(y);
+            hi = hi.max(y);
+        }
+    }
+    if !(lo.is_finite() && hi.is_finite()) {
+        return Err("no finite samples to plot".into());
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-9);
+    let mut c = ChartBuilder::on(area)
+        .caption(title, ("sans-serif", caption_size))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(60)
+        .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))
+        .map_err(|e| e.to_string())?;
+    c.configure_mesh()
+        .x_desc("t (s)")
+        .y_desc(ylabel)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (name, ys, colour) in series {
+        c.draw_series(LineSeries::new(decimate(t, ys, px), colour.stroke_width(1)))
+            .map_err(|e| e.to_string())?
+            .label(*name)
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], *colour));
+    }
+    c.configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE)
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// A line chart of `series` against t, as SVG text.
+pub fn figure(title: &str, t: &[f64], series: &[Series], ylabel: &str) -> Result<String, String> {
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, (WIDTH, 480)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let (t0, t1) = (
-            t.first().copied().unwrap_or(0.0),
-            t.last().copied().unwrap_or(1.0).max(1e-9),
-        );
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for (_, ys, _) in series {
-            for &y in ys {
-                lo = lo.min(y);
-                hi = hi.max(y);
-            }
-        }
-        if !(lo.is_finite() && hi.is_finite()) {
-            return Err("no finite samples to plot".into());
-        }
-        let pad = ((hi - lo) * 0.05).max(1e-9);
-        let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 18))
-            .margin(10)
-            .x_label_area_size(36)
-            .y_label_area_size(60)
-            .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))
+        chart(&root, title, t, series, ylabel, WIDTH as usize, 18)?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+/// Several charts on one page, two per row (the seed's multi-panel appendix figures), as
+/// SVG text: `panels` holds each chart's title and series.
+pub fn panels(
+    title: &str,
+    t: &[f64],
+    panels: &[(String, Vec<Series>)],
+    ylabel: &str,
+) -> Result<String, String> {
+    let rows = panels.len().div_ceil(2).max(1);
+    let (w, h) = (PANEL_WIDTH, 60 + 260 * rows as u32);
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let root = root
+            .titled(title, ("sans-serif", 24))
             .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("t (s)")
-            .y_desc(ylabel)
-            .draw()
-            .map_err(|e| e.to_string())?;
-        for (name, ys, colour) in series {
-            chart
-                .draw_series(LineSeries::new(
-                    decimate(t, ys, WIDTH as usize),
-                    colour.stroke_width(1),
-                ))
-                .map_err(|e| e.to_string())?
-                .label(*name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], *colour));
+        let cells = root.split_evenly((rows, 2));
+        for (cell, (name, series)) in cells.iter().zip(panels) {
+            chart(
+                cell,
+                name,
+                t,
+                series,
+                ylabel,
+                (PANEL_WIDTH / 2) as usize,
+                16,
+            )?;
         }
-        chart
-            .configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE)
-            .draw()
-            .map_err(|e| e.to_string())?;
         root.present().map_err(|e| e.to_string())?;
     }
     Ok(out)
@@ -243,6 +286,43 @@ pub fn emt_figures(
                 "W",
             )?,
         ));
+    }
+    if sys.ibrs.len() > 1 {
+        for (what, cols, unit, label) in [
+            (
+                "iabc",
+                ["i_a", "i_b", "i_c"],
+                "A",
+                "three-phase terminal currents",
+            ),
+            (
+                "vabc",
+                ["v_a", "v_b", "v_c"],
+                "V",
+                "three-phase terminal voltages",
+            ),
+            ("p", ["p", "", ""], "W", "instantaneous power"),
+        ] {
+            let mut ps = Vec::new();
+            for ibr in &sys.ibrs {
+                let mut series = Vec::new();
+                for (c, colour) in cols.iter().zip([BLUE, RED, GREEN]) {
+                    if !c.is_empty() {
+                        series.push((*c, col(&format!("{}.{c}", ibr.name))?, colour));
+                    }
+                }
+                ps.push((ibr.name.clone(), series));
+            }
+            out.push((
+                format!("all_{what}"),
+                panels(
+                    &format!("{}: {label} of every IBR (EMT)", sys.name),
+                    &table.t,
+                    &ps,
+                    unit,
+                )?,
+            ));
+        }
     }
     if let Some(first) = sys.ibrs.first() {
         for z in &tr.zooms {

@@ -256,6 +256,9 @@ fn cli_emt_run() {
         "IBR1_iabc_zoom_2000ms.svg",
         "IBR1_i_odq.png",
         "IBR1_power.png",
+        "all_iabc.png",
+        "all_vabc.svg",
+        "all_p.png",
     ] {
         assert!(out.join(f).exists(), "{f} missing");
     }
