@@ -39,14 +39,14 @@ fn closed_form_sigma_max() {
 
 /// The probe, using only terminal current injections and voltage measurements on the full
 /// nonlinear model (droop included), finds the certified linear model's γ within 2% and at
-/// its peak frequency (within 2%), for the K_iv = 390 and K_iv = 78 inverters. The
+/// its peak frequency (within 2%), for the K_iv = 390, 78 and 10 inverters. The
 /// tolerance covers the droop loop the bench cannot freeze (at 127 Hz, ω_c/ω ≈ 0.04 of it
-/// still answers: +0.5% for K_iv = 78); halving the amplitude changes the result by less
+/// still answers: +0.5% for K_iv = 78, +0.8% for K_iv = 10 at 43 Hz); halving the amplitude changes the result by less
 /// than 1e-4 (the response is linear at 0.5 A).
 #[test]
 fn probe_finds_the_certified_gain_at_its_peak() {
     let none = serde_json::Map::new();
-    for name in ["gfm-pogaku", "gfm-kiv78"] {
+    for name in ["gfm-pogaku", "gfm-kiv78", "gfm-kiv10"] {
         let path = ibr(name);
         let (gamma, w_peak) = model_gamma(&path, &none);
         let model = grid_sim::build::ibr_from_file(&path, &none).unwrap();

@@ -17,7 +17,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// Simulate a scenario: DIR/timeseries.csv, DIR/summary.json and SVG figures.
+    /// Simulate a scenario: DIR/timeseries.csv, DIR/summary.json and SVG and PNG figures.
     Run {
         scenario: PathBuf,
         #[arg(long)]
@@ -129,7 +129,8 @@ struct EmtArgs {
     /// EMT converter: `switching` (default) or `average`.
     #[arg(long, value_enum, default_value_t = ConverterArg::Switching)]
     converter: ConverterArg,
-    /// EMT integration step (s); default 1/(20·f_s) = 6.25 µs at 8 kHz.
+    /// EMT integration step (s); default 1/(20·f_s) = 6.25 µs at 8 kHz, smaller if RK4's
+    /// stability bound for the network needs it (a larger step is refused).
     #[arg(long)]
     step: Option<f64>,
 }
