@@ -134,6 +134,12 @@ impl System {
                 &b.name,
             )?;
             let (load0, cpl) = match &b.load {
+                Some(l) if l.bus.is_some() => {
+                    return Err(bad(
+                        format!("buses[{i}].load.bus"),
+                        "a bus's own load names no bus (only a load step does)",
+                    ))
+                }
                 Some(l) => load_from(&format!("buses[{i}].load"), l)?,
                 None => (Load::NONE, None),
             };
@@ -302,14 +308,18 @@ impl System {
                     connect: false,
                 }
             } else if let Some(ls) = &e.load {
-                let b = bus_of(&buses, format!("{field}.load.bus"), &ls.bus)?;
-                let (load, filter) = load_from(&format!("{field}.load"), &ls.load())?;
+                let bus = ls
+                    .bus
+                    .as_deref()
+                    .ok_or_else(|| bad(format!("{field}.load.bus"), "a load step names its bus"))?;
+                let b = bus_of(&buses, format!("{field}.load.bus"), bus)?;
+                let (load, filter) = load_from(&format!("{field}.load"), ls)?;
                 if let Some(f) = filter {
                     match buses[b].cpl {
                         Some(old) if old != f => {
                             return Err(bad(
                                 format!("{field}.load"),
-                                format!("bus \"{}\" already has a constant-power load with v_min = {}, tau = {}; a load step keeps them", ls.bus, old.v_min, old.tau),
+                                format!("bus \"{}\" already has a constant-power load with v_min = {}, tau = {}; a load step keeps them", bus, old.v_min, old.tau),
                             ))
                         }
                         _ => buses[b].cpl = Some(f),

@@ -9,10 +9,14 @@ fn default_omega() -> f64 {
     2.0 * std::f64::consts::PI * 50.0
 }
 
-/// A load at a bus.
+/// A load at a bus (`buses[].load`), or a load step's new load (`events[].load`, which
+/// also names its `bus`).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LoadSpec {
+    /// The bus a load step acts on (events only).
+    #[serde(default)]
+    pub bus: Option<String>,
     /// Constant per-phase resistance (Ω).
     #[serde(default)]
     pub r: Option<f64>,
@@ -130,46 +134,13 @@ pub struct EventSpec {
     pub close: Option<String>,
     #[serde(default)]
     pub open: Option<String>,
+    /// A load step: the named `bus`'s load becomes this one (no `r` and no `p`: removed).
     #[serde(default)]
-    pub load: Option<LoadStepSpec>,
+    pub load: Option<LoadSpec>,
     #[serde(default)]
     pub connect: Option<String>,
     #[serde(default)]
     pub disconnect: Option<String>,
-}
-
-/// A load step: the bus's load is replaced by this one (no `r` and no `p`: the load is
-/// removed).
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct LoadStepSpec {
-    pub bus: String,
-    #[serde(default)]
-    pub r: Option<f64>,
-    #[serde(default)]
-    pub l: Option<f64>,
-    #[serde(default)]
-    pub p: Option<f64>,
-    #[serde(default)]
-    pub q: Option<f64>,
-    #[serde(default)]
-    pub v_min: Option<f64>,
-    #[serde(default)]
-    pub tau: Option<f64>,
-}
-
-impl LoadStepSpec {
-    /// The new load, as a bus's `load` would give it.
-    pub fn load(&self) -> LoadSpec {
-        LoadSpec {
-            r: self.r,
-            l: self.l,
-            p: self.p,
-            q: self.q,
-            v_min: self.v_min,
-            tau: self.tau,
-        }
-    }
 }
 
 /// Which model of the inverters and the network a run uses.

@@ -144,6 +144,16 @@ fn refusals() {
         "bus \"1\" has no resistive or constant-power load and no r_n in topology stage 1 (from t = 0.5)",
     );
     refuse(
+        &format!(r#"{{{BUSES}, {IBRS}, "events": [{{"t": 0.5, "load": {{"r": 10}}}}], {sim}}}"#),
+        "events[0].load.bus: a load step names its bus",
+    );
+    refuse(
+        &format!(
+            r#"{{"buses": [{{"name": "1", "load": {{"bus": "1", "r": 25}}}}], "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
+        ),
+        "buses[0].load.bus: a bus's own load names no bus",
+    );
+    refuse(
         &format!(r#"{{{BUSES}, {IBRS}, "events": [{{"t": 0.5, "connect": "Z"}}], {sim}}}"#),
         "events[0].connect: IBR \"Z\" does not exist",
     );
