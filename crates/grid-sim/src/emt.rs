@@ -556,6 +556,22 @@ pub fn abc_columns(sys: &System) -> Vec<String> {
     c
 }
 
+/// An EMT run's [`crate::output::Table`] (its rows moved out of `tr`, whose zoom windows
+/// stay for the figures) and its summary, as the d-q mode's: verdicts from the d-q
+/// eigenvalues, envelopes and energies from the waveforms.
+pub fn summarise(
+    sys: &System,
+    tr: &mut EmtTrace,
+) -> Result<(crate::output::Summary, crate::output::Table), String> {
+    let table = crate::output::Table {
+        columns: EmtModel::new(sys)?.columns(),
+        t: tr.t.clone(),
+        rows: std::mem::take(&mut tr.rows),
+    };
+    let s = crate::output::summary_of(sys, &table, tr.steps, tr.failure.clone())?;
+    Ok((s, table))
+}
+
 /// Zoom windows of a run: ±10 ms around each of `simulation.zoom`, by default around each
 /// distinct event time and the end, clipped to [0, t_end].
 pub fn zoom_windows(sys: &System) -> Vec<(f64, f64, f64)> {

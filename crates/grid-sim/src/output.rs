@@ -424,11 +424,17 @@ fn envelope(sys: &System, table: &Table, k: usize, ta: f64, tb: f64) -> Envelope
 
 /// Stage verdicts (eigenvalues) and envelope trends (time series) of a trace's [`table`].
 pub fn summary(sys: &System, trace: &Trace) -> Result<Summary, String> {
-    summary_of(sys, trace, &table(sys, trace)?)
+    summary_of(sys, &table(sys, trace)?, trace.steps, trace.failure.clone())
 }
 
-/// [`summary`] from an already built table.
-pub fn summary_of(sys: &System, trace: &Trace, table: &Table) -> Result<Summary, String> {
+/// [`summary`] from an already built table (of either mode), the integrator's step count
+/// and why the run stopped early, if it did.
+pub fn summary_of(
+    sys: &System,
+    table: &Table,
+    steps: usize,
+    failure: Option<String>,
+) -> Result<Summary, String> {
     let mut times = sys.stage_times();
     times.push(sys.t_end);
     times.dedup();
@@ -460,9 +466,9 @@ pub fn summary_of(sys: &System, trace: &Trace, table: &Table) -> Result<Summary,
     Ok(Summary {
         scenario: sys.name.clone(),
         stages,
-        steps: trace.steps,
-        samples: trace.t.len(),
+        steps,
+        samples: table.t.len(),
         energy,
-        failure: trace.failure.clone(),
+        failure,
     })
 }

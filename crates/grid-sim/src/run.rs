@@ -76,7 +76,7 @@ pub fn run_to_dir_keep(
 ) -> Result<(Summary, Trace), String> {
     let trace = simulate(sys, opts, progress)?;
     let table = table(sys, &trace)?;
-    let s = summary_of(sys, &trace, &table)?;
+    let s = summary_of(sys, &table, trace.steps, trace.failure.clone())?;
     let w = |name: &str, bytes: &[u8]| write_file(out, name, bytes);
     write_csv_file(out, sys, &table)?;
     w(
@@ -100,19 +100,7 @@ pub fn run_emt_to_dir(
     progress: &mut dyn FnMut(f64),
 ) -> Result<Summary, String> {
     let mut tr = crate::emt::simulate(sys, opts, progress)?;
-    let model = crate::emt::EmtModel::new(sys)?;
-    let table = crate::output::Table {
-        columns: model.columns(),
-        t: tr.t.clone(),
-        rows: std::mem::take(&mut tr.rows),
-    };
-    let stub = Trace {
-        t: tr.t.clone(),
-        x: Vec::new(),
-        steps: tr.steps,
-        failure: tr.failure.clone(),
-    };
-    let s = summary_of(sys, &stub, &table)?;
+    let (s, table) = crate::emt::summarise(sys, &mut tr)?;
     let w = |name: &str, bytes: &[u8]| write_file(out, name, bytes);
     write_csv_file(out, sys, &table)?;
     w(

@@ -406,19 +406,8 @@ fn scenario_check(path: &Path, mode: SimMode, max_growth: f64) -> Result<(bool, 
                 output_step: crate::sim::SimOptions::for_system(&sys).output_step,
                 ..Default::default()
             };
-            let tr = crate::emt::simulate(&sys, &opts, &mut |_| {})?;
-            let table = crate::output::Table {
-                columns: crate::emt::EmtModel::new(&sys)?.columns(),
-                t: tr.t.clone(),
-                rows: tr.rows,
-            };
-            let stub = crate::sim::Trace {
-                t: tr.t,
-                x: Vec::new(),
-                steps: tr.steps,
-                failure: tr.failure.clone(),
-            };
-            (crate::output::summary_of(&sys, &stub, &table)?, tr.failure)
+            let mut tr = crate::emt::simulate(&sys, &opts, &mut |_| {})?;
+            (crate::emt::summarise(&sys, &mut tr)?.0, tr.failure)
         }
     };
     if let Some(f) = &failure {

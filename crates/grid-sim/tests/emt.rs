@@ -112,19 +112,8 @@ fn emt_tracks_the_dq_model_on_two_ibr() {
                 "{converter:?} {name}: {worst} vs peak {peak}"
             );
         }
-        let model = grid_sim::emt::EmtModel::new(&sys).unwrap();
-        let table = grid_sim::output::Table {
-            columns: model.columns(),
-            t: tr.t.clone(),
-            rows: tr.rows.clone(),
-        };
-        let stub = grid_sim::sim::Trace {
-            t: tr.t.clone(),
-            x: vec![],
-            steps: tr.steps,
-            failure: None,
-        };
-        let s = grid_sim::output::summary_of(&sys, &stub, &table).unwrap();
+        let mut tr = tr;
+        let (s, _) = grid_sim::emt::summarise(&sys, &mut tr).unwrap();
         for k in 0..2 {
             let g_dq = dq_summary.stages[1].envelopes[k].growth_rate.unwrap();
             let g = s.stages[1].envelopes[k].growth_rate.unwrap();

@@ -93,7 +93,7 @@ fn ten_ibr_sei5_design_provenance() {
 /// near 0 rather than a negative one) and, averaged, every envelope decays.
 #[test]
 fn emt_modes_give_the_same_verdicts() {
-    use grid_sim::emt::{simulate, Converter, EmtModel, EmtOptions};
+    use grid_sim::emt::{simulate, Converter, EmtOptions};
     for converter in [Converter::Average, Converter::Switching] {
         for name in ["ten-ibr", "ten-ibr-sei5"] {
             let sys = load(name);
@@ -111,18 +111,8 @@ fn emt_modes_give_the_same_verdicts() {
                 "{name} {converter:?}: {:?}",
                 tr.failure
             );
-            let table = grid_sim::output::Table {
-                columns: EmtModel::new(&sys).unwrap().columns(),
-                t: tr.t.clone(),
-                rows: tr.rows.clone(),
-            };
-            let stub = grid_sim::sim::Trace {
-                t: tr.t.clone(),
-                x: vec![],
-                steps: tr.steps,
-                failure: None,
-            };
-            let s = grid_sim::output::summary_of(&sys, &stub, &table).unwrap();
+            let mut tr = tr;
+            let (s, _) = grid_sim::emt::summarise(&sys, &mut tr).unwrap();
             assert_eq!(s.stages.len(), 4);
             if name == "ten-ibr" {
                 let g = s.stages[1].envelopes[0].growth_rate.unwrap();
