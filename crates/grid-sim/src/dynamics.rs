@@ -513,8 +513,12 @@ fn gfm_control<S: Scalar>(
     let vref_d = -(qf * p.nq) + p.v0;
     let ild_ref = (vref_d - vod) * p.kpv + io[0] * p.f - voq * (p.omega_0 * p.cf) + phid * p.kiv;
     let ilq_ref = -(voq * p.kpv) + io[1] * p.f + vod * (p.omega_0 * p.cf) + phiq * p.kiv;
-    let vid = (ild_ref - ild) * p.kpc - ilq * (p.omega_0 * p.lf) + gamd * p.kic;
-    let viq = (ilq_ref - ilq) * p.kpc + ild * (p.omega_0 * p.lf) + gamq * p.kic;
+    let v_i = current_pi(
+        (p.kpc, p.kic, p.omega_0 * p.lf),
+        [ild_ref, ilq_ref],
+        il,
+        [gamd, gamq],
+    );
     d[0] = wn - wf;
     d[1] = (p_inst - pf) * p.omega_c;
     d[2] = (q_inst - qf) * p.omega_c;
@@ -522,10 +526,7 @@ fn gfm_control<S: Scalar>(
     d[4] = -voq;
     d[5] = ild_ref - ild;
     d[6] = ilq_ref - ilq;
-    Command {
-        omega: wn,
-        v_i: [vid, viq],
-    }
+    Command { omega: wn, v_i }
 }
 
 /// GFL: PLL (eq. `PLL`), set-point block (eq. `set_point_gen` with the physically
@@ -553,16 +554,27 @@ fn gfl_control<S: Scalar>(
     };
     let ild_ref = S::c(2.0 / 3.0 * p.p_ref) / vd;
     let ilq_ref = S::c(-2.0 / 3.0 * p.q_ref) / vd;
-    let vid = (ild_ref - ild) * p.kpc - ilq * (p.omega_0 * p.lf) + gamd * p.kic;
-    let viq = (ilq_ref - ilq) * p.kpc + ild * (p.omega_0 * p.lf) + gamq * p.kic;
+    let v_i = current_pi(
+        (p.kpc, p.kic, p.omega_0 * p.lf),
+        [ild_ref, ilq_ref],
+        il,
+        [gamd, gamq],
+    );
     d[0] = wn - wf;
     d[1] = voq * p.kip;
     d[2] = ild_ref - ild;
     d[3] = ilq_ref - ilq;
-    Command {
-        omega: wn,
-        v_i: [vid, viq],
-    }
+    Command { omega: wn, v_i }
+}
+
+/// The current PI with decoupling (eq. `I_controller`): v*_i = K_pc (i*_l − i_l)
+/// ∓ ω₀L_f J i_l + K_ic γ; `k` = (K_pc, K_ic, ω₀L_f).
+fn current_pi<S: Scalar>(k: (f64, f64, f64), il_ref: [S; 2], il: [S; 2], gam: [S; 2]) -> [S; 2] {
+    let (kpc, kic, w_lf) = k;
+    [
+        (il_ref[0] - il[0]) * kpc - il[1] * w_lf + gam[0] * kic,
+        (il_ref[1] - il[1]) * kpc + il[0] * w_lf + gam[1] * kic,
+    ]
 }
 
 /// LC filter parameters (L_f, r_f, C_f) of an inverter.
