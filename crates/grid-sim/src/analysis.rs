@@ -52,6 +52,17 @@ pub struct Analysis {
     pub equilibrium: Vec<(String, f64)>,
 }
 
+impl Analysis {
+    /// The equilibrium value of a state by name (e.g. `IBR2.P`); `None` for a state that
+    /// is not active in this topology (an open line's current).
+    pub fn state(&self, name: &str) -> Option<f64> {
+        self.equilibrium
+            .iter()
+            .find(|(k, _)| k == name)
+            .map(|(_, v)| *v)
+    }
+}
+
 /// An island.
 #[derive(Clone, Debug, Serialize)]
 pub struct IslandInfo {

@@ -1,17 +1,10 @@
 //! The three-phase EMT mode against the d-q model, and its own numerical facts.
 
+mod common;
+use common::load;
+
 use grid_sim::emt::{duty, inv_park, park, simulate, Converter, EmtOptions, EmtTrace};
 use grid_sim::output::header;
-use std::path::PathBuf;
-
-fn load(name: &str) -> grid_sim::model::System {
-    grid_sim::load(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../specs/scenarios")
-            .join(format!("{name}.json")),
-    )
-    .unwrap()
-}
 
 fn emt(sys: &grid_sim::model::System, converter: Converter, step: Option<f64>) -> EmtTrace {
     let tr = simulate(
@@ -217,24 +210,18 @@ fn emt_converges_when_the_step_halves() {
 fn cli_emt_run() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("emt");
-    let scen = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/scenarios");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
-        .args([
-            "run",
-            scen.join("two-ibr-sei.json").to_str().unwrap(),
-            "--out",
-        ])
-        .arg(&out)
-        .args([
-            "--mode",
-            "emt",
-            "--converter",
-            "average",
-            "--output-step",
-            "1e-3",
-        ])
-        .output()
-        .unwrap();
+    let o = common::cli(&[
+        "run",
+        common::scenario("two-ibr-sei").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--mode",
+        "emt",
+        "--converter",
+        "average",
+        "--output-step",
+        "1e-3",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for f in [
         "summary.json",
@@ -259,16 +246,14 @@ fn cli_emt_run() {
     );
     assert!(head.contains("IBR1.i_od") && head.contains("IBR2.P_v"));
     assert_eq!(csv.lines().count(), 2002);
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
-        .args([
-            "run",
-            scen.join("two-ibr-simplified.json").to_str().unwrap(),
-            "--out",
-        ])
-        .arg(dir.path().join("x"))
-        .args(["--mode", "emt"])
-        .output()
-        .unwrap();
+    let o = common::cli(&[
+        "run",
+        common::scenario("two-ibr-simplified").to_str().unwrap(),
+        "--out",
+        dir.path().join("x").to_str().unwrap(),
+        "--mode",
+        "emt",
+    ]);
     assert_eq!(o.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&o.stderr).contains("droop-only model has no EMT form"));
 }

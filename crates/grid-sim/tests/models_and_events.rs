@@ -1,19 +1,13 @@
 //! The droop-only model (case 6), grid-following inverters in a network, load steps and
 //! IBR breakers: facts the model must reproduce, computed by `grid_sim`.
 
+mod common;
+use common::load;
+
 use grid_sim::analysis::analyse;
 use grid_sim::output::{header, signals, summary};
 use grid_sim::sim::{simulate, SimOptions};
 use std::path::PathBuf;
-
-fn load(name: &str) -> grid_sim::model::System {
-    grid_sim::load(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../specs/scenarios")
-            .join(format!("{name}.json")),
-    )
-    .unwrap()
-}
 
 /// The value of column `col` at the last sample at or before t.
 fn at(sys: &grid_sim::model::System, tr: &grid_sim::sim::Trace, t: f64, col: &str) -> f64 {
@@ -69,19 +63,12 @@ fn simplified_model_looks_stable_where_the_detailed_model_is_not() {
 fn grid_following_ibr_holds_its_set_point_through_a_load_step() {
     let sys = load("gfm-gfl");
     let names = sys.state_names();
-    let value = |a: &grid_sim::analysis::Analysis, n: &str| {
-        a.equilibrium
-            .iter()
-            .find(|(k, _)| k == n)
-            .map(|(_, v)| *v)
-            .unwrap()
-    };
     assert!(names.contains(&"GFL.eta".to_string()));
     for t in [0.0, 0.6] {
         let a = analyse(&sys, t).unwrap();
         assert!(a.stable, "t = {t}: {}", a.max_real_eig);
-        assert!(value(&a, "GFL.v_oq").abs() < 1e-6);
-        let eta = value(&a, "GFL.eta");
+        assert!(a.state("GFL.v_oq").unwrap().abs() < 1e-6);
+        let eta = a.state("GFL.eta").unwrap();
         assert!((eta - (a.islands[0].omega - sys.omega_0)).abs() < 1e-9);
     }
     let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
@@ -90,7 +77,7 @@ fn grid_following_ibr_holds_its_set_point_through_a_load_step() {
     assert!((p_gfl0 - 2500.0).abs() < 1e-6 * 2500.0, "{p_gfl0}");
     let p_gfm0 = at(&sys, &tr, 0.0, "GFM.P");
     let a1 = analyse(&sys, 0.6).unwrap();
-    let p_gfm1 = value(&a1, "GFM.P");
+    let p_gfm1 = a1.state("GFM.P").unwrap();
     assert!(p_gfm1 > p_gfm0 + 3000.0, "{p_gfm0} -> {p_gfm1}");
     let p_end = at(&sys, &tr, sys.t_end, "GFM.P");
     assert!(
@@ -111,15 +98,9 @@ fn an_ibr_breaker_opens_and_recloses() {
     let sys = load("two-gfm-breaker");
     let a = analyse(&sys, 0.5).unwrap();
     assert!(a.stable);
-    let eq = |n: &str| {
-        a.equilibrium
-            .iter()
-            .find(|(k, _)| k == n)
-            .map(|(_, v)| *v)
-            .unwrap()
-    };
+    let eq = |n: &str| a.state(n).unwrap();
     assert!(eq("IBR2.P").abs() < 1e-6);
-    assert!(!a.equilibrium.iter().any(|(k, _)| k == "IBR2.i_gD"));
+    assert!(a.state("IBR2.i_gD").is_none());
     let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
     assert!(tr.failure.is_none(), "{:?}", tr.failure);
     let p2 = at(&sys, &tr, 0.7999, "IBR2.P");
@@ -137,12 +118,7 @@ fn an_ibr_breaker_opens_and_recloses() {
     assert_eq!(s.stages.len(), 3);
     assert!(s.stages.iter().all(|st| st.stable));
     let share = analyse(&sys, 0.0).unwrap();
-    let p_share = share
-        .equilibrium
-        .iter()
-        .find(|(k, _)| k == "IBR1.P")
-        .map(|(_, v)| *v)
-        .unwrap();
+    let p_share = share.state("IBR1.P").unwrap();
     for col in ["IBR1.P", "IBR2.P"] {
         let p = at(&sys, &tr, sys.t_end, col);
         assert!(
@@ -190,14 +166,10 @@ fn rl_and_reactive_constant_power_loads() {
     let a = analyse(&rl, 0.0).unwrap();
     assert!(a.stable);
     let w = a.islands[0].omega;
-    let val = |a: &grid_sim::analysis::Analysis, n: &str| {
-        a.equilibrium
-            .iter()
-            .find(|(k, _)| k == n)
-            .map(|(_, v)| *v)
-            .unwrap()
-    };
-    let (i_d, i_q) = (val(&a, "bus 1.load_i_D"), val(&a, "bus 1.load_i_Q"));
+    let (i_d, i_q) = (
+        a.state("bus 1.load_i_D").unwrap(),
+        a.state("bus 1.load_i_Q").unwrap(),
+    );
     let x: Vec<f64> = {
         let eq = grid_sim::equilibrium::solve(&rl, &rl.topology_at(0.0), &[None]).unwrap();
         eq.x
@@ -213,7 +185,7 @@ fn rl_and_reactive_constant_power_loads() {
     let q_load = 1.5 * w * 0.02 * i2;
     let ig = net.i_g[0];
     let q_lc = 1.5 * w * 0.00035 * (ig[0] * ig[0] + ig[1] * ig[1]);
-    let q_gfm = val(&a, "G.Q");
+    let q_gfm = a.state("G.Q").unwrap();
     assert!(
         (q_gfm - q_lc - q_load).abs() < 0.01 * q_load,
         "{q_gfm} vs {q_load} + {q_lc}"
@@ -232,7 +204,7 @@ fn rl_and_reactive_constant_power_loads() {
     let w = a.islands[0].omega;
     let q_lc = 1.5 * w * 0.00035 * (ig[0] * ig[0] + ig[1] * ig[1]);
     let p_rc = 1.5 * 0.03 * (ig[0] * ig[0] + ig[1] * ig[1]);
-    let (p, q) = (val(&a, "G.P"), val(&a, "G.Q"));
+    let (p, q) = (a.state("G.P").unwrap(), a.state("G.Q").unwrap());
     assert!((p - p_rc - 5000.0).abs() < 0.01 * 5000.0, "P {p}");
     assert!((q - q_lc - 2000.0).abs() < 0.01 * 2000.0, "Q {q}");
 }

@@ -1,13 +1,12 @@
 //! The black-box gain probe against the certified models' H∞ norms (computed here by
 //! `sei-numerics` from the same parameter files, not copied).
 
+mod common;
+use common::ibr;
+
 use grid_sim::probe::{probe, sigma_max_2x2, ProbeOptions};
 use sei_numerics::{hinf_norm, HinfOptions};
 use std::path::PathBuf;
-
-fn ibr(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!("../../specs/ibr/{name}.json"))
-}
 
 fn model_gamma(
     path: &PathBuf,
@@ -87,17 +86,13 @@ fn probe_sees_a_changed_inverter() {
 /// refused with the reason (exit 3); a certificate it contradicts gives exit 1.
 #[test]
 fn cli_probe_gain() {
-    let bin = env!("CARGO_BIN_EXE_grid-sim");
-    let o = std::process::Command::new(bin)
-        .args([
-            "probe-gain",
-            ibr("gfm-kiv78").to_str().unwrap(),
-            "--json",
-            "--points",
-            "12",
-        ])
-        .output()
-        .unwrap();
+    let o = common::cli(&[
+        "probe-gain",
+        ibr("gfm-kiv78").to_str().unwrap(),
+        "--json",
+        "--points",
+        "12",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     for k in [
@@ -111,14 +106,11 @@ fn cli_probe_gain() {
         assert!(v.get(k).is_some(), "{k} missing: {v}");
     }
     assert!(v["curve"].as_array().unwrap().len() >= 12);
-    let o = std::process::Command::new(bin)
-        .args(["probe-gain", ibr("gfl-paper").to_str().unwrap()])
-        .output()
-        .unwrap();
+    let o = common::cli(&["probe-gain", ibr("gfl-paper").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&o.stderr).contains("grid-following"));
-    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/validate/two-ibr");
-    let o = std::process::Command::new(bin)
+    let dir = common::specs().join("validate/two-ibr");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
         .args([
             "probe-gain",
             ibr("gfm-pogaku").to_str().unwrap(),

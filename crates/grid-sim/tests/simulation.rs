@@ -1,17 +1,10 @@
 //! Time-domain facts of the seed's two-IBR cases, from `grid_sim::sim` (BDF, AD Jacobians).
 
+mod common;
+use common::load;
+
 use grid_sim::output::{csv, summary};
 use grid_sim::sim::{simulate, SimOptions};
-use std::path::PathBuf;
-
-fn load(name: &str) -> grid_sim::model::System {
-    grid_sim::load(
-        &PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../specs/scenarios")
-            .join(format!("{name}.json")),
-    )
-    .unwrap()
-}
 
 fn run(name: &str) -> (grid_sim::model::System, grid_sim::sim::Trace) {
     let sys = load(name);
@@ -151,19 +144,15 @@ fn sei_energy_matches_the_seed_table() {
 fn cli_run_writes_csv_and_summary() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
-    let sc =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/scenarios/two-ibr-sei2.json");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
-        .args([
-            "run",
-            sc.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--output-step",
-            "1e-3",
-        ])
-        .output()
-        .unwrap();
+    let sc = common::scenario("two-ibr-sei2");
+    let o = common::cli(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--output-step",
+        "1e-3",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 2001);
@@ -182,16 +171,13 @@ fn cli_run_writes_csv_and_summary() {
     assert_eq!(s["stages"].as_array().unwrap().len(), 2);
     assert_eq!(s["stages"][1]["stable"], true);
     // a bad value on the command line is refused without writing
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
-        .args([
-            "run",
-            sc.to_str().unwrap(),
-            "--out",
-            dir.path().join("x").to_str().unwrap(),
-            "--output-step=-1",
-        ])
-        .output()
-        .unwrap();
+    let o = common::cli(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--out",
+        dir.path().join("x").to_str().unwrap(),
+        "--output-step=-1",
+    ]);
     assert!(!o.status.success());
     assert!(!dir.path().join("x").join("summary.json").exists());
 }
@@ -200,18 +186,22 @@ fn cli_run_writes_csv_and_summary() {
 fn reproduce_runs_the_embedded_cases_and_draws_figures() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rep");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
-        .args([
+    let reproduce = |name: &str, out: &std::path::Path| {
+        let o = common::cli(&[
             "reproduce",
-            "two-ibr-sei",
+            name,
             "--out",
             out.to_str().unwrap(),
             "--output-step",
             "1e-3",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        ]);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    reproduce("two-ibr-sei", &out);
     for f in [
         "timeseries.csv",
         "summary.json",
@@ -236,18 +226,7 @@ fn reproduce_runs_the_embedded_cases_and_draws_figures() {
     }
     // Case 6 draws the seed's detailed-vs-simplified figure.
     let simp = dir.path().join("simp");
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
-        .args([
-            "reproduce",
-            "two-ibr-simplified",
-            "--out",
-            simp.to_str().unwrap(),
-            "--output-step",
-            "1e-3",
-        ])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    reproduce("two-ibr-simplified", &simp);
     for f in [
         "IBR1_P_detailed_vs_simplified.svg",
         "IBR1_P_detailed_vs_simplified.png",
@@ -264,10 +243,7 @@ fn reproduce_runs_the_embedded_cases_and_draws_figures() {
             |s: &grid_sim::model::System| s.ibrs.iter().map(|i| i.sei.clone()).collect::<Vec<_>>();
         assert_eq!(sei(&embedded), sei(&committed), "{name}");
     }
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
-        .args(["reproduce", "nope", "--out", out.to_str().unwrap()])
-        .output()
-        .unwrap();
+    let o = common::cli(&["reproduce", "nope", "--out", out.to_str().unwrap()]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown case \"nope\""));
 }
@@ -287,7 +263,7 @@ fn constant_power_loads() {
     }
     let sys = load("two-ibr-cpl");
     let a = grid_sim::analysis::analyse(&sys, 0.0).unwrap();
-    let get = |n: &str| a.equilibrium.iter().find(|(k, _)| k == n).unwrap().1;
+    let get = |n: &str| a.state(n).unwrap();
     for (bus, ibr, p) in [("1", "IBR1", 5784.0), ("2", "IBR2", 7226.0)] {
         // islanded: the IBR's current is the load's; P_load = 3/2 |i|² / G with G = P/(3/2 V_f)
         let vf = get(&format!("bus {bus}.V_f"));

@@ -1,17 +1,9 @@
 //! Small-signal facts of the seed's two-IBR case studies, computed by `grid_sim::analysis`.
 
+mod common;
+use common::load;
+
 use grid_sim::analysis::analyse;
-use std::path::PathBuf;
-
-fn scenario(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../specs/scenarios")
-        .join(format!("{name}.json"))
-}
-
-fn load(name: &str) -> grid_sim::model::System {
-    grid_sim::load(&scenario(name)).unwrap()
-}
 
 /// The seed's Microgrid 2 (IBR 2, K_iv = 78, Load 2) fast eigenvalues. Tolerance 1.5% of |λ|:
 /// the seed's model freezes δ, P, Q and uses ω₀ in the filter; ours is the full model.
@@ -99,7 +91,7 @@ fn seis_stabilise_the_networked_microgrids() {
 fn equilibrium_balances_power_and_frequency_droop() {
     let sys = load("two-ibr");
     let a = analyse(&sys, 0.0).unwrap();
-    let get = |n: &str| a.equilibrium.iter().find(|(k, _)| k == n).unwrap().1;
+    let get = |n: &str| a.state(n).unwrap();
     // Islanded IBR 1 feeds its 25 Ω load: P = 3/2 |v_bus|²/R plus the small coupling losses.
     let p1 = get("IBR1.P");
     let ig = (get("IBR1.i_gD").powi(2) + get("IBR1.i_gQ").powi(2)).sqrt();

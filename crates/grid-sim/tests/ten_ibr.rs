@@ -2,18 +2,12 @@
 //! when networked, and a single SEI at IBR 5, designed by the real pipeline from IBR 5's
 //! certificate, keeps the system stable through all three topology changes.
 
+mod common;
+use common::load;
+
 use grid_sim::analysis::analyse;
 use grid_sim::output::summary;
 use grid_sim::sim::{simulate, SimOptions};
-use std::path::PathBuf;
-
-fn dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../specs/scenarios")
-}
-
-fn load(name: &str) -> grid_sim::model::System {
-    grid_sim::load(&dir().join(format!("{name}.json"))).unwrap()
-}
 
 #[test]
 fn networking_the_three_microgrids_is_unstable() {
@@ -66,7 +60,7 @@ fn one_sei_at_ibr5_stabilises_all_three_events() {
 /// committed public key and the design records that file's SHA-256.
 #[test]
 fn ten_ibr_sei5_design_provenance() {
-    let d = dir().join("ten-ibr-sei5");
+    let d = common::specs().join("scenarios").join("ten-ibr-sei5");
     let key = sei_cert::store::read_public_key(&d.join("example-manufacturer.pub")).unwrap();
     let t = sei_design::trust::verify_certificate(
         &d.join("ibr5.cert.json"),
