@@ -174,6 +174,24 @@ fn with_progress<T>(sys: &grid_sim::model::System, f: impl FnOnce(&mut dyn FnMut
     r
 }
 
+/// A d-q run given the progress callback.
+type DqRun<'a> = dyn FnMut(&mut dyn FnMut(f64)) -> Result<grid_sim::output::Summary, String> + 'a;
+
+/// A run in the mode `emt` asks for, with the progress bar: `dq` is the d-q run (a
+/// scenario's or an embedded case's), the EMT mode is the same for both.
+fn run_mode(
+    sys: &grid_sim::model::System,
+    opts: &grid_sim::sim::SimOptions,
+    emt: &EmtArgs,
+    out: &std::path::Path,
+    dq: &mut DqRun,
+) -> Result<grid_sim::output::Summary, String> {
+    with_progress(sys, |tick| match emt.mode {
+        Mode::Dq => dq(tick),
+        Mode::Emt => grid_sim::run::run_emt_to_dir(sys, &emt.options(opts.output_step), out, tick),
+    })
+}
+
 fn report(r: Result<grid_sim::output::Summary, String>, out: &std::path::Path) -> ExitCode {
     match r {
         Ok(s) => {
@@ -243,14 +261,8 @@ fn main() -> ExitCode {
                     atol: atol.unwrap_or(d.atol),
                     output_step: output_step.unwrap_or(d.output_step),
                 };
-                with_progress(&sys, |tick| match emt.mode {
-                    Mode::Dq => grid_sim::run::run_to_dir(&sys, &opts, &out, tick),
-                    Mode::Emt => grid_sim::run::run_emt_to_dir(
-                        &sys,
-                        &emt.options(opts.output_step),
-                        &out,
-                        tick,
-                    ),
+                run_mode(&sys, &opts, &emt, &out, &mut |tick| {
+                    grid_sim::run::run_to_dir(&sys, &opts, &out, tick)
                 })
                 .map_err(|e| format!("{}: {e}", scenario.display()))
             });
@@ -268,14 +280,8 @@ fn main() -> ExitCode {
                     output_step: output_step.unwrap_or(d.output_step),
                     ..d
                 };
-                with_progress(&sys, |tick| match emt.mode {
-                    Mode::Dq => grid_sim::paper::reproduce(&name, &opts, &out, tick),
-                    Mode::Emt => grid_sim::run::run_emt_to_dir(
-                        &sys,
-                        &emt.options(opts.output_step),
-                        &out,
-                        tick,
-                    ),
+                run_mode(&sys, &opts, &emt, &out, &mut |tick| {
+                    grid_sim::paper::reproduce(&name, &opts, &out, tick)
                 })
             });
             report(r, &out)
