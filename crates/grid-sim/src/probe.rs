@@ -325,10 +325,25 @@ pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, Strin
         ));
     }
     if !(opts.amplitude > 0.0 && opts.amplitude.is_finite()) {
-        return Err("the amplitude must be a positive number of amperes".into());
+        return Err(format!(
+            "amplitude (--amplitude): {} must be a positive number of amperes",
+            opts.amplitude
+        ));
     }
-    if opts.points < 3 || opts.measure_periods == 0 {
-        return Err("at least 3 grid points and 1 measured period".into());
+    if opts.points < 3 {
+        return Err(format!(
+            "points (--points): {} is fewer than 3",
+            opts.points
+        ));
+    }
+    if opts.measure_periods == 0 {
+        return Err("measure_periods: at least 1 period must be measured".into());
+    }
+    if !(opts.p_op.is_finite() && opts.p_op >= 0.0) {
+        return Err(format!(
+            "p_op (--p-op): {} W must be a finite power drawn, >= 0",
+            opts.p_op
+        ));
     }
     let bench = Bench::new(model, opts.v_dc, opts.p_op)?;
     let sig = |w: f64| {

@@ -109,6 +109,19 @@ fn cli_probe_gain() {
     let o = common::cli(&["probe-gain", ibr("gfl-paper").to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&o.stderr).contains("grid-following"));
+    for (flag, value, field) in [
+        ("--amplitude", "-1", "--amplitude"),
+        ("--points", "2", "--points"),
+        ("--p-op", "nan", "--p-op"),
+    ] {
+        let o = common::cli(&[
+            "probe-gain",
+            ibr("gfm-kiv78").to_str().unwrap(),
+            &format!("{flag}={value}"),
+        ]);
+        assert_eq!(o.status.code(), Some(3), "{flag}={value}");
+        assert!(String::from_utf8_lossy(&o.stderr).contains(field));
+    }
     let dir = common::specs().join("validate/two-ibr");
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_grid-sim"))
         .args([
