@@ -192,3 +192,82 @@ mod tests {
         assert!((j[1][1] - (1.0 / a + 2.0 * b.sin())).abs() < 1e-15);
     }
 }
+
+/// What a [`newton`] solve ended with.
+#[derive(Clone, Debug)]
+pub struct NewtonResult {
+    /// The last iterate and its residual f(u).
+    pub u: Vec<f64>,
+    pub f: Vec<f64>,
+    /// Iterations taken and the max-norm of the final residual.
+    pub iterations: usize,
+    pub residual: f64,
+}
+
+/// Damped Newton's method on f(u) = 0 with the exact Jacobian of forward-mode AD: each step
+/// is halved (up to 30 times) until the max-norm residual decreases; it stops when no step
+/// decreases it, when the relative step falls below 1e-13, or after `max_iter`
+/// iterations. The caller judges convergence from `residual`. Errors: a non-finite
+/// residual or a singular Jacobian, named with `what`.
+pub fn newton(
+    u0: Vec<f64>,
+    f: &dyn Fn(&[Dual]) -> Vec<Dual>,
+    max_iter: usize,
+    what: &str,
+) -> Result<NewtonResult, String> {
+    use faer::linalg::solvers::Solve;
+    let n = u0.len();
+    let resid = |u: &[f64]| -> Vec<f64> {
+        let ud: Vec<Dual> = u.iter().map(|&v| Dual::c(v)).collect();
+        f(&ud).iter().map(|d| d.v).collect()
+    };
+    let norm = |r: &[f64]| r.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    let mut u = u0;
+    let mut r = resid(&u);
+    let mut iterations = 0;
+    loop {
+        if r.iter().any(|v| !v.is_finite()) {
+            return Err(format!(
+                "{what}: the residual is not finite (the operating point diverged)"
+            ));
+        }
+        let j = jacobian(n, &u, f);
+        let jm = faer::Mat::from_fn(n, n, |a, b| j[a][b]);
+        let rhs = faer::Mat::from_fn(n, 1, |a, _| -r[a]);
+        let step = jm.partial_piv_lu().solve(&rhs);
+        let step: Vec<f64> = (0..n).map(|a| step[(a, 0)]).collect();
+        if step.iter().any(|v| !v.is_finite()) {
+            return Err(format!("{what}: singular Jacobian"));
+        }
+        let r0 = norm(&r);
+        let mut t = 1.0;
+        let mut accepted = false;
+        for _ in 0..30 {
+            let trial: Vec<f64> = u.iter().zip(&step).map(|(a, b)| a + t * b).collect();
+            let rt = resid(&trial);
+            if rt.iter().all(|v| v.is_finite()) && norm(&rt) < r0.max(1e-300) * (1.0 - 1e-4 * t) {
+                u = trial;
+                r = rt;
+                accepted = true;
+                break;
+            }
+            t *= 0.5;
+        }
+        iterations += 1;
+        let rel_step = step
+            .iter()
+            .zip(&u)
+            .map(|(d, v)| (t * d).abs() / v.abs().max(1.0))
+            .fold(0.0, f64::max);
+        if !accepted || rel_step < 1e-13 || iterations >= max_iter {
+            break;
+        }
+    }
+    let residual = norm(&r);
+    Ok(NewtonResult {
+        u,
+        f: r,
+        iterations,
+        residual,
+    })
+}

@@ -8,12 +8,10 @@
 //! The Jacobian is exact (forward-mode AD, [`crate::dual`]). Started from it, a simulation
 //! in the ω₀ frame has no transient: the same phasors simply rotate at ω_isl − ω₀.
 
-use crate::dual::{jacobian, Dual, Scalar};
+use crate::dual::{newton, Dual, NewtonResult, Scalar};
 use crate::dynamics::Frames;
 use crate::model::{IbrModel, SeiRef, System, Topology};
 use crate::scenario::Fidelity;
-use faer::linalg::solvers::Solve;
-use faer::Mat;
 
 /// An operating point.
 #[derive(Clone, Debug)]
@@ -146,7 +144,6 @@ fn groups(sys: &System, topo: &Topology) -> Result<Groups, String> {
 /// Solves ẋ = 0 for `topo` with SEI references `sei` (None: SEI inactive).
 pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> Result<Equilibrium, String> {
     let gr = groups(sys, topo)?;
-    let ng = gr.reference.len();
     let refs: Vec<usize> = gr.reference.iter().map(|&k| sys.ibr_offset(k)).collect();
     let active = sys.active_states(topo);
     let unknown: Vec<usize> = active
@@ -154,7 +151,6 @@ pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> Result<Eq
         .copied()
         .filter(|i| !refs.contains(i))
         .collect();
-    let nu = unknown.len() + ng;
     let mut x = initial_guess(sys, topo);
     let w0: Vec<f64> = gr.reference.iter().map(|&k| sys.omega_of(k, &x)).collect();
     let names = sys.state_names();
@@ -174,59 +170,17 @@ pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> Result<Eq
         let f = sys.rhs(topo, &frames_of(&u[unknown.len()..]), sei, &xs);
         active.iter().map(|&i| f[i]).collect()
     };
-    let mut u: Vec<f64> = unknown
+    let u0: Vec<f64> = unknown
         .iter()
         .map(|&i| x[i])
         .chain(w0.iter().copied())
         .collect();
-    let resid = |u: &[f64]| -> Vec<f64> {
-        let ud: Vec<Dual> = u.iter().map(|&v| Dual::c(v)).collect();
-        eval(&ud).iter().map(|d| d.v).collect()
-    };
-    let mut f = resid(&u);
-    let norm = |f: &[f64]| f.iter().map(|v| v.abs()).fold(0.0, f64::max);
-    let mut iterations = 0;
-    loop {
-        if f.iter().any(|v| !v.is_finite()) {
-            return Err(
-                "steady-state solve: the residual is not finite (the operating point diverged)"
-                    .into(),
-            );
-        }
-        let j = jacobian(nu, &u, &eval);
-        let jm = Mat::from_fn(nu, nu, |r, c| j[r][c]);
-        let rhs = Mat::from_fn(nu, 1, |r, _| -f[r]);
-        let step = jm.partial_piv_lu().solve(&rhs);
-        let step: Vec<f64> = (0..nu).map(|r| step[(r, 0)]).collect();
-        if step.iter().any(|v| !v.is_finite()) {
-            return Err("steady-state solve: singular Jacobian".into());
-        }
-        // Damped step: halve until the residual decreases.
-        let f0 = norm(&f);
-        let mut t = 1.0;
-        let mut accepted = false;
-        for _ in 0..30 {
-            let trial: Vec<f64> = u.iter().zip(&step).map(|(a, b)| a + t * b).collect();
-            let ft = resid(&trial);
-            if ft.iter().all(|v| v.is_finite()) && norm(&ft) < f0.max(1e-300) * (1.0 - 1e-4 * t) {
-                u = trial;
-                f = ft;
-                accepted = true;
-                break;
-            }
-            t *= 0.5;
-        }
-        iterations += 1;
-        let rel_step = step
-            .iter()
-            .zip(&u)
-            .map(|(d, v)| (t * d).abs() / v.abs().max(1.0))
-            .fold(0.0, f64::max);
-        if !accepted || rel_step < 1e-13 || iterations >= 60 {
-            break;
-        }
-    }
-    let res = norm(&f);
+    let NewtonResult {
+        u,
+        f,
+        iterations,
+        residual: res,
+    } = newton(u0, &eval, 60, "steady-state solve")?;
     let tol = 1e-6;
     if !(res <= tol) {
         let (k, v) =

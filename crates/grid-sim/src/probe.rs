@@ -27,10 +27,9 @@
 //! settling. The report gives the effect of halving A and of doubling the settling at the
 //! peak, so the error is shown, not assumed.
 
-use crate::dual::{jacobian, Dual, Scalar};
+use crate::dual::{newton, Dual, Scalar};
 use crate::dynamics::{detailed, n_control, terminal};
 use crate::model::IbrModel;
-use faer::linalg::solvers::Solve;
 use serde::Serialize;
 
 /// Probe settings.
@@ -150,45 +149,28 @@ impl<'a> Bench<'a> {
         let mut omega = model.omega_0();
         let mut i_op = [p_op / (1.5 * v0), 0.0];
         for _ in 0..2 {
-            let mut u: Vec<f64> = x[1..].iter().copied().chain([omega]).collect();
-            let mut converged = false;
-            for _ in 0..50 {
-                let f = |u: &[Dual]| {
-                    let mut xs = vec![Dual::c(0.0)];
-                    xs.extend_from_slice(&u[..n - 1]);
-                    let i = [Dual::c(i_op[0]), Dual::c(i_op[1])];
-                    let b = Bench {
-                        model,
-                        v_dc,
-                        x0: Vec::new(),
-                        omega: 0.0,
-                        i_op,
-                    };
-                    b.rhs(&xs, i, u[n - 1])
+            let u0: Vec<f64> = x[1..].iter().copied().chain([omega]).collect();
+            let f = |u: &[Dual]| {
+                let mut xs = vec![Dual::c(0.0)];
+                xs.extend_from_slice(&u[..n - 1]);
+                let i = [Dual::c(i_op[0]), Dual::c(i_op[1])];
+                let b = Bench {
+                    model,
+                    v_dc,
+                    x0: Vec::new(),
+                    omega: 0.0,
+                    i_op,
                 };
-                let ud: Vec<Dual> = u.iter().map(|&v| Dual::c(v)).collect();
-                let resid: Vec<f64> = f(&ud).iter().map(|d| d.v).collect();
-                let res = resid.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-                if !res.is_finite() {
-                    break;
-                }
-                if res < 1e-8 {
-                    converged = true;
-                    break;
-                }
-                let j = jacobian(n, &u, &f);
-                let jm = faer::Mat::from_fn(n, n, |r, c| j[r][c]);
-                let rhs = faer::Mat::from_fn(n, 1, |r, _| -resid[r]);
-                let step = jm.partial_piv_lu().solve(&rhs);
-                for (k, v) in u.iter_mut().enumerate() {
-                    *v += step[(k, 0)];
-                }
-            }
-            if !converged {
+                b.rhs(&xs, i, u[n - 1])
+            };
+            let sol = newton(u0, &f, 50, "the probe's operating point")?;
+            if !(sol.residual < 1e-8) {
                 return Err(format!(
-                    "the operating point (p_op = {p_op} W) has no steady state the Newton solve could find"
+                    "the operating point (p_op = {p_op} W) has no steady state: the Newton residual stays at {:.3e}",
+                    sol.residual
                 ));
             }
+            let u = sol.u;
             x[1..].copy_from_slice(&u[..n - 1]);
             omega = u[n - 1];
             let v = x[nc + 2].hypot(x[nc + 3]);
