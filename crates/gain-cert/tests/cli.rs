@@ -138,7 +138,27 @@ fn round_trip_and_certificate_reveals_nothing_of_the_model() {
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
     let g: f64 = v["payload"]["gamma"].as_str().unwrap().parse().unwrap();
     assert!((4.4276877..4.4277).contains(&g), "{g}");
-    // None of the model's numbers, no dimension, no peak frequency.
+    // None of the model's numbers, no dimension, no peak frequency. The key id, the
+    // commitment digest and the signature are random-looking hex/base64 of fixed length
+    // (checked here), which can contain a short digit run like "2e4" by chance; the search
+    // for model numbers runs on the rest of the certificate.
+    let hex = |x: &serde_json::Value, len: usize| {
+        let t = x.as_str().unwrap();
+        assert!(
+            t.len() == len && t.chars().all(|c| c.is_ascii_hexdigit()),
+            "{t}"
+        );
+    };
+    hex(&v["payload"]["key_id"], 64);
+    hex(&v["payload"]["model_commitment"]["digest"], 64);
+    hex(&v["signature"]["key_id"], 64);
+    let sig = v["signature"]["value"].as_str().unwrap();
+    assert_eq!(sig.len(), 88, "base64 of a 64-byte Ed25519 signature");
+    let mut scrubbed = v.clone();
+    scrubbed["payload"]["key_id"] = "".into();
+    scrubbed["payload"]["model_commitment"]["digest"] = "".into();
+    scrubbed["signature"] = serde_json::Value::Null;
+    let text = scrubbed.to_string();
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&model).unwrap()).unwrap();
     for key in ["a", "b", "c"] {
