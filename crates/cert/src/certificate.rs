@@ -194,24 +194,33 @@ pub fn sign(payload: &Payload, key: &SecretKey) -> Result<String, CertError> {
     Ok(serde_json::to_string_pretty(&file).unwrap_or_default() + "\n")
 }
 
+/// The algorithm name written into `method.algorithm`, the only one a verifier accepts.
+pub const ALGORITHM: &str = "bruinsma-steinbuch-level-set/riccati-confirmed-upper-bound";
+/// The commitment scheme (see [`crate::commitment`]).
+pub const COMMITMENT_ALG: &str = "sha256-salted/1";
+/// The unit of γ.
+pub const GAMMA_UNIT: &str = "ohm";
+
+/// The certificate file: exactly these two members.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    payload: Value,
+    signature: SignatureBlock,
+}
+
 /// Verifies a certificate's text against trusted keys at time `now`.
 ///
-/// Order of checks: structure, signer known, signature over the canonical payload, then —
-/// only on authenticated content — format version, γ, and the validity window. Any change to
-/// the payload therefore fails at the signature, whichever field was touched.
+/// Order of checks: structure (strict: a repeated member name anywhere, a missing or an
+/// unknown member is refused), signer known, signature over the canonical payload, then —
+/// only on authenticated content — every signed field: format version, issuer bound to the
+/// signing key's name, γ and its unit, the port convention, the method, the commitment
+/// scheme, the validity window. Any change to the payload therefore fails at the
+/// signature, whichever field was touched, and a field this verifier does not understand
+/// is refused rather than ignored.
 pub fn verify(text: &str, trusted: &[PublicKey], now: OffsetDateTime) -> Result<Verified, Refusal> {
-    let v: Value =
-        serde_json::from_str(text).map_err(|e| Refusal::Malformed(format!("not JSON: {e}")))?;
-    let obj = v
-        .as_object()
-        .ok_or_else(|| Refusal::Malformed("not a JSON object".into()))?;
-    if obj.len() != 2 || !obj.contains_key("payload") || !obj.contains_key("signature") {
-        return Err(Refusal::Malformed(
-            "a certificate has exactly the members \"payload\" and \"signature\"".into(),
-        ));
-    }
-    let block: SignatureBlock = serde_json::from_value(obj["signature"].clone())
-        .map_err(|e| Refusal::Malformed(format!("signature: {e}")))?;
+    let file: File = sei_io::json::parse(text).map_err(|e| Refusal::Malformed(e.to_string()))?;
+    let block = file.signature;
     if block.alg != "ed25519" {
         return Err(Refusal::Malformed(format!(
             "signature.alg: unsupported algorithm \"{}\"",
@@ -227,7 +236,7 @@ pub fn verify(text: &str, trusted: &[PublicKey], now: OffsetDateTime) -> Result<
         .map_err(|_| Refusal::BadSignature)?;
     let sig =
         ed25519_dalek::Signature::from_slice(&sig_bytes).map_err(|_| Refusal::BadSignature)?;
-    let canon = jcs::canonicalize(&obj["payload"]).map_err(|_| Refusal::BadSignature)?;
+    let canon = jcs::canonicalize(&file.payload).map_err(|_| Refusal::BadSignature)?;
     let mut msg = SIGNING_PREFIX.to_vec();
     msg.extend_from_slice(&canon);
     signer
@@ -236,27 +245,18 @@ pub fn verify(text: &str, trusted: &[PublicKey], now: OffsetDateTime) -> Result<
         .map_err(|_| Refusal::BadSignature)?;
 
     // Authenticated from here on.
-    let format = obj["payload"]
+    let format = file
+        .payload
         .get("format")
         .and_then(Value::as_str)
         .unwrap_or("");
     if format != FORMAT {
         return Err(Refusal::UnsupportedFormat(format.to_string()));
     }
-    let payload: Payload = serde_json::from_value(obj["payload"].clone())
+    let payload: Payload = serde_json::from_value(file.payload)
         .map_err(|e| Refusal::Malformed(format!("payload: {e}")))?;
-    if payload.key_id != signer.key_id {
-        return Err(Refusal::Malformed(
-            "payload.key_id differs from the signing key".into(),
-        ));
-    }
-    let gamma: f64 = payload
-        .gamma
-        .parse()
-        .map_err(|_| Refusal::InvalidGamma(payload.gamma.clone()))?;
-    if !(gamma.is_finite() && gamma > 0.0) {
-        return Err(Refusal::InvalidGamma(payload.gamma.clone()));
-    }
+    check_signed_fields(&payload, signer)?;
+    let gamma: f64 = parse_gamma(&payload.gamma)?;
     let issued = parse_time("payload.issued_at", &payload.issued_at)
         .map_err(|e| Refusal::Malformed(e.to_string()))?;
     if issued > now + time::Duration::minutes(5) {
@@ -265,6 +265,11 @@ pub fn verify(text: &str, trusted: &[PublicKey], now: OffsetDateTime) -> Result<
     if let Some(exp) = &payload.expires_at {
         let t =
             parse_time("payload.expires_at", exp).map_err(|e| Refusal::Malformed(e.to_string()))?;
+        if t <= issued {
+            return Err(Refusal::Malformed(
+                "payload.expires_at: is not after payload.issued_at".into(),
+            ));
+        }
         if now >= t {
             return Err(Refusal::Expired(exp.clone()));
         }
@@ -275,6 +280,165 @@ pub fn verify(text: &str, trusted: &[PublicKey], now: OffsetDateTime) -> Result<
         signer: signer.clone(),
     })
 }
+
+/// γ from its signed decimal string: plain digits with an optional fraction (no sign, no
+/// exponent, no `inf`), a normal positive number.
+fn parse_gamma(s: &str) -> Result<f64, Refusal> {
+    let plain = !s.is_empty()
+        && s.chars().all(|c| c.is_ascii_digit() || c == '.')
+        && s.matches('.').count() <= 1
+        && !s.starts_with('.')
+        && !s.ends_with('.');
+    let g: f64 = s
+        .parse()
+        .ok()
+        .filter(|_| plain)
+        .ok_or_else(|| Refusal::InvalidGamma(s.into()))?;
+    if !(g.is_finite() && g.is_normal() && g > 0.0) {
+        return Err(Refusal::InvalidGamma(s.into()));
+    }
+    Ok(g)
+}
+
+/// Every signed field other than γ and the times, against what this verifier supports.
+fn check_signed_fields(p: &Payload, signer: &PublicKey) -> Result<(), Refusal> {
+    let unsupported = |field: &'static str, value: &str, expected: &str| Refusal::Unsupported {
+        field,
+        value: value.into(),
+        expected: expected.into(),
+    };
+    if p.key_id != signer.key_id {
+        return Err(Refusal::Malformed(
+            "payload.key_id differs from the signing key".into(),
+        ));
+    }
+    if p.issuer != signer.name {
+        return Err(Refusal::IssuerMismatch {
+            issuer: p.issuer.clone(),
+            key_name: signer.name.clone(),
+        });
+    }
+    if p.product.trim().is_empty() {
+        return Err(Refusal::Malformed("payload.product: is empty".into()));
+    }
+    if p.gamma_unit != GAMMA_UNIT {
+        return Err(unsupported("gamma_unit", &p.gamma_unit, "\"ohm\""));
+    }
+    let seed = Port::seed();
+    for (field, got, want) in [
+        ("port.input", &p.port.input, &seed.input),
+        ("port.output", &p.port.output, &seed.output),
+        ("port.dq", &p.port.dq, &seed.dq),
+    ] {
+        if got != want {
+            return Err(unsupported(
+                field,
+                got,
+                &format!("\"{want}\" (the seed's port)"),
+            ));
+        }
+    }
+    if p.method.algorithm != ALGORITHM {
+        return Err(unsupported(
+            "method.algorithm",
+            &p.method.algorithm,
+            &format!("\"{ALGORITHM}\""),
+        ));
+    }
+    let tol_ok = p
+        .method
+        .rel_tol
+        .parse::<f64>()
+        .is_ok_and(|t| t.is_finite() && t > 0.0 && t <= 1e-2);
+    if !tol_ok {
+        return Err(unsupported(
+            "method.rel_tol",
+            &p.method.rel_tol,
+            "a relative tolerance in (0, 1e-2]",
+        ));
+    }
+    if p.model_commitment.alg != COMMITMENT_ALG {
+        return Err(unsupported(
+            "model_commitment.alg",
+            &p.model_commitment.alg,
+            &format!("\"{COMMITMENT_ALG}\""),
+        ));
+    }
+    let d = &p.model_commitment.digest;
+    if !(d.len() == 64
+        && d.chars()
+            .all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()))
+    {
+        return Err(Refusal::Malformed(
+            "payload.model_commitment.digest: is not 64 lowercase hex digits".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// A certificate file verified: its γ and payload, and the SHA-256 of its bytes.
+pub struct VerifiedFile {
+    /// The verification result.
+    pub verified: Verified,
+    /// SHA-256 of the file's bytes, lowercase hex.
+    pub sha256: String,
+}
+
+/// Why a certificate file could not be accepted.
+#[derive(Debug, thiserror::Error)]
+pub enum FileError {
+    /// The file cannot be read (missing, a directory, too large).
+    #[error("{}: {detail}", sei_io::text::path(path))]
+    Read {
+        path: std::path::PathBuf,
+        detail: String,
+    },
+    /// The file was read and the certificate refused (non-UTF-8 text included).
+    #[error("{}: refused: {refusal}", sei_io::text::path(path))]
+    Refused {
+        path: std::path::PathBuf,
+        refusal: Refusal,
+    },
+}
+
+/// Reads and verifies a certificate file: the one entry point of all three tools.
+pub fn verify_file(
+    path: &std::path::Path,
+    trusted: &[PublicKey],
+    now: OffsetDateTime,
+) -> Result<VerifiedFile, FileError> {
+    use sha2::Digest;
+    let meta = std::fs::metadata(path).map_err(|e| FileError::Read {
+        path: path.into(),
+        detail: format!("cannot read: {e}"),
+    })?;
+    if meta.is_dir() || meta.len() > MAX_CERTIFICATE_BYTES {
+        return Err(FileError::Read {
+            path: path.into(),
+            detail: format!(
+                "is not a certificate file (a directory, or above {MAX_CERTIFICATE_BYTES} bytes)"
+            ),
+        });
+    }
+    let bytes = std::fs::read(path).map_err(|e| FileError::Read {
+        path: path.into(),
+        detail: format!("cannot read: {e}"),
+    })?;
+    let refused = |refusal| FileError::Refused {
+        path: path.into(),
+        refusal,
+    };
+    let text = std::str::from_utf8(&bytes)
+        .map_err(|_| refused(Refusal::Malformed("not UTF-8 text".into())))?;
+    let verified = verify(text, trusted, now).map_err(refused)?;
+    Ok(VerifiedFile {
+        verified,
+        sha256: hex::encode(sha2::Sha256::digest(&bytes)),
+    })
+}
+
+/// Largest certificate file read (a real one is under 1 KiB).
+pub const MAX_CERTIFICATE_BYTES: u64 = 64 << 10;
 
 #[cfg(test)]
 mod tests {

@@ -11,8 +11,8 @@ use ed25519_dalek::{SigningKey, VerifyingKey};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-/// `type` of a secret key file.
-pub const SECRET_TYPE: &str = "sei-ed25519-secret-key";
+/// `type` of a secret key file (declared with the output policy, which never replaces one).
+pub const SECRET_TYPE: &str = sei_io::output::SECRET_KEY_TYPE;
 /// `type` of a public key file.
 pub const PUBLIC_TYPE: &str = "sei-ed25519-public-key";
 
@@ -76,15 +76,43 @@ fn key_err(field: &str, detail: impl Into<String>) -> CertError {
 }
 
 fn check_type(text: &str, expected: &str) -> Result<(), CertError> {
-    let v: serde_json::Value =
-        serde_json::from_str(text).map_err(|e| key_err("", format!("malformed JSON: {e}")))?;
+    let v =
+        sei_io::json::value(text).map_err(|e| key_err("", format!("malformed key file: {e}")))?;
     match v.get("type").and_then(|t| t.as_str()) {
         Some(t) if t == expected => Ok(()),
         Some(t) => Err(key_err(
             "type",
-            format!("is \"{t}\", expected \"{expected}\" (wrong key type)"),
+            format!(
+                "is \"{}\", expected \"{expected}\" (wrong key type)",
+                sei_io::text::safe(t)
+            ),
         )),
         None => Err(key_err("type", "missing: not a key file")),
+    }
+}
+
+/// True for a valid key (issuer) name: letters, digits, '.', '_' and '-', not starting
+/// with '.', at most 64 characters. A certificate's issuer must equal its key's name.
+pub fn valid_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= 64
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c))
+        && !name.starts_with('.')
+}
+
+fn check_name(name: &str) -> Result<(), CertError> {
+    if valid_name(name) {
+        Ok(())
+    } else {
+        Err(key_err(
+            "name",
+            format!(
+                "\"{}\" is not a key name (letters, digits, '.', '_', '-'; at most 64)",
+                sei_io::text::safe(name)
+            ),
+        ))
     }
 }
 
@@ -139,7 +167,8 @@ impl SecretKey {
     /// Parses a secret key file's text.
     pub fn from_file_text(text: &str) -> Result<Self, CertError> {
         check_type(text, SECRET_TYPE)?;
-        let f: SecretFile = serde_json::from_str(text).map_err(|e| key_err("", e.to_string()))?;
+        let f: SecretFile = sei_io::json::parse(text).map_err(|e| key_err("", e.to_string()))?;
+        check_name(&f.name)?;
         let bytes =
             hex::decode(&f.secret_key_hex).map_err(|_| key_err("secret_key_hex", "is not hex"))?;
         let seed: [u8; 32] = bytes
@@ -168,7 +197,8 @@ impl PublicKey {
     /// Parses a public key file's text.
     pub fn from_file_text(text: &str) -> Result<Self, CertError> {
         check_type(text, PUBLIC_TYPE)?;
-        let f: PublicFile = serde_json::from_str(text).map_err(|e| key_err("", e.to_string()))?;
+        let f: PublicFile = sei_io::json::parse(text).map_err(|e| key_err("", e.to_string()))?;
+        check_name(&f.name)?;
         let bytes =
             hex::decode(&f.public_key_hex).map_err(|_| key_err("public_key_hex", "is not hex"))?;
         let arr: [u8; 32] = bytes

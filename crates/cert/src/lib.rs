@@ -11,7 +11,6 @@
 
 pub mod certificate;
 pub mod commitment;
-pub mod files;
 pub mod jcs;
 pub mod keys;
 pub mod store;
@@ -24,7 +23,7 @@ pub use keys::{PublicKey, SecretKey};
 #[derive(Debug, thiserror::Error)]
 pub enum CertError {
     /// A key file is malformed or of the wrong type.
-    #[error("{field}: {detail}")]
+    #[error("{}{detail}", if field.is_empty() { String::new() } else { format!("{field}: ") })]
     Key { field: String, detail: String },
     /// A certificate field is invalid.
     #[error("{field}: {detail}")]
@@ -34,28 +33,44 @@ pub enum CertError {
     Random(String),
 }
 
-/// Why a certificate is refused. Every refusal has a reason a user can act on.
+/// Why a certificate is refused. Every refusal has a reason a user can act on; text taken
+/// from the certificate is shown with control characters escaped ([`sei_io::text::safe`]).
 #[derive(Debug, thiserror::Error, Clone, PartialEq, Eq)]
 pub enum Refusal {
     /// Not a certificate at all (bad JSON or structure).
-    #[error("malformed certificate: {0}")]
+    #[error("malformed certificate: {}", safe(.0))]
     Malformed(String),
     /// Signed by a key that is not trusted.
-    #[error("signed by an unknown key (key id {0}); it is not in the trusted keys")]
+    #[error("signed by an unknown key (key id {}); it is not in the trusted keys", safe(.0))]
     UnknownKey(String),
     /// The signature does not match the content: the certificate was altered.
     #[error("signature does not match the content: the certificate was altered or corrupted")]
     BadSignature,
     /// Authentic but of a format version this tool does not know.
-    #[error("unsupported certificate format \"{0}\" (this tool reads {FORMAT})")]
+    #[error("unsupported certificate format \"{}\" (this tool reads {FORMAT})", safe(.0))]
     UnsupportedFormat(String),
+    /// Authentic, but a signed field holds a value this verifier does not support.
+    #[error(
+        "payload.{field}: \"{}\" is not supported (this tool accepts {expected})",
+        safe(value)
+    )]
+    Unsupported {
+        field: &'static str,
+        value: String,
+        expected: String,
+    },
+    /// The payload names another issuer than the trusted key that signed it.
+    #[error("payload.issuer: \"{}\" is not the name of the key that signed it (\"{}\"); a key may only sign for its own issuer", safe(issuer), safe(key_name))]
+    IssuerMismatch { issuer: String, key_name: String },
     /// γ is not a finite positive number.
-    #[error("gamma \"{0}\" is not a finite positive number")]
+    #[error("gamma \"{}\" is not a finite positive number", safe(.0))]
     InvalidGamma(String),
     /// Past its expiry time.
-    #[error("expired at {0}")]
+    #[error("expired at {}", safe(.0))]
     Expired(String),
     /// Issued in the future (beyond 5 minutes of clock skew).
-    #[error("issued in the future ({0})")]
+    #[error("issued in the future ({})", safe(.0))]
     NotYetValid(String),
 }
+
+use sei_io::text::safe;

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 /// A key file that could not be read or parsed.
 #[derive(Debug, thiserror::Error)]
-#[error("{}: {detail}", path.display())]
+#[error("{}: {detail}", sei_io::text::path(path))]
 pub struct StoreError {
     /// The file or directory.
     pub path: PathBuf,
@@ -19,7 +19,7 @@ pub fn read_public_key(path: &Path) -> Result<PublicKey, StoreError> {
         path: path.into(),
         detail,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read: {e}")))?;
+    let text = sei_io::output::read_text(path, 64 << 10).map_err(err)?;
     PublicKey::from_file_text(&text).map_err(|e| err(e.to_string()))
 }
 

@@ -25,13 +25,13 @@ pub fn payload() -> Payload {
         gamma_unit: "ohm".into(),
         port: Port::seed(),
         method: Method {
-            algorithm: "bruinsma-steinbuch-level-set/riccati-confirmed-upper-bound".into(),
+            algorithm: crate::certificate::ALGORITHM.into(),
             rel_tol: "1e-9".into(),
         },
         issued_at: "2026-01-01T00:00:00Z".into(),
         expires_at: Some("2031-01-01T00:00:00Z".into()),
         model_commitment: Commitment {
-            alg: "sha256-salted/1".into(),
+            alg: crate::certificate::COMMITMENT_ALG.into(),
             digest: "0000000000000000000000000000000000000000000000000000000000000000".into(),
         },
     }

@@ -6,32 +6,33 @@ use std::path::PathBuf;
 /// An error of a `gain-cert` operation.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// An input file is unreadable.
-    #[error("{}: cannot read: {source}", path.display())]
-    Read {
+    /// An input file is unreadable (missing, a directory, too large, not UTF-8).
+    #[error("{}: {detail}", sei_io::text::path(path))]
+    Read { path: PathBuf, detail: String },
+    /// An output was refused by the output policy or could not be written (nothing was
+    /// written).
+    #[error("{0}")]
+    Output(#[from] sei_io::output::OutputError),
+    /// The work would exceed a limit.
+    #[error("{}: {source}", sei_io::text::path(path))]
+    Limit {
         path: PathBuf,
-        source: std::io::Error,
-    },
-    /// An output file could not be written (nothing was left behind).
-    #[error("{}: cannot write: {source}", path.display())]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
+        source: sei_io::limit::LimitError,
     },
     /// An input file's content is invalid; `detail` names the field.
-    #[error("{}: {detail}", path.display())]
+    #[error("{}: {detail}", sei_io::text::path(path))]
     Input { path: PathBuf, detail: String },
     /// The model is valid but refused (not Hurwitz, too large, no convergence).
-    #[error("{}: {detail}", path.display())]
+    #[error("{}: {detail}", sei_io::text::path(path))]
     Model { path: PathBuf, detail: String },
-    /// A certificate was refused.
-    #[error("{}: refused: {refusal}", path.display())]
+    /// A certificate (or an opening) was refused.
+    #[error("{}: refused: {refusal}", sei_io::text::path(path))]
     Refused {
         path: PathBuf,
         refusal: sei_cert::Refusal,
     },
     /// A check on the private model did not confirm a claim (exit 1).
-    #[error("{}: {detail}", path.display())]
+    #[error("{}: {detail}", sei_io::text::path(path))]
     NotConfirmed { path: PathBuf, detail: String },
     /// A command-line value is invalid.
     #[error("{flag}: {detail}")]
@@ -39,17 +40,30 @@ pub enum Error {
 }
 
 impl Error {
-    /// Process exit code (see `docs/cli.md`).
-    pub fn exit_code(&self) -> i32 {
+    /// Process exit status (the table of `docs/cli.md`).
+    pub fn exit(&self) -> sei_io::Exit {
+        use sei_io::Exit;
         match self {
-            Error::Refused { .. } | Error::NotConfirmed { .. } => 1,
-            Error::Usage { .. } => 2,
-            Error::Input { .. } | Error::Read { .. } => 3,
-            Error::Model { .. } => 4,
-            Error::Write { .. } => 5,
+            Error::Refused { .. } | Error::NotConfirmed { .. } => Exit::Rejected,
+            Error::Usage { .. } => Exit::Usage,
+            Error::Input { .. } | Error::Read { .. } => Exit::Input,
+            Error::Model { .. } => Exit::Computation,
+            Error::Output(_) => Exit::Output,
+            Error::Limit { .. } => Exit::Limit,
         }
     }
 }
 
 /// Result alias.
 pub type Result<T> = std::result::Result<T, Error>;
+
+impl From<sei_cert::certificate::FileError> for Error {
+    fn from(e: sei_cert::certificate::FileError) -> Self {
+        match e {
+            sei_cert::certificate::FileError::Read { path, detail } => Error::Read { path, detail },
+            sei_cert::certificate::FileError::Refused { path, refusal } => {
+                Error::Refused { path, refusal }
+            }
+        }
+    }
+}

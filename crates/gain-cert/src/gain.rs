@@ -54,11 +54,19 @@ pub fn analyse(
             None => e.to_string(),
         },
     };
+    check_tol(rel_tol)?;
     let opts = HinfOptions {
         rel_tol,
         ..HinfOptions::default()
     };
     let h = hinf_norm(&m.sys, &opts).map_err(at)?;
+    reportable(&h).map_err(|d| Error::Model {
+        path: path.into(),
+        detail: match index {
+            Some(i) => format!("[{i}]: {d}"),
+            None => d,
+        },
+    })?;
     let ev = sei_numerics::eig::eigenvalues(m.sys.a()).map_err(at)?;
     let min_damping = ev
         .iter()
@@ -81,6 +89,43 @@ pub fn analyse(
         },
     };
     Ok((h, report))
+}
+
+/// The relative bracket tolerance a certificate may state: in [1e-12, 1e-2].
+pub fn check_tol(rel_tol: f64) -> Result<()> {
+    if (1e-12..=1e-2).contains(&rel_tol) {
+        Ok(())
+    } else {
+        Err(Error::Usage {
+            flag: "--tol".into(),
+            detail: format!("{rel_tol} is not a relative tolerance in [1e-12, 1e-2]"),
+        })
+    }
+}
+
+/// Refuses a norm that cannot be reported as a certified number: γ must be a finite,
+/// normal, positive number and its bracket finite.
+pub fn reportable(h: &HinfNorm) -> std::result::Result<(), String> {
+    let g = h.gamma_upper;
+    if g == 0.0 {
+        return Err(
+            "gamma is 0: the output does not respond to the input (B or C is zero); \
+            a certificate of gamma = 0 would claim an ideal voltage source"
+                .into(),
+        );
+    }
+    if !g.is_finite() || !h.gamma_lower.is_finite() {
+        return Err(format!(
+            "gamma overflows ({g:e}): the model's entries are too large for double precision"
+        ));
+    }
+    if !(g.is_normal() && g > 0.0 && h.gamma_lower.is_normal()) {
+        return Err(format!(
+            "gamma {g:e} is below the normal range of double precision (subnormal): \
+             the model's scale cannot be certified"
+        ));
+    }
+    Ok(())
 }
 
 /// Analyses every model of a file.

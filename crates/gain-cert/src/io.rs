@@ -1,16 +1,15 @@
 //! File input and output with errors that name the file and the field.
 
 use crate::error::{Error, Result};
-use sei_cert::files::{write_atomic, Overwrite};
 use sei_cert::{PublicKey, SecretKey};
 use sei_numerics::model_file::{parse_models, NamedModel};
 use std::path::Path;
 
 /// Reads a whole file.
 pub fn read_text(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|source| Error::Read {
+    sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES).map_err(|detail| Error::Read {
         path: path.into(),
-        source,
+        detail,
     })
 }
 
@@ -18,15 +17,27 @@ pub fn read_text(path: &Path) -> Result<String> {
 pub fn read_models(path: &Path, max_states: usize) -> Result<Vec<NamedModel>> {
     let text = read_text(path)?;
     parse_models(&text, max_states).map_err(|e| match e {
-        sei_numerics::NumericsError::TooLarge { .. } => Error::Model {
+        sei_numerics::NumericsError::TooLarge { n, limit } => Error::Limit {
             path: path.into(),
-            detail: e.to_string(),
+            source: sei_io::limit::LimitError {
+                what: "a: model size".into(),
+                estimate: format!("{n} states (about {:.0} s of work)", seconds_for(n)),
+                limit: format!("{limit} states"),
+                hint: "the work grows as the cube of the states; --max-states raises the limit"
+                    .into(),
+            },
         },
         _ => Error::Input {
             path: path.into(),
             detail: e.to_string(),
         },
     })
+}
+
+/// Rough wall time of the certified γ of an `n`-state model on the project's 2-core
+/// machine (49 s measured at 2000 states; cubic).
+pub fn seconds_for(n: usize) -> f64 {
+    49.0 * (n as f64 / 2000.0).powi(3)
 }
 
 /// Reads an IBR parameter file.
@@ -60,29 +71,5 @@ pub fn read_trust_dir(dir: &Path) -> Result<Vec<PublicKey>> {
     sei_cert::store::read_trust_dir(dir).map_err(|e| Error::Input {
         path: e.path,
         detail: e.detail,
-    })
-}
-
-/// Writes a file atomically (mode 0644), replacing any previous one.
-pub fn write_public(path: &Path, text: &str) -> Result<()> {
-    write_atomic(path, text.as_bytes(), 0o644, Overwrite::Replace).map_err(|source| Error::Write {
-        path: path.into(),
-        source,
-    })
-}
-
-/// Writes a secret file atomically with mode 0600, refusing to overwrite.
-pub fn write_secret(path: &Path, text: &str) -> Result<()> {
-    write_atomic(path, text.as_bytes(), 0o600, Overwrite::Refuse).map_err(|source| Error::Write {
-        path: path.into(),
-        source,
-    })
-}
-
-/// Writes a private (0600) file atomically, replacing any previous one.
-pub fn write_private(path: &Path, text: &str) -> Result<()> {
-    write_atomic(path, text.as_bytes(), 0o600, Overwrite::Replace).map_err(|source| Error::Write {
-        path: path.into(),
-        source,
     })
 }

@@ -24,7 +24,7 @@ pub const GAMMA_DIGITS: u32 = 9;
 pub const CERT_MARGIN: f64 = 1e-6;
 
 /// `type` of an opening file.
-pub const OPENING_TYPE: &str = "sei-model-opening";
+pub const OPENING_TYPE: &str = sei_io::output::OPENING_TYPE;
 
 /// The secret half of a model commitment, kept by the manufacturer.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -92,6 +92,12 @@ pub fn certify(
             detail: "must not be empty".into(),
         });
     }
+    if o.product.chars().count() > 200 || sei_io::text::safe(o.product) != o.product {
+        return Err(Error::Usage {
+            flag: "--product".into(),
+            detail: "must be printable text (no control or text-direction characters, no backslash), at most 200 characters".into(),
+        });
+    }
     if let Some(exp) = o.expires_at {
         if exp <= o.issued_at {
             return Err(Error::Usage {
@@ -135,16 +141,16 @@ pub fn certify(
         key_id: key.key_id(),
         product: o.product.into(),
         gamma: gamma_s,
-        gamma_unit: "ohm".into(),
+        gamma_unit: sei_cert::certificate::GAMMA_UNIT.into(),
         port: Port::seed(),
         method: Method {
-            algorithm: "bruinsma-steinbuch-level-set/riccati-confirmed-upper-bound".into(),
+            algorithm: sei_cert::certificate::ALGORITHM.into(),
             rel_tol: format!("{:e}", o.rel_tol),
         },
         issued_at: format_time(o.issued_at),
         expires_at: o.expires_at.map(format_time),
         model_commitment: Commitment {
-            alg: "sha256-salted/1".into(),
+            alg: sei_cert::certificate::COMMITMENT_ALG.into(),
             digest: digest.clone(),
         },
     };
@@ -177,7 +183,7 @@ pub fn audit(
         path: opening_path.into(),
         detail: d,
     };
-    let o: Opening = serde_json::from_str(opening_text).map_err(|e| bad(e.to_string()))?;
+    let o: Opening = sei_io::json::parse(opening_text).map_err(|e| bad(e.to_string()))?;
     if o.kind != OPENING_TYPE {
         return Err(bad(format!(
             "type: is \"{}\", expected \"{OPENING_TYPE}\"",

@@ -9,6 +9,9 @@ use crate::model::{
 use crate::scenario::{resolve, Fidelity, LoadSpec, Scenario};
 use std::path::Path;
 
+/// Most events a scenario may hold.
+pub const MAX_EVENTS: usize = 10_000;
+
 fn bad(field: String, detail: impl Into<String>) -> String {
     format!("{field}: {}", detail.into())
 }
@@ -237,7 +240,16 @@ impl System {
                 closed0: l.closed,
             });
         }
-        let mut events = Vec::new();
+        if sc.events.len() > MAX_EVENTS {
+            return Err(bad(
+                "events".into(),
+                format!(
+                    "{} events, above the limit of {MAX_EVENTS} a scenario may hold",
+                    sc.events.len()
+                ),
+            ));
+        }
+        let mut events: Vec<Event> = Vec::new();
         for (i, e) in sc.events.iter().enumerate() {
             let field = format!("events[{i}]");
             if !(e.t.is_finite() && e.t >= 0.0) {
@@ -330,6 +342,26 @@ impl System {
             } else {
                 unreachable!("exactly one action was checked above")
             };
+            // Two events at one instant on one line, IBR or bus would race: which one
+            // wins would depend on the order in the file.
+            let target = |a: &Action| match a {
+                Action::Line { line, .. } => (0, *line),
+                Action::Ibr { ibr, .. } => (1, *ibr),
+                Action::Load { bus, .. } => (2, *bus),
+            };
+            if let Some(j) = events
+                .iter()
+                .position(|o| o.t == e.t && target(&o.action) == target(&action))
+            {
+                return Err(bad(
+                    format!("{field}.t"),
+                    format!(
+                        "events[{j}] acts on the same {} at the same instant t = {}; give them different times",
+                        ["line", "IBR", "bus load"][target(&action).0],
+                        e.t
+                    ),
+                ));
+            }
             events.push(Event { t: e.t, action });
         }
         events.sort_by(|a, b| a.t.total_cmp(&b.t));
@@ -466,7 +498,7 @@ fn ibr_model(
             format!("cannot read {}: {e}", path.display()),
         )
     })?;
-    let mut v: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+    let mut v: serde_json::Value = sei_io::json::value(&text).map_err(|e| {
         bad(
             format!("ibrs[{i}].params"),
             format!("{}: {e}", path.display()),

@@ -227,25 +227,9 @@ impl<'a> EmtModel<'a> {
         self.n
     }
 
-    /// The carrier frequency: the first parameter file's `fs` (they must agree), else 8 kHz.
+    /// The carrier frequency ([`carrier`]).
     pub fn carrier(&self) -> Result<f64, String> {
-        let mut fs = None;
-        for ibr in &self.sys.ibrs {
-            if let IbrModel::Gfm(p) = &ibr.model {
-                if let Some(f) = p.fs {
-                    match fs {
-                        Some(g) if g != f => {
-                            return Err(format!(
-                                "{}: fs = {f} Hz differs from another inverter's {g} Hz; one carrier frequency per run",
-                                ibr.name
-                            ))
-                        }
-                        _ => fs = Some(f),
-                    }
-                }
-            }
-        }
-        Ok(fs.unwrap_or(DEFAULT_FS))
+        carrier(self.sys)
     }
 
     /// Columns of a sample: per IBR its three-phase terminal current into the IBR `i_a, i_b,
@@ -615,6 +599,27 @@ pub fn stability_bound(sys: &System) -> Result<StabilityBound, String> {
         lambda: worst.0,
         t: worst.1,
     })
+}
+
+/// The carrier frequency: the first parameter file's `fs` (they must agree), else 8 kHz.
+pub fn carrier(sys: &System) -> Result<f64, String> {
+    let mut fs = None;
+    for ibr in &sys.ibrs {
+        if let IbrModel::Gfm(p) = &ibr.model {
+            if let Some(f) = p.fs {
+                match fs {
+                    Some(g) if g != f => {
+                        return Err(format!(
+                            "{}: fs = {f} Hz differs from another inverter's {g} Hz; one carrier frequency per run",
+                            ibr.name
+                        ))
+                    }
+                    _ => fs = Some(f),
+                }
+            }
+        }
+    }
+    Ok(fs.unwrap_or(DEFAULT_FS))
 }
 
 /// Runs the EMT model of `sys` from its t = 0 equilibrium to t_end.

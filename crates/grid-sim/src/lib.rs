@@ -8,6 +8,7 @@
 //! | [`dynamics`] | the model equations ẋ = f(x): GFM, GFL and droop-only inverters, network, SEI law |
 //! | [`dual`] | forward-mode automatic differentiation for exact Jacobians |
 //! | [`equilibrium`] | the operating point of a topology (Newton, one frequency per island) |
+//! | [`budget`] | a run's memory and steps, estimated before it starts, and its limits |
 //! | [`analysis`] | eigenvalues, damping, participation factors at an equilibrium |
 //! | [`sim`] | time-domain simulation (diffsol BDF, restarted at every event) |
 //! | [`emt`] | the three-phase EMT mode: abc circuit, switching or averaged converters, RK4 |
@@ -20,6 +21,7 @@
 //! | [`validate`] | `grid-sim validate`: certificates, gain probes, designs, scenarios → reports |
 
 pub mod analysis;
+pub mod budget;
 pub mod build;
 pub mod dual;
 pub mod dynamics;

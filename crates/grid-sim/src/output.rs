@@ -148,7 +148,7 @@ pub fn write_csv(sys: &System, table: &Table, w: &mut dyn std::io::Write) -> std
     let mut line = String::from("t");
     for &c in &keep {
         line.push(',');
-        line.push_str(&table.columns[c]);
+        line.push_str(&sei_io::text::csv_field(&table.columns[c]));
     }
     line.push('\n');
     w.write_all(line.as_bytes())?;
@@ -329,6 +329,8 @@ pub struct Summary {
     /// SEI energies per window (`simulation.energy_windows`, default: each stage).
     pub energy: Vec<Energy>,
     pub failure: Option<String>,
+    /// Every file of the run directory, this one included (what `--force` may replace).
+    pub files: Vec<String>,
 }
 
 const WINDOW: f64 = 0.05;
@@ -470,5 +472,6 @@ pub fn summary_of(
         samples: table.t.len(),
         energy,
         failure,
+        files: Vec::new(),
     })
 }

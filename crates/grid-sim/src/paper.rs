@@ -94,19 +94,25 @@ pub fn reproduce(
     progress: &mut dyn FnMut(f64),
 ) -> Result<crate::output::Summary, String> {
     let sys = load(name)?;
-    let (summary, trace) = crate::run::run_to_dir_keep(&sys, opts, out, progress)?;
-    for c in COMPARISONS.iter().filter(|c| c.cases[0] == name) {
-        let mut runs = vec![(sys.clone(), trace.clone(), c.cases[0])];
-        for other in &c.cases[1..] {
-            let s = load(other)?;
-            let t = crate::sim::simulate(&s, opts, &mut |_| {})?;
-            runs.push((s, t, *other));
+    let mut overlays = |trace: &crate::sim::Trace| {
+        let mut figs = Vec::new();
+        for c in COMPARISONS.iter().filter(|c| c.cases[0] == name) {
+            let mut runs = vec![(sys.clone(), trace.clone(), c.cases[0])];
+            for other in &c.cases[1..] {
+                let s = load(other)?;
+                let t = crate::sim::simulate(&s, opts, &mut |_| {})?;
+                runs.push((s, t, *other));
+            }
+            let refs: Vec<(&System, &crate::sim::Trace, &str)> =
+                runs.iter().map(|(s, t, n)| (s, t, *n)).collect();
+            figs.push((
+                c.stem.to_string(),
+                crate::plots::overlay(c.title, c.column, &refs)?,
+            ));
         }
-        let refs: Vec<(&System, &crate::sim::Trace, &str)> =
-            runs.iter().map(|(s, t, n)| (s, t, *n)).collect();
-        let svg = crate::plots::overlay(c.title, c.column, &refs)?;
-        crate::run::write_figures(out, &[(c.stem.to_string(), svg)])?;
-    }
+        Ok(figs)
+    };
+    let (summary, _) = crate::run::run_to_dir_keep(&sys, opts, out, progress, &mut overlays)?;
     Ok(summary)
 }
 

@@ -295,6 +295,40 @@ pub fn default_band(model: &IbrModel) -> (f64, f64) {
     }
 }
 
+/// Most points of the frequency grid (each point is a simulation of several periods).
+pub const MAX_POINTS: usize = 400;
+
+/// Largest relative change of the peak response when the amplitude is halved: above it the
+/// injection is not small-signal (the bridge saturates, a limiter acts) and the measured
+/// gain says nothing about the certified γ.
+pub const MAX_AMPLITUDE_EFFECT: f64 = 0.05;
+
+/// Refuses probe options that are invalid or would take unbounded work.
+pub fn check_options(opts: &ProbeOptions) -> Result<(), String> {
+    if !(opts.amplitude > 0.0 && opts.amplitude.is_finite()) {
+        return Err(format!(
+            "--amplitude: {} must be a positive number of amperes",
+            opts.amplitude
+        ));
+    }
+    if !(3..=MAX_POINTS).contains(&opts.points) {
+        return Err(format!(
+            "--points: {} is not in [3, {MAX_POINTS}]",
+            opts.points
+        ));
+    }
+    if opts.measure_periods == 0 {
+        return Err("measure_periods: at least 1 period must be measured".into());
+    }
+    if !(opts.p_op.is_finite() && opts.p_op >= 0.0) {
+        return Err(format!(
+            "--p-op: {} W must be a finite power drawn, >= 0",
+            opts.p_op
+        ));
+    }
+    Ok(())
+}
+
 /// Probes an inverter's gain over its band.
 pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, String> {
     if matches!(model, IbrModel::Gfl(_)) {
@@ -306,27 +340,7 @@ pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, Strin
             "band [{lo}, {hi}] rad/s must satisfy 0 < low < high"
         ));
     }
-    if !(opts.amplitude > 0.0 && opts.amplitude.is_finite()) {
-        return Err(format!(
-            "amplitude (--amplitude): {} must be a positive number of amperes",
-            opts.amplitude
-        ));
-    }
-    if opts.points < 3 {
-        return Err(format!(
-            "points (--points): {} is fewer than 3",
-            opts.points
-        ));
-    }
-    if opts.measure_periods == 0 {
-        return Err("measure_periods: at least 1 period must be measured".into());
-    }
-    if !(opts.p_op.is_finite() && opts.p_op >= 0.0) {
-        return Err(format!(
-            "p_op (--p-op): {} W must be a finite power drawn, >= 0",
-            opts.p_op
-        ));
-    }
+    check_options(opts)?;
     let bench = Bench::new(model, opts.v_dc, opts.p_op)?;
     let sig = |w: f64| {
         bench.sigma(
@@ -397,8 +411,11 @@ pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, Strin
         curve[0],
         |b, p| if p.sigma_max > b.sigma_max { p } else { b },
     );
-    if !peak.sigma_max.is_finite() {
-        return Err("the measured response is not finite (the black box diverged)".into());
+    if curve.iter().any(|p| !p.sigma_max.is_finite()) || !(peak.sigma_max > 0.0) {
+        return Err(
+            "the measured response is not a finite positive number at every frequency (the black box diverged or did not respond)"
+                .into(),
+        );
     }
     let half = bench.sigma(
         peak.omega,
@@ -414,6 +431,15 @@ pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, Strin
         2.0 * opts.min_settle,
         opts.measure_periods,
     );
+    let amplitude_effect = (half - peak.sigma_max).abs() / peak.sigma_max;
+    if !(amplitude_effect <= MAX_AMPLITUDE_EFFECT) {
+        return Err(format!(
+            "the injection of {} A is not small-signal: halving it changes the peak response by {:.1}% (more than {:.0}%), so the measured gain says nothing about the L2 gain; use a smaller --amplitude",
+            opts.amplitude,
+            100.0 * amplitude_effect,
+            100.0 * MAX_AMPLITUDE_EFFECT
+        ));
+    }
     Ok(ProbeResult {
         gamma_max: peak.sigma_max,
         peak_rad_s: peak.omega,
@@ -424,7 +450,7 @@ pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, Strin
         min_settle_s: opts.min_settle,
         measure_periods: opts.measure_periods,
         gamma_half_amplitude: half,
-        amplitude_effect: (half - peak.sigma_max).abs() / peak.sigma_max,
+        amplitude_effect,
         gamma_double_settle: double,
         settle_effect: (double - peak.sigma_max).abs() / peak.sigma_max,
         curve,

@@ -1,10 +1,10 @@
 //! A whole run as the CLI does it: simulate, summarise, write CSV, JSON and figures to a
-//! directory (each file atomically).
+//! directory. The directory is a staging one ([`sei_io::output::StagedDir`]) that the CLI
+//! publishes when the run is done, so each file here is simply a new file.
 
 use crate::model::System;
 use crate::output::{summary_of, table, Summary};
 use crate::sim::{simulate, SimOptions, Trace};
-use sei_cert::files::{write_atomic, Overwrite};
 use std::path::Path;
 
 /// Simulates `sys` and writes `timeseries.csv`, `summary.json` and the figures (SVG and PNG) into
@@ -15,25 +15,23 @@ pub fn run_to_dir(
     out: &Path,
     progress: &mut dyn FnMut(f64),
 ) -> Result<Summary, String> {
-    run_to_dir_keep(sys, opts, out, progress).map(|(s, _)| s)
+    run_to_dir_keep(sys, opts, out, progress, &mut |_| Ok(Vec::new())).map(|(s, _)| s)
 }
 
-/// Writes a run's `timeseries.csv` atomically, streamed (the text is never held whole).
+/// Writes a run's `timeseries.csv` into `out` (a new file), streamed: the text is never
+/// held whole.
 pub fn write_csv_file(
     out: &Path,
     sys: &System,
     table: &crate::output::Table,
 ) -> Result<(), String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let p = out.join("timeseries.csv");
-    sei_cert::files::write_atomic_with(&p, 0o644, Overwrite::Replace, &mut |w| {
-        crate::output::write_csv(sys, table, w)
-    })
-    .map_err(|e| format!("{}: cannot write: {e}", p.display()))
+    sei_io::output::write_new(&p, 0o644, &mut |w| crate::output::write_csv(sys, table, w))
+        .map_err(|e| e.to_string())
 }
 
-/// Writes each figure as `STEM.svg` and `STEM.png`, rendering the PNGs on every core (each
-/// file is still written atomically, and its bytes do not depend on the thread that made it).
+/// Writes each figure as `STEM.svg` and `STEM.png`, rendering the PNGs on every core (the
+/// bytes of a file do not depend on the thread that made it).
 pub fn write_figures(out: &Path, figs: &[(String, String)]) -> Result<(), String> {
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
@@ -59,33 +57,61 @@ pub fn write_figures(out: &Path, figs: &[(String, String)]) -> Result<(), String
     })
 }
 
-/// Writes one file of a run's directory atomically.
+/// Writes one new file of a run's directory.
 pub fn write_file(out: &Path, name: &str, bytes: &[u8]) -> Result<(), String> {
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let p = out.join(name);
-    write_atomic(&p, bytes, 0o644, Overwrite::Replace)
-        .map_err(|e| format!("{}: cannot write: {e}", p.display()))
+    sei_io::output::write_new(&p, 0o644, &mut |w| w.write_all(bytes)).map_err(|e| e.to_string())
 }
 
-/// As [`run_to_dir`], also returning the sampled trace.
+/// The files of a run directory, in the order they are listed in `summary.json`.
+fn file_list(figs: &[(String, String)]) -> Vec<String> {
+    let mut files = vec!["timeseries.csv".to_string(), "summary.json".to_string()];
+    for (stem, _) in figs {
+        files.push(format!("{stem}.svg"));
+        files.push(format!("{stem}.png"));
+    }
+    files
+}
+
+/// Writes a whole run into `out` (a fresh directory, see [`sei_io::output::StagedDir`]):
+/// the CSV, the summary listing every file written, the figures.
+pub fn write_run(
+    out: &Path,
+    sys: &System,
+    table: &crate::output::Table,
+    summary: &mut Summary,
+    figs: &[(String, String)],
+) -> Result<(), String> {
+    summary.files = file_list(figs);
+    write_csv_file(out, sys, table)?;
+    write_file(
+        out,
+        "summary.json",
+        (serde_json::to_string_pretty(summary).map_err(|e| e.to_string())? + "\n").as_bytes(),
+    )?;
+    write_figures(out, figs)
+}
+
+/// Extra figures of a run, computed from its trace (the embedded cases' overlays).
+pub type ExtraFigures<'a> = dyn FnMut(&Trace) -> Result<Vec<(String, String)>, String> + 'a;
+
+/// As [`run_to_dir`], also returning the sampled trace; `extra` adds figures.
 pub fn run_to_dir_keep(
     sys: &System,
     opts: &SimOptions,
     out: &Path,
     progress: &mut dyn FnMut(f64),
+    extra: &mut ExtraFigures,
 ) -> Result<(Summary, Trace), String> {
     let trace = simulate(sys, opts, progress)?;
     let table = table(sys, &trace)?;
-    let s = summary_of(sys, &table, trace.steps, trace.failure.clone())?;
-    let w = |name: &str, bytes: &[u8]| write_file(out, name, bytes);
-    write_csv_file(out, sys, &table)?;
-    w(
-        "summary.json",
-        (serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n").as_bytes(),
-    )?;
+    let mut s = summary_of(sys, &table, trace.steps, trace.failure.clone())?;
+    let mut figs = Vec::new();
     if !trace.t.is_empty() {
-        write_figures(out, &crate::plots::figures(sys, &table)?)?;
+        figs = crate::plots::figures(sys, &table)?;
+        figs.extend(extra(&trace)?);
     }
+    write_run(out, sys, &table, &mut s, &figs)?;
     Ok((s, trace))
 }
 
@@ -100,17 +126,12 @@ pub fn run_emt_to_dir(
     progress: &mut dyn FnMut(f64),
 ) -> Result<Summary, String> {
     let mut tr = crate::emt::simulate(sys, opts, progress)?;
-    let (s, table) = crate::emt::summarise(sys, &mut tr)?;
-    let w = |name: &str, bytes: &[u8]| write_file(out, name, bytes);
-    write_csv_file(out, sys, &table)?;
-    w(
-        "summary.json",
-        (serde_json::to_string_pretty(&s).map_err(|e| e.to_string())? + "\n").as_bytes(),
-    )?;
+    let (mut s, table) = crate::emt::summarise(sys, &mut tr)?;
+    let mut figs = Vec::new();
     if !table.t.is_empty() {
-        let mut figs = crate::plots::figures(sys, &table)?;
+        figs = crate::plots::figures(sys, &table)?;
         figs.extend(crate::plots::emt_figures(sys, &table, &tr)?);
-        write_figures(out, &figs)?;
     }
+    write_run(out, sys, &table, &mut s, &figs)?;
     Ok(s)
 }

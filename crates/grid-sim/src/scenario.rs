@@ -213,7 +213,7 @@ pub struct Scenario {
 
 /// Reads a scenario file's text (schema only; [`crate::model::System::build`] validates).
 pub fn parse(text: &str) -> Result<Scenario, String> {
-    serde_json::from_str(text).map_err(|e| e.to_string())
+    sei_io::json::parse(text).map_err(|e| e.to_string())
 }
 
 /// Resolves a path given in a scenario against the scenario's directory.

@@ -22,10 +22,13 @@ pub fn parse_overrides(
 }
 
 /// The γ of a certificate verified against the given keys, now.
-pub fn certified_gamma(cert: &Path, pubs: &[PathBuf], trust: Option<&Path>) -> Result<f64, String> {
-    let keys = sei_design::trust::load_keys(pubs, trust).map_err(|e| e.to_string())?;
-    let t = sei_design::trust::verify_certificate(cert, &keys, OffsetDateTime::now_utc())
-        .map_err(|e| e.to_string())?;
+pub fn certified_gamma(
+    cert: &Path,
+    pubs: &[PathBuf],
+    trust: Option<&Path>,
+) -> Result<f64, sei_design::error::Error> {
+    let keys = sei_design::trust::load_keys(pubs, trust)?;
+    let t = sei_design::trust::verify_certificate(cert, &keys, OffsetDateTime::now_utc())?;
     Ok(t.gamma)
 }
 
@@ -53,6 +56,13 @@ pub struct Manifest {
     /// (default 0.05: a settled envelope fits a slope near 0).
     #[serde(default)]
     pub max_growth_rate: Option<f64>,
+    /// A manifest without any check is refused unless this says it is meant (default false).
+    #[serde(default)]
+    pub allow_empty: bool,
+    /// A scenario whose SEI is not made from a design this manifest checks (inline α, β, κ,
+    /// or a design file not listed under `designs`) fails unless this is true (default false).
+    #[serde(default)]
+    pub allow_unchecked_seis: bool,
 }
 
 /// A received certificate and, optionally, the manufacturer's black-box simulation model.
@@ -117,14 +127,15 @@ pub struct Report {
     pub manifest: String,
     pub passed: bool,
     pub checks: Vec<Check>,
+    /// The files of the report directory (`--out`), this one included.
+    pub files: Vec<String>,
 }
 
 /// Reads a manifest and checks that every file it names exists, before anything runs.
 pub fn load(path: &Path) -> Result<(Manifest, PathBuf), String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-    let m: Manifest =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES)
+        .map_err(|e| format!("{}: {e}", sei_io::text::path(path)))?;
+    let m: Manifest = sei_io::json::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
     let base = path.parent().unwrap_or(Path::new(".")).to_path_buf();
     let mut missing = Vec::new();
     let mut need = |field: String, p: &Path| {
@@ -167,8 +178,28 @@ pub fn load(path: &Path) -> Result<(Manifest, PathBuf), String> {
             ));
         }
     }
+    for (i, c) in m.certificates.iter().enumerate() {
+        if let Some(j) = m.certificates[..i].iter().position(|o| o.name == c.name) {
+            missing.push(format!(
+                "certificates[{i}].name: \"{}\" is already the name of certificates[{j}]",
+                sei_io::text::safe(&c.name)
+            ));
+        }
+    }
+    if m.certificates.is_empty() && m.designs.is_empty() && m.scenarios.is_empty() && !m.allow_empty
+    {
+        missing.push(
+            "certificates/designs/scenarios: the manifest checks nothing; a gate that checks nothing \
+             would pass anything (set \"allow_empty\": true if that is meant)"
+                .into(),
+        );
+    }
     if !missing.is_empty() {
-        return Err(format!("{}: {}", path.display(), missing.join("; ")));
+        return Err(format!(
+            "{}: {}",
+            sei_io::text::path(path),
+            missing.join("; ")
+        ));
     }
     for (field, v) in [
         ("probe_tolerance", m.probe_tolerance),
@@ -287,15 +318,14 @@ pub fn run(
         );
     }
     // 3. designs against their certificates
+    let mut checked_designs: Vec<PathBuf> = Vec::new();
     for d in &m.designs {
         let t0 = std::time::Instant::now();
         let name = d.file.display().to_string();
         let (passed, detail) = match (
-            std::fs::read_to_string(at(&d.file))
-                .map_err(|e| e.to_string())
-                .and_then(|t| {
-                    sei_design::design_file::DesignFile::parse(&t).map_err(|e| e.to_string())
-                }),
+            sei_io::output::read_text(&at(&d.file), sei_io::output::MAX_INPUT_BYTES).and_then(
+                |t| sei_design::design_file::DesignFile::parse(&t).map_err(|e| e.to_string()),
+            ),
             gamma_of(&d.certificate),
         ) {
             (Err(e), _) => (false, format!("unreadable design: {e}")),
@@ -305,6 +335,11 @@ pub fn run(
             ),
             (Ok(df), Some((g, sha))) => design_check(&df, g, &sha),
         };
+        if passed {
+            if let Ok(c) = std::fs::canonicalize(at(&d.file)) {
+                checked_designs.push(c);
+            }
+        }
         push(
             Check {
                 kind: "design".into(),
@@ -325,9 +360,24 @@ pub fn run(
             SimMode::Emt => format!("{} (EMT, switching)", s.file.display()),
             SimMode::EmtAverage => format!("{} (EMT, averaged)", s.file.display()),
         };
-        let (passed, detail) = match scenario_check(&at(&s.file), s.mode, max_growth) {
-            Ok(x) => x,
-            Err(e) => (false, e),
+        let unchecked = if m.allow_unchecked_seis {
+            Vec::new()
+        } else {
+            unchecked_seis(&at(&s.file), &checked_designs)
+        };
+        let (passed, detail) = if !unchecked.is_empty() {
+            (
+                false,
+                format!(
+                    "SEIs not made from a design this manifest checks: {} (list their design files under \"designs\", or set \"allow_unchecked_seis\": true)",
+                    unchecked.join(", ")
+                ),
+            )
+        } else {
+            match scenario_check(&at(&s.file), s.mode, max_growth) {
+                Ok(x) => x,
+                Err(e) => (false, e),
+            }
         };
         push(
             Check {
@@ -344,7 +394,31 @@ pub fn run(
         manifest: m.name.clone().unwrap_or_else(|| path.display().to_string()),
         passed: checks.iter().all(|c| c.passed),
         checks,
+        files: Vec::new(),
     })
+}
+
+/// The SEIs of a scenario that are not made from one of `checked` (canonical paths of the
+/// designs that passed): inline parameters, or another design file.
+fn unchecked_seis(path: &Path, checked: &[PathBuf]) -> Vec<String> {
+    let Ok(text) = sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES) else {
+        return Vec::new(); // the scenario check reports the unreadable file
+    };
+    let Ok(sc) = crate::scenario::parse(&text) else {
+        return Vec::new();
+    };
+    let base = path.parent().unwrap_or(Path::new("."));
+    sc.ibrs
+        .iter()
+        .filter_map(|ibr| {
+            let z = ibr.sei.as_ref()?;
+            let tied = z.design.as_ref().is_some_and(|d| {
+                std::fs::canonicalize(crate::scenario::resolve(base, d))
+                    .is_ok_and(|c| checked.contains(&c))
+            });
+            (!tied).then(|| sei_io::text::safe(&ibr.name).into_owned())
+        })
+        .collect()
 }
 
 /// A design holds for a certificate: it was made from that very certificate (its SHA-256),
@@ -450,13 +524,6 @@ fn scenario_check(path: &Path, mode: SimMode, max_growth: f64) -> Result<(bool, 
     })
 }
 
-fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
-
 /// The report as JUnit XML: one test suite, one test case per check, failures with their
 /// reason.
 pub fn junit(r: &Report) -> String {
@@ -464,23 +531,26 @@ pub fn junit(r: &Report) -> String {
     let total: f64 = r.checks.iter().map(|c| c.seconds).sum();
     let mut s = format!(
         "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuites>\n  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"0\" time=\"{total:.3}\">\n",
-        xml_escape(&r.manifest),
+        sei_io::text::xml(&r.manifest),
         r.checks.len()
     );
     for c in &r.checks {
         s.push_str(&format!(
             "    <testcase classname=\"{}\" name=\"{}\" time=\"{:.3}\">",
-            xml_escape(&c.kind),
-            xml_escape(&c.name),
+            sei_io::text::xml(&c.kind),
+            sei_io::text::xml(&c.name),
             c.seconds
         ));
         if c.passed {
             s.push_str(&format!(
                 "<system-out>{}</system-out>",
-                xml_escape(&c.detail)
+                sei_io::text::xml(&c.detail)
             ));
         } else {
-            s.push_str(&format!("<failure message=\"{}\"/>", xml_escape(&c.detail)));
+            s.push_str(&format!(
+                "<failure message=\"{}\"/>",
+                sei_io::text::xml(&c.detail)
+            ));
         }
         s.push_str("</testcase>\n");
     }

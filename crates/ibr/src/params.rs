@@ -178,7 +178,7 @@ impl IbrParams {
 
 /// Parses and validates an IBR parameter file's text.
 pub fn parse_ibr(text: &str) -> Result<IbrParams, IbrError> {
-    let p: IbrParams = serde_json::from_str(text).map_err(|e| IbrError::Schema(e.to_string()))?;
+    let p: IbrParams = sei_io::json::parse(text).map_err(|e| IbrError::Schema(e.to_string()))?;
     p.validate()?;
     Ok(p)
 }

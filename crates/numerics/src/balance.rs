@@ -30,21 +30,32 @@ pub fn balancing_scales(sys: &StateSpace) -> Vec<f64> {
             for k in 0..sys.ninputs() {
                 row += (b[(i, k)] / t[i]).abs();
             }
-            if col == 0.0 || row == 0.0 {
+            if col == 0.0 || row == 0.0 || !col.is_finite() || !row.is_finite() {
                 continue;
             }
             let s = col + row;
             let mut f = 1.0;
             let (mut cc, mut rr) = (col, row);
-            while cc < rr / radix {
+            // Each loop moves the exponent of f by one; 2200 steps span every finite
+            // double, so the loops are bounded whatever the data.
+            for _ in 0..2200 {
+                if !(cc < rr / radix) {
+                    break;
+                }
                 cc *= radix;
                 rr /= radix;
                 f *= radix;
             }
-            while cc >= rr * radix {
+            for _ in 0..2200 {
+                if !(cc >= rr * radix) {
+                    break;
+                }
                 cc /= radix;
                 rr *= radix;
                 f /= radix;
+            }
+            if !(f.is_finite() && f > 0.0 && (t[i] * f).is_normal()) {
+                continue;
             }
             if cc + rr < 0.95 * s {
                 t[i] *= f;

@@ -21,8 +21,15 @@ pub struct NamedModel {
     pub sys: StateSpace,
 }
 
-/// Default limit on the number of states accepted from a file.
-pub const DEFAULT_MAX_STATES: usize = 2000;
+/// Default limit on the number of states accepted from a file: the work grows as n³
+/// (about 6 s and 300 MB at 1000 states on the project's 2-core machine, 49 s and 1.1 GB
+/// at 2000); `--max-states` raises it.
+pub const DEFAULT_MAX_STATES: usize = 1000;
+
+/// Largest magnitude of a model entry.
+pub const MAX_MAGNITUDE: f64 = 1e100;
+/// Smallest magnitude of a non-zero model entry.
+pub const MIN_MAGNITUDE: f64 = 1e-100;
 
 fn prefix(err: NumericsError, at: &str) -> NumericsError {
     let p = |f: String| {
@@ -72,9 +79,20 @@ fn parse_matrix(obj: &serde_json::Map<String, Value>, key: &str) -> Result<Optio
             .ok_or_else(|| invalid(format!("{key}[{i}]"), "must be an array of numbers (a row)"))?;
         let mut row = Vec::with_capacity(r.len());
         for (j, x) in r.iter().enumerate() {
+            let at = || format!("{key}: row {}, column {}", i + 1, j + 1);
             let x = x
                 .as_f64()
-                .ok_or_else(|| invalid(format!("{key}[{i}][{j}]"), "must be a number"))?;
+                .ok_or_else(|| invalid(at(), "must be a number"))?;
+            if x != 0.0 && !(MIN_MAGNITUDE..=MAX_MAGNITUDE).contains(&x.abs()) {
+                return Err(invalid(
+                    at(),
+                    format!(
+                        "{x:e} is outside the magnitudes [{MIN_MAGNITUDE:e}, {MAX_MAGNITUDE:e}] a model \
+                         entry may have (0 aside): the H-infinity computation squares and \
+                         inverts such numbers and would overflow or underflow"
+                    ),
+                ));
+            }
             row.push(x);
         }
         out.push(row);
@@ -126,8 +144,15 @@ pub fn model_from_value(v: &Value, max_states: usize) -> Result<NamedModel> {
 /// Parses the text of a model file: one object or an array of objects.
 /// Error fields are prefixed with `[i]` for the i-th model of an array.
 pub fn parse_models(text: &str, max_states: usize) -> Result<Vec<NamedModel>> {
-    let v: Value = serde_json::from_str(text)
-        .map_err(|e| invalid(String::new(), format!("malformed JSON: {e}")))?;
+    let v: Value = sei_io::json::value(text).map_err(|e| {
+        invalid(e.field, {
+            let mut d = e.detail;
+            if e.line > 0 {
+                d += &format!(" (line {}, column {})", e.line, e.column);
+            }
+            d
+        })
+    })?;
     match &v {
         Value::Array(items) => {
             if items.is_empty() {

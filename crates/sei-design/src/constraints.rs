@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 
 /// One inequality of Lemma 2 and how far it is from failing.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct Constraint {
     /// The inequality, e.g. `"beta >= kappa*gamma"`.
     pub name: String,
@@ -22,6 +23,7 @@ pub struct Constraint {
 
 /// The outcome of [`check`].
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct Check {
     /// All constraints hold.
     pub feasible: bool,

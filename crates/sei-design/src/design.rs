@@ -68,7 +68,20 @@ pub enum DesignError {
     Margin(f64),
     #[error("internal: the design violates Lemma 2 after rounding ({0})")]
     Internal(String),
+    #[error("points: {0} is not in [2, {MAX_TRADEOFF_POINTS}]")]
+    Points(usize),
+    #[error(
+        "{field} = {value} is not a finite number: sigma {sigma} is too extreme for this gamma"
+    )]
+    NonFinite {
+        field: &'static str,
+        value: f64,
+        sigma: f64,
+    },
 }
+
+/// Most points of a trade-off table.
+pub const MAX_TRADEOFF_POINTS: usize = 10_000;
 
 fn validate(gamma: f64, margin: f64) -> Result<(), DesignError> {
     if !(gamma.is_finite() && gamma > 0.0) {
@@ -193,6 +206,21 @@ pub fn design(
         Objective::Paper => paper(gamma, s, margin),
         Objective::MinEffort => min_effort(gamma, s, margin),
     };
+    for (field, value) in [
+        ("alpha", p.alpha),
+        ("beta", p.beta),
+        ("kappa", p.kappa),
+        ("sigma", p.sigma),
+        ("effort", p.effort),
+    ] {
+        if !(value.is_finite() && value.is_normal()) {
+            return Err(DesignError::NonFinite {
+                field,
+                value,
+                sigma: s,
+            });
+        }
+    }
     let ok = p.alpha > 0.0
         && p.beta > 0.0
         && p.kappa > 0.0
@@ -223,8 +251,10 @@ pub struct TradeoffRow {
 
 /// The trade-off over `count` log-spaced σ in [σ*/10, 10σ*] (σ* = [`default_sigma`]).
 pub fn tradeoff(gamma: f64, margin: f64, count: usize) -> Result<Vec<TradeoffRow>, DesignError> {
+    if !(2..=MAX_TRADEOFF_POINTS).contains(&count) {
+        return Err(DesignError::Points(count));
+    }
     let s0 = default_sigma(gamma, margin)?;
-    let count = count.max(2);
     (0..count)
         .map(|k| {
             let s = s0 * 10f64.powf(-1.0 + 2.0 * k as f64 / (count - 1) as f64);

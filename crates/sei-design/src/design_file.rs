@@ -10,6 +10,7 @@ pub const FORMAT: &str = "sei-design/1";
 
 /// A design file.
 #[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DesignFile {
     /// Always [`FORMAT`].
     pub format: String,
@@ -65,23 +66,37 @@ impl DesignFile {
 
     /// Parses a design file's text, checking the format tag and that α, β, κ are finite.
     pub fn parse(text: &str) -> Result<Self, String> {
-        let d: DesignFile = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        let d: DesignFile = sei_io::json::parse(text).map_err(|e| e.to_string())?;
         if d.format != FORMAT {
             return Err(format!(
                 "format: is \"{}\", expected \"{FORMAT}\"",
                 d.format
             ));
         }
+        d.check_finite()?;
+        Ok(d)
+    }
+
+    /// Every number of the file is finite (and α, β, κ, σ, γ positive): what is written
+    /// and what is read obey the same rule.
+    pub fn check_finite(&self) -> Result<(), String> {
         for (f, x) in [
-            ("alpha", d.alpha),
-            ("beta", d.beta),
-            ("kappa", d.kappa),
-            ("sigma", d.sigma),
+            ("alpha", self.alpha),
+            ("beta", self.beta),
+            ("kappa", self.kappa),
+            ("sigma", self.sigma),
+            ("sigma_target", self.sigma_target),
+            ("gamma", self.gamma),
         ] {
-            if !x.is_finite() {
-                return Err(format!("{f}: must be a finite number"));
+            if !(x.is_finite() && x > 0.0) {
+                return Err(format!("{f}: {x} must be a finite positive number"));
             }
         }
-        Ok(d)
+        for (f, x) in [("effort", self.effort), ("margin", self.margin)] {
+            if !x.is_finite() {
+                return Err(format!("{f}: {x} must be a finite number"));
+            }
+        }
+        Ok(())
     }
 }

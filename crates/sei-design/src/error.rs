@@ -6,7 +6,7 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// A certificate was refused (altered, unknown key, expired, ...).
-    #[error("{}: refused: {refusal}", path.display())]
+    #[error("{}: refused: {refusal}", sei_io::text::path(path))]
     Refused {
         path: PathBuf,
         refusal: sei_cert::Refusal,
@@ -15,28 +15,27 @@ pub enum Error {
     #[error("{flag}: {detail}")]
     Usage { flag: String, detail: String },
     /// An input file is unreadable or invalid; `detail` names the field.
-    #[error("{}: {detail}", path.display())]
+    #[error("{}: {detail}", sei_io::text::path(path))]
     Input { path: PathBuf, detail: String },
     /// No design meets the request.
-    #[error("{}: {detail}", path.display())]
+    #[error("{}: {detail}", sei_io::text::path(path))]
     Design { path: PathBuf, detail: String },
-    /// An output could not be written (nothing was left behind).
-    #[error("{}: cannot write: {source}", path.display())]
-    Write {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    /// An output was refused by the output policy or could not be written (nothing was
+    /// written).
+    #[error("{0}")]
+    Output(#[from] sei_io::output::OutputError),
 }
 
 impl Error {
-    /// Process exit code.
-    pub fn exit_code(&self) -> i32 {
+    /// Process exit status (the table of `docs/cli.md`).
+    pub fn exit(&self) -> sei_io::Exit {
+        use sei_io::Exit;
         match self {
-            Error::Refused { .. } => 1,
-            Error::Usage { .. } => 2,
-            Error::Input { .. } => 3,
-            Error::Design { .. } => 4,
-            Error::Write { .. } => 5,
+            Error::Refused { .. } => Exit::Rejected,
+            Error::Usage { .. } => Exit::Usage,
+            Error::Input { .. } => Exit::Input,
+            Error::Design { .. } => Exit::Computation,
+            Error::Output(_) => Exit::Output,
         }
     }
 }

@@ -85,7 +85,7 @@ pub fn read_fleet(path: &Path) -> Result<(Fleet, Vec<Request>)> {
         path: path.into(),
         detail: format!("cannot read: {e}"),
     })?;
-    let f: Fleet = serde_json::from_str(&text).map_err(|e| Error::Input {
+    let f: Fleet = sei_io::json::parse(&text).map_err(|e| Error::Input {
         path: path.into(),
         detail: e.to_string(),
     })?;

@@ -65,7 +65,7 @@ pub struct NetworkIndex {
 
 /// Parses and validates a network; errors name the field.
 pub fn parse(text: &str) -> Result<Network, String> {
-    let n: Network = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    let n: Network = sei_io::json::parse(text).map_err(|e| e.to_string())?;
     let mut seen = std::collections::BTreeSet::new();
     for (i, name) in n.nodes.iter().enumerate() {
         if name == GROUND {

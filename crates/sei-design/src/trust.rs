@@ -4,7 +4,6 @@ use crate::error::{Error, Result};
 use sei_cert::certificate::Verified;
 use sei_cert::PublicKey;
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use std::path::Path;
 use time::OffsetDateTime;
 
@@ -66,22 +65,17 @@ pub fn load_keys(pubs: &[std::path::PathBuf], dir: Option<&Path>) -> Result<Vec<
 
 /// Verifies a certificate file against `keys` at `now`.
 pub fn verify_certificate(path: &Path, keys: &[PublicKey], now: OffsetDateTime) -> Result<Trusted> {
-    let bytes = std::fs::read(path).map_err(|e| Error::Input {
-        path: path.into(),
-        detail: format!("cannot read: {e}"),
+    let f = sei_cert::certificate::verify_file(path, keys, now).map_err(|e| match e {
+        sei_cert::certificate::FileError::Read { path, detail } => Error::Input { path, detail },
+        sei_cert::certificate::FileError::Refused { path, refusal } => {
+            Error::Refused { path, refusal }
+        }
     })?;
-    let text = String::from_utf8(bytes.clone()).map_err(|_| Error::Refused {
-        path: path.into(),
-        refusal: sei_cert::Refusal::Malformed("not UTF-8 text".into()),
-    })?;
-    let verified = sei_cert::verify(&text, keys, now).map_err(|refusal| Error::Refused {
-        path: path.into(),
-        refusal,
-    })?;
+    let verified = f.verified;
     let p = &verified.payload;
     let provenance = Provenance {
         file: path.display().to_string(),
-        sha256: hex::encode(Sha256::digest(&bytes)),
+        sha256: f.sha256,
         issuer: p.issuer.clone(),
         key_id: p.key_id.clone(),
         product: p.product.clone(),

@@ -3,6 +3,8 @@
 use clap::{Parser, Subcommand};
 use gain_cert::error::{Error, Result};
 use gain_cert::{check, gain, io, issue};
+use sei_io::output::{Kind, Plan};
+use sei_io::text::{path as safe_path, safe};
 use sei_numerics::model_file::{model_to_value, DEFAULT_MAX_STATES};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -12,7 +14,8 @@ use time::OffsetDateTime;
 #[command(
     name = "gain-cert",
     version,
-    about = "Certified L2 gain of an IBR model and signed gain certificates"
+    about = "Certified L2 gain of an IBR model and signed gain certificates",
+    after_help = "Exit codes: 0 success, 1 rejected, 2 usage, 3 input, 4 computation, 5 output, 6 limit (docs/cli.md)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -22,7 +25,9 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Generate an Ed25519 key pair: DIR/NAME.key (secret, mode 0600) and DIR/NAME.pub.
+    #[command(allow_negative_numbers = true)]
     Keygen {
+        /// Directory for NAME.key and NAME.pub (created if missing; neither file may exist).
         #[arg(long)]
         out: PathBuf,
         /// Manufacturer (issuer) name; letters, digits, '.', '_' and '-'.
@@ -30,33 +35,41 @@ enum Cmd {
         name: String,
     },
     /// Build the small-signal model Δi_odq → Δv_odq of an IBR parameter file.
+    #[command(allow_negative_numbers = true)]
     Model {
+        /// The inverter's parameter file (specs/formats/ibr.md).
         #[arg(long)]
         ibr: PathBuf,
+        /// The model file to write (secret, mode 0600; it may not exist).
         #[arg(long)]
         out: PathBuf,
     },
     /// Compute the certified γ bracket of a model file (private analysis).
+    #[command(allow_negative_numbers = true)]
     Gain {
+        /// The private model file (specs/formats/model.md).
         #[arg(long)]
         model: PathBuf,
         /// Print JSON (an object, or an array for an array of models).
         #[arg(long)]
         json: bool,
-        /// Relative width of the γ bracket.
+        /// Relative width of the γ bracket, in [1e-12, 1e-2].
         #[arg(long, default_value_t = 1e-9)]
         tol: f64,
-        /// Largest model accepted (states).
+        /// Largest model accepted (states); the work grows as the cube of the states.
         #[arg(long, default_value_t = DEFAULT_MAX_STATES)]
         max_states: usize,
     },
     /// Compute γ and write a signed certificate (and its secret opening).
+    #[command(allow_negative_numbers = true)]
     Certify {
+        /// The private model file.
         #[arg(long)]
         model: PathBuf,
         /// Secret key file from `keygen`.
         #[arg(long)]
         key: PathBuf,
+        /// Product label (printable text, at most 200 characters).
         #[arg(long)]
         product: String,
         /// Expiry: YYYY-MM-DD (00:00:00 UTC of that day) or an RFC 3339 time.
@@ -65,18 +78,27 @@ enum Cmd {
         /// Issue time (default: now). For reproducible certificates.
         #[arg(long)]
         issued_at: Option<String>,
+        /// The certificate file to write.
         #[arg(long)]
         out: PathBuf,
-        /// Where to write the commitment opening (default: OUT with extension .opening.json).
+        /// Where to write the commitment opening (secret; default: OUT with extension
+        /// .opening.json). It may not exist: an opening is never replaced.
         #[arg(long)]
         opening: Option<PathBuf>,
+        /// Relative width of the γ bracket, in [1e-12, 1e-2].
         #[arg(long, default_value_t = 1e-9)]
         tol: f64,
+        /// Largest model accepted (states).
         #[arg(long, default_value_t = DEFAULT_MAX_STATES)]
         max_states: usize,
+        /// Replace an existing certificate at --out (never a secret, never an input).
+        #[arg(long)]
+        force: bool,
     },
     /// Verify a certificate against a public key (exit 0) or say why it is refused (exit 1).
+    #[command(allow_negative_numbers = true)]
     Verify {
+        /// The certificate file.
         #[arg(long)]
         cert: PathBuf,
         /// Trusted public key file(s).
@@ -88,34 +110,46 @@ enum Cmd {
         /// Verify as of this time instead of now (YYYY-MM-DD or RFC 3339).
         #[arg(long)]
         at: Option<String>,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
     },
-    /// Print a certificate's payload (does not verify it).
+    /// Print a certificate's payload as JSON (does not verify it).
     Inspect {
+        /// The certificate file.
         #[arg(long)]
         cert: PathBuf,
     },
     /// Confirm an SEI design file on the private model: actual OFP index >= claimed sigma (exit 1 if not).
     CheckSei {
+        /// The private model file.
         #[arg(long)]
         model: PathBuf,
+        /// The operator's design file (`sei-design design --out`).
         #[arg(long)]
         design: PathBuf,
+        /// Print the result as JSON.
         #[arg(long)]
         json: bool,
     },
     /// The embedded paper case: the seed's benchmark inverters, their γ next to the paper's.
     Paper {
+        /// Print the result as JSON.
         #[arg(long)]
         json: bool,
     },
     /// Check that a commitment opening and a model match a certificate (for auditors).
     Audit {
+        /// The certificate file.
         #[arg(long)]
         cert: PathBuf,
+        /// The commitment opening that `certify` wrote.
         #[arg(long)]
         opening: PathBuf,
+        /// The private model file.
         #[arg(long)]
         model: PathBuf,
+        /// The issuer's public key file.
         #[arg(long = "pub")]
         pubkey: PathBuf,
     },
@@ -144,64 +178,49 @@ fn print_one_or_many<T: serde::Serialize>(items: &[T]) {
         [one] => serde_json::json!(one),
         many => serde_json::json!(many),
     };
-    sei_cert::outln!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
-}
-
-fn valid_name(name: &str) -> bool {
-    !name.is_empty()
-        && name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || "._-".contains(c))
-        && !name.starts_with('.')
+    sei_io::outln!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
 }
 
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Cmd::Keygen { out, name } => {
-            if !valid_name(&name) {
+            if !sei_cert::keys::valid_name(&name) {
                 return Err(Error::Usage {
                     flag: "--name".into(),
-                    detail: "use letters, digits, '.', '_', '-'".into(),
+                    detail:
+                        "use letters, digits, '.', '_', '-' (at most 64, not starting with '.')"
+                            .into(),
                 });
             }
-            std::fs::create_dir_all(&out).map_err(|source| Error::Write {
-                path: out.clone(),
-                source,
+            std::fs::create_dir_all(&out).map_err(|source| {
+                Error::Output(sei_io::output::OutputError::Io {
+                    path: out.clone(),
+                    source,
+                })
             })?;
             let (kp, pp) = (
                 out.join(format!("{name}.key")),
                 out.join(format!("{name}.pub")),
             );
-            for p in [&kp, &pp] {
-                if p.exists() {
-                    return Err(Error::Write {
-                        path: p.clone(),
-                        source: std::io::Error::new(
-                            std::io::ErrorKind::AlreadyExists,
-                            "exists; refusing to overwrite a key",
-                        ),
-                    });
-                }
-            }
+            let plan = Plan::new(false)
+                .output(&kp, Kind::Secret)
+                .output(&pp, Kind::Public);
+            plan.check()?;
             let key = sei_cert::SecretKey::generate(&name).map_err(|e| Error::Usage {
                 flag: "keygen".into(),
                 detail: e.to_string(),
             })?;
-            io::write_secret(&kp, &key.to_file_text())?;
-            if let Err(e) = io::write_secret(&pp, &key.public().to_file_text()) {
-                let _ = std::fs::remove_file(&kp);
-                return Err(e);
-            }
-            #[cfg(unix)]
-            {
-                use std::os::unix::fs::PermissionsExt;
-                let _ = std::fs::set_permissions(&pp, std::fs::Permissions::from_mode(0o644));
-            }
-            sei_cert::outln!("secret key: {} (mode 0600, keep it private)", kp.display());
-            sei_cert::outln!("public key: {}", pp.display());
-            sei_cert::outln!("key id:     {}", key.key_id());
+            plan.publish(&[
+                key.to_file_text().as_bytes(),
+                key.public().to_file_text().as_bytes(),
+            ])?;
+            sei_io::outln!("secret key: {} (mode 0600, keep it private)", kp.display());
+            sei_io::outln!("public key: {}", pp.display());
+            sei_io::outln!("key id:     {}", key.key_id());
         }
         Cmd::Model { ibr, out } => {
+            let plan = Plan::new(false).input(&ibr).output(&out, Kind::Secret);
+            plan.check()?;
             let p = io::read_ibr(&ibr)?;
             let sys = sei_ibr::linear_model(&p).map_err(|e| Error::Input {
                 path: ibr.clone(),
@@ -213,11 +232,10 @@ fn run(cli: Cli) -> Result<()> {
                 o.insert("inputs".into(), serde_json::json!(["i_od", "i_oq"]));
                 o.insert("outputs".into(), serde_json::json!(["v_od", "v_oq"]));
             }
-            io::write_private(
-                &out,
-                &(serde_json::to_string_pretty(&v).unwrap_or_default() + "\n"),
-            )?;
-            sei_cert::outln!(
+            plan.publish(&[
+                (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),
+            ])?;
+            sei_io::outln!(
                 "wrote {} ({} states, private: it is the manufacturer's model)",
                 out.display(),
                 sys.nstates()
@@ -229,6 +247,7 @@ fn run(cli: Cli) -> Result<()> {
             tol,
             max_states,
         } => {
+            gain::check_tol(tol)?;
             let models = io::read_models(&model, max_states)?;
             let reports: Vec<_> = gain::analyse_all(&model, &models, tol)?
                 .into_iter()
@@ -252,7 +271,17 @@ fn run(cli: Cli) -> Result<()> {
             opening,
             tol,
             max_states,
+            force,
         } => {
+            gain::check_tol(tol)?;
+            let opening = opening.unwrap_or_else(|| out.with_extension("opening.json"));
+            // Every rule of the output policy is checked before any work is done.
+            let plan = Plan::new(force)
+                .input(&model)
+                .input(&key)
+                .output(&out, Kind::Public)
+                .output(&opening, Kind::Secret);
+            plan.check()?;
             let models = io::read_models(&model, max_states)?;
             let sk = io::read_secret_key(&key)?;
             let issued_at = match issued_at {
@@ -268,17 +297,16 @@ fn run(cli: Cli) -> Result<()> {
                 salt: None,
             };
             let issued = issue::certify(&model, &models, &sk, &o)?;
-            let opening = opening.unwrap_or_else(|| out.with_extension("opening.json"));
-            io::write_private(&opening, &issued.opening)?;
-            io::write_public(&out, &issued.certificate)?;
-            sei_cert::outln!(
+            // The certificate and its opening are published together or not at all.
+            plan.publish(&[issued.certificate.as_bytes(), issued.opening.as_bytes()])?;
+            sei_io::outln!(
                 "certificate: {} (gamma = {} ohm)",
-                out.display(),
+                safe_path(&out),
                 issued.payload.gamma
             );
-            sei_cert::outln!(
+            sei_io::outln!(
                 "opening:     {} (secret: keep it to open the model commitment to an auditor)",
-                opening.display()
+                safe_path(&opening)
             );
         }
         Cmd::Verify {
@@ -286,6 +314,7 @@ fn run(cli: Cli) -> Result<()> {
             pubs,
             trust,
             at,
+            json,
         } => {
             let mut keys = Vec::new();
             for p in &pubs {
@@ -299,14 +328,30 @@ fn run(cli: Cli) -> Result<()> {
                 None => OffsetDateTime::now_utc(),
             };
             let v = check::verify_file(&cert, &keys, now)?;
-            sei_cert::outln!(
-                "valid: {} — product \"{}\", issuer \"{}\", gamma = {} ohm, key id {}",
-                cert.display(),
-                v.payload.product,
-                v.payload.issuer,
-                v.payload.gamma,
-                v.signer.key_id
-            );
+            if json {
+                let p = &v.payload;
+                let j = serde_json::json!({
+                    "valid": true,
+                    "file": cert.display().to_string(),
+                    "product": p.product,
+                    "issuer": p.issuer,
+                    "gamma": p.gamma,
+                    "gamma_unit": p.gamma_unit,
+                    "key_id": v.signer.key_id,
+                    "issued_at": p.issued_at,
+                    "expires_at": p.expires_at,
+                });
+                sei_io::outln!("{}", serde_json::to_string_pretty(&j).unwrap_or_default());
+            } else {
+                sei_io::outln!(
+                    "valid: {} — product \"{}\", issuer \"{}\", gamma = {} ohm, key id {}",
+                    safe_path(&cert),
+                    safe(&v.payload.product),
+                    safe(&v.payload.issuer),
+                    v.payload.gamma,
+                    v.signer.key_id
+                );
+            }
         }
         Cmd::CheckSei {
             model,
@@ -326,11 +371,11 @@ fn run(cli: Cli) -> Result<()> {
                 print_one_or_many(&checks);
             } else {
                 for c in &checks {
-                    sei_cert::outln!(
+                    sei_io::outln!(
                         "{}{}",
                         c.name
                             .as_ref()
-                            .map(|n| format!("{n}: "))
+                            .map(|n| format!("{}: ", safe(n)))
                             .unwrap_or_default(),
                         c.verdict
                     );
@@ -346,7 +391,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Paper { json } => {
             let rows = gain_cert::paper::reproduce()?;
             if json {
-                sei_cert::outln!(
+                sei_io::outln!(
                     "{}",
                     serde_json::to_string_pretty(&rows).unwrap_or_default()
                 );
@@ -356,7 +401,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Inspect { cert } => {
             eprintln!("note: inspect does not verify the signature; use `gain-cert verify`");
-            sei_cert::outln!("{}", check::inspect_file(&cert)?);
+            sei_io::outln!("{}", check::inspect_file(&cert)?);
         }
         Cmd::Audit {
             cert,
@@ -369,7 +414,7 @@ fn run(cli: Cli) -> Result<()> {
             let models = io::read_models(&model, usize::MAX)?;
             let text = io::read_text(&opening)?;
             if issue::audit(&opening, &text, &v.payload, &models)? {
-                sei_cert::outln!("the opening and the model match the certificate's commitment");
+                sei_io::outln!("the opening and the model match the certificate's commitment");
             } else {
                 return Err(Error::Refused {
                     path: cert,
@@ -389,7 +434,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("gain-cert: error: {e}");
-            ExitCode::from(e.exit_code() as u8)
+            e.exit().into()
         }
     }
 }

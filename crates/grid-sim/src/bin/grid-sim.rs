@@ -1,14 +1,18 @@
 //! `grid-sim`: thin command-line front end over the `grid_sim` library.
 
 use clap::{Parser, Subcommand};
-use std::path::PathBuf;
+use sei_io::output::StagedDir;
+use sei_io::text::{path as safe_path, safe};
+use sei_io::Exit;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(
     name = "grid-sim",
     version,
-    about = "Networked-microgrid simulation and small-signal analysis with and without SEIs"
+    about = "Networked-microgrid simulation and small-signal analysis with and without SEIs",
+    after_help = "Exit codes: 0 success, 1 rejected, 2 usage, 3 input, 4 computation, 5 output, 6 limit (docs/cli.md)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -18,10 +22,16 @@ struct Cli {
 #[derive(Subcommand)]
 enum Cmd {
     /// Simulate a scenario: DIR/timeseries.csv, DIR/summary.json and SVG and PNG figures.
+    #[command(allow_negative_numbers = true)]
     Run {
+        /// The scenario file (docs/scenario.md).
         scenario: PathBuf,
+        /// The run directory: new, or (with --force) a previous run's, which it replaces.
         #[arg(long)]
         out: PathBuf,
+        /// Replace a previous run's directory at --out (only the files its summary lists).
+        #[arg(long)]
+        force: bool,
         /// Output sampling step (s); overrides the scenario's `simulation.output_step` (default 1e-4).
         #[arg(long)]
         output_step: Option<f64>,
@@ -33,20 +43,37 @@ enum Cmd {
         atol: Option<f64>,
         #[command(flatten)]
         emt: EmtArgs,
+        #[command(flatten)]
+        limits: LimitArgs,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Run one of the seed's embedded cases (two-ibr, two-ibr-sei, two-ibr-sei2, mg2-alone, two-ibr-cpl, two-ibr-cpl-sei, two-ibr-noise-50db, two-ibr-noise-30db, two-ibr-simplified, ten-ibr, ten-ibr-sei5).
+    #[command(allow_negative_numbers = true)]
     Reproduce {
+        /// The case's name.
         name: String,
+        /// The run directory: new, or (with --force) a previous run's, which it replaces.
         #[arg(long)]
         out: PathBuf,
+        /// Replace a previous run's directory at --out (only the files its summary lists).
+        #[arg(long)]
+        force: bool,
         /// Output sampling step (s); overrides the case's (default 1e-4).
         #[arg(long)]
         output_step: Option<f64>,
         #[command(flatten)]
         emt: EmtArgs,
+        #[command(flatten)]
+        limits: LimitArgs,
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Black-box gain probe: an inverter's empirical L2 gain from terminal current injections
     /// and voltage measurements over the EMT band; compared with a certificate when given.
+    #[command(allow_negative_numbers = true)]
     ProbeGain {
         /// The inverter's parameter file (the black box).
         ibr: PathBuf,
@@ -75,17 +102,23 @@ enum Cmd {
         /// Real power drawn at the operating point (W).
         #[arg(long, default_value_t = 0.0)]
         p_op: f64,
-        /// Points of the logarithmic frequency grid.
+        /// Points of the logarithmic frequency grid, in [3, 400].
         #[arg(long, default_value_t = 28)]
         points: usize,
     },
     /// Validate a manifest before deployment: certificates genuine, black-box gains not
     /// above their certificates, designs valid for them, every scenario stable.
+    #[command(allow_negative_numbers = true)]
     Validate {
+        /// The validation manifest (docs/ci.md).
         manifest: PathBuf,
-        /// Write DIR/report.json and DIR/junit.xml.
+        /// Write DIR/report.json and DIR/junit.xml (a new directory, or with --force a
+        /// previous report's).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Replace a previous report directory at --out.
+        #[arg(long)]
+        force: bool,
         /// Print the JSON report instead of the summary.
         #[arg(long)]
         json: bool,
@@ -94,10 +127,14 @@ enum Cmd {
         now: Option<String>,
     },
     /// Eigenvalues of the linearisation at the equilibrium of the topology in force at time T.
+    #[command(allow_negative_numbers = true)]
     Eig {
+        /// The scenario file.
         scenario: PathBuf,
+        /// Time (s) whose topology is linearised, in [0, t_end].
         #[arg(long, default_value_t = 0.0)]
         at: f64,
+        /// Print the result as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -133,6 +170,72 @@ struct EmtArgs {
     /// stability bound for the network needs it (a larger step is refused).
     #[arg(long)]
     step: Option<f64>,
+}
+
+#[derive(clap::Args)]
+struct LimitArgs {
+    /// Largest estimated memory of a run (GiB); a run above it is refused (exit 6).
+    #[arg(long, default_value_t = grid_sim::budget::DEFAULT_MAX_MEMORY_GIB)]
+    max_memory: f64,
+    /// Largest estimated number of integration steps (exit 6 above it).
+    #[arg(long, default_value_t = grid_sim::budget::DEFAULT_MAX_STEPS)]
+    max_steps: f64,
+}
+
+impl LimitArgs {
+    fn budget(&self) -> Result<grid_sim::budget::Budget, Fail> {
+        for (flag, x) in [
+            ("--max-memory", self.max_memory),
+            ("--max-steps", self.max_steps),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                return Err(Fail::usage(format!(
+                    "{flag}: {x} must be a positive number"
+                )));
+            }
+        }
+        Ok(grid_sim::budget::Budget {
+            max_bytes: sei_io::limit::gib(self.max_memory),
+            max_steps: self.max_steps,
+        })
+    }
+}
+
+/// A failed command: its exit status and its one-line message.
+struct Fail {
+    exit: Exit,
+    msg: String,
+}
+
+impl Fail {
+    fn new(exit: Exit, msg: impl std::fmt::Display) -> Self {
+        Self {
+            exit,
+            msg: msg.to_string(),
+        }
+    }
+    fn usage(msg: impl std::fmt::Display) -> Self {
+        Self::new(Exit::Usage, msg)
+    }
+    fn input(msg: impl std::fmt::Display) -> Self {
+        Self::new(Exit::Input, msg)
+    }
+    fn computation(msg: impl std::fmt::Display) -> Self {
+        Self::new(Exit::Computation, msg)
+    }
+    fn output(e: sei_io::output::OutputError) -> Self {
+        Self::new(Exit::Output, e)
+    }
+}
+
+/// A positive, finite time step given on the command line.
+fn positive(flag: &str, x: Option<f64>) -> Result<(), Fail> {
+    match x {
+        Some(v) if !(v.is_finite() && v > 0.0) => Err(Fail::usage(format!(
+            "{flag}: {v} must be a positive number"
+        ))),
+        _ => Ok(()),
+    }
 }
 
 impl EmtArgs {
@@ -192,100 +295,224 @@ fn run_mode(
     })
 }
 
-fn report(r: Result<grid_sim::output::Summary, String>, out: &std::path::Path) -> ExitCode {
-    match r {
-        Ok(s) => {
-            for st in &s.stages {
-                let g: Vec<String> = st
-                    .envelopes
-                    .iter()
-                    .map(|e| {
-                        format!(
-                            "{} {}",
-                            e.ibr,
-                            e.growth_rate.map_or("-".into(), |g| format!("{g:+.3}/s"))
-                        )
-                    })
-                    .collect();
-                sei_cert::outln!(
-                    "stage [{:.3}, {:.3}] s: {} (max Re λ {:+.4}); envelope growth {}",
-                    st.t_start,
-                    st.t_end,
-                    if st.stable { "stable" } else { "UNSTABLE" },
-                    st.max_real_eig,
-                    g.join(", ")
-                );
-            }
-            for e in s.energy.iter().filter(|e| e.e_vn != 0.0 || e.e_cn != 0.0) {
-                sei_cert::outln!(
-                    "energy {} [{:.2}, {:.2}] s: E = {:.1} J, E_c = {:.2} J, E_v = {:.2} J, |E_I/E| = {:.2}%",
-                    e.ibr, e.t_start, e.t_end, e.e_n, e.e_cn, e.e_vn, e.ratio_percent
-                );
-            }
-            sei_cert::outln!(
-                "{} steps, {} samples -> {}",
-                s.steps,
-                s.samples,
-                out.display()
+/// Prints a run's summary; exit 4 when it stopped early (what was computed is written).
+fn report(s: &grid_sim::output::Summary, out: &Path, json: bool) -> Result<Exit, Fail> {
+    if json {
+        sei_io::outln!("{}", serde_json::to_string_pretty(s).unwrap_or_default());
+    } else {
+        for st in &s.stages {
+            let g: Vec<String> = st
+                .envelopes
+                .iter()
+                .map(|e| {
+                    format!(
+                        "{} {}",
+                        safe(&e.ibr),
+                        e.growth_rate.map_or("-".into(), |g| format!("{g:+.3}/s"))
+                    )
+                })
+                .collect();
+            sei_io::outln!(
+                "stage [{:.3}, {:.3}] s: {} (max Re λ {:+.4}); envelope growth {}",
+                st.t_start,
+                st.t_end,
+                if st.stable { "stable" } else { "UNSTABLE" },
+                st.max_real_eig,
+                g.join(", ")
             );
-            if let Some(f) = &s.failure {
-                eprintln!(
-                    "grid-sim: error: the run stopped early: {f} (what was computed is written)"
-                );
-                return ExitCode::from(4);
-            }
-            ExitCode::SUCCESS
         }
-        Err(e) => {
-            eprintln!("grid-sim: error: {e}");
-            ExitCode::from(3)
+        for e in s.energy.iter().filter(|e| e.e_vn != 0.0 || e.e_cn != 0.0) {
+            sei_io::outln!(
+                "energy {} [{:.2}, {:.2}] s: E = {:.1} J, E_c = {:.2} J, E_v = {:.2} J, |E_I/E| = {:.2}%",
+                safe(&e.ibr), e.t_start, e.t_end, e.e_n, e.e_cn, e.e_vn, e.ratio_percent
+            );
         }
+        sei_io::outln!(
+            "{} steps, {} samples -> {} ({} files)",
+            s.steps,
+            s.samples,
+            safe_path(out),
+            s.files.len()
+        );
     }
+    match &s.failure {
+        Some(f) => Err(Fail::computation(format!(
+            "the run stopped early: {f} (what was computed is written)"
+        ))),
+        None => Ok(Exit::Success),
+    }
+}
+
+/// What `run` and `reproduce` share: the output directory staged before any work, the
+/// estimate checked against the budget, the run, the directory published.
+fn simulate_into(
+    sys: &grid_sim::model::System,
+    opts: &grid_sim::sim::SimOptions,
+    emt: &EmtArgs,
+    limits: &LimitArgs,
+    staged: sei_io::output::StagedDir,
+    json: bool,
+    dq: &mut DqRun,
+) -> Result<Exit, Fail> {
+    positive("--output-step", Some(opts.output_step))?;
+    positive("--step", emt.step)?;
+    let emt_step = match emt.mode {
+        Mode::Dq => None,
+        Mode::Emt => Some(match emt.step {
+            Some(h) => h,
+            None => 1.0 / (20.0 * grid_sim::emt::carrier(sys).map_err(Fail::input)?),
+        }),
+    };
+    let est = grid_sim::budget::estimate(sys, opts.output_step, emt_step);
+    limits
+        .budget()?
+        .check(&est)
+        .map_err(|e| Fail::new(Exit::Limit, e))?;
+    let summary = run_mode(sys, opts, emt, staged.path(), dq).map_err(Fail::computation)?;
+    let out = staged.target().to_path_buf();
+    staged.publish().map_err(Fail::output)?;
+    report(&summary, &out, json)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(
+    scenario: &Path,
+    out: &Path,
+    force: bool,
+    output_step: Option<f64>,
+    rtol: Option<f64>,
+    atol: Option<f64>,
+    emt: &EmtArgs,
+    limits: &LimitArgs,
+    json: bool,
+) -> Result<Exit, Fail> {
+    positive("--rtol", rtol)?;
+    positive("--atol", atol)?;
+    positive("--output-step", output_step)?;
+    let staged = StagedDir::new(out, force, "summary.json", &[scenario]).map_err(Fail::output)?;
+    let sys = grid_sim::load(scenario).map_err(Fail::input)?;
+    let d = grid_sim::sim::SimOptions::for_system(&sys);
+    let opts = grid_sim::sim::SimOptions {
+        rtol: rtol.unwrap_or(d.rtol),
+        atol: atol.unwrap_or(d.atol),
+        output_step: output_step.unwrap_or(d.output_step),
+    };
+    let path = staged.path().to_path_buf();
+    simulate_into(&sys, &opts, emt, limits, staged, json, &mut |tick| {
+        grid_sim::run::run_to_dir(&sys, &opts, &path, tick)
+            .map_err(|e| format!("{}: {e}", safe_path(scenario)))
+    })
+}
+
+fn reproduce(
+    name: &str,
+    out: &Path,
+    force: bool,
+    output_step: Option<f64>,
+    emt: &EmtArgs,
+    limits: &LimitArgs,
+    json: bool,
+) -> Result<Exit, Fail> {
+    positive("--output-step", output_step)?;
+    let sys = grid_sim::paper::load(name).map_err(Fail::usage)?;
+    let staged = StagedDir::new(out, force, "summary.json", &[]).map_err(Fail::output)?;
+    let d = grid_sim::sim::SimOptions::for_system(&sys);
+    let opts = grid_sim::sim::SimOptions {
+        output_step: output_step.unwrap_or(d.output_step),
+        ..d
+    };
+    let path = staged.path().to_path_buf();
+    simulate_into(&sys, &opts, emt, limits, staged, json, &mut |tick| {
+        grid_sim::paper::reproduce(name, &opts, &path, tick)
+    })
+}
+
+fn eig(scenario: &Path, at: f64, json: bool) -> Result<Exit, Fail> {
+    let sys = grid_sim::load(scenario).map_err(Fail::input)?;
+    if !(at.is_finite() && at >= 0.0 && at <= sys.t_end) {
+        return Err(Fail::usage(format!(
+            "--at: {at} is outside [0, t_end = {}]",
+            sys.t_end
+        )));
+    }
+    let a = grid_sim::analysis::analyse(&sys, at)
+        .map_err(|e| Fail::computation(format!("{}: {e}", safe_path(scenario))))?;
+    if json {
+        sei_io::outln!("{}", serde_json::to_string_pretty(&a).unwrap_or_default());
+        return Ok(Exit::Success);
+    }
+    for isl in &a.islands {
+        sei_io::outln!("island {:?}: {:.6} Hz", isl.buses, isl.freq_hz);
+    }
+    sei_io::outln!(
+        "{:>14} {:>14} {:>9} {:>10}  dominant states",
+        "re",
+        "im",
+        "damping",
+        "freq (Hz)"
+    );
+    for m in &a.eigenvalues {
+        let dom: Vec<String> = m
+            .participation
+            .iter()
+            .take(3)
+            .map(|p| format!("{} {:.2}", safe(&p.state), p.factor))
+            .collect();
+        sei_io::outln!(
+            "{:>14.4} {:>14.4} {:>9.4} {:>10.3}  {}{}",
+            m.re,
+            m.im,
+            m.damping,
+            m.freq_hz,
+            dom.join(", "),
+            if m.angle_reference {
+                "  [angle reference]"
+            } else {
+                ""
+            }
+        );
+    }
+    sei_io::outln!(
+        "stable: {} (max real part {:.4} 1/s, angle references excluded)",
+        a.stable,
+        a.max_real_eig
+    );
+    Ok(Exit::Success)
 }
 
 fn main() -> ExitCode {
     faer::set_global_parallelism(faer::Par::Seq);
-    match Cli::parse().cmd {
+    let r = match Cli::parse().cmd {
         Cmd::Run {
             scenario,
             out,
+            force,
             output_step,
             rtol,
             atol,
             emt,
-        } => {
-            let r = grid_sim::load(&scenario).and_then(|sys| {
-                let d = grid_sim::sim::SimOptions::for_system(&sys);
-                let opts = grid_sim::sim::SimOptions {
-                    rtol: rtol.unwrap_or(d.rtol),
-                    atol: atol.unwrap_or(d.atol),
-                    output_step: output_step.unwrap_or(d.output_step),
-                };
-                run_mode(&sys, &opts, &emt, &out, &mut |tick| {
-                    grid_sim::run::run_to_dir(&sys, &opts, &out, tick)
-                })
-                .map_err(|e| format!("{}: {e}", scenario.display()))
-            });
-            report(r, &out)
-        }
+            limits,
+            json,
+        } => run(
+            &scenario,
+            &out,
+            force,
+            output_step,
+            rtol,
+            atol,
+            &emt,
+            &limits,
+            json,
+        ),
         Cmd::Reproduce {
             name,
             out,
+            force,
             output_step,
             emt,
-        } => {
-            let r = grid_sim::paper::load(&name).and_then(|sys| {
-                let d = grid_sim::sim::SimOptions::for_system(&sys);
-                let opts = grid_sim::sim::SimOptions {
-                    output_step: output_step.unwrap_or(d.output_step),
-                    ..d
-                };
-                run_mode(&sys, &opts, &emt, &out, &mut |tick| {
-                    grid_sim::paper::reproduce(&name, &opts, &out, tick)
-                })
-            });
-            report(r, &out)
-        }
+            limits,
+            json,
+        } => reproduce(&name, &out, force, output_step, &emt, &limits, json),
         Cmd::ProbeGain {
             ibr,
             set,
@@ -315,112 +542,52 @@ fn main() -> ExitCode {
         Cmd::Validate {
             manifest,
             out,
+            force,
             json,
             now,
-        } => validate(&manifest, out.as_deref(), json, now.as_deref()),
-        Cmd::Eig { scenario, at, json } => {
-            let r = grid_sim::load(&scenario).and_then(|sys| {
-                if !(at.is_finite() && at >= 0.0 && at <= sys.t_end) {
-                    return Err(format!("--at: {at} is outside [0, t_end = {}]", sys.t_end));
-                }
-                grid_sim::analysis::analyse(&sys, at)
-                    .map_err(|e| format!("{}: {e}", scenario.display()))
-            });
-            match r {
-                Ok(a) => {
-                    if json {
-                        sei_cert::outln!(
-                            "{}",
-                            serde_json::to_string_pretty(&a).unwrap_or_default()
-                        );
-                    } else {
-                        for isl in &a.islands {
-                            sei_cert::outln!("island {:?}: {:.6} Hz", isl.buses, isl.freq_hz);
-                        }
-                        sei_cert::outln!(
-                            "{:>14} {:>14} {:>9} {:>10}  dominant states",
-                            "re",
-                            "im",
-                            "damping",
-                            "freq (Hz)"
-                        );
-                        for m in &a.eigenvalues {
-                            let dom: Vec<String> = m
-                                .participation
-                                .iter()
-                                .take(3)
-                                .map(|p| format!("{} {:.2}", p.state, p.factor))
-                                .collect();
-                            sei_cert::outln!(
-                                "{:>14.4} {:>14.4} {:>9.4} {:>10.3}  {}{}",
-                                m.re,
-                                m.im,
-                                m.damping,
-                                m.freq_hz,
-                                dom.join(", "),
-                                if m.angle_reference {
-                                    "  [angle reference]"
-                                } else {
-                                    ""
-                                }
-                            );
-                        }
-                        sei_cert::outln!(
-                            "stable: {} (max real part {:.4} 1/s, angle references excluded)",
-                            a.stable,
-                            a.max_real_eig
-                        );
-                    }
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("grid-sim: error: {e}");
-                    ExitCode::from(3)
-                }
-            }
+        } => validate(&manifest, out.as_deref(), force, json, now.as_deref()),
+        Cmd::Eig { scenario, at, json } => eig(&scenario, at, json),
+    };
+    match r {
+        Ok(e) => e.into(),
+        Err(f) => {
+            eprintln!("grid-sim: error: {}", f.msg);
+            f.exit.into()
         }
     }
 }
 
 /// `grid-sim probe-gain`: exit 0 when consistent (or no certificate), 1 when the probe
-/// contradicts the certificate, 3 on bad input.
+/// contradicts the certificate.
 #[allow(clippy::too_many_arguments)]
 fn probe_gain(
-    ibr: &std::path::Path,
+    ibr: &Path,
     set: &[String],
     json: bool,
-    cert: Option<&std::path::Path>,
+    cert: Option<&Path>,
     pubs: &[PathBuf],
-    trust: Option<&std::path::Path>,
+    trust: Option<&Path>,
     tol: f64,
     opts: grid_sim::probe::ProbeOptions,
-) -> ExitCode {
-    let fail = |e: String| {
-        eprintln!("grid-sim: error: {e}");
-        ExitCode::from(3)
-    };
-    let overrides = match grid_sim::validate::parse_overrides(set) {
-        Ok(o) => o,
-        Err(e) => return fail(e),
-    };
+) -> Result<Exit, Fail> {
+    let overrides = grid_sim::validate::parse_overrides(set).map_err(Fail::usage)?;
     if !(tol >= 0.0 && tol.is_finite()) {
-        return fail(format!("--tol: {tol} must be a finite fraction >= 0"));
+        return Err(Fail::usage(format!(
+            "--tol: {tol} must be a finite fraction >= 0"
+        )));
     }
+    grid_sim::probe::check_options(&opts).map_err(Fail::usage)?;
     let certified = match cert {
         None => None,
-        Some(c) => match grid_sim::validate::certified_gamma(c, pubs, trust) {
-            Ok(g) => Some(g),
-            Err(e) => return fail(e),
-        },
+        Some(c) => Some(
+            grid_sim::validate::certified_gamma(c, pubs, trust)
+                .map_err(|e| Fail::new(e.exit(), e))?,
+        ),
     };
-    let model = match grid_sim::build::ibr_from_file(ibr, &overrides) {
-        Ok(m) => m,
-        Err(e) => return fail(format!("{}: {e}", ibr.display())),
-    };
-    let r = match grid_sim::probe::probe(&model, &opts) {
-        Ok(r) => r,
-        Err(e) => return fail(format!("{}: {e}", ibr.display())),
-    };
+    let model = grid_sim::build::ibr_from_file(ibr, &overrides)
+        .map_err(|e| Fail::input(format!("{}: {e}", safe_path(ibr))))?;
+    let r = grid_sim::probe::probe(&model, &opts)
+        .map_err(|e| Fail::computation(format!("{}: {e}", safe_path(ibr))))?;
     let verdict = certified.map(|g| (g, r.gamma_max <= g * (1.0 + tol)));
     if json {
         let mut v = serde_json::to_value(&r).unwrap_or_default();
@@ -429,9 +596,9 @@ fn probe_gain(
             obj.insert("tolerance".into(), tol.into());
             obj.insert("consistent".into(), ok.into());
         }
-        sei_cert::outln!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+        sei_io::outln!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
     } else {
-        sei_cert::outln!(
+        sei_io::outln!(
             "band {:.1} to {:.1} rad/s, {} frequencies, amplitude {} A, operating power {} W",
             r.band[0],
             r.band[1],
@@ -439,13 +606,13 @@ fn probe_gain(
             r.amplitude,
             r.p_op
         );
-        sei_cert::outln!(
+        sei_io::outln!(
             "gamma_max = {:.6} ohm at {:.2} rad/s ({:.1} Hz): an empirical lower bound on the L2 gain",
             r.gamma_max,
             r.peak_rad_s,
             r.peak_rad_s / (2.0 * std::f64::consts::PI)
         );
-        sei_cert::outln!(
+        sei_io::outln!(
             "half the amplitude: {:.6} ({:.2e} relative); twice the settling: {:.6} ({:.2e} relative)",
             r.gamma_half_amplitude,
             r.amplitude_effect,
@@ -453,7 +620,7 @@ fn probe_gain(
             r.settle_effect
         );
         if let Some((g, ok)) = verdict {
-            sei_cert::outln!(
+            sei_io::outln!(
                 "certified gamma = {g}: {}",
                 if ok {
                     format!("consistent (probe <= certified x (1 + {tol}))")
@@ -467,74 +634,70 @@ fn probe_gain(
             );
         }
     }
-    match verdict {
-        Some((_, false)) => ExitCode::from(1),
-        _ => ExitCode::SUCCESS,
-    }
+    Ok(match verdict {
+        Some((_, false)) => Exit::Rejected,
+        _ => Exit::Success,
+    })
 }
 
 /// `grid-sim validate`: exit 0 when every check passes, 1 when one fails, 3 when the
-/// manifest cannot be run (unreadable, a missing file, no trusted key).
+/// manifest cannot be run (unreadable, a missing file, no trusted key, no check).
 fn validate(
-    manifest: &std::path::Path,
-    out: Option<&std::path::Path>,
+    manifest: &Path,
+    out: Option<&Path>,
+    force: bool,
     json: bool,
     now: Option<&str>,
-) -> ExitCode {
-    let fail = |e: String| {
-        eprintln!("grid-sim: error: {e}");
-        ExitCode::from(3)
-    };
+) -> Result<Exit, Fail> {
     let now = match now {
         None => time::OffsetDateTime::now_utc(),
-        Some(s) => match sei_cert::certificate::parse_time("--now", s) {
-            Ok(t) => t,
-            Err(e) => return fail(e.to_string()),
-        },
+        Some(s) => sei_cert::certificate::parse_time("--now", s).map_err(Fail::usage)?,
     };
+    let staged = out
+        .map(|d| StagedDir::new(d, force, "report.json", &[manifest]).map_err(Fail::output))
+        .transpose()?;
     let mut note = |c: &grid_sim::validate::Check| {
         if !json {
-            sei_cert::outln!(
+            sei_io::outln!(
                 "{} {:<11} {}: {}",
                 if c.passed { "PASS" } else { "FAIL" },
                 c.kind,
-                c.name,
-                c.detail
+                safe(&c.name),
+                safe(&c.detail)
             );
         }
     };
-    let r = match grid_sim::validate::run(
+    let mut r = grid_sim::validate::run(
         manifest,
         now,
         &grid_sim::probe::ProbeOptions::default(),
         &mut note,
-    ) {
-        Ok(r) => r,
-        Err(e) => return fail(e),
-    };
-    let text = serde_json::to_string_pretty(&r).unwrap_or_default() + "\n";
-    if let Some(dir) = out {
+    )
+    .map_err(Fail::input)?;
+    if let Some(st) = staged {
+        r.files = vec!["report.json".into(), "junit.xml".into()];
+        let text = serde_json::to_string_pretty(&r).unwrap_or_default() + "\n";
         for (name, body) in [
-            ("report.json", text.clone()),
+            ("report.json", text),
             ("junit.xml", grid_sim::validate::junit(&r)),
         ] {
-            if let Err(e) = grid_sim::run::write_file(dir, name, body.as_bytes()) {
-                return fail(e);
-            }
+            grid_sim::run::write_file(st.path(), name, body.as_bytes())
+                .map_err(|e| Fail::new(Exit::Output, e))?;
         }
+        st.publish().map_err(Fail::output)?;
     }
     if json {
-        sei_cert::outln!("{}", text.trim_end());
+        sei_io::outln!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
     } else {
         let failed: Vec<String> = r
             .checks
             .iter()
             .filter(|c| !c.passed)
-            .map(|c| format!("{} {}", c.kind, c.name))
+            .map(|c| format!("{} {}", c.kind, safe(&c.name)))
             .collect();
-        sei_cert::outln!(
+        sei_io::outln!(
             "{}: {} of {} checks passed{}",
-            r.manifest,
+            safe(&r.manifest),
             r.checks.len() - failed.len(),
             r.checks.len(),
             if failed.is_empty() {
@@ -544,9 +707,9 @@ fn validate(
             }
         );
     }
-    if r.passed {
-        ExitCode::SUCCESS
+    Ok(if r.passed {
+        Exit::Success
     } else {
-        ExitCode::from(1)
-    }
+        Exit::Rejected
+    })
 }

@@ -1,11 +1,12 @@
 //! `sei-design`: thin command-line front end over the `sei_design` library.
 
 use clap::{Parser, Subcommand};
-use sei_cert::files::{write_atomic, Overwrite};
 use sei_design::design::{default_sigma, tradeoff, Objective, DEFAULT_MARGIN};
 use sei_design::error::{Error, Result};
 use sei_design::fleet::{design_one, read_fleet, Request};
 use sei_design::{constraints, network, plot, trust};
+use sei_io::output::{Kind, Plan};
+use sei_io::text::{path as safe_path, safe};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use time::OffsetDateTime;
@@ -14,7 +15,8 @@ use time::OffsetDateTime;
 #[command(
     name = "sei-design",
     version,
-    about = "SEI parameters from signed L2-gain certificates"
+    about = "SEI parameters from signed L2-gain certificates",
+    after_help = "Exit codes: 0 success, 1 rejected, 2 usage, 3 input, 4 computation, 5 output, 6 limit (docs/cli.md)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -34,22 +36,40 @@ struct Trust {
     at: Option<String>,
 }
 
+impl Trust {
+    /// The key files and the trust directory: inputs no output may replace.
+    fn inputs(&self) -> Vec<PathBuf> {
+        let mut v = self.pubs.clone();
+        if let Some(d) = &self.trust {
+            v.push(d.clone());
+        }
+        v
+    }
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Lemma 2 for given γ, α, β, κ: feasibility, slack of each constraint, σ (exit 1 if infeasible).
+    #[command(allow_negative_numbers = true)]
     Check {
+        /// The IBR's L2 gain γ (Ω).
         #[arg(long)]
         gamma: f64,
+        /// SEI shunt gain α (S).
         #[arg(long)]
         alpha: f64,
+        /// SEI series gain β (Ω).
         #[arg(long)]
         beta: f64,
+        /// SEI voltage gain κ.
         #[arg(long)]
         kappa: f64,
+        /// Print the result as JSON.
         #[arg(long)]
         json: bool,
     },
     /// Verify certificate(s) and write SEI design file(s).
+    #[command(allow_negative_numbers = true)]
     Design {
         /// Certificate file(s).
         #[arg(long = "cert")]
@@ -73,29 +93,43 @@ enum Cmd {
         /// Output directory (several certificates): DIR/<certificate stem>.design.json.
         #[arg(long)]
         out_dir: Option<PathBuf>,
+        /// Replace existing design files (never a secret, never an input).
+        #[arg(long)]
+        force: bool,
+        /// Print the designs as JSON.
         #[arg(long)]
         json: bool,
     },
     /// The σ–effort trade-off for a certificate: a table, optionally an SVG plot.
+    #[command(allow_negative_numbers = true)]
     Tradeoff {
+        /// The certificate file.
         #[arg(long)]
         cert: PathBuf,
         #[command(flatten)]
         trust: Trust,
+        /// Relative margin on both constraints of Lemma 2.
         #[arg(long, default_value_t = DEFAULT_MARGIN)]
         margin: f64,
+        /// Points of the table, in [2, 10000].
         #[arg(long, default_value_t = 21)]
         points: usize,
         /// Write the plot here.
         #[arg(long)]
         svg: Option<PathBuf>,
+        /// Replace an existing --svg file (never a secret, never an input).
+        #[arg(long)]
+        force: bool,
+        /// Print the table as JSON.
         #[arg(long)]
         json: bool,
     },
     /// Theorem 1's network passivity index λ_Rmin/λ_Cmax of an RL network.
     Network {
+        /// The RL network file (specs/networks/).
         #[arg(long)]
         network: PathBuf,
+        /// Print the result as JSON.
         #[arg(long)]
         json: bool,
     },
@@ -109,13 +143,6 @@ fn now(at: &Option<String>) -> Result<OffsetDateTime> {
         }),
         None => Ok(OffsetDateTime::now_utc()),
     }
-}
-
-fn write(path: &Path, text: &str) -> Result<()> {
-    write_atomic(path, text.as_bytes(), 0o644, Overwrite::Replace).map_err(|source| Error::Write {
-        path: path.into(),
-        source,
-    })
 }
 
 fn pretty<T: serde::Serialize>(v: &T) -> String {
@@ -135,9 +162,9 @@ fn run(cli: Cli) -> Result<i32> {
             if json {
                 print!("{}", pretty(&c));
             } else {
-                sei_cert::outln!("feasible: {}", c.feasible);
+                sei_io::outln!("feasible: {}", c.feasible);
                 if let Some(s) = c.sigma {
-                    sei_cert::outln!(
+                    sei_io::outln!(
                         "sigma = 0.5 (1/beta + alpha/kappa) = {s:.6} S{}",
                         if c.feasible {
                             ""
@@ -147,7 +174,7 @@ fn run(cli: Cli) -> Result<i32> {
                     );
                 }
                 for k in &c.constraints {
-                    sei_cert::outln!(
+                    sei_io::outln!(
                         "  {:<22} slack {:+.6e} (relative {:+.3e})  {}",
                         k.name,
                         k.slack,
@@ -156,7 +183,7 @@ fn run(cli: Cli) -> Result<i32> {
                     );
                 }
                 if !c.failing.is_empty() {
-                    sei_cert::outln!("violated: {}", c.failing.join(", "));
+                    sei_io::outln!("violated: {}", c.failing.join(", "));
                 }
             }
             Ok(if c.feasible { 0 } else { 1 })
@@ -170,6 +197,7 @@ fn run(cli: Cli) -> Result<i32> {
             margin,
             out,
             out_dir,
+            force,
             json,
         } => {
             let when = now(&trust.at)?;
@@ -228,28 +256,45 @@ fn run(cli: Cli) -> Result<i32> {
                     .collect();
                 (reqs, trust.trust.clone())
             };
+            if let Some(d) = &out_dir {
+                std::fs::create_dir_all(d).map_err(|source| {
+                    Error::Output(sei_io::output::OutputError::Io {
+                        path: d.clone(),
+                        source,
+                    })
+                })?;
+            }
+            // The output policy first: no design may replace an input, a secret, another
+            // design of this run, or (without --force) any existing file.
+            let mut plan = Plan::new(force);
+            for p in trust.inputs().iter().chain(fleet.iter()) {
+                plan = plan.input(p);
+            }
+            for r in &reqs {
+                plan = plan.input(&r.cert);
+            }
+            for r in &reqs {
+                plan = plan.output(&r.out, Kind::Public);
+            }
+            plan.check()?;
             let keys = trust::load_keys(&trust.pubs, trust_dir.as_deref())?;
             // Verify and design everything before writing anything.
             let designs: Vec<_> = reqs
                 .iter()
                 .map(|r| design_one(r, &keys, when))
                 .collect::<Result<_>>()?;
-            if let Some(d) = &out_dir {
-                std::fs::create_dir_all(d).map_err(|source| Error::Write {
-                    path: d.clone(),
-                    source,
-                })?;
-            }
+            let texts: Vec<String> = designs.iter().map(pretty).collect();
+            let bytes: Vec<&[u8]> = texts.iter().map(|t| t.as_bytes()).collect();
+            plan.publish(&bytes)?;
             for (r, d) in reqs.iter().zip(&designs) {
-                write(&r.out, &pretty(d))?;
                 if json {
                     print!("{}", pretty(d));
                 } else {
-                    sei_cert::outln!(
+                    sei_io::outln!(
                         "{}: {} ({}): gamma = {} ohm -> alpha = {:.6e}, beta = {:.6}, kappa = {:.6}, sigma = {:.6} S, effort = {:.4} [{}]",
-                        r.out.display(),
-                        d.certificate.product,
-                        d.certificate.issuer,
+                        safe_path(&r.out),
+                        safe(&d.certificate.product),
+                        safe(&d.certificate.issuer),
                         d.certificate.gamma,
                         d.alpha,
                         d.beta,
@@ -268,8 +313,26 @@ fn run(cli: Cli) -> Result<i32> {
             margin,
             points,
             svg,
+            force,
             json,
         } => {
+            if !(2..=sei_design::design::MAX_TRADEOFF_POINTS).contains(&points) {
+                return Err(Error::Usage {
+                    flag: "--points".into(),
+                    detail: format!(
+                        "{points} is not in [2, {}]",
+                        sei_design::design::MAX_TRADEOFF_POINTS
+                    ),
+                });
+            }
+            let mut plan = Plan::new(force).input(&cert);
+            for p in trust.inputs() {
+                plan = plan.input(&p);
+            }
+            if let Some(p) = &svg {
+                plan = plan.output(p, Kind::Public);
+            }
+            plan.check()?;
             let keys = trust::load_keys(&trust.pubs, trust.trust.as_deref())?;
             let t = trust::verify_certificate(&cert, &keys, now(&trust.at)?)?;
             let derr = |e: sei_design::design::DesignError| Error::Design {
@@ -288,18 +351,18 @@ fn run(cli: Cli) -> Result<i32> {
                             detail: format!("plot: {e}"),
                         }
                     })?;
-                write(p, &text)?;
+                plan.publish(&[text.as_bytes()])?;
             }
             if json {
                 print!("{}", pretty(&rows));
             } else {
-                sei_cert::outln!(
+                sei_io::outln!(
                     "gamma = {} ohm ({}); least-effort sigma = {s0:.6} S (effort {:.4})",
                     t.provenance.gamma,
-                    t.provenance.product,
+                    safe(&t.provenance.product),
                     best.effort
                 );
-                sei_cert::outln!(
+                sei_io::outln!(
                     "{:>12} | {:>10} {:>10} {:>10} {:>8} | {:>10} {:>10} {:>10} {:>8}",
                     "sigma (S)",
                     "alpha",
@@ -311,10 +374,10 @@ fn run(cli: Cli) -> Result<i32> {
                     "kappa",
                     "effort"
                 );
-                sei_cert::outln!("{:>12} | {:^42} | {:^42}", "", "min-effort", "paper rule");
+                sei_io::outln!("{:>12} | {:^42} | {:^42}", "", "min-effort", "paper rule");
                 for r in &rows {
                     let (m, p) = (&r.min_effort, &r.paper);
-                    sei_cert::outln!(
+                    sei_io::outln!(
                         "{:>12.6} | {:>10.3e} {:>10.5} {:>10.5} {:>8.4} | {:>10.3e} {:>10.5} {:>10.5} {:>8.4}",
                         r.sigma, m.alpha, m.beta, m.kappa, m.effort, p.alpha, p.beta, p.kappa, p.effort
                     );
@@ -326,10 +389,12 @@ fn run(cli: Cli) -> Result<i32> {
             network: path,
             json,
         } => {
-            let text = std::fs::read_to_string(&path).map_err(|e| Error::Input {
-                path: path.clone(),
-                detail: format!("cannot read: {e}"),
-            })?;
+            let text = sei_io::output::read_text(&path, sei_io::output::MAX_INPUT_BYTES).map_err(
+                |detail| Error::Input {
+                    path: path.clone(),
+                    detail,
+                },
+            )?;
             let net = network::parse(&text).map_err(|d| Error::Input {
                 path: path.clone(),
                 detail: d,
@@ -341,9 +406,9 @@ fn run(cli: Cli) -> Result<i32> {
             if json {
                 print!("{}", pretty(&idx));
             } else {
-                sei_cert::outln!(
+                sei_io::outln!(
                     "network passivity index = lambda_Rmin / lambda_Cmax = {:.6} / {:.6} = {:.6} S ({} nodes, {} branches; smallest r on {})",
-                    idx.lambda_r_min, idx.lambda_c_max, idx.passivity_index, idx.nodes, idx.branches, idx.limiting_branch
+                    idx.lambda_r_min, idx.lambda_c_max, idx.passivity_index, idx.nodes, idx.branches, safe(&idx.limiting_branch)
                 );
             }
             Ok(0)
@@ -356,7 +421,7 @@ fn main() -> ExitCode {
         Ok(code) => ExitCode::from(code as u8),
         Err(e) => {
             eprintln!("sei-design: error: {e}");
-            ExitCode::from(e.exit_code() as u8)
+            e.exit().into()
         }
     }
 }

@@ -1,0 +1,88 @@
+//! What a run will cost, estimated before it starts, and the limits it is held to.
+//!
+//! A run holds its whole output table in memory (every column at every output sample)
+//! beside the sampled state, so its memory is, to within a small factor,
+//!
+//! $$ \text{bytes} \approx 8\,N_\text{samples}\,(n_x + n_\text{columns})\cdot c, \qquad
+//!    N_\text{samples} = t_\text{end}/\Delta t_\text{out} + 1, $$
+//!
+//! with $c = 2$ for the d-q mode and $c = 3$ for the EMT mode (its three-phase columns).
+//! The EMT mode takes $t_\text{end}/h$ fixed RK4 steps; the d-q BDF adapts its step, and
+//! $t_\text{end}\cdot 10^4$ bounds its step count from above on every case of `specs/`
+//! (its steps are rarely shorter than 0.1 ms). A run above [`Budget`] is refused with the
+//! estimate and the flag that raises the limit (exit 6).
+
+use crate::model::System;
+use sei_io::limit::{check, LimitError};
+
+/// The limits of one run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Budget {
+    /// Largest estimated memory (bytes); `--max-memory` (GiB).
+    pub max_bytes: f64,
+    /// Largest estimated step count; `--max-steps`.
+    pub max_steps: f64,
+}
+
+/// Default `--max-memory`, GiB.
+pub const DEFAULT_MAX_MEMORY_GIB: f64 = 4.0;
+/// Default `--max-steps`.
+pub const DEFAULT_MAX_STEPS: f64 = 5e7;
+/// BDF steps per simulated second assumed by the d-q estimate.
+pub const DQ_STEPS_PER_SECOND: f64 = 1e4;
+
+impl Default for Budget {
+    fn default() -> Self {
+        Self {
+            max_bytes: sei_io::limit::gib(DEFAULT_MAX_MEMORY_GIB),
+            max_steps: DEFAULT_MAX_STEPS,
+        }
+    }
+}
+
+/// The estimate of a run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Estimate {
+    /// Output samples.
+    pub samples: f64,
+    /// Bytes held in memory.
+    pub bytes: f64,
+    /// Integration steps.
+    pub steps: f64,
+}
+
+/// The estimate of a run of `sys` sampled every `output_step` s; `emt_step` is the EMT
+/// integration step (`None`: the d-q mode).
+pub fn estimate(sys: &System, output_step: f64, emt_step: Option<f64>) -> Estimate {
+    let samples = sys.t_end / output_step + 1.0;
+    let width = (sys.nstates() + crate::output::all_columns(sys).len()) as f64;
+    let (factor, steps) = match emt_step {
+        Some(h) => (3.0, sys.t_end / h),
+        None => (2.0, sys.t_end * DQ_STEPS_PER_SECOND),
+    };
+    Estimate {
+        samples,
+        bytes: 8.0 * samples * width * factor,
+        steps,
+    }
+}
+
+impl Budget {
+    /// Refuses an estimate above the limits.
+    pub fn check(&self, e: &Estimate) -> Result<(), LimitError> {
+        check(
+            "memory of the run (output table and sampled state)",
+            e.bytes,
+            self.max_bytes,
+            "bytes",
+            "use a larger --output-step, a shorter t_end, `record` fewer columns, or raise --max-memory (GiB)",
+        )?;
+        check(
+            "integration steps",
+            e.steps,
+            self.max_steps,
+            "steps",
+            "use a shorter t_end or a larger --step, or raise --max-steps",
+        )
+    }
+}

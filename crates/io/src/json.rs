@@ -1,0 +1,257 @@
+//! Strict JSON for every file a tool reads.
+//!
+//! RFC 8259 leaves duplicate member names to the reader, and `serde_json` keeps the last
+//! one; a certificate with two `"payload"` members would then mean one thing to this tool
+//! and another to a reader that keeps the first. I-JSON (RFC 7493), on which the RFC 8785
+//! canonical form of a certificate rests, forbids them: so does every parser here.
+//!
+//! [`parse`] makes two passes over the text: the first refuses duplicate names anywhere in
+//! the document, the second deserialises the typed value and reports a failure with the
+//! path of the field (`ibrs[0].kiv`), the line and the column.
+
+use serde::de::{self, DeserializeOwned, DeserializeSeed, MapAccess, SeqAccess, Visitor};
+use std::cell::RefCell;
+use std::collections::HashSet;
+use std::fmt;
+
+/// Why a JSON text was refused.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub struct JsonError {
+    /// The path of the offending field (`certificates[1].file`), empty for the document.
+    pub field: String,
+    /// What is wrong.
+    pub detail: String,
+    /// Line of the error (1-based; 0 when unknown).
+    pub line: usize,
+    /// Column of the error (1-based; 0 when unknown).
+    pub column: usize,
+}
+
+impl fmt::Display for JsonError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if !self.field.is_empty() {
+            write!(f, "{}: ", self.field)?;
+        }
+        write!(f, "{}", self.detail)?;
+        if self.line > 0 {
+            write!(f, " (line {}, column {})", self.line, self.column)?;
+        }
+        Ok(())
+    }
+}
+
+impl JsonError {
+    /// An error about a field found after parsing (no position).
+    pub fn field(field: impl Into<String>, detail: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            detail: detail.into(),
+            line: 0,
+            column: 0,
+        }
+    }
+}
+
+/// One step of a path into a document.
+#[derive(Clone, Debug)]
+enum Step {
+    Key(String),
+    Index(usize),
+}
+
+fn render(path: &[Step]) -> String {
+    let mut s = String::new();
+    for st in path {
+        match st {
+            Step::Key(k) => {
+                if !s.is_empty() {
+                    s.push('.');
+                }
+                s.push_str(k);
+            }
+            Step::Index(i) => s.push_str(&format!("[{i}]")),
+        }
+    }
+    s
+}
+
+/// Walks a document and fails at the first repeated member name, recording its path.
+struct Unique<'a> {
+    path: &'a RefCell<Vec<Step>>,
+    duplicate: &'a RefCell<Option<String>>,
+}
+
+impl<'de> DeserializeSeed<'de> for Unique<'_> {
+    type Value = ();
+    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+        d.deserialize_any(self)
+    }
+}
+
+impl<'de> Visitor<'de> for Unique<'_> {
+    type Value = ();
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("any JSON value")
+    }
+    fn visit_bool<E>(self, _: bool) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_i64<E>(self, _: i64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_u64<E>(self, _: u64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_f64<E>(self, _: f64) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_str<E>(self, _: &str) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_unit<E>(self) -> Result<(), E> {
+        Ok(())
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
+        let mut i = 0;
+        loop {
+            self.path.borrow_mut().push(Step::Index(i));
+            let more = seq
+                .next_element_seed(Unique {
+                    path: self.path,
+                    duplicate: self.duplicate,
+                })?
+                .is_some();
+            self.path.borrow_mut().pop();
+            if !more {
+                return Ok(());
+            }
+            i += 1;
+        }
+    }
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+        let mut seen = HashSet::new();
+        while let Some(k) = map.next_key::<String>()? {
+            self.path.borrow_mut().push(Step::Key(k.clone()));
+            if !seen.insert(k) {
+                *self.duplicate.borrow_mut() = Some(render(&self.path.borrow()));
+                return Err(de::Error::custom("duplicate member name"));
+            }
+            map.next_value_seed(Unique {
+                path: self.path,
+                duplicate: self.duplicate,
+            })?;
+            self.path.borrow_mut().pop();
+        }
+        Ok(())
+    }
+}
+
+/// The message of a `serde_json` error without its " at line L column C" suffix.
+fn bare(e: &serde_json::Error) -> String {
+    let s = e.to_string();
+    let suffix = format!(" at line {} column {}", e.line(), e.column());
+    s.strip_suffix(&suffix).unwrap_or(&s).to_string()
+}
+
+/// Refuses a text that is not one JSON value, or that repeats a member name in any object.
+pub fn check_unique_names(text: &str) -> Result<(), JsonError> {
+    let path = RefCell::new(Vec::new());
+    let duplicate = RefCell::new(None);
+    let mut de = serde_json::Deserializer::from_str(text);
+    let r = Unique {
+        path: &path,
+        duplicate: &duplicate,
+    }
+    .deserialize(&mut de)
+    .and_then(|()| de.end());
+    r.map_err(|e| match duplicate.into_inner() {
+        Some(field) => JsonError {
+            detail: "duplicate member name: a name may appear only once in an object".into(),
+            field,
+            line: e.line(),
+            column: e.column(),
+        },
+        None => JsonError {
+            field: render(&path.borrow()),
+            detail: format!("malformed JSON: {}", bare(&e)),
+            line: e.line(),
+            column: e.column(),
+        },
+    })
+}
+
+/// Parses `text` strictly as a `T`: no duplicate names anywhere, and a type error names the
+/// field's path, line and column. Unknown members are refused where `T` says
+/// `#[serde(deny_unknown_fields)]`.
+pub fn parse<T: DeserializeOwned>(text: &str) -> Result<T, JsonError> {
+    check_unique_names(text)?;
+    let mut de = serde_json::Deserializer::from_str(text);
+    let r: Result<T, _> = serde_path_to_error::deserialize(&mut de);
+    match r {
+        Ok(v) => Ok(v),
+        Err(e) => {
+            let path = e.path().to_string();
+            let inner = e.into_inner();
+            Err(JsonError {
+                field: if path == "." { String::new() } else { path },
+                detail: bare(&inner),
+                line: inner.line(),
+                column: inner.column(),
+            })
+        }
+    }
+}
+
+/// Parses `text` strictly into a [`serde_json::Value`] (no duplicate names).
+pub fn value(text: &str) -> Result<serde_json::Value, JsonError> {
+    parse(text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    #[allow(dead_code)]
+    struct Ibr {
+        kiv: f64,
+    }
+    #[derive(Debug, serde::Deserialize)]
+    #[allow(dead_code)]
+    struct Sc {
+        ibrs: Vec<Ibr>,
+    }
+
+    #[test]
+    fn duplicate_names_are_refused_anywhere_with_their_path() {
+        let e = check_unique_names(r#"{"a": [{"b": 1, "c": {"d": 1, "d": 2}}]}"#).unwrap_err();
+        assert_eq!(e.field, "a[0].c.d");
+        assert!(e.detail.contains("duplicate"), "{e}");
+        assert_eq!(e.line, 1);
+        let e = check_unique_names("{\"payload\": 1,\n \"payload\": 2}").unwrap_err();
+        assert_eq!((e.field.as_str(), e.line), ("payload", 2));
+        check_unique_names(r#"{"a": {"x": 1}, "b": {"x": 1}}"#).unwrap();
+    }
+
+    #[test]
+    fn type_errors_name_the_field_line_and_column() {
+        let e = parse::<Sc>("{\"ibrs\": [{\"kiv\": 1}, {\"kiv\": \"390\"}]}").unwrap_err();
+        assert_eq!(e.field, "ibrs[1].kiv");
+        assert!(e.detail.contains("expected f64"), "{e}");
+        assert!(e.line == 1 && e.column > 20, "{e:?}");
+        let e = parse::<Sc>(r#"{"ibrs": [{"kiv": 1, "kvi": 2}]}"#).unwrap_err();
+        assert_eq!(e.field, "ibrs[0].kvi");
+        assert!(e.detail.contains("unknown field"), "{e}");
+    }
+
+    #[test]
+    fn trailing_text_and_bad_numbers_are_refused() {
+        assert!(value("{} {}").is_err());
+        assert!(value("[1e400]")
+            .unwrap_err()
+            .detail
+            .contains("out of range"));
+        assert!(value("").is_err());
+    }
+}

@@ -1,0 +1,97 @@
+//! Untrusted text made safe for where it is printed.
+//!
+//! A product label, an issuer, a key id, an inverter name: any string that came from a
+//! file can hold a newline that forges a second line of output, or an ANSI escape that
+//! rewrites the terminal. Every such string goes through [`safe`] before it reaches a
+//! terminal, through [`xml`] into XML, through [`csv_field`] into CSV.
+
+use std::borrow::Cow;
+use std::fmt::Write as _;
+
+/// True for characters shown as escapes: C0 and C1 controls, DEL, and the Unicode
+/// format characters that reorder or hide text (bidirectional overrides, zero-width).
+fn is_unsafe(c: char) -> bool {
+    c.is_control()
+        || matches!(c as u32, 0x200B..=0x200F | 0x202A..=0x202E | 0x2066..=0x2069 | 0xFEFF)
+}
+
+/// `s` with every control or text-direction character shown as `\u{..}` (a backslash is
+/// doubled, so the escaped form is unambiguous). Printable text is unchanged.
+pub fn safe(s: &str) -> Cow<'_, str> {
+    if !s.chars().any(|c| is_unsafe(c) || c == '\\') {
+        return Cow::Borrowed(s);
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        if c == '\\' {
+            out.push_str("\\\\");
+        } else if is_unsafe(c) {
+            let _ = write!(out, "\\u{{{:x}}}", c as u32);
+        } else {
+            out.push(c);
+        }
+    }
+    Cow::Owned(out)
+}
+
+/// [`safe`] for a path.
+pub fn path(p: &std::path::Path) -> String {
+    safe(&p.to_string_lossy()).into_owned()
+}
+
+/// Text for an XML attribute or element: [`safe`] first (XML 1.0 cannot carry most control
+/// characters even as character references), then the five XML metacharacters escaped.
+pub fn xml(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in safe(s).chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// One CSV field per RFC 4180: quoted when it holds a comma, a quote, CR or LF (quotes
+/// doubled), as is otherwise.
+pub fn csv_field(s: &str) -> Cow<'_, str> {
+    if s.contains([',', '"', '\r', '\n']) {
+        Cow::Owned(format!("\"{}\"", s.replace('"', "\"\"")))
+    } else {
+        Cow::Borrowed(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn controls_and_bidi_overrides_are_escaped_and_the_escape_is_unambiguous() {
+        assert_eq!(safe("ACME GFM-10"), "ACME GFM-10");
+        assert_eq!(safe("a\nvalid: b"), "a\\u{a}valid: b");
+        assert_eq!(safe("\u{1b}[31mred"), "\\u{1b}[31mred");
+        assert_eq!(safe("x\u{202e}y"), "x\\u{202e}y");
+        assert_eq!(safe("\\u{a}"), "\\\\u{a}");
+        assert_eq!(safe("\u{9b}"), "\\u{9b}");
+    }
+
+    #[test]
+    fn xml_text_has_no_control_characters_and_no_metacharacters() {
+        let x = xml("a<b>&\"'\u{0}\u{7}");
+        assert_eq!(x, "a&lt;b&gt;&amp;&quot;&apos;\\u{0}\\u{7}");
+        assert!(!x.chars().any(|c| c.is_control()));
+    }
+
+    #[test]
+    fn csv_fields_are_quoted_per_rfc_4180() {
+        assert_eq!(csv_field("IBR1_v_od"), "IBR1_v_od");
+        assert_eq!(csv_field("A,1"), "\"A,1\"");
+        assert_eq!(csv_field("say \"hi\""), "\"say \"\"hi\"\"\"");
+        assert_eq!(csv_field("a\nb"), "\"a\nb\"");
+    }
+}
