@@ -94,7 +94,9 @@ fn product_line_array_gives_array_and_certificate_covers_the_worst() {
     let dir = tempfile::tempdir().unwrap();
     let mut models = Vec::new();
     for f in ["ibr/gfm-pogaku.json", "ibr/gfm-kiv78.json"] {
-        let m = dir.path().join("m.json");
+        let m = dir
+            .path()
+            .join(format!("m-{}", f.trim_start_matches("ibr/")));
         assert_eq!(
             run(&["model", "--ibr", s(&spec(f)), "--out", s(&m)]).code,
             0
@@ -407,11 +409,11 @@ fn bad_model_files_are_refused_cleanly() {
     let cases: Vec<(&str, String, &str)> = vec![
         ("malformed", "{\"a\": [[1,2]".into(), "malformed JSON"),
         ("missing", "{\"a\": [[-1]], \"b\": [[1]]}".into(), "c: missing"),
-        ("extra-dim", "{\"a\": [[[-1]]], \"b\": [[1]], \"c\": [[1]]}".into(), "a[0][0]: must be a number"),
+        ("extra-dim", "{\"a\": [[[-1]]], \"b\": [[1]], \"c\": [[1]]}".into(), "a: row 1, column 1: must be a number"),
         ("ragged", format!("{{\"a\": [[-1,0],[0]], \"b\": {ok_b}, \"c\": [[1,0]]}}"), "a: row 1 has 1 entries"),
         ("nan", "{\"a\": [[NaN]], \"b\": [[1]], \"c\": [[1]]}".into(), "malformed JSON"),
         ("inf", "{\"a\": [[-1e999]], \"b\": [[1]], \"c\": [[1]]}".into(), "malformed JSON"),
-        ("string", "{\"a\": [[\"x\"]], \"b\": [[1]], \"c\": [[1]]}".into(), "a[0][0]: must be a number"),
+        ("string", "{\"a\": [[\"x\"]], \"b\": [[1]], \"c\": [[1]]}".into(), "a: row 1, column 1: must be a number"),
         ("empty", "{\"a\": [], \"b\": [], \"c\": []}".into(), "a: the model has no states"),
         ("empty-array", "[]".into(), "empty array"),
         ("nonsquare", "{\"a\": [[-1,0]], \"b\": [[1]], \"c\": [[1,0]]}".into(), "a: A must be square"),
@@ -477,9 +479,10 @@ fn bad_model_files_are_refused_cleanly() {
 fn size_limit_and_wrong_key_type_are_refused() {
     let (dir, key, public, model) = setup();
     let r = run(&["gain", "--model", s(&model), "--max-states", "4"]);
-    assert_eq!(r.code, 4);
+    assert_eq!(r.code, 6, "work above a limit is exit 6");
     assert!(
-        r.stderr.contains("8 states exceeds the limit of 4"),
+        r.stderr
+            .contains("8 states (about 0 s of work), above the limit of 4 states"),
         "{}",
         r.stderr
     );

@@ -303,6 +303,14 @@ pub const MAX_POINTS: usize = 400;
 /// gain says nothing about the certified γ.
 pub const MAX_AMPLITUDE_EFFECT: f64 = 0.05;
 
+/// Refuses an inverter this bench cannot probe.
+pub fn supports(model: &IbrModel) -> Result<(), String> {
+    if matches!(model, IbrModel::Gfl(_)) {
+        return Err("a grid-following inverter cannot be probed on this bench: it injects its set-point current and follows a voltage, so against a current-source bench its terminal voltage has no operating point; probe it against a grid (not implemented)".into());
+    }
+    Ok(())
+}
+
 /// Refuses probe options that are invalid or would take unbounded work.
 pub fn check_options(opts: &ProbeOptions) -> Result<(), String> {
     if !(opts.amplitude > 0.0 && opts.amplitude.is_finite()) {
@@ -331,9 +339,7 @@ pub fn check_options(opts: &ProbeOptions) -> Result<(), String> {
 
 /// Probes an inverter's gain over its band.
 pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, String> {
-    if matches!(model, IbrModel::Gfl(_)) {
-        return Err("a grid-following inverter cannot be probed on this bench: it injects its set-point current and follows a voltage, so against a current-source bench its terminal voltage has no operating point; probe it against a grid (not implemented)".into());
-    }
+    supports(model)?;
     let (lo, hi) = opts.band.unwrap_or_else(|| default_band(model));
     if !(lo > 0.0 && hi > lo && hi.is_finite()) {
         return Err(format!(

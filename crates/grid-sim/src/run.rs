@@ -83,6 +83,7 @@ pub fn write_run(
     figs: &[(String, String)],
 ) -> Result<(), String> {
     summary.files = file_list(figs);
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", sei_io::text::path(out)))?;
     write_csv_file(out, sys, table)?;
     write_file(
         out,

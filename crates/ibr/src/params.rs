@@ -178,7 +178,27 @@ impl IbrParams {
 
 /// Parses and validates an IBR parameter file's text.
 pub fn parse_ibr(text: &str) -> Result<IbrParams, IbrError> {
-    let p: IbrParams = sei_io::json::parse(text).map_err(|e| IbrError::Schema(e.to_string()))?;
+    let schema = |e: sei_io::json::JsonError| IbrError::Schema(e.to_string());
+    let mut v = sei_io::json::value(text).map_err(schema)?;
+    let obj = v
+        .as_object_mut()
+        .ok_or_else(|| IbrError::Schema("an IBR parameter file is a JSON object".into()))?;
+    let kind = obj.remove("kind");
+    let p = match kind.as_ref().and_then(|k| k.as_str()) {
+        Some("gfm") => IbrParams::Gfm(sei_io::json::from_value(v).map_err(schema)?),
+        Some("gfl") => IbrParams::Gfl(sei_io::json::from_value(v).map_err(schema)?),
+        Some(k) => {
+            return Err(IbrError::Schema(format!(
+                "kind: \"{}\" is not \"gfm\" or \"gfl\"",
+                sei_io::text::safe(k)
+            )))
+        }
+        None => {
+            return Err(IbrError::Schema(
+                "kind: missing (\"gfm\" or \"gfl\")".into(),
+            ))
+        }
+    };
     p.validate()?;
     Ok(p)
 }

@@ -202,6 +202,19 @@ pub fn parse<T: DeserializeOwned>(text: &str) -> Result<T, JsonError> {
     }
 }
 
+/// Deserialises an already parsed value as a `T`, a failure naming the field's path (for
+/// formats dispatched on a member, such as an IBR file's `kind`, whose position in the
+/// text the typed pass cannot see).
+pub fn from_value<T: DeserializeOwned>(v: serde_json::Value) -> Result<T, JsonError> {
+    serde_path_to_error::deserialize(v).map_err(|e| {
+        let path = e.path().to_string();
+        JsonError::field(
+            if path == "." { String::new() } else { path },
+            e.into_inner().to_string(),
+        )
+    })
+}
+
 /// Parses `text` strictly into a [`serde_json::Value`] (no duplicate names).
 pub fn value(text: &str) -> Result<serde_json::Value, JsonError> {
     parse(text)

@@ -356,6 +356,10 @@ fn simulate_into(
 ) -> Result<Exit, Fail> {
     positive("--output-step", Some(opts.output_step))?;
     positive("--step", emt.step)?;
+    if emt.mode == Mode::Emt {
+        // A scenario the EMT mode cannot represent is a bad input, not a failed run.
+        grid_sim::emt::EmtModel::new(sys).map_err(Fail::input)?;
+    }
     let emt_step = match emt.mode {
         Mode::Dq => None,
         Mode::Emt => Some(match emt.step {
@@ -585,6 +589,7 @@ fn probe_gain(
         ),
     };
     let model = grid_sim::build::ibr_from_file(ibr, &overrides)
+        .and_then(|m| grid_sim::probe::supports(&m).map(|()| m))
         .map_err(|e| Fail::input(format!("{}: {e}", safe_path(ibr))))?;
     let r = grid_sim::probe::probe(&model, &opts)
         .map_err(|e| Fail::computation(format!("{}: {e}", safe_path(ibr))))?;
