@@ -159,7 +159,7 @@ pub fn decimal_round_up(x: f64, sig: u32) -> Option<String> {
 pub fn parse_time(field: &str, s: &str) -> Result<OffsetDateTime, CertError> {
     OffsetDateTime::parse(s, &Rfc3339).map_err(|e| CertError::Field {
         field: field.into(),
-        detail: format!("\"{s}\" is not an RFC 3339 time: {e}"),
+        detail: format!("\"{}\" is not an RFC 3339 time: {e}", sei_io::text::safe(s)),
     })
 }
 

@@ -76,10 +76,88 @@ const EXTREMES: &[&str] = &[
     "true",
 ];
 
+/// A random JSON value: extreme numbers, hostile strings, empty or nested containers.
+fn random_value(rng: &mut ChaCha8Rng, depth: u32) -> serde_json::Value {
+    use serde_json::Value;
+    const STRINGS: &[&str] = &[
+        "",
+        "A,1",
+        "x\nvalid: forged",
+        "\u{1b}[31m",
+        "../../etc/passwd",
+        "kohm",
+        "1e5",
+        "NaN",
+        "gfl",
+        "gfm",
+        "\u{202e}evil",
+    ];
+    match rng.random_range(0..8) {
+        0 => Value::Null,
+        1 => Value::Bool(rng.random()),
+        2 => serde_json::Number::from_f64(
+            [
+                0.0, -0.0, 1e308, -1e308, 5e-324, 1e-100, 1e100, 1.0, -1.0, 1e9,
+            ][rng.random_range(0..10)],
+        )
+        .map_or(Value::Null, Value::Number),
+        3 => Value::from(rng.random::<i64>()),
+        4 => Value::String(STRINGS[rng.random_range(0..STRINGS.len())].into()),
+        5 if depth < 3 => Value::Array(
+            (0..rng.random_range(0..4))
+                .map(|_| random_value(rng, depth + 1))
+                .collect(),
+        ),
+        6 if depth < 3 => Value::Object(
+            (0..rng.random_range(0..3))
+                .map(|k| (format!("k{k}"), random_value(rng, depth + 1)))
+                .collect(),
+        ),
+        _ => Value::Array(Vec::new()),
+    }
+}
+
+/// Replaces (or removes) one random node of a JSON document, keeping the rest valid.
+fn mutate_structure(v: &mut serde_json::Value, rng: &mut ChaCha8Rng) {
+    use serde_json::Value;
+    let descend = rng.random_range(0..4) != 0;
+    match v {
+        Value::Object(m) if !m.is_empty() && descend => {
+            let keys: Vec<String> = m.keys().cloned().collect();
+            let k = &keys[rng.random_range(0..keys.len())];
+            if rng.random_range(0..6) == 0 {
+                m.remove(k);
+            } else if let Some(c) = m.get_mut(k) {
+                mutate_structure(c, rng);
+            }
+        }
+        Value::Array(a) if !a.is_empty() && descend => {
+            let i = rng.random_range(0..a.len());
+            match rng.random_range(0..6) {
+                0 => {
+                    a.remove(i);
+                }
+                1 => {
+                    let c = a[i].clone();
+                    a.push(c);
+                }
+                _ => mutate_structure(&mut a[i], rng),
+            }
+        }
+        _ => *v = random_value(rng, 0),
+    }
+}
+
 /// One random edit of `text`.
 pub fn mutate(text: &str, rng: &mut ChaCha8Rng) -> String {
     let mut b = text.as_bytes().to_vec();
     let n = b.len().max(1);
+    if rng.random_range(0..2) == 0 {
+        if let Ok(mut v) = serde_json::from_str::<serde_json::Value>(text) {
+            mutate_structure(&mut v, rng);
+            return v.to_string();
+        }
+    }
     match rng.random_range(0..8) {
         0 => {
             let i = rng.random_range(0..n);

@@ -34,6 +34,23 @@ pub fn safe(s: &str) -> Cow<'_, str> {
     Cow::Owned(out)
 }
 
+/// Refuses a command line that holds control or text-direction characters in any
+/// argument (tool, argument number and its escaped form in the message): such an argument
+/// is never a meaningful value, and echoed in an error message it would reach the
+/// terminal raw.
+pub fn check_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> Result<(), String> {
+    for (i, a) in args.into_iter().enumerate().skip(1) {
+        let a = a.to_string_lossy();
+        if a.chars().any(is_unsafe) {
+            return Err(format!(
+                "argument {i} (\"{}\") holds a control or text-direction character",
+                safe(&a)
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// [`safe`] for a path.
 pub fn path(p: &std::path::Path) -> String {
     safe(&p.to_string_lossy()).into_owned()

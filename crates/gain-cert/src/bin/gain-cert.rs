@@ -429,6 +429,10 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    if let Err(e) = sei_io::text::check_args(std::env::args_os()) {
+        eprintln!("gain-cert: error: {e}");
+        return sei_io::Exit::Usage.into();
+    }
     sei_numerics::prefer_sequential();
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,

@@ -485,6 +485,10 @@ fn eig(scenario: &Path, at: f64, json: bool) -> Result<Exit, Fail> {
 }
 
 fn main() -> ExitCode {
+    if let Err(e) = sei_io::text::check_args(std::env::args_os()) {
+        eprintln!("grid-sim: error: {e}");
+        return sei_io::Exit::Usage.into();
+    }
     faer::set_global_parallelism(faer::Par::Seq);
     let r = match Cli::parse().cmd {
         Cmd::Run {

@@ -139,7 +139,10 @@ fn now(at: &Option<String>) -> Result<OffsetDateTime> {
     match at {
         Some(s) => sei_cert::certificate::parse_time("--at", s).map_err(|e| Error::Usage {
             flag: "--at".into(),
-            detail: e.to_string(),
+            detail: match e {
+                sei_cert::CertError::Field { detail, .. } => detail,
+                other => other.to_string(),
+            },
         }),
         None => Ok(OffsetDateTime::now_utc()),
     }
@@ -417,6 +420,10 @@ fn run(cli: Cli) -> Result<i32> {
 }
 
 fn main() -> ExitCode {
+    if let Err(e) = sei_io::text::check_args(std::env::args_os()) {
+        eprintln!("sei-design: error: {e}");
+        return sei_io::Exit::Usage.into();
+    }
     match run(Cli::parse()) {
         Ok(code) => ExitCode::from(code as u8),
         Err(e) => {
