@@ -519,7 +519,7 @@ fn size_limit_and_wrong_key_type_are_refused() {
             r#"{"kind":"gfl","lf":1e-3,"rf":0.1,"cf":5e-5,"lc":3.5e-4,"rc":0.03,"kpc":10.5,"kic":16000,"kpp":0.37,"kip":2.14,"p_ref":2500,"q_ref":0,"omega_0":314.16,"v0":311.1,"kxx":1}"#,
             "unknown field `kxx`",
         ),
-        (r#"{"kind":"pv"}"#, "unknown variant `pv`"),
+        (r#"{"kind":"pv"}"#, "kind: \"pv\" is not \"gfm\" or \"gfl\""),
     ] {
         let f = dir.path().join("ibr.json");
         std::fs::write(&f, body).unwrap();

@@ -119,7 +119,7 @@ fn cli_probe_gain() {
             ibr("gfm-kiv78").to_str().unwrap(),
             &format!("{flag}={value}"),
         ]);
-        assert_eq!(o.status.code(), Some(3), "{flag}={value}");
+        assert_eq!(o.status.code(), Some(2), "{flag}={value}: a usage error");
         assert!(String::from_utf8_lossy(&o.stderr).contains(field));
     }
     let dir = common::specs().join("validate/two-ibr");
