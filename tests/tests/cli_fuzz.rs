@@ -52,7 +52,10 @@ fn words(dir: &Path, root: &Path) -> Vec<String> {
 }
 
 /// Each tool's subcommands and the flags each takes (a wrong flag now and then as well).
-const FLAGS: &[(&str, &[(&str, &[&str])])] = &[
+/// A subcommand and its flags.
+type Sub = (&'static str, &'static [&'static str]);
+
+const FLAGS: &[(&str, &[Sub])] = &[
     (
         "gain-cert",
         &[
