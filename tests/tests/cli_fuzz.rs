@@ -131,7 +131,7 @@ const FLAGS: &[(&str, &[Sub])] = &[
                     "--max-memory",
                 ],
             ),
-            ("validate", &["--out", "--now", "--json", "--force"]),
+            ("validate", &["--out", "--at", "--json", "--force"]),
             (
                 "reproduce",
                 &["--out", "--output-step", "--mode", "--force"],

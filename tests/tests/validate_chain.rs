@@ -201,13 +201,13 @@ fn validate_passes_the_sei_system_and_names_every_failure() {
             serde_json::json!({}),
         ),
     );
-    let (code, out, _) = validate(&expired, &["--now", "2026-12-14T00:00:00Z"]);
+    let (code, out, _) = validate(&expired, &["--at", "2026-12-14T00:00:00Z"]);
     assert_eq!(code, 1, "{out}"); // the design was made from the long-lived certificate
     assert!(
         failed_checks(&out).iter().all(|l| l.contains("design")),
         "{out}"
     );
-    let (code, out, _) = validate(&expired, &["--now", "2030-01-01T00:00:00Z"]);
+    let (code, out, _) = validate(&expired, &["--at", "2030-01-01"]);
     assert_eq!(code, 1);
     assert!(
         failed_checks(&out)

@@ -163,6 +163,24 @@ pub fn parse_time(field: &str, s: &str) -> Result<OffsetDateTime, CertError> {
     })
 }
 
+/// Parses a time given on a command line: `YYYY-MM-DD` (00:00:00 UTC of that day) or
+/// RFC 3339. The one convention of every `--at`, `--expires` and `--issued-at` flag.
+pub fn parse_when(flag: &str, s: &str) -> Result<OffsetDateTime, CertError> {
+    if let Ok(t) = OffsetDateTime::parse(s, &Rfc3339) {
+        return Ok(t);
+    }
+    let fmt = time::macros::format_description!("[year]-[month]-[day]");
+    time::Date::parse(s, &fmt)
+        .map(|d| d.midnight().assume_utc())
+        .map_err(|_| CertError::Field {
+            field: flag.into(),
+            detail: format!(
+                "\"{}\" is neither YYYY-MM-DD nor an RFC 3339 time (2030-01-01T12:00:00Z)",
+                sei_io::text::safe(s)
+            ),
+        })
+}
+
 /// Formats a time as RFC 3339 in UTC, whole seconds.
 pub fn format_time(t: OffsetDateTime) -> String {
     let t = t

@@ -237,7 +237,11 @@ pub fn newton(
         let step = jm.partial_piv_lu().solve(&rhs);
         let step: Vec<f64> = (0..n).map(|a| step[(a, 0)]).collect();
         if step.iter().any(|v| !v.is_finite()) {
-            return Err(format!("{what}: singular Jacobian"));
+            return Err(format!(
+                "{what}: no operating point: the equations are singular at iteration {iterations} \
+                 (an impossible operating point, e.g. a load no inverter can supply, a bus cut off \
+                 from every grid-forming inverter, or set-points that contradict each other)"
+            ));
         }
         let r0 = norm(&r);
         let mut t = 1.0;

@@ -33,6 +33,9 @@ enum Cmd {
         /// Manufacturer (issuer) name; letters, digits, '.', '_' and '-'.
         #[arg(long)]
         name: String,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Build the small-signal model Δi_odq → Δv_odq of an IBR parameter file.
     #[command(allow_negative_numbers = true)]
@@ -43,6 +46,9 @@ enum Cmd {
         /// The model file to write (secret, mode 0600; it may not exist).
         #[arg(long)]
         out: PathBuf,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Compute the certified γ bracket of a model file (private analysis).
     #[command(allow_negative_numbers = true)]
@@ -94,6 +100,9 @@ enum Cmd {
         /// Replace an existing certificate at --out (never a secret, never an input).
         #[arg(long)]
         force: bool,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Verify a certificate against a public key (exit 0) or say why it is refused (exit 1).
     #[command(allow_negative_numbers = true)]
@@ -152,24 +161,28 @@ enum Cmd {
         /// The issuer's public key file.
         #[arg(long = "pub")]
         pubkey: PathBuf,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
     },
 }
 
 fn parse_when(flag: &str, s: &str) -> Result<OffsetDateTime> {
-    let usage = |d: String| Error::Usage {
-        flag: flag.into(),
-        detail: d,
-    };
-    if let Ok(t) = sei_cert::certificate::parse_time(flag, s) {
-        return Ok(t);
-    }
-    let fmt = time::macros::format_description!("[year]-[month]-[day]");
-    let d = time::Date::parse(s, &fmt).map_err(|_| {
-        usage(format!(
-            "\"{s}\" is neither YYYY-MM-DD nor an RFC 3339 time"
-        ))
-    })?;
-    Ok(d.midnight().assume_utc())
+    sei_cert::certificate::parse_when(flag, s).map_err(|e| match e {
+        sei_cert::CertError::Field { field, detail } => Error::Usage {
+            flag: field,
+            detail,
+        },
+        other => Error::Usage {
+            flag: flag.into(),
+            detail: other.to_string(),
+        },
+    })
+}
+
+/// Prints a JSON value.
+fn print_json(v: &serde_json::Value) {
+    sei_io::outln!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
 }
 
 /// Prints one JSON object for a single model, an array for a product line.
@@ -183,7 +196,7 @@ fn print_one_or_many<T: serde::Serialize>(items: &[T]) {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
-        Cmd::Keygen { out, name } => {
+        Cmd::Keygen { out, name, json } => {
             if !sei_cert::keys::valid_name(&name) {
                 return Err(Error::Usage {
                     flag: "--name".into(),
@@ -214,11 +227,22 @@ fn run(cli: Cli) -> Result<()> {
                 key.to_file_text().as_bytes(),
                 key.public().to_file_text().as_bytes(),
             ])?;
-            sei_io::outln!("secret key: {} (mode 0600, keep it private)", kp.display());
-            sei_io::outln!("public key: {}", pp.display());
-            sei_io::outln!("key id:     {}", key.key_id());
+            if json {
+                print_json(&serde_json::json!({
+                    "secret_key": kp.display().to_string(),
+                    "public_key": pp.display().to_string(),
+                    "key_id": key.key_id(),
+                }));
+            } else {
+                sei_io::outln!(
+                    "secret key: {} (mode 0600, keep it private)",
+                    safe_path(&kp)
+                );
+                sei_io::outln!("public key: {}", safe_path(&pp));
+                sei_io::outln!("key id:     {}", key.key_id());
+            }
         }
-        Cmd::Model { ibr, out } => {
+        Cmd::Model { ibr, out, json } => {
             let plan = Plan::new(false).input(&ibr).output(&out, Kind::Secret);
             plan.check()?;
             let p = io::read_ibr(&ibr)?;
@@ -235,11 +259,18 @@ fn run(cli: Cli) -> Result<()> {
             plan.publish(&[
                 (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),
             ])?;
-            sei_io::outln!(
-                "wrote {} ({} states, private: it is the manufacturer's model)",
-                out.display(),
-                sys.nstates()
-            );
+            if json {
+                print_json(&serde_json::json!({
+                    "model": out.display().to_string(),
+                    "states": sys.nstates(),
+                }));
+            } else {
+                sei_io::outln!(
+                    "wrote {} ({} states, secret: it is the manufacturer's model)",
+                    safe_path(&out),
+                    sys.nstates()
+                );
+            }
         }
         Cmd::Gain {
             model,
@@ -272,6 +303,7 @@ fn run(cli: Cli) -> Result<()> {
             tol,
             max_states,
             force,
+            json,
         } => {
             gain::check_tol(tol)?;
             let opening = opening.unwrap_or_else(|| out.with_extension("opening.json"));
@@ -299,6 +331,14 @@ fn run(cli: Cli) -> Result<()> {
             let issued = issue::certify(&model, &models, &sk, &o)?;
             // The certificate and its opening are published together or not at all.
             plan.publish(&[issued.certificate.as_bytes(), issued.opening.as_bytes()])?;
+            if json {
+                print_json(&serde_json::json!({
+                    "certificate": out.display().to_string(),
+                    "opening": opening.display().to_string(),
+                    "gamma": issued.payload.gamma,
+                }));
+                return Ok(());
+            }
             sei_io::outln!(
                 "certificate: {} (gamma = {} ohm)",
                 safe_path(&out),
@@ -408,13 +448,18 @@ fn run(cli: Cli) -> Result<()> {
             opening,
             model,
             pubkey,
+            json,
         } => {
             let key = io::read_public_key(&pubkey)?;
             let v = check::verify_file(&cert, &[key], OffsetDateTime::now_utc())?;
             let models = io::read_models(&model, usize::MAX)?;
             let text = io::read_text(&opening)?;
             if issue::audit(&opening, &text, &v.payload, &models)? {
-                sei_io::outln!("the opening and the model match the certificate's commitment");
+                if json {
+                    print_json(&serde_json::json!({"matches": true}));
+                } else {
+                    sei_io::outln!("the opening and the model match the certificate's commitment");
+                }
             } else {
                 return Err(Error::Refused {
                     path: cert,

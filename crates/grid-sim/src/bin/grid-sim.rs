@@ -122,9 +122,9 @@ enum Cmd {
         /// Print the JSON report instead of the summary.
         #[arg(long)]
         json: bool,
-        /// Check certificate validity at this time (RFC 3339) instead of now.
-        #[arg(long)]
-        now: Option<String>,
+        /// Check certificate validity at this time instead of now (YYYY-MM-DD or RFC 3339).
+        #[arg(long, alias = "now")]
+        at: Option<String>,
     },
     /// Eigenvalues of the linearisation at the equilibrium of the topology in force at time T.
     #[command(allow_negative_numbers = true)]
@@ -552,8 +552,8 @@ fn main() -> ExitCode {
             out,
             force,
             json,
-            now,
-        } => validate(&manifest, out.as_deref(), force, json, now.as_deref()),
+            at,
+        } => validate(&manifest, out.as_deref(), force, json, at.as_deref()),
         Cmd::Eig { scenario, at, json } => eig(&scenario, at, json),
     };
     match r {
@@ -660,7 +660,7 @@ fn validate(
 ) -> Result<Exit, Fail> {
     let now = match now {
         None => time::OffsetDateTime::now_utc(),
-        Some(s) => sei_cert::certificate::parse_time("--now", s).map_err(Fail::usage)?,
+        Some(s) => sei_cert::certificate::parse_when("--at", s).map_err(Fail::usage)?,
     };
     let staged = out
         .map(|d| StagedDir::new(d, force, "report.json", &[manifest]).map_err(Fail::output))

@@ -31,7 +31,7 @@ struct Trust {
     /// A trusted public key file (repeatable).
     #[arg(long = "pub")]
     pubs: Vec<PathBuf>,
-    /// Verify as of this time (RFC 3339) instead of now.
+    /// Verify as of this time instead of now (YYYY-MM-DD or RFC 3339).
     #[arg(long)]
     at: Option<String>,
 }
@@ -137,7 +137,7 @@ enum Cmd {
 
 fn now(at: &Option<String>) -> Result<OffsetDateTime> {
     match at {
-        Some(s) => sei_cert::certificate::parse_time("--at", s).map_err(|e| Error::Usage {
+        Some(s) => sei_cert::certificate::parse_when("--at", s).map_err(|e| Error::Usage {
             flag: "--at".into(),
             detail: match e {
                 sei_cert::CertError::Field { detail, .. } => detail,
