@@ -464,6 +464,14 @@ fn design_check(df: &sei_design::design_file::DesignFile, gamma: f64, sha: &str)
 /// run (d-q or EMT).
 fn scenario_check(path: &Path, mode: SimMode, max_growth: f64) -> Result<(bool, String), String> {
     let sys = crate::load(path)?;
+    let output_step = crate::sim::SimOptions::for_system(&sys).output_step;
+    let emt_step = match mode {
+        SimMode::Dq => None,
+        _ => Some(1.0 / (20.0 * crate::emt::carrier(&sys)?)),
+    };
+    crate::budget::Budget::default()
+        .check(&crate::budget::estimate(&sys, output_step, emt_step))
+        .map_err(|e| format!("refused before it ran: {e}"))?;
     let (s, failure) = match mode {
         SimMode::Dq => {
             let tr =

@@ -180,6 +180,21 @@ fn parse_when(flag: &str, s: &str) -> Result<OffsetDateTime> {
     })
 }
 
+/// On a terminal, says how long the γ of large models will take.
+fn announce(models: &[sei_numerics::model_file::NamedModel]) {
+    let n: usize = models.iter().map(|m| m.sys.nstates()).max().unwrap_or(0);
+    if n >= 300 && std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        let secs: f64 = models
+            .iter()
+            .map(|m| io::seconds_for(m.sys.nstates()))
+            .sum();
+        eprintln!(
+            "computing gamma of {} model(s), up to {n} states: about {secs:.0} s",
+            models.len()
+        );
+    }
+}
+
 /// Prints a JSON value.
 fn print_json(v: &serde_json::Value) {
     sei_io::outln!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
@@ -280,6 +295,7 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             gain::check_tol(tol)?;
             let models = io::read_models(&model, max_states)?;
+            announce(&models);
             let reports: Vec<_> = gain::analyse_all(&model, &models, tol)?
                 .into_iter()
                 .map(|(_, r)| r)
@@ -315,6 +331,7 @@ fn run(cli: Cli) -> Result<()> {
                 .output(&opening, Kind::Secret);
             plan.check()?;
             let models = io::read_models(&model, max_states)?;
+            announce(&models);
             let sk = io::read_secret_key(&key)?;
             let issued_at = match issued_at {
                 Some(s) => parse_when("--issued-at", &s)?,
