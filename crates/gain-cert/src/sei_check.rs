@@ -7,10 +7,10 @@
 //! re-evaluated with the model's own γ and reported too (they are sufficient, not necessary).
 
 use crate::error::{Error, Result};
-use sei_design::constraints::{check, Check};
-use sei_design::design_file::DesignFile;
 use sei_numerics::model_file::NamedModel;
 use sei_numerics::{hinf_norm, ofp_index, HinfOptions, NumericsError, OfpOptions};
+use sei_protocol::design_file::DesignFile;
+use sei_protocol::lemma2::{check, Check};
 use serde::Serialize;
 use std::path::Path;
 

@@ -16,46 +16,16 @@
 //!
 //! Without a target, σ defaults to the σ of the least-effort design over all σ > 0.
 
-use crate::constraints::sigma;
 use crate::effort::effort;
-use serde::{Deserialize, Serialize};
+use sei_protocol::lemma2::sigma;
+use serde::Serialize;
 
 /// The paper rule's relative excess of β over 1/(2σ).
 pub const PAPER_BETA_EXCESS: f64 = 0.003;
 /// Default relative margin on both constraints.
 pub const DEFAULT_MARGIN: f64 = 0.05;
 
-/// How α, β, κ are chosen.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum Objective {
-    /// The seed's rule (β ≈ 1/(2σ), κ at the 5%-margin limit).
-    Paper,
-    /// The least SEI effort that meets σ.
-    MinEffort,
-}
-
-impl Objective {
-    /// Name as written in files.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Objective::Paper => "paper",
-            Objective::MinEffort => "min-effort",
-        }
-    }
-}
-
-/// A design's numbers.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
-pub struct Params {
-    pub alpha: f64,
-    pub beta: f64,
-    pub kappa: f64,
-    /// σ = ½(1/β + α/κ).
-    pub sigma: f64,
-    /// The SEI effort of [`crate::effort`].
-    pub effort: f64,
-}
+pub use sei_protocol::design_file::{Objective, Params};
 
 /// Why no design could be made.
 #[derive(Debug, thiserror::Error, PartialEq)]

@@ -2,18 +2,18 @@
 //!
 //! | module | concept |
 //! |---|---|
-//! | [`constraints`] | Lemma 2: β ≥ κγ > 0, κ > αβ > 0 and σ = ½(1/β + α/κ) |
+//! | [`constraints`] | Lemma 2 (declared in `sei-protocol`, which `gain-cert` shares) |
 //! | [`effort`] | the SEI effort measure |
 //! | [`design`] | choosing α, β, κ: the paper's rule and least effort; the σ–effort trade-off |
 //! | [`network`] | Theorem 1's network passivity index λ_Rmin/λ_Cmax |
 //! | [`trust`] | certificate verification against trusted keys, provenance |
-//! | [`design_file`] | the design file `grid-sim` and `gain-cert check-sei` read |
+//! | [`design_file`] | the design file `grid-sim` and `gain-cert check-sei` read (declared in `sei-protocol`) |
 //! | [`fleet`] | designing a whole microgrid in one call |
 //! | [`plot`] | the trade-off as SVG |
 
-pub mod constraints;
+pub use sei_protocol::design_file;
+pub use sei_protocol::lemma2 as constraints;
 pub mod design;
-pub mod design_file;
 pub mod effort;
 pub mod error;
 pub mod fleet;

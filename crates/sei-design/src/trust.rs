@@ -3,27 +3,10 @@
 use crate::error::{Error, Result};
 use sei_cert::certificate::Verified;
 use sei_cert::PublicKey;
-use serde::{Deserialize, Serialize};
 use std::path::Path;
 use time::OffsetDateTime;
 
-/// Where a design came from: enough to find and re-verify the certificate.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Provenance {
-    /// The certificate's file name as given.
-    pub file: String,
-    /// SHA-256 of the certificate file's bytes, hex.
-    pub sha256: String,
-    /// Issuer (manufacturer) name.
-    pub issuer: String,
-    /// Key id of the signing key.
-    pub key_id: String,
-    /// Product label.
-    pub product: String,
-    /// γ exactly as certified (decimal string, ohms).
-    pub gamma: String,
-}
+pub use sei_protocol::design_file::Provenance;
 
 /// A verified certificate and its provenance.
 pub struct Trusted {

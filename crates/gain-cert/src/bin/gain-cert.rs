@@ -417,7 +417,7 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let models = io::read_models(&model, DEFAULT_MAX_STATES)?;
             let text = io::read_text(&design)?;
-            let d = sei_design::design_file::DesignFile::parse(&text).map_err(|detail| {
+            let d = sei_protocol::design_file::DesignFile::parse(&text).map_err(|detail| {
                 Error::Input {
                     path: design.clone(),
                     detail,

@@ -1,9 +1,62 @@
-//! The design file (`sei-design/1`) that `grid-sim` and `gain-cert check-sei` read.
+//! The design file (`sei-design/1`) that `sei-design` writes and `grid-sim` and
+//! `gain-cert check-sei` read.
 
-use crate::constraints::Check;
-use crate::design::{Objective, Params};
-use crate::trust::Provenance;
+use crate::lemma2::Check;
 use serde::{Deserialize, Serialize};
+
+/// How α, β, κ were chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// The seed's rule (β ≈ 1/(2σ), κ at the 5%-margin limit).
+    Paper,
+    /// The least SEI effort that meets σ.
+    MinEffort,
+}
+
+impl Objective {
+    /// Name as written in files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Objective::Paper => "paper",
+            Objective::MinEffort => "min-effort",
+        }
+    }
+}
+
+/// A design's numbers.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Params {
+    /// SEI shunt gain α (S).
+    pub alpha: f64,
+    /// SEI series gain β (Ω).
+    pub beta: f64,
+    /// SEI voltage gain κ.
+    pub kappa: f64,
+    /// σ = ½(1/β + α/κ).
+    pub sigma: f64,
+    /// The SEI effort (`sei-design`'s `effort` module).
+    pub effort: f64,
+}
+
+/// Where a design came from: enough to find and re-verify the certificate.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// The certificate's file name as given.
+    pub file: String,
+    /// SHA-256 of the certificate file's bytes, hex.
+    pub sha256: String,
+    /// Issuer (manufacturer) name.
+    pub issuer: String,
+    /// Key id of the signing key.
+    pub key_id: String,
+    /// Product label.
+    pub product: String,
+    /// γ exactly as certified (decimal string, ohms).
+    pub gamma: String,
+}
 
 /// The format tag.
 pub const FORMAT: &str = "sei-design/1";
@@ -59,7 +112,7 @@ impl DesignFile {
             effort: p.effort,
             objective,
             margin,
-            constraints: crate::constraints::check(gamma, p.alpha, p.beta, p.kappa),
+            constraints: crate::lemma2::check(gamma, p.alpha, p.beta, p.kappa),
             certificate,
         }
     }
