@@ -351,7 +351,9 @@ fn envelope(sys: &System, table: &Table, k: usize, ta: f64, tb: f64) -> Envelope
     let mags = current_magnitude(sys, table, k);
     let samples = || table.t.iter().copied().zip(mags.iter().copied());
     let mut windows: Vec<(f64, f64)> = Vec::new();
-    let nw = ((tb - ta) / WINDOW).floor() as usize;
+    // Whole windows in the stage; the 1e-9 guards the quotient against rounding below an
+    // integer (0.6 / 0.05 = 11.999999999999998 would drop the last window).
+    let nw = ((tb - ta) / WINDOW + 1e-9).floor() as usize;
     for w in 0..nw {
         let (wa, wb) = (ta + w as f64 * WINDOW, ta + (w + 1) as f64 * WINDOW);
         let vals: Vec<f64> = samples()
