@@ -5,8 +5,9 @@ use crate::model::{IbrModel, SeiRef, System, Topology};
 use crate::sim::{boundaries, Trace};
 use serde::Serialize;
 
-/// Values of the columns of [`header`] at state x in topology `topo`: per IBR its terminal
-/// current into the IBR `i_od, i_oq` (grid side of the SEI, own frame), terminal voltage
+/// Values of the columns of [`header`] at state x in topology `topo`: per IBR the current at
+/// its connection to the bus `i_od, i_oq` (own frame; with an SEI, on the grid side of it,
+/// which differs from the IBR's own terminal current by the shunt source's αΔv), terminal voltage
 /// `v_od, v_oq`, `P, Q` (the filtered measurements of a GFM; the instantaneous values of a
 /// GFL) and `omega`; then every line's current.
 pub fn signals_in(sys: &System, topo: &Topology, x: &[f64]) -> Vec<f64> {
