@@ -628,6 +628,52 @@ pub fn detailed<S: Scalar>(
     );
 }
 
+/// The inverter block in the EMT time scale, as the seed's small-signal port model sees it
+/// (Appendices `app: GFM_IBR`, `app: GFL_IBR`): [`detailed`] with the slow controller states
+/// (δ and the power filters of a GFM, the PLL of a GFL) frozen at their values in `x` and
+/// the frequency of the controllers and the filter held at `omega`. The slow states'
+/// derivatives are written as 0. Linearised by forward-mode AD, it gives the model that
+/// `gain-cert` certifies (`sei_ibr::linear_model`); `tests/linearisation.rs` checks the two
+/// agree entry by entry.
+pub fn fast_block<S: Scalar>(
+    model: &IbrModel,
+    v_dc: f64,
+    x: &[S],
+    i_out: [S; 2],
+    omega: f64,
+    d: &mut [S],
+) {
+    let nc = n_control(model);
+    let il = [x[nc], x[nc + 1]];
+    let vo = [x[nc + 2], x[nc + 3]];
+    let mut cmd = control(model, &x[..nc], il, vo, i_out, S::c(omega), &mut d[..nc]);
+    for di in d.iter_mut().take(slow_states(model)) {
+        *di = S::c(0.0);
+    }
+    cmd.v_i = bridge_limit(cmd.v_i, v_dc);
+    let (lf, rf, cf) = filter(model);
+    lc_filter(
+        lf,
+        rf,
+        cf,
+        S::c(omega),
+        il,
+        vo,
+        cmd.v_i,
+        i_out,
+        &mut d[nc..nc + 4],
+    );
+}
+
+/// Number of leading controller states that the EMT-time-scale model freezes: δ, P, Q of a
+/// GFM; δ, η (the PLL) of a GFL.
+pub fn slow_states(model: &IbrModel) -> usize {
+    match model {
+        IbrModel::Gfm(_) => 3,
+        IbrModel::Gfl(_) => 2,
+    }
+}
+
 /// Droop-only grid-forming inverter: δ, P, Q with every faster state at steady state.
 fn droop<S: Scalar>(p: &GfmParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
     let (p_inst, q_inst) = pq(t);
