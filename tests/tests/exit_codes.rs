@@ -99,7 +99,7 @@ fn every_documented_example_exits_with_its_code() {
 /// JUnit XML is well-formed for any text a manifest or a certificate can carry.
 #[test]
 fn junit_reports_are_well_formed_xml_for_any_name() {
-    let nasty = "A,1 <x> & \"q\" 'a' \u{0}\u{1b}[31m\u{7f}\u{202e}\n]]>";
+    let nasty = "A,1 <x> & \"q\" 'a' \u{0}\u{1b}[31m\u{7f}\u{202e}\u{ffff}\u{fffe}\n]]>";
     let r = grid_sim::validate::Report {
         manifest: nasty.into(),
         passed: false,

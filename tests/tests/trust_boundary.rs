@@ -1035,3 +1035,299 @@ fn f14_the_secret_files_of_the_readme_are_git_ignored() {
         .expect("the README puts the binaries on PATH");
     assert!(path < readme.find("gain-cert keygen").unwrap());
 }
+
+// Found by an adversarial review after the fixes above; each failed before its fix.
+
+#[test]
+fn r01_names_cannot_write_outside_the_run_directory() {
+    let d = tempfile::tempdir().unwrap();
+    for name in ["../../evil", "/tmp/pwn", "a\u{202e}b", ".hidden"] {
+        let text = std::fs::read_to_string(spec("scenarios/two-ibr.json"))
+            .unwrap()
+            .replace("\"IBR1\"", &serde_json::to_string(name).unwrap())
+            .replace("\"../", &format!("\"{}/", root().join("specs").display()));
+        let f = d.path().join("sc.json");
+        std::fs::write(&f, text).unwrap();
+        let (code, _, err) = run("grid-sim", &["run", s(&f), "--out", s(&d.path().join("o"))]);
+        assert_eq!(code, 3, "{name}: {err}");
+        assert!(err.contains("ibrs[0].name"), "{err}");
+    }
+    assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
+}
+
+#[test]
+fn r02_outputs_cannot_replace_trusted_keys_or_delete_inputs() {
+    let m = Maker::new();
+    let pubk = bytes(&m.pubkey());
+    let (code, _, err) = run(
+        "sei-design",
+        &[
+            "design",
+            "--cert",
+            s(&m.p("c.json")),
+            "--trust",
+            s(&m.p("keys")),
+            "--out",
+            s(&m.pubkey()),
+            "--force",
+        ],
+    );
+    assert_eq!(code, 5, "{err}");
+    assert_eq!(bytes(&m.pubkey()), pubk);
+    // A crafted report.json listing the manifest's own inputs.
+    let dir = m.p("gate");
+    std::fs::create_dir(&dir).unwrap();
+    std::fs::copy(m.p("c.json"), dir.join("c.json")).unwrap();
+    std::fs::copy(m.pubkey(), dir.join("acme.pub")).unwrap();
+    std::fs::write(
+        dir.join("v.json"),
+        r#"{"trusted_keys":["acme.pub"],"certificates":[{"name":"A","file":"c.json"}]}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("report.json"),
+        r#"{"files":["c.json","acme.pub","v.json"]}"#,
+    )
+    .unwrap();
+    let (code, _, err) = run(
+        "grid-sim",
+        &[
+            "validate",
+            s(&dir.join("v.json")),
+            "--out",
+            s(&dir),
+            "--force",
+            "--at",
+            "2026-06-01",
+        ],
+    );
+    assert_eq!(code, 5, "{err}");
+    assert!(
+        dir.join("c.json").exists() && dir.join("acme.pub").exists() && dir.join("v.json").exists()
+    );
+    // A refused --out-dir leaves no directory behind.
+    let od = m.p("designs");
+    let (code, _, _) = run(
+        "sei-design",
+        &[
+            "design",
+            "--cert",
+            s(&m.p("c.json")),
+            "--cert",
+            s(&m.p("c.json")),
+            "--pub",
+            s(&m.pubkey()),
+            "--out-dir",
+            s(&od),
+        ],
+    );
+    assert_eq!(code, 5);
+    assert!(!od.exists());
+    // `--out .` is refused before any work.
+    let (code, _, err) = run(
+        "grid-sim",
+        &[
+            "run",
+            &spec("scenarios/two-ibr.json"),
+            "--out",
+            ".",
+            "--force",
+        ],
+    );
+    assert_eq!(code, 5, "{err}");
+}
+
+#[test]
+fn r03_two_trusted_keys_of_one_name_are_refused() {
+    let m = Maker::new();
+    ok(
+        "gain-cert",
+        &["keygen", "--out", s(&m.p("evil")), "--name", "acme"],
+    );
+    std::fs::create_dir(m.p("trust")).unwrap();
+    std::fs::copy(m.pubkey(), m.p("trust/acme.pub")).unwrap();
+    std::fs::copy(m.p("evil/acme.pub"), m.p("trust/evil.pub")).unwrap();
+    let (code, _, err) = run(
+        "gain-cert",
+        &[
+            "verify",
+            "--cert",
+            s(&m.p("c.json")),
+            "--trust",
+            s(&m.p("trust")),
+        ],
+    );
+    assert_eq!(code, 3, "{err}");
+    let (code, _, err) = run(
+        "gain-cert",
+        &[
+            "verify",
+            "--cert",
+            s(&m.p("c.json")),
+            "--pub",
+            s(&m.pubkey()),
+            "--pub",
+            s(&m.p("evil/acme.pub")),
+        ],
+    );
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("two different trusted keys"), "{err}");
+}
+
+#[test]
+fn r04_extreme_times_rates_and_special_files_end_cleanly() {
+    let m = Maker::new();
+    let (code, _, err) = run(
+        "gain-cert",
+        &[
+            "verify",
+            "--cert",
+            s(&m.p("c.json")),
+            "--pub",
+            s(&m.pubkey()),
+            "--at",
+            "9999-12-31T23:59:59Z",
+        ],
+    );
+    assert!(code == 0 || code == 1, "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    let (code, err) = run_within(
+        "gain-cert",
+        &["verify", "--cert", "/dev/zero", "--pub", s(&m.pubkey())],
+        Duration::from_secs(20),
+    );
+    assert_eq!(code, 3, "{err}");
+    let (code, err) = run_within(
+        "grid-sim",
+        &[
+            "probe-gain",
+            &spec("ibr/gfm-pogaku.json"),
+            "--set",
+            "omega_c=1e-300",
+            "--points",
+            "3",
+        ],
+        Duration::from_secs(20),
+    );
+    assert_eq!(code, 6, "{err}");
+    let mut sc: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(spec("scenarios/two-ibr-noise-30db.json")).unwrap(),
+    )
+    .unwrap();
+    let text = sc.to_string();
+    assert!(text.contains("rate_hz"), "the noise scenario has a rate");
+    for ibr in sc["ibrs"].as_array_mut().unwrap() {
+        if let Some(n) = ibr.pointer_mut("/sei/noise/rate_hz") {
+            *n = 1e300.into();
+        }
+    }
+    let f = m.write(
+        "noise.json",
+        &sc.to_string()
+            .replace("\"../", &format!("\"{}/", root().join("specs").display())),
+    );
+    let (code, err) = run_within(
+        "grid-sim",
+        &["run", s(&f), "--out", s(&m.p("n"))],
+        Duration::from_secs(20),
+    );
+    assert_eq!(code, 3, "{err}");
+}
+
+#[test]
+fn r05_signed_fields_have_one_spelling() {
+    let m = Maker::new();
+    let key =
+        sei_cert::SecretKey::from_file_text(&std::fs::read_to_string(m.key()).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(m.p("c.json")).unwrap()).unwrap();
+    let mut cases: Vec<(&str, serde_json::Value)> = Vec::new();
+    let mut p = v["payload"].clone();
+    p["expires_at"] = serde_json::Value::Null;
+    cases.push(("expires_at", p));
+    let mut p = v["payload"].clone();
+    p["gamma"] = "0004.5".into();
+    cases.push(("gamma", p));
+    let mut p = v["payload"].clone();
+    p["method"]["rel_tol"] = "+1e-3".into();
+    cases.push(("rel_tol", p));
+    let mut p = v["payload"].clone();
+    p["issued_at"] = "2026-01-01t00:00:00z".into();
+    cases.push(("issued_at", p));
+    let mut p = v["payload"].clone();
+    p["product"] = "\u{200b}".into();
+    cases.push(("product", p));
+    for (field, payload) in cases {
+        // Sign the raw payload as given (the library's Payload type cannot hold some of them).
+        let canon = sei_cert::jcs::canonicalize(&payload).unwrap();
+        let mut msg = sei_cert::certificate::SIGNING_PREFIX.to_vec();
+        msg.extend_from_slice(&canon);
+        let sig = key.sign(&msg);
+        use base64::Engine;
+        let file = serde_json::json!({"payload": payload, "signature": {"alg": "ed25519", "key_id": key.key_id(), "value": base64::engine::general_purpose::STANDARD.encode(sig.to_bytes())}});
+        let f = m.write("x.json", &file.to_string());
+        let (code, _, err) = run(
+            "gain-cert",
+            &[
+                "verify",
+                "--cert",
+                s(&f),
+                "--pub",
+                s(&m.pubkey()),
+                "--at",
+                "2026-06-01",
+            ],
+        );
+        assert_eq!(code, 1, "{field}: {err}");
+        assert!(
+            err.contains(field) || err.contains("gamma"),
+            "{field}: {err}"
+        );
+    }
+}
+
+#[test]
+fn r06_values_from_the_command_line_are_usage_errors() {
+    let m = Maker::new();
+    for sigma in ["nan", "inf", "-0", "0"] {
+        let (code, _, err) = run(
+            "sei-design",
+            &[
+                "design",
+                "--cert",
+                s(&m.p("c.json")),
+                "--pub",
+                s(&m.pubkey()),
+                "--sigma",
+                sigma,
+                "--out",
+                s(&m.p("d.json")),
+            ],
+        );
+        assert_eq!(code, 2, "{sigma}: {err}");
+    }
+    let (code, _, err) = run(
+        "grid-sim",
+        &[
+            "probe-gain",
+            &spec("ibr/gfm-pogaku.json"),
+            "--set",
+            "kiv=400",
+            "--set",
+            "kiv=500",
+        ],
+    );
+    assert_eq!(code, 2, "{err}");
+    // Names from a model file are escaped when printed.
+    let f = m.write(
+        "pl.json",
+        r#"[{"name":"evil\u001b[2J\u202e\nfake","a":[[-1.0]],"b":[[1.0]],"c":[[1.0]]}]"#,
+    );
+    let out = ok("gain-cert", &["gain", "--model", s(&f)]);
+    assert!(
+        !out.contains('\u{1b}') && !out.contains('\u{202e}'),
+        "{out}"
+    );
+    let out = ok("gain-cert", &["gain", "--model", s(&f), "--json"]);
+    assert!(!out.contains('\u{202e}'), "{out}");
+}

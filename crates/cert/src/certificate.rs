@@ -271,13 +271,19 @@ pub fn verify(text: &str, trusted: &[PublicKey], now: OffsetDateTime) -> Result<
     if format != FORMAT {
         return Err(Refusal::UnsupportedFormat(format.to_string()));
     }
+    if file.payload.get("expires_at").is_some_and(Value::is_null) {
+        return Err(Refusal::Malformed(
+            "payload.expires_at: null; a certificate without expiry omits the member".into(),
+        ));
+    }
     let payload: Payload = serde_json::from_value(file.payload)
         .map_err(|e| Refusal::Malformed(format!("payload: {e}")))?;
     check_signed_fields(&payload, signer)?;
     let gamma: f64 = parse_gamma(&payload.gamma)?;
     let issued = parse_time("payload.issued_at", &payload.issued_at)
         .map_err(|e| Refusal::Malformed(e.to_string()))?;
-    if issued > now + time::Duration::minutes(5) {
+    let skew = now.checked_add(time::Duration::minutes(5)).unwrap_or(now);
+    if issued > skew {
         return Err(Refusal::NotYetValid(payload.issued_at.clone()));
     }
     if let Some(exp) = &payload.expires_at {
@@ -306,7 +312,8 @@ fn parse_gamma(s: &str) -> Result<f64, Refusal> {
         && s.chars().all(|c| c.is_ascii_digit() || c == '.')
         && s.matches('.').count() <= 1
         && !s.starts_with('.')
-        && !s.ends_with('.');
+        && !s.ends_with('.')
+        && !(s.starts_with('0') && !s.starts_with("0.") && s != "0");
     let g: f64 = s
         .parse()
         .ok()
@@ -336,8 +343,24 @@ fn check_signed_fields(p: &Payload, signer: &PublicKey) -> Result<(), Refusal> {
             key_name: signer.name.clone(),
         });
     }
-    if p.product.trim().is_empty() {
-        return Err(Refusal::Malformed("payload.product: is empty".into()));
+    if !p.product.chars().any(char::is_alphanumeric) {
+        return Err(Refusal::Malformed(
+            "payload.product: holds no letter or digit".into(),
+        ));
+    }
+    for (field, t) in [
+        ("issued_at", Some(&p.issued_at)),
+        ("expires_at", p.expires_at.as_ref()),
+    ] {
+        if let Some(t) = t {
+            let canonical = OffsetDateTime::parse(t, &Rfc3339).map(format_time);
+            if canonical.as_deref() != Ok(t.as_str()) {
+                return Err(Refusal::Malformed(format!(
+                    "payload.{field}: \"{}\" is not a UTC time in the form YYYY-MM-DDTHH:MM:SSZ",
+                    sei_io::text::safe(t)
+                )));
+            }
+        }
     }
     if p.gamma_unit != GAMMA_UNIT {
         return Err(unsupported("gamma_unit", &p.gamma_unit, "\"ohm\""));
@@ -363,11 +386,9 @@ fn check_signed_fields(p: &Payload, signer: &PublicKey) -> Result<(), Refusal> {
             &format!("\"{ALGORITHM}\""),
         ));
     }
-    let tol_ok = p
-        .method
-        .rel_tol
-        .parse::<f64>()
-        .is_ok_and(|t| t.is_finite() && t > 0.0 && t <= 1e-2);
+    let tol_ok = p.method.rel_tol.parse::<f64>().is_ok_and(|t| {
+        t.is_finite() && t > 0.0 && t <= 1e-2 && format!("{t:e}") == p.method.rel_tol
+    });
     if !tol_ok {
         return Err(unsupported(
             "method.rel_tol",
@@ -430,11 +451,11 @@ pub fn verify_file(
         path: path.into(),
         detail: format!("cannot read: {e}"),
     })?;
-    if meta.is_dir() || meta.len() > MAX_CERTIFICATE_BYTES {
+    if !meta.is_file() || meta.len() > MAX_CERTIFICATE_BYTES {
         return Err(FileError::Read {
             path: path.into(),
             detail: format!(
-                "is not a certificate file (a directory, or above {MAX_CERTIFICATE_BYTES} bytes)"
+                "is not a certificate file (not a regular file, or above {MAX_CERTIFICATE_BYTES} bytes)"
             ),
         });
     }

@@ -346,7 +346,9 @@ fn ibr(text: &str, _: &Path) -> Result<(), String> {
 
 fn scenario(text: &str, base: &Path) -> Result<(), String> {
     let sc = grid_sim::scenario::parse(text)?;
-    grid_sim::model::System::build(&sc, base.parent().unwrap_or(Path::new("."))).map(|_| ())
+    grid_sim::model::System::build(&sc, base.parent().unwrap_or(Path::new(".")))
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 fn network(text: &str, _: &Path) -> Result<(), String> {
@@ -358,7 +360,9 @@ fn manifest(text: &str, base: &Path) -> Result<(), String> {
     // The manifest is read from a file beside the seed, so its relative paths resolve.
     let dir = base.parent().unwrap_or(Path::new("."));
     let tmp = tempfile_in(dir, text)?;
-    let r = grid_sim::validate::load(&tmp).map(|_| ());
+    let r = grid_sim::validate::load(&tmp)
+        .map(|_| ())
+        .map_err(|e| e.to_string());
     let _ = std::fs::remove_file(&tmp);
     r
 }

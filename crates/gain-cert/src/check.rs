@@ -23,5 +23,5 @@ pub fn inspect_file(path: &Path) -> Result<String> {
         path: path.into(),
         detail: "payload: missing".into(),
     })?;
-    Ok(serde_json::to_string_pretty(p).unwrap_or_default())
+    Ok(sei_io::text::json(p))
 }

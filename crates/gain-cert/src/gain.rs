@@ -150,7 +150,10 @@ pub fn render(r: &GainReport) -> String {
     };
     format!(
         "{}gamma = {:.9} ohm  (bracket [{:.12}, {:.12}], rel. width {:.1e}, upper bound {} )\n  peak at {}\n  poles: {}, spectral abscissa {:.4e} rad/s, min damping {:.3e}, max |λ| {:.4e} rad/s, {} level tests\n",
-        r.name.as_ref().map(|n| format!("{n}\n  ")).unwrap_or_default(),
+        r.name
+            .as_ref()
+            .map(|n| format!("{}\n  ", sei_io::text::safe(n)))
+            .unwrap_or_default(),
         r.gamma,
         r.gamma_lower,
         r.gamma,

@@ -66,9 +66,10 @@ pub fn read_public_key(path: &Path) -> Result<PublicKey> {
     })
 }
 
-/// Reads every `*.pub` file of a directory (a trust store).
-pub fn read_trust_dir(dir: &Path) -> Result<Vec<PublicKey>> {
-    sei_cert::store::read_trust_dir(dir).map_err(|e| Error::Input {
+/// The trusted keys of `--pub` files and a `--trust` directory
+/// ([`sei_cert::store::trust_set`]).
+pub fn trust_set(files: &[std::path::PathBuf], dir: Option<&Path>) -> Result<Vec<PublicKey>> {
+    sei_cert::store::trust_set(files, dir).map_err(|e| Error::Input {
         path: e.path,
         detail: e.detail,
     })

@@ -73,7 +73,11 @@ pub struct IslandInfo {
 
 /// SEI references in force at time t: the operating point of the topology at each SEI's
 /// arming time (without SEIs acting); `None` for SEIs not armed yet.
-pub fn sei_refs(sys: &System, t: f64) -> Result<Vec<Option<SeiRef>>, String> {
+pub fn sei_refs(sys: &System, t: f64) -> crate::Result<Vec<Option<SeiRef>>> {
+    sei_refs_inner(sys, t).map_err(crate::Error::Computation)
+}
+
+fn sei_refs_inner(sys: &System, t: f64) -> Result<Vec<Option<SeiRef>>, String> {
     let none = vec![None; sys.ibrs.len()];
     let mut cache: Vec<(f64, Equilibrium)> = Vec::new();
     let mut out = none.clone();
@@ -103,7 +107,11 @@ pub fn sei_refs(sys: &System, t: f64) -> Result<Vec<Option<SeiRef>>, String> {
 }
 
 /// Linearises at the equilibrium of the topology in force at `t` and analyses the modes.
-pub fn analyse(sys: &System, t: f64) -> Result<Analysis, String> {
+pub fn analyse(sys: &System, t: f64) -> crate::Result<Analysis> {
+    analyse_inner(sys, t).map_err(crate::Error::Computation)
+}
+
+fn analyse_inner(sys: &System, t: f64) -> Result<Analysis, String> {
     let topo = sys.topology_at(t);
     let refs = sei_refs(sys, t)?;
     let eq = solve(sys, &topo, &refs)?;

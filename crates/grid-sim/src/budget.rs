@@ -6,7 +6,8 @@
 //! $$ \text{bytes} \approx 8\,N_\text{samples}\,(n_x + n_\text{columns})\cdot c, \qquad
 //!    N_\text{samples} = t_\text{end}/\Delta t_\text{out} + 1, $$
 //!
-//! with $c = 2$ for the d-q mode and $c = 3$ for the EMT mode (its three-phase columns).
+//! with $c = 2$ for the d-q mode and $c = 3$ for the EMT mode (its three-phase columns),
+//! plus the tables of sensor noise drawn in advance (four channels per SEI at its rate).
 //! The EMT mode takes $t_\text{end}/h$ fixed RK4 steps; the d-q BDF adapts its step, and
 //! $t_\text{end}\cdot 10^4$ bounds its step count from above on every case of `specs/`
 //! (its steps are rarely shorter than 0.1 ms). A run above [`Budget`] is refused with the
@@ -56,19 +57,35 @@ pub struct Estimate {
 pub fn estimate(sys: &System, output_step: f64, emt_step: Option<f64>) -> Estimate {
     let samples = sys.t_end / output_step + 1.0;
     let width = (sys.nstates() + crate::output::all_columns(sys).len()) as f64;
+    // Sensor noise is drawn in advance: a table per SEI channel, at its rate.
+    let noise: f64 = sys
+        .ibrs
+        .iter()
+        .filter_map(|i| i.sei.as_ref().and_then(|z| z.noise.as_ref()))
+        .map(|n| 8.0 * 4.0 * (sys.t_end * n.rate_hz + 2.0))
+        .sum();
     let (factor, steps) = match emt_step {
         Some(h) => (3.0, sys.t_end / h),
         None => (2.0, sys.t_end * DQ_STEPS_PER_SECOND),
     };
     Estimate {
         samples,
-        bytes: 8.0 * samples * width * factor,
+        bytes: 8.0 * samples * width * factor + noise,
         steps,
     }
 }
 
+/// This machine's memory (bytes), where the system says (Linux: `MemTotal`).
+pub fn machine_memory() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024.0)
+}
+
 impl Budget {
-    /// Refuses an estimate above the limits.
+    /// Refuses an estimate above the limits, or above this machine's memory whatever the
+    /// limit says (a run that cannot fit would be killed, not refused).
     pub fn check(&self, e: &Estimate) -> Result<(), LimitError> {
         check(
             "memory of the run (output table and sampled state)",
@@ -77,6 +94,15 @@ impl Budget {
             "bytes",
             "use a larger --output-step, a shorter t_end, `record` fewer columns, or raise --max-memory (GiB)",
         )?;
+        if let Some(m) = machine_memory() {
+            check(
+                "memory of the run (output table and sampled state)",
+                e.bytes,
+                m,
+                "bytes",
+                "this is more than the machine has; use a larger --output-step or a shorter t_end",
+            )?;
+        }
         check(
             "integration steps",
             e.steps,

@@ -12,6 +12,34 @@ use std::path::Path;
 /// Most events a scenario may hold.
 pub const MAX_EVENTS: usize = 10_000;
 
+/// Highest sampling rate of an SEI's sensor noise (Hz).
+pub const MAX_NOISE_RATE_HZ: f64 = 1e6;
+
+/// Longest name of an inverter, bus or line.
+pub const MAX_NAME: usize = 64;
+
+/// Refuses a name that could not be a file-name stem or a CSV column: empty, too long,
+/// starting with '.', holding a path separator, a ':' or a control or text-direction
+/// character (figures are named after inverters).
+fn check_name(field: String, name: &str) -> Result<(), String> {
+    let ok = !name.is_empty()
+        && name.chars().count() <= MAX_NAME
+        && !name.starts_with('.')
+        && !name.contains(['/', '\\', ':'])
+        && sei_io::text::safe(name) == name;
+    if ok {
+        Ok(())
+    } else {
+        Err(bad(
+            field,
+            format!(
+                "\"{}\" is not a name: 1 to {MAX_NAME} printable characters, no '/', '\\', ':', not starting with '.'",
+                sei_io::text::safe(name)
+            ),
+        ))
+    }
+}
+
 fn bad(field: String, detail: impl Into<String>) -> String {
     format!("{field}: {}", detail.into())
 }
@@ -24,6 +52,7 @@ fn unique<'a>(
     what: &str,
     name: &str,
 ) -> Result<(), String> {
+    check_name(format!("{list}[{i}].name"), name)?;
     if earlier.any(|x| x == name) {
         return Err(bad(
             format!("{list}[{i}].name"),
@@ -113,12 +142,21 @@ fn opt_pos(field: &str, x: Option<f64>) -> Result<Option<f64>, String> {
 
 impl System {
     /// Validates a scenario and assembles the system; `base` resolves relative paths.
-    pub fn build(sc: &Scenario, base: &Path) -> Result<System, String> {
+    pub fn build(sc: &Scenario, base: &Path) -> crate::Result<System> {
         Self::build_with(sc, base, &|p: &Path| std::fs::read_to_string(p))
     }
 
     /// As [`System::build`], reading referenced files through `read` (e.g. embedded copies).
     pub fn build_with(
+        sc: &Scenario,
+        base: &Path,
+        read: &dyn Fn(&Path) -> std::io::Result<String>,
+    ) -> crate::Result<System> {
+        Self::assemble(sc, base, read).map_err(crate::Error::Input)
+    }
+
+    /// [`System::build_with`]; every refusal names its field.
+    fn assemble(
         sc: &Scenario,
         base: &Path,
         read: &dyn Fn(&Path) -> std::io::Result<String>,
@@ -470,6 +508,13 @@ impl System {
 pub fn ibr_from_file(
     path: &Path,
     overrides: &serde_json::Map<String, serde_json::Value>,
+) -> crate::Result<IbrModel> {
+    ibr_file(path, overrides).map_err(crate::Error::Input)
+}
+
+fn ibr_file(
+    path: &Path,
+    overrides: &serde_json::Map<String, serde_json::Value>,
 ) -> Result<IbrModel, String> {
     let spec = crate::scenario::IbrSpec {
         name: String::new(),
@@ -575,6 +620,12 @@ fn sei_from(
                 return Err(bad(format!("{field}.noise.snr_db"), "must be finite"));
             }
             pos(format!("{field}.noise.rate_hz"), n.rate_hz)?;
+            if n.rate_hz > MAX_NOISE_RATE_HZ {
+                return Err(bad(
+                    format!("{field}.noise.rate_hz"),
+                    format!("{} Hz is above the {MAX_NOISE_RATE_HZ} Hz a sensor of this model may sample at", n.rate_hz),
+                ));
+            }
             Some(Noise {
                 snr_db: n.snr_db,
                 seed: n.seed,

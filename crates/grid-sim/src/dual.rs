@@ -214,6 +214,15 @@ pub fn newton(
     f: &dyn Fn(&[Dual]) -> Vec<Dual>,
     max_iter: usize,
     what: &str,
+) -> crate::Result<NewtonResult> {
+    newton_inner(u0, f, max_iter, what).map_err(crate::Error::Computation)
+}
+
+fn newton_inner(
+    u0: Vec<f64>,
+    f: &dyn Fn(&[Dual]) -> Vec<Dual>,
+    max_iter: usize,
+    what: &str,
 ) -> Result<NewtonResult, String> {
     use faer::linalg::solvers::Solve;
     let n = u0.len();

@@ -191,7 +191,11 @@ struct Scratch {
 impl<'a> EmtModel<'a> {
     /// Lays out the EMT state of `sys` (the detailed model; the droop-only model has no
     /// EMT form).
-    pub fn new(sys: &'a System) -> Result<Self, String> {
+    pub fn new(sys: &'a System) -> crate::Result<Self> {
+        Self::new_inner(sys).map_err(crate::Error::Input)
+    }
+
+    fn new_inner(sys: &'a System) -> Result<Self, String> {
         if sys.fidelity == Fidelity::Droop {
             return Err(
                 "simulation.model: the droop-only model has no EMT form; use the detailed model"
@@ -228,7 +232,7 @@ impl<'a> EmtModel<'a> {
     }
 
     /// The carrier frequency ([`carrier`]).
-    pub fn carrier(&self) -> Result<f64, String> {
+    pub fn carrier(&self) -> crate::Result<f64> {
         carrier(self.sys)
     }
 
@@ -546,6 +550,13 @@ pub fn abc_columns(sys: &System) -> Vec<String> {
 pub fn summarise(
     sys: &System,
     tr: &mut EmtTrace,
+) -> crate::Result<(crate::output::Summary, crate::output::Table)> {
+    summarise_inner(sys, tr).map_err(crate::Error::Computation)
+}
+
+fn summarise_inner(
+    sys: &System,
+    tr: &mut EmtTrace,
 ) -> Result<(crate::output::Summary, crate::output::Table), String> {
     let table = crate::output::Table {
         columns: EmtModel::new(sys)?.columns(),
@@ -583,7 +594,11 @@ pub struct StabilityBound {
 }
 
 /// The [`StabilityBound`] of a system (one eigenanalysis per topology stage).
-pub fn stability_bound(sys: &System) -> Result<StabilityBound, String> {
+pub fn stability_bound(sys: &System) -> crate::Result<StabilityBound> {
+    stability_bound_inner(sys).map_err(crate::Error::Computation)
+}
+
+fn stability_bound_inner(sys: &System) -> Result<StabilityBound, String> {
     let mut worst = (0.0f64, 0.0);
     for t in sys.stage_times() {
         let a = crate::analysis::analyse(sys, t)?;
@@ -602,7 +617,11 @@ pub fn stability_bound(sys: &System) -> Result<StabilityBound, String> {
 }
 
 /// The carrier frequency: the first parameter file's `fs` (they must agree), else 8 kHz.
-pub fn carrier(sys: &System) -> Result<f64, String> {
+pub fn carrier(sys: &System) -> crate::Result<f64> {
+    carrier_inner(sys).map_err(crate::Error::Input)
+}
+
+fn carrier_inner(sys: &System) -> Result<f64, String> {
     let mut fs = None;
     for ibr in &sys.ibrs {
         if let IbrModel::Gfm(p) = &ibr.model {
@@ -624,6 +643,14 @@ pub fn carrier(sys: &System) -> Result<f64, String> {
 
 /// Runs the EMT model of `sys` from its t = 0 equilibrium to t_end.
 pub fn simulate(
+    sys: &System,
+    opts: &EmtOptions,
+    progress: &mut dyn FnMut(f64),
+) -> crate::Result<EmtTrace> {
+    simulate_inner(sys, opts, progress).map_err(crate::Error::Computation)
+}
+
+fn simulate_inner(
     sys: &System,
     opts: &EmtOptions,
     progress: &mut dyn FnMut(f64),

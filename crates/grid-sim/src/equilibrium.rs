@@ -142,7 +142,15 @@ fn groups(sys: &System, topo: &Topology) -> Result<Groups, String> {
 }
 
 /// Solves ẋ = 0 for `topo` with SEI references `sei` (None: SEI inactive).
-pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> Result<Equilibrium, String> {
+pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> crate::Result<Equilibrium> {
+    solve_inner(sys, topo, sei).map_err(crate::Error::Computation)
+}
+
+fn solve_inner(
+    sys: &System,
+    topo: &Topology,
+    sei: &[Option<SeiRef>],
+) -> Result<Equilibrium, String> {
     let gr = groups(sys, topo)?;
     let refs: Vec<usize> = gr.reference.iter().map(|&k| sys.ibr_offset(k)).collect();
     let active = sys.active_states(topo);

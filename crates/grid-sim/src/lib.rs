@@ -18,6 +18,7 @@
 //! | [`probe`] | the black-box gain probe: terminal injections → empirical L2 gain |
 //! | [`run`] | a whole run written to a directory |
 //! | [`paper`] | the seed's embedded case studies |
+//! | [`error`] | the errors, by kind, and the exit code of each kind |
 //! | [`validate`] | `grid-sim validate`: certificates, gain probes, designs, scenarios → reports |
 
 pub mod analysis;
@@ -27,6 +28,7 @@ pub mod dual;
 pub mod dynamics;
 pub mod emt;
 pub mod equilibrium;
+pub mod error;
 pub mod model;
 pub mod noise;
 pub mod output;
@@ -38,11 +40,14 @@ pub mod scenario;
 pub mod sim;
 pub mod validate;
 
+pub use error::{Error, Result};
+
 /// Reads and assembles a scenario file.
-pub fn load(path: &std::path::Path) -> Result<model::System, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-    let sc = scenario::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn load(path: &std::path::Path) -> Result<model::System> {
+    let at = sei_io::text::path(path);
+    let text = sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES)
+        .map_err(|e| Error::Input(format!("{at}: {e}")))?;
+    let sc = scenario::parse(&text).map_err(|e| e.context(&at))?;
     let base = path.parent().unwrap_or(std::path::Path::new("."));
-    model::System::build(&sc, base).map_err(|e| format!("{}: {e}", path.display()))
+    model::System::build(&sc, base).map_err(|e| e.context(&at))
 }

@@ -106,7 +106,11 @@ impl Table {
 }
 
 /// Builds the [`Table`] of a trace.
-pub fn table(sys: &System, trace: &Trace) -> Result<Table, String> {
+pub fn table(sys: &System, trace: &Trace) -> crate::Result<Table> {
+    table_inner(sys, trace).map_err(crate::Error::Computation)
+}
+
+fn table_inner(sys: &System, trace: &Trace) -> Result<Table, String> {
     let timeline = RefTimeline::new(sys)?;
     let stages = sys.stages();
     let mut rows = Vec::with_capacity(trace.t.len());
@@ -184,7 +188,11 @@ pub fn csv_of(sys: &System, table: &Table) -> String {
 }
 
 /// [`csv_of`] of a trace's [`table`].
-pub fn csv(sys: &System, trace: &Trace) -> Result<String, String> {
+pub fn csv(sys: &System, trace: &Trace) -> crate::Result<String> {
+    csv_inner(sys, trace).map_err(crate::Error::Computation)
+}
+
+fn csv_inner(sys: &System, trace: &Trace) -> Result<String, String> {
     Ok(csv_of(sys, &table(sys, trace)?))
 }
 
@@ -428,13 +436,22 @@ fn envelope(sys: &System, table: &Table, k: usize, ta: f64, tb: f64) -> Envelope
 }
 
 /// Stage verdicts (eigenvalues) and envelope trends (time series) of a trace's [`table`].
-pub fn summary(sys: &System, trace: &Trace) -> Result<Summary, String> {
+pub fn summary(sys: &System, trace: &Trace) -> crate::Result<Summary> {
     summary_of(sys, &table(sys, trace)?, trace.steps, trace.failure.clone())
 }
 
 /// [`summary`] from an already built table (of either mode), the integrator's step count
 /// and why the run stopped early, if it did.
 pub fn summary_of(
+    sys: &System,
+    table: &Table,
+    steps: usize,
+    failure: Option<String>,
+) -> crate::Result<Summary> {
+    summary_of_inner(sys, table, steps, failure).map_err(crate::Error::Computation)
+}
+
+fn summary_of_inner(
     sys: &System,
     table: &Table,
     steps: usize,

@@ -92,6 +92,15 @@ pub fn reproduce(
     opts: &crate::sim::SimOptions,
     out: &Path,
     progress: &mut dyn FnMut(f64),
+) -> crate::Result<crate::output::Summary> {
+    reproduce_inner(name, opts, out, progress).map_err(crate::Error::Computation)
+}
+
+fn reproduce_inner(
+    name: &str,
+    opts: &crate::sim::SimOptions,
+    out: &Path,
+    progress: &mut dyn FnMut(f64),
 ) -> Result<crate::output::Summary, String> {
     let sys = load(name)?;
     let mut overlays = |trace: &crate::sim::Trace| {
@@ -142,7 +151,11 @@ pub fn names() -> Vec<&'static str> {
 }
 
 /// Builds an embedded case.
-pub fn load(name: &str) -> Result<System, String> {
+pub fn load(name: &str) -> crate::Result<System> {
+    load_inner(name).map_err(crate::Error::Usage)
+}
+
+fn load_inner(name: &str) -> Result<System, String> {
     let text = CASES
         .iter()
         .find(|c| c.0 == name)

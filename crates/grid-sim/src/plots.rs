@@ -103,7 +103,11 @@ fn chart<DB: DrawingBackend>(
 }
 
 /// A line chart of `series` against t, as SVG text.
-pub fn figure(title: &str, t: &[f64], series: &[Series], ylabel: &str) -> Result<String, String> {
+pub fn figure(title: &str, t: &[f64], series: &[Series], ylabel: &str) -> crate::Result<String> {
+    figure_inner(title, t, series, ylabel).map_err(crate::Error::Computation)
+}
+
+fn figure_inner(title: &str, t: &[f64], series: &[Series], ylabel: &str) -> Result<String, String> {
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, (WIDTH, 480)).into_drawing_area();
@@ -117,6 +121,15 @@ pub fn figure(title: &str, t: &[f64], series: &[Series], ylabel: &str) -> Result
 /// Several charts on one page, two per row (the seed's multi-panel appendix figures), as
 /// SVG text: `panels` holds each chart's title and series.
 pub fn panels(
+    title: &str,
+    t: &[f64],
+    panels: &[(String, Vec<Series>)],
+    ylabel: &str,
+) -> crate::Result<String> {
+    panels_inner(title, t, panels, ylabel).map_err(crate::Error::Computation)
+}
+
+fn panels_inner(
     title: &str,
     t: &[f64],
     panels: &[(String, Vec<Series>)],
@@ -149,7 +162,11 @@ pub fn panels(
 }
 
 /// Renders an SVG figure to PNG (deterministic: embedded font, no system state).
-pub fn png(svg: &str) -> Result<Vec<u8>, String> {
+pub fn png(svg: &str) -> crate::Result<Vec<u8>> {
+    png_inner(svg).map_err(crate::Error::Computation)
+}
+
+fn png_inner(svg: &str) -> Result<Vec<u8>, String> {
     use resvg::{tiny_skia, usvg};
     let mut opt = usvg::Options {
         font_family: "DejaVu Sans".into(),
@@ -169,7 +186,11 @@ pub fn png(svg: &str) -> Result<Vec<u8>, String> {
 }
 
 /// (file stem, SVG text) for every figure of a run, from its [`Table`].
-pub fn figures(sys: &System, table: &Table) -> Result<Vec<(String, String)>, String> {
+pub fn figures(sys: &System, table: &Table) -> crate::Result<Vec<(String, String)>> {
+    figures_inner(sys, table).map_err(crate::Error::Computation)
+}
+
+fn figures_inner(sys: &System, table: &Table) -> Result<Vec<(String, String)>, String> {
     let mut out = Vec::new();
     for ibr in &sys.ibrs {
         let (Some(d), Some(q)) = (
@@ -219,6 +240,14 @@ pub fn overlay(
     title: &str,
     column: &str,
     runs: &[(&System, &Trace, &str)],
+) -> crate::Result<String> {
+    overlay_inner(title, column, runs).map_err(crate::Error::Computation)
+}
+
+fn overlay_inner(
+    title: &str,
+    column: &str,
+    runs: &[(&System, &Trace, &str)],
 ) -> Result<String, String> {
     let colours = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
     let mut series = Vec::new();
@@ -238,13 +267,21 @@ pub fn overlay(
         series.push((*label, y, *colour));
     }
     let t = runs.first().map_or(&[][..], |r| &r.1.t[..n]);
-    figure(title, t, &series, column)
+    Ok(figure(title, t, &series, column)?)
 }
 
 /// The EMT mode's three-phase figures: per IBR its terminal currents `IBRk_iabc`, voltages
 /// `IBRk_vabc` and instantaneous power `IBRk_p`; and the first IBR's currents in each zoom
 /// window at every integration step, `IBRk_iabc_zoom_Tms` (T the window's centre).
 pub fn emt_figures(
+    sys: &System,
+    table: &Table,
+    tr: &crate::emt::EmtTrace,
+) -> crate::Result<Vec<(String, String)>> {
+    emt_figures_inner(sys, table, tr).map_err(crate::Error::Computation)
+}
+
+fn emt_figures_inner(
     sys: &System,
     table: &Table,
     tr: &crate::emt::EmtTrace,

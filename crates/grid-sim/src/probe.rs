@@ -298,13 +298,61 @@ pub fn default_band(model: &IbrModel) -> (f64, f64) {
 /// Most points of the frequency grid (each point is a simulation of several periods).
 pub const MAX_POINTS: usize = 400;
 
+/// Most RK4 steps a probe may take in all (the default probe of a `specs/ibr/` inverter
+/// takes about 2·10⁷; a band reaching very low frequencies takes many more per point).
+pub const MAX_STEPS: f64 = 2e8;
+
+/// RK4 steps of one measurement at ω (as `Bench::column` takes them), settling included.
+fn steps_at(w: f64, settle_periods: f64, min_settle: f64, measure: usize) -> f64 {
+    let period = 2.0 * std::f64::consts::PI / w;
+    let per = (period / 2e-5).ceil().max(200.0);
+    let settle = ((settle_periods * period).max(min_settle) / period).ceil();
+    (settle + measure as f64) * per
+}
+
+/// The RK4 steps a probe of `model` with `opts` will take (two columns per frequency, the
+/// grid, the refinement and the two checks at the peak; the peak taken at the band's low
+/// end, where a measurement costs most).
+pub fn estimate_steps(model: &IbrModel, opts: &ProbeOptions) -> f64 {
+    let (lo, hi) = opts.band.unwrap_or_else(|| default_band(model));
+    let grid: f64 = (0..opts.points)
+        .map(|k| {
+            let w = lo * (hi / lo).powf(k as f64 / (opts.points.max(2) - 1) as f64);
+            steps_at(
+                w,
+                opts.settle_periods,
+                opts.min_settle,
+                opts.measure_periods,
+            )
+        })
+        .sum();
+    let worst = steps_at(
+        lo,
+        opts.settle_periods,
+        opts.min_settle,
+        opts.measure_periods,
+    );
+    let checks = worst * (opts.refine as f64 + 2.0)
+        + steps_at(
+            lo,
+            2.0 * opts.settle_periods,
+            2.0 * opts.min_settle,
+            opts.measure_periods,
+        );
+    2.0 * (grid + checks + worst)
+}
+
 /// Largest relative change of the peak response when the amplitude is halved: above it the
 /// injection is not small-signal (the bridge saturates, a limiter acts) and the measured
 /// gain says nothing about the certified γ.
 pub const MAX_AMPLITUDE_EFFECT: f64 = 0.05;
 
 /// Refuses an inverter this bench cannot probe.
-pub fn supports(model: &IbrModel) -> Result<(), String> {
+pub fn supports(model: &IbrModel) -> crate::Result<()> {
+    supported(model).map_err(crate::Error::Input)
+}
+
+fn supported(model: &IbrModel) -> Result<(), String> {
     if matches!(model, IbrModel::Gfl(_)) {
         return Err("a grid-following inverter cannot be probed on this bench: it injects its set-point current and follows a voltage, so against a current-source bench its terminal voltage has no operating point; probe it against a grid (not implemented)".into());
     }
@@ -312,7 +360,11 @@ pub fn supports(model: &IbrModel) -> Result<(), String> {
 }
 
 /// Refuses probe options that are invalid or would take unbounded work.
-pub fn check_options(opts: &ProbeOptions) -> Result<(), String> {
+pub fn check_options(opts: &ProbeOptions) -> crate::Result<()> {
+    options_ok(opts).map_err(crate::Error::Usage)
+}
+
+fn options_ok(opts: &ProbeOptions) -> Result<(), String> {
     if !(opts.amplitude > 0.0 && opts.amplitude.is_finite()) {
         return Err(format!(
             "--amplitude: {} must be a positive number of amperes",
@@ -338,15 +390,26 @@ pub fn check_options(opts: &ProbeOptions) -> Result<(), String> {
 }
 
 /// Probes an inverter's gain over its band.
-pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, String> {
+pub fn probe(model: &IbrModel, opts: &ProbeOptions) -> crate::Result<ProbeResult> {
     supports(model)?;
+    check_options(opts)?;
+    sei_io::limit::check(
+        "gain probe",
+        estimate_steps(model, opts),
+        MAX_STEPS,
+        "RK4 steps",
+        "the band's low end (5 omega_c) sets the cost of a point; use fewer --points or check the parameters",
+    )?;
+    measure(model, opts).map_err(crate::Error::Computation)
+}
+
+fn measure(model: &IbrModel, opts: &ProbeOptions) -> Result<ProbeResult, String> {
     let (lo, hi) = opts.band.unwrap_or_else(|| default_band(model));
     if !(lo > 0.0 && hi > lo && hi.is_finite()) {
         return Err(format!(
             "band [{lo}, {hi}] rad/s must satisfy 0 < low < high"
         ));
     }
-    check_options(opts)?;
     let bench = Bench::new(model, opts.v_dc, opts.p_op)?;
     let sig = |w: f64| {
         bench.sigma(

@@ -14,25 +14,22 @@ pub fn run_to_dir(
     opts: &SimOptions,
     out: &Path,
     progress: &mut dyn FnMut(f64),
-) -> Result<Summary, String> {
+) -> crate::Result<Summary> {
     run_to_dir_keep(sys, opts, out, progress, &mut |_| Ok(Vec::new())).map(|(s, _)| s)
 }
 
 /// Writes a run's `timeseries.csv` into `out` (a new file), streamed: the text is never
 /// held whole.
-pub fn write_csv_file(
-    out: &Path,
-    sys: &System,
-    table: &crate::output::Table,
-) -> Result<(), String> {
+pub fn write_csv_file(out: &Path, sys: &System, table: &crate::output::Table) -> crate::Result<()> {
     let p = out.join("timeseries.csv");
-    sei_io::output::write_new(&p, 0o644, &mut |w| crate::output::write_csv(sys, table, w))
-        .map_err(|e| e.to_string())
+    Ok(sei_io::output::write_new(&p, 0o644, &mut |w| {
+        crate::output::write_csv(sys, table, w)
+    })?)
 }
 
 /// Writes each figure as `STEM.svg` and `STEM.png`, rendering the PNGs on every core (the
 /// bytes of a file do not depend on the thread that made it).
-pub fn write_figures(out: &Path, figs: &[(String, String)]) -> Result<(), String> {
+pub fn write_figures(out: &Path, figs: &[(String, String)]) -> crate::Result<()> {
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
         .clamp(1, figs.len().max(1));
@@ -41,7 +38,7 @@ pub fn write_figures(out: &Path, figs: &[(String, String)]) -> Result<(), String
         let handles: Vec<_> = figs
             .chunks(chunk)
             .map(|part| {
-                scope.spawn(move || -> Result<(), String> {
+                scope.spawn(move || -> crate::Result<()> {
                     for (stem, svg) in part {
                         write_file(out, &format!("{stem}.svg"), svg.as_bytes())?;
                         write_file(out, &format!("{stem}.png"), &crate::plots::png(svg)?)?;
@@ -51,16 +48,25 @@ pub fn write_figures(out: &Path, figs: &[(String, String)]) -> Result<(), String
             })
             .collect();
         handles.into_iter().try_for_each(|h| {
-            h.join()
-                .map_err(|_| "a figure-rendering thread panicked".to_string())?
+            h.join().map_err(|_| {
+                crate::Error::Computation("a figure-rendering thread panicked".into())
+            })?
         })
     })
 }
 
 /// Writes one new file of a run's directory.
-pub fn write_file(out: &Path, name: &str, bytes: &[u8]) -> Result<(), String> {
+pub fn write_file(out: &Path, name: &str, bytes: &[u8]) -> crate::Result<()> {
+    if name.is_empty() || name.starts_with('.') || name.contains(['/', '\\']) {
+        return Err(crate::Error::Input(format!(
+            "\"{}\" is not a file name of a run directory",
+            sei_io::text::safe(name)
+        )));
+    }
     let p = out.join(name);
-    sei_io::output::write_new(&p, 0o644, &mut |w| w.write_all(bytes)).map_err(|e| e.to_string())
+    Ok(sei_io::output::write_new(&p, 0o644, &mut |w| {
+        w.write_all(bytes)
+    })?)
 }
 
 /// The files of a run directory, in the order they are listed in `summary.json`.
@@ -81,20 +87,26 @@ pub fn write_run(
     table: &crate::output::Table,
     summary: &mut Summary,
     figs: &[(String, String)],
-) -> Result<(), String> {
+) -> crate::Result<()> {
     summary.files = file_list(figs);
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", sei_io::text::path(out)))?;
+    std::fs::create_dir_all(out).map_err(|source| sei_io::output::OutputError::Io {
+        path: out.into(),
+        source,
+    })?;
     write_csv_file(out, sys, table)?;
     write_file(
         out,
         "summary.json",
-        (serde_json::to_string_pretty(summary).map_err(|e| e.to_string())? + "\n").as_bytes(),
+        (serde_json::to_string_pretty(summary)
+            .map_err(|e| crate::Error::Computation(e.to_string()))?
+            + "\n")
+            .as_bytes(),
     )?;
     write_figures(out, figs)
 }
 
 /// Extra figures of a run, computed from its trace (the embedded cases' overlays).
-pub type ExtraFigures<'a> = dyn FnMut(&Trace) -> Result<Vec<(String, String)>, String> + 'a;
+pub type ExtraFigures<'a> = dyn FnMut(&Trace) -> crate::Result<Vec<(String, String)>> + 'a;
 
 /// As [`run_to_dir`], also returning the sampled trace; `extra` adds figures.
 pub fn run_to_dir_keep(
@@ -103,7 +115,7 @@ pub fn run_to_dir_keep(
     out: &Path,
     progress: &mut dyn FnMut(f64),
     extra: &mut ExtraFigures,
-) -> Result<(Summary, Trace), String> {
+) -> crate::Result<(Summary, Trace)> {
     let trace = simulate(sys, opts, progress)?;
     let table = table(sys, &trace)?;
     let mut s = summary_of(sys, &table, trace.steps, trace.failure.clone())?;
@@ -125,7 +137,7 @@ pub fn run_emt_to_dir(
     opts: &crate::emt::EmtOptions,
     out: &Path,
     progress: &mut dyn FnMut(f64),
-) -> Result<Summary, String> {
+) -> crate::Result<Summary> {
     let mut tr = crate::emt::simulate(sys, opts, progress)?;
     let (mut s, table) = crate::emt::summarise(sys, &mut tr)?;
     let mut figs = Vec::new();

@@ -212,8 +212,8 @@ pub struct Scenario {
 }
 
 /// Reads a scenario file's text (schema only; [`crate::model::System::build`] validates).
-pub fn parse(text: &str) -> Result<Scenario, String> {
-    sei_io::json::parse(text).map_err(|e| e.to_string())
+pub fn parse(text: &str) -> crate::Result<Scenario> {
+    sei_io::json::parse(text).map_err(|e| crate::Error::Input(e.to_string()))
 }
 
 /// Resolves a path given in a scenario against the scenario's directory.

@@ -91,6 +91,14 @@ pub fn simulate(
     sys: &System,
     opts: &SimOptions,
     progress: &mut dyn FnMut(f64),
+) -> crate::Result<Trace> {
+    simulate_inner(sys, opts, progress).map_err(crate::Error::Computation)
+}
+
+fn simulate_inner(
+    sys: &System,
+    opts: &SimOptions,
+    progress: &mut dyn FnMut(f64),
 ) -> Result<Trace, String> {
     if !(opts.output_step > 0.0 && opts.rtol > 0.0 && opts.atol > 0.0) {
         return Err("simulation: rtol, atol and output_step must be positive".into());
@@ -100,9 +108,11 @@ pub fn simulate(
         .map_err(|e| format!("initial equilibrium: {e}"))?;
     let mut x = eq0.x.clone();
     let nout = (sys.t_end / opts.output_step).round() as usize;
-    let out_times: Vec<f64> = (0..=nout)
-        .map(|k| (k as f64 * opts.output_step).min(sys.t_end))
-        .collect();
+    let mut out_times: Vec<f64> = Vec::new();
+    out_times
+        .try_reserve_exact(nout.saturating_add(1))
+        .map_err(|_| format!("cannot allocate {nout} output samples"))?;
+    out_times.extend((0..=nout).map(|k| (k as f64 * opts.output_step).min(sys.t_end)));
     let mut next = 0;
     let mut trace = Trace::default();
     let wf: Frames<f64> = Frames::uniform(sys, sys.omega_0);

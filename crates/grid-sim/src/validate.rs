@@ -8,12 +8,21 @@ use time::OffsetDateTime;
 /// `KEY=VALUE` parameter overrides (VALUE as JSON, e.g. `kiv=600`).
 pub fn parse_overrides(
     set: &[String],
+) -> crate::Result<serde_json::Map<String, serde_json::Value>> {
+    parse_overrides_inner(set).map_err(crate::Error::Usage)
+}
+
+fn parse_overrides_inner(
+    set: &[String],
 ) -> Result<serde_json::Map<String, serde_json::Value>, String> {
     let mut m = serde_json::Map::new();
     for s in set {
         let (k, v) = s
             .split_once('=')
             .ok_or_else(|| format!("--set {s}: expected KEY=VALUE"))?;
+        if m.contains_key(k.trim()) {
+            return Err(format!("--set {s}: {} is set twice", k.trim()));
+        }
         let val: serde_json::Value = serde_json::from_str(v)
             .map_err(|e| format!("--set {s}: the value is not a JSON number or string: {e}"))?;
         m.insert(k.trim().to_string(), val);
@@ -132,7 +141,11 @@ pub struct Report {
 }
 
 /// Reads a manifest and checks that every file it names exists, before anything runs.
-pub fn load(path: &Path) -> Result<(Manifest, PathBuf), String> {
+pub fn load(path: &Path) -> crate::Result<(Manifest, PathBuf)> {
+    read_manifest(path).map_err(crate::Error::Input)
+}
+
+fn read_manifest(path: &Path) -> Result<(Manifest, PathBuf), String> {
     let text = sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES)
         .map_err(|e| format!("{}: {e}", sei_io::text::path(path)))?;
     let m: Manifest = sei_io::json::parse(&text).map_err(|e| format!("{}: {e}", path.display()))?;
@@ -224,7 +237,7 @@ pub fn run(
     now: OffsetDateTime,
     probe: &crate::probe::ProbeOptions,
     note: &mut dyn FnMut(&Check),
-) -> Result<Report, String> {
+) -> crate::Result<Report> {
     let (m, base) = load(path)?;
     let at = |p: &Path| base.join(p);
     let mut checks = Vec::new();
@@ -234,7 +247,8 @@ pub fn run(
     };
     let pubs: Vec<PathBuf> = m.trusted_keys.iter().map(|p| at(p)).collect();
     let dir = m.trust_dir.as_ref().map(|d| at(d));
-    let keys = sei_design::trust::load_keys(&pubs, dir.as_deref()).map_err(|e| e.to_string())?;
+    let keys = sei_design::trust::load_keys(&pubs, dir.as_deref())
+        .map_err(|e| crate::Error::Input(e.to_string()))?;
     // 1. certificates
     let mut gammas: Vec<(String, Option<(f64, String)>)> = Vec::new();
     for c in &m.certificates {
@@ -284,6 +298,7 @@ pub fn run(
             ),
             Some((g, _)) => match crate::build::ibr_from_file(&at(bb), &c.black_box_overrides)
                 .and_then(|model| crate::probe::probe(&model, probe))
+                .map_err(|e| e.to_string())
             {
                 Err(e) => (false, format!("probe failed: {}: {e}", at(bb).display())),
                 Ok(r) => {
@@ -376,7 +391,8 @@ pub fn run(
         } else {
             match scenario_check(&at(&s.file), s.mode, max_growth) {
                 Ok(x) => x,
-                Err(e) => (false, e),
+                Err(crate::Error::Limit(e)) => (false, format!("refused before it ran: {e}")),
+                Err(e) => (false, e.to_string()),
             }
         };
         push(
@@ -462,7 +478,11 @@ fn design_check(df: &sei_design::design_file::DesignFile, gamma: f64, sha: &str)
 /// A scenario is stable at every stage: every eigenvalue (but the angle references) in the
 /// open left half-plane, and no envelope growing faster than `max_growth` in the simulated
 /// run (d-q or EMT).
-fn scenario_check(path: &Path, mode: SimMode, max_growth: f64) -> Result<(bool, String), String> {
+fn scenario_check(
+    path: &Path,
+    mode: SimMode,
+    max_growth: f64,
+) -> Result<(bool, String), crate::Error> {
     let sys = crate::load(path)?;
     let output_step = crate::sim::SimOptions::for_system(&sys).output_step;
     let emt_step = match mode {
@@ -471,7 +491,7 @@ fn scenario_check(path: &Path, mode: SimMode, max_growth: f64) -> Result<(bool, 
     };
     crate::budget::Budget::default()
         .check(&crate::budget::estimate(&sys, output_step, emt_step))
-        .map_err(|e| format!("refused before it ran: {e}"))?;
+        .map_err(crate::Error::Limit)?;
     let (s, failure) = match mode {
         SimMode::Dq => {
             let tr =

@@ -278,7 +278,7 @@ fn the_step_respects_rk4s_stability_bound() {
         &mut |_| {},
     )
     .unwrap_err();
-    assert!(e.contains("stability bound"), "{e}");
+    assert!(e.to_string().contains("stability bound"), "{e}");
 }
 
 /// The grid-following inverter in the EMT mode (averaged) tracks the d-q model through the

@@ -13,8 +13,11 @@ use sei_ibr::IbrParams;
 
 mod common;
 
+/// A matrix as rows.
+type Rows = Vec<Vec<f64>>;
+
 /// (A, B, C) of the AD linearisation of `model` at its port, inputs i_odq into the IBR.
-fn ad_model(model: &IbrModel) -> (Vec<Vec<f64>>, Vec<Vec<f64>>, Vec<Vec<f64>>) {
+fn ad_model(model: &IbrModel) -> (Rows, Rows, Rows) {
     let nc = grid_sim::dynamics::n_control(model);
     let ns = grid_sim::dynamics::slow_states(model);
     let nx = nc + 4; // controllers and the LC filter (i_ld, i_lq, v_od, v_oq)

@@ -409,13 +409,33 @@ impl StagedDir {
     ///
     /// `manifest` names the file in which the tool lists what it wrote (`summary.json`);
     /// with `force`, an existing non-empty target must hold only that manifest and the
-    /// files it lists. `inputs` may not lie inside the target.
+    /// files it lists, each of a name `owned` accepts (the tool's own kinds of output:
+    /// a crafted list cannot make it delete anything else). `inputs` may not lie inside
+    /// the target. The target must be named (not `.` or `..`) and not a symbolic link.
     pub fn new(
         target: &Path,
         force: bool,
         manifest: &str,
+        owned: &dyn Fn(&str) -> bool,
         inputs: &[&Path],
     ) -> Result<Self, OutputError> {
+        let named = target.file_name().is_some_and(|n| n != "." && n != "..") && {
+            let t = target.as_os_str().to_string_lossy();
+            !(t.ends_with('/') || t.ends_with("/.") || t.ends_with("/..") || t == ".")
+        };
+        if !named {
+            return Err(OutputError::WrongKind {
+                path: target.into(),
+                detail: "name the run directory itself (not '.', '..' or a path ending in '/')"
+                    .into(),
+            });
+        }
+        if std::fs::symlink_metadata(target).is_ok_and(|m| m.file_type().is_symlink()) {
+            return Err(OutputError::WrongKind {
+                path: target.into(),
+                detail: "is a symbolic link; name the directory itself".into(),
+            });
+        }
         if let Ok(meta) = std::fs::metadata(target) {
             if !meta.is_dir() {
                 return Err(OutputError::WrongKind {
@@ -448,9 +468,9 @@ impl StagedDir {
                 let listed = listed_files(target, manifest).unwrap_or_default();
                 for e in &entries {
                     let name = e.file_name().map(|n| n.to_string_lossy().into_owned());
-                    let own = name
-                        .as_deref()
-                        .is_some_and(|n| n == manifest || listed.iter().any(|l| l == n));
+                    let own = name.as_deref().is_some_and(|n| {
+                        n == manifest || (owned(n) && listed.iter().any(|l| l == n))
+                    });
                     let plain = std::fs::symlink_metadata(e).is_ok_and(|m| m.is_file());
                     if !own || !plain {
                         return Err(OutputError::Foreign {
@@ -545,8 +565,8 @@ impl StagedDir {
 /// Reads a text file, refusing files above `limit` bytes and text that is not UTF-8.
 pub fn read_text(path: &Path, limit: u64) -> Result<String, String> {
     let meta = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
-    if meta.is_dir() {
-        return Err("cannot read: is a directory".into());
+    if !meta.is_file() {
+        return Err("cannot read: not a regular file (a directory, a device or a pipe)".into());
     }
     if meta.len() > limit {
         return Err(format!(

@@ -8,11 +8,19 @@
 use std::borrow::Cow;
 use std::fmt::Write as _;
 
-/// True for characters shown as escapes: C0 and C1 controls, DEL, and the Unicode
-/// format characters that reorder or hide text (bidirectional overrides, zero-width).
+/// True for characters shown as escapes: C0 and C1 controls, DEL, the Unicode format
+/// characters that reorder or hide text (bidirectional marks and overrides, zero-width
+/// characters), the line and paragraph separators, and the noncharacters (which XML 1.0
+/// cannot carry).
 fn is_unsafe(c: char) -> bool {
+    let u = c as u32;
     c.is_control()
-        || matches!(c as u32, 0x200B..=0x200F | 0x202A..=0x202E | 0x2066..=0x2069 | 0xFEFF)
+        || matches!(
+            u,
+            0x00AD | 0x061C | 0x180E | 0x200B..=0x200F | 0x2028..=0x202E | 0x2060..=0x2069
+                | 0xFEFF | 0xFDD0..=0xFDEF
+        )
+        || u & 0xFFFE == 0xFFFE
 }
 
 /// `s` with every control or text-direction character shown as `\u{..}` (a backslash is
@@ -49,6 +57,31 @@ pub fn check_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> Result<
         }
     }
     Ok(())
+}
+
+/// Pretty JSON of `v` for a terminal: the characters [`safe`] escapes are written as JSON
+/// `\uXXXX` escapes (the same value, another spelling), so a JSON report cannot carry a
+/// text-direction override or a line separator to the terminal either.
+pub fn json<T: serde::Serialize + ?Sized>(v: &T) -> String {
+    let text = serde_json::to_string_pretty(v).unwrap_or_default();
+    // serde_json already escapes the C0 controls inside strings; the raw newlines and
+    // spaces left are the layout's.
+    let escape = |c: char| is_unsafe(c) && !matches!(c, '\n' | '\r' | '\t');
+    if !text.chars().any(escape) {
+        return text;
+    }
+    let mut out = String::with_capacity(text.len() + 16);
+    for c in text.chars() {
+        if escape(c) {
+            let mut buf = [0u16; 2];
+            for unit in c.encode_utf16(&mut buf) {
+                let _ = write!(out, "\\u{:04x}", unit);
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
 }
 
 /// [`safe`] for a path.
@@ -98,7 +131,16 @@ mod tests {
     }
 
     #[test]
+    fn json_for_a_terminal_escapes_what_safe_escapes_and_stays_the_same_value() {
+        let v = serde_json::json!({"name": "a\u{202e}b\u{2028}c\u{ffff}\u{1b}"});
+        let t = json(&v);
+        assert!(!t.chars().any(|c| is_unsafe(c) && c != '\n'), "{t}");
+        assert_eq!(serde_json::from_str::<serde_json::Value>(&t).unwrap(), v);
+    }
+
+    #[test]
     fn xml_text_has_no_control_characters_and_no_metacharacters() {
+        assert!(!xml("\u{fffe}\u{ffff}\u{fdd0}").contains(['\u{fffe}', '\u{ffff}', '\u{fdd0}']));
         let x = xml("a<b>&\"'\u{0}\u{7}");
         assert_eq!(x, "a&lt;b&gt;&amp;&quot;&apos;\\u{0}\\u{7}");
         assert!(!x.chars().any(|c| c.is_control()));

@@ -18,32 +18,13 @@ pub struct Trusted {
     pub verified: Verified,
 }
 
-/// Loads the trusted keys: `--pub` files and/or a `--trust` directory.
+/// Loads the trusted keys: `--pub` files and/or a `--trust` directory
+/// ([`sei_cert::store::trust_set`]: no key, or two keys of one name, is refused).
 pub fn load_keys(pubs: &[std::path::PathBuf], dir: Option<&Path>) -> Result<Vec<PublicKey>> {
-    let mut keys = Vec::new();
-    for p in pubs {
-        keys.push(
-            sei_cert::store::read_public_key(p).map_err(|e| Error::Input {
-                path: e.path,
-                detail: e.detail,
-            })?,
-        );
-    }
-    if let Some(d) = dir {
-        keys.extend(
-            sei_cert::store::read_trust_dir(d).map_err(|e| Error::Input {
-                path: e.path,
-                detail: e.detail,
-            })?,
-        );
-    }
-    if keys.is_empty() {
-        return Err(Error::Usage {
-            flag: "--trust/--pub".into(),
-            detail: "no trusted key given".into(),
-        });
-    }
-    Ok(keys)
+    sei_cert::store::trust_set(pubs, dir).map_err(|e| Error::Input {
+        path: e.path,
+        detail: e.detail,
+    })
 }
 
 /// Verifies a certificate file against `keys` at `now`.

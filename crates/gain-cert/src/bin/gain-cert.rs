@@ -197,7 +197,7 @@ fn announce(models: &[sei_numerics::model_file::NamedModel]) {
 
 /// Prints a JSON value.
 fn print_json(v: &serde_json::Value) {
-    sei_io::outln!("{}", serde_json::to_string_pretty(v).unwrap_or_default());
+    sei_io::outln!("{}", sei_io::text::json(v));
 }
 
 /// Prints one JSON object for a single model, an array for a product line.
@@ -206,7 +206,7 @@ fn print_one_or_many<T: serde::Serialize>(items: &[T]) {
         [one] => serde_json::json!(one),
         many => serde_json::json!(many),
     };
-    sei_io::outln!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+    sei_io::outln!("{}", sei_io::text::json(&v));
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -271,9 +271,7 @@ fn run(cli: Cli) -> Result<()> {
                 o.insert("inputs".into(), serde_json::json!(["i_od", "i_oq"]));
                 o.insert("outputs".into(), serde_json::json!(["v_od", "v_oq"]));
             }
-            plan.publish(&[
-                (serde_json::to_string_pretty(&v).unwrap_or_default() + "\n").as_bytes(),
-            ])?;
+            plan.publish(&[(sei_io::text::json(&v) + "\n").as_bytes()])?;
             if json {
                 print_json(&serde_json::json!({
                     "model": out.display().to_string(),
@@ -373,13 +371,7 @@ fn run(cli: Cli) -> Result<()> {
             at,
             json,
         } => {
-            let mut keys = Vec::new();
-            for p in &pubs {
-                keys.push(io::read_public_key(p)?);
-            }
-            if let Some(d) = &trust {
-                keys.extend(io::read_trust_dir(d)?);
-            }
+            let keys = io::trust_set(&pubs, trust.as_deref())?;
             let now = match at {
                 Some(s) => parse_when("--at", &s)?,
                 None => OffsetDateTime::now_utc(),
@@ -398,7 +390,7 @@ fn run(cli: Cli) -> Result<()> {
                     "issued_at": p.issued_at,
                     "expires_at": p.expires_at,
                 });
-                sei_io::outln!("{}", serde_json::to_string_pretty(&j).unwrap_or_default());
+                sei_io::outln!("{}", sei_io::text::json(&j));
             } else {
                 sei_io::outln!(
                     "valid: {} — product \"{}\", issuer \"{}\", gamma = {} ohm, key id {}",
@@ -448,10 +440,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Paper { json } => {
             let rows = gain_cert::paper::reproduce()?;
             if json {
-                sei_io::outln!(
-                    "{}",
-                    serde_json::to_string_pretty(&rows).unwrap_or_default()
-                );
+                sei_io::outln!("{}", sei_io::text::json(&rows));
             } else {
                 print!("{}", gain_cert::paper::render(&rows));
             }

@@ -207,6 +207,13 @@ struct Fail {
     msg: String,
 }
 
+impl From<grid_sim::Error> for Fail {
+    /// The kind of a library error decides the exit code.
+    fn from(e: grid_sim::Error) -> Self {
+        Self::new(e.exit(), e)
+    }
+}
+
 impl Fail {
     fn new(exit: Exit, msg: impl std::fmt::Display) -> Self {
         Self {
@@ -217,15 +224,17 @@ impl Fail {
     fn usage(msg: impl std::fmt::Display) -> Self {
         Self::new(Exit::Usage, msg)
     }
-    fn input(msg: impl std::fmt::Display) -> Self {
-        Self::new(Exit::Input, msg)
-    }
     fn computation(msg: impl std::fmt::Display) -> Self {
         Self::new(Exit::Computation, msg)
     }
     fn output(e: sei_io::output::OutputError) -> Self {
         Self::new(Exit::Output, e)
     }
+}
+
+/// The kinds of file a run directory holds: what `--force` may replace.
+fn run_file(name: &str) -> bool {
+    name == "timeseries.csv" || name.ends_with(".svg") || name.ends_with(".png")
 }
 
 /// A positive, finite time step given on the command line.
@@ -278,7 +287,7 @@ fn with_progress<T>(sys: &grid_sim::model::System, f: impl FnOnce(&mut dyn FnMut
 }
 
 /// A d-q run given the progress callback.
-type DqRun<'a> = dyn FnMut(&mut dyn FnMut(f64)) -> Result<grid_sim::output::Summary, String> + 'a;
+type DqRun<'a> = dyn FnMut(&mut dyn FnMut(f64)) -> grid_sim::Result<grid_sim::output::Summary> + 'a;
 
 /// A run in the mode `emt` asks for, with the progress bar: `dq` is the d-q run (a
 /// scenario's or an embedded case's), the EMT mode is the same for both.
@@ -288,7 +297,7 @@ fn run_mode(
     emt: &EmtArgs,
     out: &std::path::Path,
     dq: &mut DqRun,
-) -> Result<grid_sim::output::Summary, String> {
+) -> grid_sim::Result<grid_sim::output::Summary> {
     with_progress(sys, |tick| match emt.mode {
         Mode::Dq => dq(tick),
         Mode::Emt => grid_sim::run::run_emt_to_dir(sys, &emt.options(opts.output_step), out, tick),
@@ -298,7 +307,7 @@ fn run_mode(
 /// Prints a run's summary; exit 4 when it stopped early (what was computed is written).
 fn report(s: &grid_sim::output::Summary, out: &Path, json: bool) -> Result<Exit, Fail> {
     if json {
-        sei_io::outln!("{}", serde_json::to_string_pretty(s).unwrap_or_default());
+        sei_io::outln!("{}", sei_io::text::json(s));
     } else {
         for st in &s.stages {
             let g: Vec<String> = st
@@ -358,13 +367,13 @@ fn simulate_into(
     positive("--step", emt.step)?;
     if emt.mode == Mode::Emt {
         // A scenario the EMT mode cannot represent is a bad input, not a failed run.
-        grid_sim::emt::EmtModel::new(sys).map_err(Fail::input)?;
+        grid_sim::emt::EmtModel::new(sys)?;
     }
     let emt_step = match emt.mode {
         Mode::Dq => None,
         Mode::Emt => Some(match emt.step {
             Some(h) => h,
-            None => 1.0 / (20.0 * grid_sim::emt::carrier(sys).map_err(Fail::input)?),
+            None => 1.0 / (20.0 * grid_sim::emt::carrier(sys)?),
         }),
     };
     let est = grid_sim::budget::estimate(sys, opts.output_step, emt_step);
@@ -393,8 +402,9 @@ fn run(
     positive("--rtol", rtol)?;
     positive("--atol", atol)?;
     positive("--output-step", output_step)?;
-    let staged = StagedDir::new(out, force, "summary.json", &[scenario]).map_err(Fail::output)?;
-    let sys = grid_sim::load(scenario).map_err(Fail::input)?;
+    let staged =
+        StagedDir::new(out, force, "summary.json", &run_file, &[scenario]).map_err(Fail::output)?;
+    let sys = grid_sim::load(scenario)?;
     let d = grid_sim::sim::SimOptions::for_system(&sys);
     let opts = grid_sim::sim::SimOptions {
         rtol: rtol.unwrap_or(d.rtol),
@@ -404,7 +414,7 @@ fn run(
     let path = staged.path().to_path_buf();
     simulate_into(&sys, &opts, emt, limits, staged, json, &mut |tick| {
         grid_sim::run::run_to_dir(&sys, &opts, &path, tick)
-            .map_err(|e| format!("{}: {e}", safe_path(scenario)))
+            .map_err(|e| e.context(safe_path(scenario)))
     })
 }
 
@@ -418,8 +428,9 @@ fn reproduce(
     json: bool,
 ) -> Result<Exit, Fail> {
     positive("--output-step", output_step)?;
-    let sys = grid_sim::paper::load(name).map_err(Fail::usage)?;
-    let staged = StagedDir::new(out, force, "summary.json", &[]).map_err(Fail::output)?;
+    let sys = grid_sim::paper::load(name)?;
+    let staged =
+        StagedDir::new(out, force, "summary.json", &run_file, &[]).map_err(Fail::output)?;
     let d = grid_sim::sim::SimOptions::for_system(&sys);
     let opts = grid_sim::sim::SimOptions {
         output_step: output_step.unwrap_or(d.output_step),
@@ -432,17 +443,16 @@ fn reproduce(
 }
 
 fn eig(scenario: &Path, at: f64, json: bool) -> Result<Exit, Fail> {
-    let sys = grid_sim::load(scenario).map_err(Fail::input)?;
+    let sys = grid_sim::load(scenario)?;
     if !(at.is_finite() && at >= 0.0 && at <= sys.t_end) {
         return Err(Fail::usage(format!(
             "--at: {at} is outside [0, t_end = {}]",
             sys.t_end
         )));
     }
-    let a = grid_sim::analysis::analyse(&sys, at)
-        .map_err(|e| Fail::computation(format!("{}: {e}", safe_path(scenario))))?;
+    let a = grid_sim::analysis::analyse(&sys, at).map_err(|e| e.context(safe_path(scenario)))?;
     if json {
-        sei_io::outln!("{}", serde_json::to_string_pretty(&a).unwrap_or_default());
+        sei_io::outln!("{}", sei_io::text::json(&a));
         return Ok(Exit::Success);
     }
     for isl in &a.islands {
@@ -584,7 +594,7 @@ fn probe_gain(
             "--tol: {tol} must be a finite fraction >= 0"
         )));
     }
-    grid_sim::probe::check_options(&opts).map_err(Fail::usage)?;
+    grid_sim::probe::check_options(&opts)?;
     let certified = match cert {
         None => None,
         Some(c) => Some(
@@ -594,9 +604,8 @@ fn probe_gain(
     };
     let model = grid_sim::build::ibr_from_file(ibr, &overrides)
         .and_then(|m| grid_sim::probe::supports(&m).map(|()| m))
-        .map_err(|e| Fail::input(format!("{}: {e}", safe_path(ibr))))?;
-    let r = grid_sim::probe::probe(&model, &opts)
-        .map_err(|e| Fail::computation(format!("{}: {e}", safe_path(ibr))))?;
+        .map_err(|e| e.context(safe_path(ibr)))?;
+    let r = grid_sim::probe::probe(&model, &opts).map_err(|e| e.context(safe_path(ibr)))?;
     let verdict = certified.map(|g| (g, r.gamma_max <= g * (1.0 + tol)));
     if json {
         let mut v = serde_json::to_value(&r).unwrap_or_default();
@@ -605,7 +614,7 @@ fn probe_gain(
             obj.insert("tolerance".into(), tol.into());
             obj.insert("consistent".into(), ok.into());
         }
-        sei_io::outln!("{}", serde_json::to_string_pretty(&v).unwrap_or_default());
+        sei_io::outln!("{}", sei_io::text::json(&v));
     } else {
         sei_io::outln!(
             "band {:.1} to {:.1} rad/s, {} frequencies, amplitude {} A, operating power {} W",
@@ -663,7 +672,10 @@ fn validate(
         Some(s) => sei_cert::certificate::parse_when("--at", s).map_err(Fail::usage)?,
     };
     let staged = out
-        .map(|d| StagedDir::new(d, force, "report.json", &[manifest]).map_err(Fail::output))
+        .map(|d| {
+            StagedDir::new(d, force, "report.json", &|n| n == "junit.xml", &[manifest])
+                .map_err(Fail::output)
+        })
         .transpose()?;
     let mut note = |c: &grid_sim::validate::Check| {
         if !json {
@@ -681,11 +693,10 @@ fn validate(
         now,
         &grid_sim::probe::ProbeOptions::default(),
         &mut note,
-    )
-    .map_err(Fail::input)?;
+    )?;
     if let Some(st) = staged {
         r.files = vec!["report.json".into(), "junit.xml".into()];
-        let text = serde_json::to_string_pretty(&r).unwrap_or_default() + "\n";
+        let text = sei_io::text::json(&r) + "\n";
         for (name, body) in [
             ("report.json", text),
             ("junit.xml", grid_sim::validate::junit(&r)),
@@ -696,7 +707,7 @@ fn validate(
         st.publish().map_err(Fail::output)?;
     }
     if json {
-        sei_io::outln!("{}", serde_json::to_string_pretty(&r).unwrap_or_default());
+        sei_io::outln!("{}", sei_io::text::json(&r));
     } else {
         let failed: Vec<String> = r
             .checks

@@ -81,19 +81,23 @@ fn several_files_are_published_together_or_not_at_all() {
     assert_eq!(names.len(), 1, "no temporary file left behind");
 }
 
+fn figures(n: &str) -> bool {
+    n.ends_with(".svg")
+}
+
 #[test]
 fn a_run_directory_is_new_or_replaces_only_the_tools_own_files() {
     let d = tempfile::tempdir().unwrap();
     let out = d.path().join("run");
-    let s = StagedDir::new(&out, false, "summary.json", &[]).unwrap();
+    let s = StagedDir::new(&out, false, "summary.json", &figures, &[]).unwrap();
     std::fs::write(s.path().join("fig.svg"), "1").unwrap();
     std::fs::write(s.path().join("summary.json"), "{\"files\": [\"fig.svg\"]}").unwrap();
     assert!(!out.exists(), "nothing is visible before publication");
     s.publish().unwrap();
     assert!(out.join("fig.svg").exists());
 
-    assert!(StagedDir::new(&out, false, "summary.json", &[]).is_err());
-    let s = StagedDir::new(&out, true, "summary.json", &[]).unwrap();
+    assert!(StagedDir::new(&out, false, "summary.json", &figures, &[]).is_err());
+    let s = StagedDir::new(&out, true, "summary.json", &figures, &[]).unwrap();
     std::fs::write(s.path().join("summary.json"), "{\"files\": []}").unwrap();
     s.publish().unwrap();
     assert!(
@@ -101,15 +105,29 @@ fn a_run_directory_is_new_or_replaces_only_the_tools_own_files() {
         "the previous run's figure is gone"
     );
 
+    // A crafted list cannot make it delete a file of another kind.
+    std::fs::write(out.join("scenario.json"), "{}").unwrap();
+    std::fs::write(out.join("summary.json"), "{\"files\": [\"scenario.json\"]}").unwrap();
+    let e = StagedDir::new(&out, true, "summary.json", &figures, &[])
+        .err()
+        .unwrap();
+    assert!(matches!(e, OutputError::Foreign { .. }), "{e}");
+    std::fs::remove_file(out.join("scenario.json")).unwrap();
+    for bad in [".", "..", "run/."] {
+        assert!(
+            StagedDir::new(&d.path().join(bad), true, "summary.json", &figures, &[]).is_err(),
+            "{bad}"
+        );
+    }
     std::fs::write(out.join("notes.txt"), "mine").unwrap();
-    let e = StagedDir::new(&out, true, "summary.json", &[])
+    let e = StagedDir::new(&out, true, "summary.json", &figures, &[])
         .err()
         .unwrap();
     assert!(matches!(e, OutputError::Foreign { .. }), "{e}");
 
     // Dropped unpublished: the staging directory disappears.
     let fresh = d.path().join("fresh");
-    drop(StagedDir::new(&fresh, false, "summary.json", &[]).unwrap());
+    drop(StagedDir::new(&fresh, false, "summary.json", &figures, &[]).unwrap());
     let left: Vec<_> = std::fs::read_dir(d.path()).unwrap().collect();
     assert_eq!(left.len(), 1, "{left:?}");
 }

@@ -37,11 +37,14 @@ struct Trust {
 }
 
 impl Trust {
-    /// The key files and the trust directory: inputs no output may replace.
+    /// The key files, and every file of the trust directory: inputs no output may replace.
     fn inputs(&self) -> Vec<PathBuf> {
         let mut v = self.pubs.clone();
         if let Some(d) = &self.trust {
             v.push(d.clone());
+            if let Ok(rd) = std::fs::read_dir(d) {
+                v.extend(rd.filter_map(|e| e.ok().map(|e| e.path())));
+            }
         }
         v
     }
@@ -148,8 +151,61 @@ fn now(at: &Option<String>) -> Result<OffsetDateTime> {
     }
 }
 
+/// Refuses a `--sigma` that is not a finite positive number and a `--margin` outside [0, 1).
+fn check_targets(sigma: Option<f64>, margin: f64) -> Result<()> {
+    if let Some(s) = sigma {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(Error::Usage {
+                flag: "--sigma".into(),
+                detail: format!("{s} is not a finite positive OFP index (S)"),
+            });
+        }
+    }
+    if !(margin.is_finite() && (0.0..1.0).contains(&margin)) {
+        return Err(Error::Usage {
+            flag: "--margin".into(),
+            detail: format!("{margin} is not a relative margin in [0, 1)"),
+        });
+    }
+    Ok(())
+}
+
+/// Verifies, designs and publishes every request, all or nothing.
+fn design_files(
+    reqs: &[Request],
+    fleet: &Option<PathBuf>,
+    trust: &Trust,
+    trust_dir: Option<&Path>,
+    force: bool,
+    when: OffsetDateTime,
+) -> Result<Vec<sei_design::design_file::DesignFile>> {
+    // The output policy first: no design may replace an input, a secret, another design of
+    // this run, or (without --force) any existing file.
+    let mut plan = Plan::new(force);
+    for p in trust.inputs().iter().chain(fleet.iter()) {
+        plan = plan.input(p);
+    }
+    for r in reqs {
+        plan = plan.input(&r.cert);
+    }
+    for r in reqs {
+        plan = plan.output(&r.out, Kind::Public);
+    }
+    plan.check()?;
+    let keys = trust::load_keys(&trust.pubs, trust_dir)?;
+    // Verify and design everything before writing anything.
+    let designs: Vec<_> = reqs
+        .iter()
+        .map(|r| design_one(r, &keys, when))
+        .collect::<Result<_>>()?;
+    let texts: Vec<String> = designs.iter().map(pretty).collect();
+    let bytes: Vec<&[u8]> = texts.iter().map(|t| t.as_bytes()).collect();
+    plan.publish(&bytes)?;
+    Ok(designs)
+}
+
 fn pretty<T: serde::Serialize>(v: &T) -> String {
-    serde_json::to_string_pretty(v).unwrap_or_default() + "\n"
+    sei_io::text::json(v) + "\n"
 }
 
 fn run(cli: Cli) -> Result<i32> {
@@ -203,6 +259,7 @@ fn run(cli: Cli) -> Result<i32> {
             force,
             json,
         } => {
+            check_targets(sigma, margin)?;
             let when = now(&trust.at)?;
             let (reqs, trust_dir) = if let Some(f) = &fleet {
                 if out.is_some() || out_dir.is_some() {
@@ -259,36 +316,27 @@ fn run(cli: Cli) -> Result<i32> {
                     .collect();
                 (reqs, trust.trust.clone())
             };
-            if let Some(d) = &out_dir {
-                std::fs::create_dir_all(d).map_err(|source| {
-                    Error::Output(sei_io::output::OutputError::Io {
-                        path: d.clone(),
-                        source,
-                    })
-                })?;
+            // An --out-dir that does not exist yet is made for the check and removed again
+            // if anything fails: a refused command leaves nothing behind.
+            let made_dir = match &out_dir {
+                Some(d) if !d.exists() => {
+                    std::fs::create_dir_all(d).map_err(|source| {
+                        Error::Output(sei_io::output::OutputError::Io {
+                            path: d.clone(),
+                            source,
+                        })
+                    })?;
+                    Some(d.clone())
+                }
+                _ => None,
+            };
+            let r = design_files(&reqs, &fleet, &trust, trust_dir.as_deref(), force, when);
+            if r.is_err() {
+                if let Some(d) = &made_dir {
+                    let _ = std::fs::remove_dir(d);
+                }
             }
-            // The output policy first: no design may replace an input, a secret, another
-            // design of this run, or (without --force) any existing file.
-            let mut plan = Plan::new(force);
-            for p in trust.inputs().iter().chain(fleet.iter()) {
-                plan = plan.input(p);
-            }
-            for r in &reqs {
-                plan = plan.input(&r.cert);
-            }
-            for r in &reqs {
-                plan = plan.output(&r.out, Kind::Public);
-            }
-            plan.check()?;
-            let keys = trust::load_keys(&trust.pubs, trust_dir.as_deref())?;
-            // Verify and design everything before writing anything.
-            let designs: Vec<_> = reqs
-                .iter()
-                .map(|r| design_one(r, &keys, when))
-                .collect::<Result<_>>()?;
-            let texts: Vec<String> = designs.iter().map(pretty).collect();
-            let bytes: Vec<&[u8]> = texts.iter().map(|t| t.as_bytes()).collect();
-            plan.publish(&bytes)?;
+            let designs = r?;
             for (r, d) in reqs.iter().zip(&designs) {
                 if json {
                     print!("{}", pretty(d));
@@ -319,6 +367,7 @@ fn run(cli: Cli) -> Result<i32> {
             force,
             json,
         } => {
+            check_targets(None, margin)?;
             if !(2..=sei_design::design::MAX_TRADEOFF_POINTS).contains(&points) {
                 return Err(Error::Usage {
                     flag: "--points".into(),
