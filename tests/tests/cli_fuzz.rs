@@ -5,8 +5,7 @@
 
 use rand::{Rng, SeedableRng};
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const CASES_PER_TOOL: usize = 300;
 
@@ -264,35 +263,10 @@ fn random_command_lines_end_with_a_documented_code() {
                 // Keep every run cheap: refused by the step limit if nothing else refuses it.
                 args.extend(["--max-steps".into(), "1".into()]);
             }
-            let t0 = Instant::now();
-            let mut child = Command::new(sei_e2e::exe(tool))
-                .args(&args)
-                .current_dir(dir.path())
-                .stdout(Stdio::null())
-                .stderr(Stdio::piped())
-                .spawn()
-                .unwrap();
-            let status = loop {
-                if let Some(st) = child.try_wait().unwrap() {
-                    break st;
-                }
-                if t0.elapsed() > Duration::from_secs(60) {
-                    let _ = child.kill();
-                    panic!("{tool} {args:?}: still running after 60 s");
-                }
-                std::thread::sleep(Duration::from_millis(5));
-            };
-            let mut err = String::new();
-            use std::io::Read;
-            child
-                .stderr
-                .take()
-                .unwrap()
-                .read_to_string(&mut err)
-                .unwrap();
-            let code = status
-                .code()
-                .unwrap_or_else(|| panic!("{tool} {args:?}: killed by a signal: {err}"));
+            let argv: Vec<&str> = args.iter().map(String::as_str).collect();
+            let (code, err) =
+                sei_e2e::run_within(tool, &argv, Some(dir.path()), Duration::from_secs(60));
+            let code = code.unwrap_or_else(|| panic!("{tool} {args:?}: killed by a signal: {err}"));
             assert!(
                 (0..=6).contains(&code),
                 "{tool} {args:?}: exit {code}: {err}"

@@ -1,10 +1,10 @@
 //! The fourteen findings of issue 10, one test each: every test failed on 4d04c7c (the
 //! commit the findings were reproduced on) and states what the tools must do instead.
 
-use sei_e2e::{exe, ok, run, s};
+use sei_e2e::{ok, run, s};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 /// The repository root.
 fn root() -> PathBuf {
@@ -78,31 +78,8 @@ fn bytes(p: &Path) -> Vec<u8> {
 
 /// Runs a binary with a deadline; a hang fails the test instead of hanging it.
 fn run_within(bin: &str, args: &[&str], limit: Duration) -> (i32, String) {
-    let mut child = Command::new(exe(bin))
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            let mut err = String::new();
-            use std::io::Read;
-            child
-                .stderr
-                .take()
-                .unwrap()
-                .read_to_string(&mut err)
-                .unwrap();
-            return (st.code().unwrap_or(-1), err);
-        }
-        if t0.elapsed() > limit {
-            let _ = child.kill();
-            panic!("{bin} {args:?} still running after {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let (code, err) = sei_e2e::run_within(bin, args, None, limit);
+    (code.unwrap_or(-1), err)
 }
 
 // 1. A secret can be silently destroyed.

@@ -609,23 +609,7 @@ pub fn detailed<S: Scalar>(
     wf: S,
     d: &mut [S],
 ) {
-    let nc = n_control(model);
-    let il = [x[nc], x[nc + 1]];
-    let vo = [x[nc + 2], x[nc + 3]];
-    let mut cmd = control(model, &x[..nc], il, vo, t.i_out, wf, &mut d[..nc]);
-    cmd.v_i = bridge_limit(cmd.v_i, v_dc);
-    let (lf, rf, cf) = filter(model);
-    lc_filter(
-        lf,
-        rf,
-        cf,
-        cmd.omega,
-        il,
-        vo,
-        cmd.v_i,
-        t.i_out,
-        &mut d[nc..nc + 4],
-    );
+    block(model, v_dc, x, t.i_out, wf, None, d);
 }
 
 /// The inverter block in the EMT time scale, as the seed's small-signal port model sees it
@@ -643,12 +627,30 @@ pub fn fast_block<S: Scalar>(
     omega: f64,
     d: &mut [S],
 ) {
+    block(model, v_dc, x, i_out, S::c(omega), Some(omega), d);
+}
+
+/// The one inverter block behind [`detailed`] and [`fast_block`]: controllers, bridge
+/// limit, LC filter. `frozen`: the slow states are held and the filter runs at that
+/// frequency instead of the controllers' ω_n.
+fn block<S: Scalar>(
+    model: &IbrModel,
+    v_dc: f64,
+    x: &[S],
+    i_out: [S; 2],
+    wf: S,
+    frozen: Option<f64>,
+    d: &mut [S],
+) {
     let nc = n_control(model);
     let il = [x[nc], x[nc + 1]];
     let vo = [x[nc + 2], x[nc + 3]];
-    let mut cmd = control(model, &x[..nc], il, vo, i_out, S::c(omega), &mut d[..nc]);
-    for di in d.iter_mut().take(slow_states(model)) {
-        *di = S::c(0.0);
+    let mut cmd = control(model, &x[..nc], il, vo, i_out, wf, &mut d[..nc]);
+    if let Some(w) = frozen {
+        for di in d.iter_mut().take(slow_states(model)) {
+            *di = S::c(0.0);
+        }
+        cmd.omega = S::c(w);
     }
     cmd.v_i = bridge_limit(cmd.v_i, v_dc);
     let (lf, rf, cf) = filter(model);
@@ -656,7 +658,7 @@ pub fn fast_block<S: Scalar>(
         lf,
         rf,
         cf,
-        S::c(omega),
+        cmd.omega,
         il,
         vo,
         cmd.v_i,
