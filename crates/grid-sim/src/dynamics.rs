@@ -29,6 +29,7 @@
 //! the neutral with its own current (detailed model) or the admittance 1/(r + jω₀L) (droop).
 
 use crate::dual::Scalar;
+use crate::layout::{branch, droop, filter, gfl, gfm, ANGLE};
 use crate::model::{IbrModel, Sei, SeiRef, System, Topology};
 use crate::scenario::Fidelity;
 use sei_ibr::params::{GflParams, GfmParams};
@@ -183,7 +184,7 @@ impl System {
     fn droop_source<S: Scalar>(&self, k: usize, x: &[S]) -> [S; 2] {
         let o = self.ibr_offset(k);
         match &self.ibrs[k].model {
-            IbrModel::Gfm(p) => [-(x[o + 2] * p.nq) + p.v0, S::c(0.0)],
+            IbrModel::Gfm(p) => [-(x[o + droop::Q] * p.nq) + p.v0, S::c(0.0)],
             IbrModel::Gfl(_) => [S::c(0.0); 2], // refused at build
         }
     }
@@ -197,13 +198,13 @@ impl System {
                 let zero = [S::c(0.0); 2];
                 let i_g: Vec<[S; 2]> = (0..self.ibrs.len())
                     .map(|k| match (topo.connected[k], self.ig_index(k)) {
-                        (true, Some(o)) => [x[o], x[o + 1]],
+                        (true, Some(o)) => [x[o + branch::D], x[o + branch::Q]],
                         _ => zero,
                     })
                     .collect();
                 let i_line: Vec<[S; 2]> = (0..self.lines.len())
                     .map(|j| match (topo.closed[j], self.line_state(j)) {
-                        (true, Some(o)) => [x[o], x[o + 1]],
+                        (true, Some(o)) => [x[o + branch::D], x[o + branch::Q]],
                         _ => zero,
                     })
                     .collect();
@@ -220,8 +221,8 @@ impl System {
                 }
                 for (b, rl) in topo.rl.iter().enumerate() {
                     if let (Some(_), Some(o)) = (rl, self.rl_state(b)) {
-                        inj[b][0] = inj[b][0] - x[o];
-                        inj[b][1] = inj[b][1] - x[o + 1];
+                        inj[b][0] = inj[b][0] - x[o + branch::D];
+                        inj[b][1] = inj[b][1] - x[o + branch::Q];
                     }
                 }
                 // v = inj / (G − jB) = inj (G + jB) / (G² + B²).
@@ -260,7 +261,7 @@ impl System {
                 let mut e_common = Vec::new();
                 for (k, ibr) in self.ibrs.iter().enumerate() {
                     let o = self.ibr_offset(k);
-                    let (c, s) = (x[o].cos(), x[o].sin());
+                    let (c, s) = (x[o + ANGLE].cos(), x[o + ANGLE].sin());
                     let e = to_common(c, s, self.droop_source(k, x));
                     e_common.push(e);
                     if !topo.connected[k] {
@@ -345,7 +346,7 @@ impl System {
         sei: &[Option<SeiRef>],
     ) -> Terminal<S> {
         let o = self.ibr_offset(k);
-        let (c, s) = (x[o].cos(), x[o].sin());
+        let (c, s) = (x[o + ANGLE].cos(), x[o + ANGLE].sin());
         let i_g = to_own(c, s, net.i_g[k]);
         let v = match self.vo_index(k) {
             Some(i) => [x[i], x[i + 1]],
@@ -386,22 +387,24 @@ impl System {
             }
             // Coupling inductor, common frame: L di/dt = v' − v_bus − r i + ω_f L J i.
             if let (true, Some(g)) = (topo.connected[k], self.ig_index(k)) {
-                let (c, s) = (x[o].cos(), x[o].sin());
+                let (c, s) = (x[o + ANGLE].cos(), x[o + ANGLE].sin());
                 let vp = to_common(c, s, t.v_grid);
                 let vb = net.v_bus[ibr.bus];
                 let wb = frames.bus[ibr.bus];
                 let (rc, lc) = ibr.model.coupling();
-                let i = [x[g], x[g + 1]];
-                dx[g] = (vp[0] - vb[0] - i[0] * rc) / lc + i[1] * wb;
-                dx[g + 1] = (vp[1] - vb[1] - i[1] * rc) / lc - i[0] * wb;
+                let (d, q) = (g + branch::D, g + branch::Q);
+                let i = [x[d], x[q]];
+                dx[d] = (vp[0] - vb[0] - i[0] * rc) / lc + i[1] * wb;
+                dx[q] = (vp[1] - vb[1] - i[1] * rc) / lc - i[0] * wb;
             }
         }
         for (j, l) in self.lines.iter().enumerate() {
             if let (true, Some(o)) = (topo.closed[j], self.line_state(j)) {
                 let (va, vb) = (net.v_bus[l.from], net.v_bus[l.to]);
                 let w = frames.bus[l.from];
-                dx[o] = (va[0] - vb[0] - x[o] * l.r) / l.l + x[o + 1] * w;
-                dx[o + 1] = (va[1] - vb[1] - x[o + 1] * l.r) / l.l - x[o] * w;
+                let (d, q) = (o + branch::D, o + branch::Q);
+                dx[d] = (va[0] - vb[0] - x[d] * l.r) / l.l + x[q] * w;
+                dx[q] = (va[1] - vb[1] - x[q] * l.r) / l.l - x[d] * w;
             }
         }
         // R + L loads: the same branch to the neutral.
@@ -409,8 +412,9 @@ impl System {
             if let (Some((r, l)), Some(o)) = (rl, self.rl_state(b)) {
                 let v = net.v_bus[b];
                 let w = frames.bus[b];
-                dx[o] = (v[0] - x[o] * *r) / *l + x[o + 1] * w;
-                dx[o + 1] = (v[1] - x[o + 1] * *r) / *l - x[o] * w;
+                let (d, q) = (o + branch::D, o + branch::Q);
+                dx[d] = (v[0] - x[d] * *r) / *l + x[q] * w;
+                dx[q] = (v[1] - x[q] * *r) / *l - x[d] * w;
             }
         }
         dx
@@ -420,8 +424,10 @@ impl System {
     pub fn omega_of<S: Scalar>(&self, k: usize, x: &[S]) -> S {
         let o = self.ibr_offset(k);
         match &self.ibrs[k].model {
-            IbrModel::Gfm(p) => -(x[o + 1] * p.mp) + p.omega_0,
-            IbrModel::Gfl(p) => x[o + 1] + x[o + 7] * p.kpp + p.omega_0,
+            IbrModel::Gfm(p) => -(x[o + gfm::P] * p.mp) + p.omega_0,
+            IbrModel::Gfl(p) => {
+                x[o + gfl::ETA] + x[o + gfl::FILTER + filter::V_OQ] * p.kpp + p.omega_0
+            }
         }
     }
 }
@@ -449,10 +455,10 @@ fn lc_filter<S: Scalar>(
     i_out: [S; 2],
     d: &mut [S],
 ) {
-    d[0] = (-(il[0] * rf) + wn * il[1] * lf + vi[0] - vo[0]) / lf;
-    d[1] = (-(il[1] * rf) - wn * il[0] * lf + vi[1] - vo[1]) / lf;
-    d[2] = wn * vo[1] + (il[0] - i_out[0]) / cf;
-    d[3] = -(wn * vo[0]) + (il[1] - i_out[1]) / cf;
+    d[filter::I_LD] = (-(il[0] * rf) + wn * il[1] * lf + vi[0] - vo[0]) / lf;
+    d[filter::I_LQ] = (-(il[1] * rf) - wn * il[0] * lf + vi[1] - vo[1]) / lf;
+    d[filter::V_OD] = wn * vo[1] + (il[0] - i_out[0]) / cf;
+    d[filter::V_OQ] = -(wn * vo[0]) + (il[1] - i_out[1]) / cf;
 }
 
 /// What an inverter's controllers command, in its own frame.
@@ -468,8 +474,8 @@ pub struct Command<S> {
 /// states `i_ldq, v_odq, i_gDQ`).
 pub fn n_control(model: &IbrModel) -> usize {
     match model {
-        IbrModel::Gfm(_) => 7,
-        IbrModel::Gfl(_) => 4,
+        IbrModel::Gfm(_) => gfm::FILTER,
+        IbrModel::Gfl(_) => gfl::FILTER,
     }
 }
 
@@ -504,8 +510,9 @@ fn gfm_control<S: Scalar>(
     wf: S,
     d: &mut [S],
 ) -> Command<S> {
-    let (pf, qf) = (c[1], c[2]);
-    let (phid, phiq, gamd, gamq) = (c[3], c[4], c[5], c[6]);
+    use crate::layout::gfm::*;
+    let (pf, qf) = (c[P], c[Q]);
+    let (phid, phiq, gamd, gamq) = (c[PHI_D], c[PHI_Q], c[GAMMA_D], c[GAMMA_Q]);
     let (ild, ilq, vod, voq) = (il[0], il[1], vo[0], vo[1]);
     let p_inst = (vod * io[0] + voq * io[1]) * 1.5;
     let q_inst = (voq * io[0] - vod * io[1]) * 1.5;
@@ -519,13 +526,13 @@ fn gfm_control<S: Scalar>(
         il,
         [gamd, gamq],
     );
-    d[0] = wn - wf;
-    d[1] = (p_inst - pf) * p.omega_c;
-    d[2] = (q_inst - qf) * p.omega_c;
-    d[3] = vref_d - vod;
-    d[4] = -voq;
-    d[5] = ild_ref - ild;
-    d[6] = ilq_ref - ilq;
+    d[DELTA] = wn - wf;
+    d[P] = (p_inst - pf) * p.omega_c;
+    d[Q] = (q_inst - qf) * p.omega_c;
+    d[PHI_D] = vref_d - vod;
+    d[PHI_Q] = -voq;
+    d[GAMMA_D] = ild_ref - ild;
+    d[GAMMA_Q] = ilq_ref - ilq;
     Command { omega: wn, v_i }
 }
 
@@ -542,8 +549,9 @@ fn gfl_control<S: Scalar>(
     wf: S,
     d: &mut [S],
 ) -> Command<S> {
-    let eta = c[1];
-    let (gamd, gamq) = (c[2], c[3]);
+    use crate::layout::gfl::*;
+    let eta = c[ETA];
+    let (gamd, gamq) = (c[GAMMA_D], c[GAMMA_Q]);
     let (ild, ilq, vod, voq) = (il[0], il[1], vo[0], vo[1]);
     let wn = eta + voq * p.kpp + p.omega_0;
     let v_floor = 0.1 * p.v0;
@@ -560,10 +568,10 @@ fn gfl_control<S: Scalar>(
         il,
         [gamd, gamq],
     );
-    d[0] = wn - wf;
-    d[1] = voq * p.kip;
-    d[2] = ild_ref - ild;
-    d[3] = ilq_ref - ilq;
+    d[DELTA] = wn - wf;
+    d[ETA] = voq * p.kip;
+    d[GAMMA_D] = ild_ref - ild;
+    d[GAMMA_Q] = ilq_ref - ilq;
     Command { omega: wn, v_i }
 }
 
@@ -643,8 +651,8 @@ fn block<S: Scalar>(
     d: &mut [S],
 ) {
     let nc = n_control(model);
-    let il = [x[nc], x[nc + 1]];
-    let vo = [x[nc + 2], x[nc + 3]];
+    let il = [x[nc + filter::I_LD], x[nc + filter::I_LQ]];
+    let vo = [x[nc + filter::V_OD], x[nc + filter::V_OQ]];
     let mut cmd = control(model, &x[..nc], il, vo, i_out, wf, &mut d[..nc]);
     if let Some(w) = frozen {
         for di in d.iter_mut().take(slow_states(model)) {
@@ -671,15 +679,16 @@ fn block<S: Scalar>(
 /// GFM; δ, η (the PLL) of a GFL.
 pub fn slow_states(model: &IbrModel) -> usize {
     match model {
-        IbrModel::Gfm(_) => 3,
-        IbrModel::Gfl(_) => 2,
+        IbrModel::Gfm(_) => gfm::SLOW,
+        IbrModel::Gfl(_) => gfl::SLOW,
     }
 }
 
 /// Droop-only grid-forming inverter: δ, P, Q with every faster state at steady state.
 fn droop<S: Scalar>(p: &GfmParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
     let (p_inst, q_inst) = pq(t);
-    d[0] = -(x[1] * p.mp) + p.omega_0 - wf;
-    d[1] = (p_inst - x[1]) * p.omega_c;
-    d[2] = (q_inst - x[2]) * p.omega_c;
+    use crate::layout::droop::*;
+    d[DELTA] = -(x[P] * p.mp) + p.omega_0 - wf;
+    d[P] = (p_inst - x[P]) * p.omega_c;
+    d[Q] = (q_inst - x[Q]) * p.omega_c;
 }

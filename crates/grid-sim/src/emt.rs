@@ -42,6 +42,7 @@
 use crate::analysis::sei_refs;
 use crate::dynamics::{control, filter, n_control, terminal};
 use crate::equilibrium::solve;
+use crate::layout::{abc, branch, filter, gfl, gfm};
 use crate::model::{IbrModel, SeiRef, System, Topology};
 use crate::noise::NoiseTable;
 use crate::scenario::Fidelity;
@@ -269,24 +270,27 @@ impl<'a> EmtModel<'a> {
             let nc = n_control(&ibr.model);
             let eo = self.ibr_off[k];
             e[eo..eo + nc].copy_from_slice(&x[o..o + nc]);
-            let (c, s) = (x[o].cos(), x[o].sin());
+            let (c, s) = (x[o + gfm::DELTA].cos(), x[o + gfm::DELTA].sin());
             let rot = |a: f64, b: f64| [c * a - s * b, s * a + c * b];
-            let il = abc(rot(x[o + nc], x[o + nc + 1]));
-            let vo = abc(rot(x[o + nc + 2], x[o + nc + 3]));
-            let ig = abc([x[o + nc + 4], x[o + nc + 5]]);
-            e[eo + nc..eo + nc + 3].copy_from_slice(&il);
-            e[eo + nc + 3..eo + nc + 6].copy_from_slice(&vo);
-            e[eo + nc + 6..eo + nc + 9].copy_from_slice(&ig);
+            let f = o + nc;
+            let il = abc(rot(x[f + filter::I_LD], x[f + filter::I_LQ]));
+            let vo = abc(rot(x[f + filter::V_OD], x[f + filter::V_OQ]));
+            let g = f + filter::LEN;
+            let ig = abc([x[g + branch::D], x[g + branch::Q]]);
+            let a = eo + nc;
+            e[a + abc::I_L..a + abc::I_L + 3].copy_from_slice(&il);
+            e[a + abc::V_O..a + abc::V_O + 3].copy_from_slice(&vo);
+            e[a + abc::I_G..a + abc::I_G + 3].copy_from_slice(&ig);
         }
         for j in 0..sys.lines.len() {
             if let Some(o) = sys.line_state(j) {
-                let v = abc([x[o], x[o + 1]]);
+                let v = abc([x[o + branch::D], x[o + branch::Q]]);
                 e[self.line_off + 3 * j..self.line_off + 3 * j + 3].copy_from_slice(&v);
             }
         }
         for (c, &b) in self.rl_buses.iter().enumerate() {
             if let Some(o) = sys.rl_state(b) {
-                let v = abc([x[o], x[o + 1]]);
+                let v = abc([x[o + branch::D], x[o + branch::Q]]);
                 e[self.rl_off + 3 * c..self.rl_off + 3 * c + 3].copy_from_slice(&v);
             }
         }
@@ -307,7 +311,7 @@ impl<'a> EmtModel<'a> {
         }
         for (k, ibr) in self.sys.ibrs.iter().enumerate() {
             if !topo.connected[k] {
-                let g = self.ibr_off[k] + n_control(&ibr.model) + 6;
+                let g = self.ibr_off[k] + n_control(&ibr.model) + abc::I_G;
                 v.extend(g..g + 3);
             }
         }
@@ -327,7 +331,7 @@ impl<'a> EmtModel<'a> {
         }
         for (k, ibr) in sys.ibrs.iter().enumerate() {
             if topo.connected[k] {
-                let g = self.ibr_off[k] + n_control(&ibr.model) + 6;
+                let g = self.ibr_off[k] + n_control(&ibr.model) + abc::I_G;
                 for p in 0..3 {
                     sc.inj[ibr.bus][p] += x[g + p];
                 }
@@ -402,9 +406,10 @@ impl<'a> EmtModel<'a> {
             let eo = self.ibr_off[k];
             let nc = n_control(&ibr.model);
             let ang = Angle::new(w0 * t + x[eo]);
-            let il_abc = &x[eo + nc..eo + nc + 3];
-            let vo_abc = &x[eo + nc + 3..eo + nc + 6];
-            let ig_abc = &x[eo + nc + 6..eo + nc + 9];
+            let a = eo + nc;
+            let il_abc = &x[a + abc::I_L..a + abc::I_L + 3];
+            let vo_abc = &x[a + abc::V_O..a + abc::V_O + 3];
+            let ig_abc = &x[a + abc::I_G..a + abc::I_G + 3];
             let il = ang.park(il_abc);
             let vo = ang.park(vo_abc);
             let ig = ang.park(ig_abc);
@@ -445,9 +450,9 @@ impl<'a> EmtModel<'a> {
             let vb = sc.v_bus[ibr.bus];
             for p in 0..3 {
                 dx[eo + nc + p] = (sc.poles[k][p] - vo_abc[p] - rf * il_abc[p]) / lf;
-                dx[eo + nc + 3 + p] = (il_abc[p] - i_out[p]) / cf;
+                dx[a + abc::V_O + p] = (il_abc[p] - i_out[p]) / cf;
                 if topo.connected[k] {
-                    dx[eo + nc + 6 + p] = (v_grid[p] - vb[p] - rc * ig_abc[p]) / lc;
+                    dx[a + abc::I_G + p] = (v_grid[p] - vb[p] - rc * ig_abc[p]) / lc;
                 }
             }
         }
@@ -483,8 +488,9 @@ impl<'a> EmtModel<'a> {
             let eo = self.ibr_off[k];
             let nc = n_control(&ibr.model);
             let theta = w0 * t + x[eo];
-            let vo_abc = &x[eo + nc + 3..eo + nc + 6];
-            let ig_abc = &x[eo + nc + 6..eo + nc + 9];
+            let a = eo + nc;
+            let vo_abc = &x[a + abc::V_O..a + abc::V_O + 3];
+            let ig_abc = &x[a + abc::I_G..a + abc::I_G + 3];
             let vo = park(theta, vo_abc);
             let ig = park(theta, ig_abc);
             let sei = match (&ibr.sei, &sc.refs[k]) {
@@ -498,11 +504,15 @@ impl<'a> EmtModel<'a> {
                 -ig_abc[0], -ig_abc[1], -ig_abc[2], vo_abc[0], vo_abc[1], vo_abc[2], p_inst,
             ]);
             let (p, q, omega) = match &ibr.model {
-                IbrModel::Gfm(g) => (x[eo + 1], x[eo + 2], g.omega_0 - g.mp * x[eo + 1]),
+                IbrModel::Gfm(g) => (
+                    x[eo + gfm::P],
+                    x[eo + gfm::Q],
+                    g.omega_0 - g.mp * x[eo + gfm::P],
+                ),
                 IbrModel::Gfl(g) => (
                     1.5 * (vo[0] * ig[0] + vo[1] * ig[1]),
                     1.5 * (vo[1] * ig[0] - vo[0] * ig[1]),
-                    x[eo + 1] + g.kpp * vo[1] + g.omega_0,
+                    x[eo + gfl::ETA] + g.kpp * vo[1] + g.omega_0,
                 ),
             };
             dq.extend([-ig[0], -ig[1], vo[0], vo[1], p, q, omega]);
@@ -526,8 +536,8 @@ impl<'a> EmtModel<'a> {
     fn currents(&self, x: &[f64]) -> Vec<f64> {
         let mut v = Vec::with_capacity(3 * self.sys.ibrs.len());
         for (k, ibr) in self.sys.ibrs.iter().enumerate() {
-            let g = self.ibr_off[k] + n_control(&ibr.model) + 6;
-            v.extend([-x[g], -x[g + 1], -x[g + 2]]);
+            let g = self.ibr_off[k] + n_control(&ibr.model) + abc::I_G;
+            v.extend(x[g..g + 3].iter().map(|i| -i));
         }
         v
     }

@@ -10,6 +10,7 @@
 
 use crate::dual::{newton, Dual, NewtonResult, Scalar};
 use crate::dynamics::Frames;
+use crate::layout::{droop, filter, gfl, gfm};
 use crate::model::{IbrModel, SeiRef, System, Topology};
 use crate::scenario::Fidelity;
 
@@ -56,23 +57,23 @@ fn initial_guess(sys: &System, topo: &Topology) -> Vec<f64> {
             (IbrModel::Gfl(p), true) => 2.0 / 3.0 * p.p_ref / v0,
         };
         match (&ibr.model, sys.fidelity) {
-            (IbrModel::Gfm(_), Fidelity::Droop) => x[o + 1] = 1.5 * v0 * i_d,
+            (IbrModel::Gfm(_), Fidelity::Droop) => x[o + droop::P] = 1.5 * v0 * i_d,
             (IbrModel::Gfm(p), Fidelity::Detailed) => {
                 let ilq = p.omega_0 * p.cf * v0;
-                x[o + 1] = 1.5 * v0 * i_d;
-                x[o + 3] = (i_d - p.f * i_d) / p.kiv.max(1e-9);
-                x[o + 4] = (ilq - p.omega_0 * p.cf * v0) / p.kiv.max(1e-9);
-                x[o + 5] = (v0 + p.rf * i_d) / p.kic.max(1e-9);
-                x[o + 6] = p.rf * ilq / p.kic.max(1e-9);
-                x[o + 7] = i_d;
-                x[o + 8] = ilq;
+                x[o + gfm::P] = 1.5 * v0 * i_d;
+                x[o + gfm::PHI_D] = (i_d - p.f * i_d) / p.kiv.max(1e-9);
+                x[o + gfm::PHI_Q] = (ilq - p.omega_0 * p.cf * v0) / p.kiv.max(1e-9);
+                x[o + gfm::GAMMA_D] = (v0 + p.rf * i_d) / p.kic.max(1e-9);
+                x[o + gfm::GAMMA_Q] = p.rf * ilq / p.kic.max(1e-9);
+                x[o + gfm::FILTER + filter::I_LD] = i_d;
+                x[o + gfm::FILTER + filter::I_LQ] = ilq;
             }
             (IbrModel::Gfl(p), Fidelity::Detailed) => {
                 let ilq = -2.0 / 3.0 * p.q_ref / v0;
-                x[o + 2] = (v0 + p.rf * i_d) / p.kic.max(1e-9);
-                x[o + 3] = p.rf * ilq / p.kic.max(1e-9);
-                x[o + 4] = i_d;
-                x[o + 5] = ilq;
+                x[o + gfl::GAMMA_D] = (v0 + p.rf * i_d) / p.kic.max(1e-9);
+                x[o + gfl::GAMMA_Q] = p.rf * ilq / p.kic.max(1e-9);
+                x[o + gfl::FILTER + filter::I_LD] = i_d;
+                x[o + gfl::FILTER + filter::I_LQ] = ilq;
             }
             (IbrModel::Gfl(_), Fidelity::Droop) => {}
         }

@@ -9,6 +9,7 @@
 //! | [`dual`] | forward-mode automatic differentiation for exact Jacobians |
 //! | [`equilibrium`] | the operating point of a topology (Newton, one frequency per island) |
 //! | [`budget`] | a run's memory and steps, estimated before it starts, and its limits |
+//! | [`layout`] | the named states of every block, declared once |
 //! | [`analysis`] | eigenvalues, damping, participation factors at an equilibrium |
 //! | [`sim`] | time-domain simulation (diffsol BDF, restarted at every event) |
 //! | [`emt`] | the three-phase EMT mode: abc circuit, switching or averaged converters, RK4 |
@@ -29,6 +30,7 @@ pub mod dynamics;
 pub mod emt;
 pub mod equilibrium;
 pub mod error;
+pub mod layout;
 pub mod model;
 pub mod noise;
 pub mod output;

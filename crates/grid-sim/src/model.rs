@@ -26,16 +26,11 @@ use sei_ibr::params::{GflParams, GfmParams};
 pub const DEFAULT_V_DC: f64 = 800.0;
 
 /// State names of a detailed GFM block.
-pub const GFM_STATES: [&str; 13] = [
-    "delta", "P", "Q", "phi_d", "phi_q", "gamma_d", "gamma_q", "i_ld", "i_lq", "v_od", "v_oq",
-    "i_gD", "i_gQ",
-];
+pub const GFM_STATES: [&str; 13] = crate::layout::gfm::NAMES;
 /// State names of a detailed GFL block.
-pub const GFL_STATES: [&str; 10] = [
-    "delta", "eta", "gamma_d", "gamma_q", "i_ld", "i_lq", "v_od", "v_oq", "i_gD", "i_gQ",
-];
+pub const GFL_STATES: [&str; 10] = crate::layout::gfl::NAMES;
 /// State names of a droop-only GFM block.
-pub const DROOP_STATES: [&str; 3] = ["delta", "P", "Q"];
+pub const DROOP_STATES: [&str; 3] = crate::layout::droop::NAMES;
 
 /// SEI parameters.
 #[derive(Clone, Debug, PartialEq)]
@@ -267,12 +262,22 @@ impl System {
 
     /// Index of IBR `k`'s `v_od` (detailed model).
     pub fn vo_index(&self, k: usize) -> Option<usize> {
-        (self.fidelity == Fidelity::Detailed).then(|| self.offsets[k] + self.ibr_len(k) - 4)
+        (self.fidelity == Fidelity::Detailed).then(|| {
+            self.offsets[k]
+                + crate::dynamics::n_control(&self.ibrs[k].model)
+                + crate::layout::filter::V_OD
+        })
     }
 
     /// Index of IBR `k`'s `i_gD` (detailed model).
     pub fn ig_index(&self, k: usize) -> Option<usize> {
-        (self.fidelity == Fidelity::Detailed).then(|| self.offsets[k] + self.ibr_len(k) - 2)
+        (self.fidelity == Fidelity::Detailed).then(|| {
+            self.offsets[k]
+                + match self.ibrs[k].model {
+                    IbrModel::Gfm(_) => crate::layout::gfm::I_GD,
+                    IbrModel::Gfl(_) => crate::layout::gfl::I_GD,
+                }
+        })
     }
 
     /// Index of line `j`'s `i_D` (detailed model).

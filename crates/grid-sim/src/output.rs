@@ -18,7 +18,7 @@ pub fn signals_in(sys: &System, topo: &Topology, x: &[f64]) -> Vec<f64> {
         let o = sys.ibr_offset(k);
         let term = sys.terminal_at(k, x, &net, &none);
         let (p, q) = match &ibr.model {
-            IbrModel::Gfm(_) => (x[o + 1], x[o + 2]),
+            IbrModel::Gfm(_) => (x[o + crate::layout::gfm::P], x[o + crate::layout::gfm::Q]),
             IbrModel::Gfl(_) => (
                 1.5 * (term.v[0] * term.i_g[0] + term.v[1] * term.i_g[1]),
                 1.5 * (term.v[1] * term.i_g[0] - term.v[0] * term.i_g[1]),

@@ -29,6 +29,7 @@
 
 use crate::dual::{newton, Dual, Scalar};
 use crate::dynamics::{detailed, n_control, terminal};
+use crate::layout::{filter, gfm};
 use crate::model::IbrModel;
 use serde::Serialize;
 
@@ -121,10 +122,10 @@ impl<'a> Bench<'a> {
     /// ẋ of the black box when the bench draws `i_bench` (its frame) out of the terminal.
     fn rhs<S: Scalar>(&self, x: &[S], i_bench: [S; 2], wf: S) -> Vec<S> {
         // The inverter's frame is rotated by δ from the bench's.
-        let (c, s) = (x[0].cos(), x[0].sin());
+        let (c, s) = (x[gfm::DELTA].cos(), x[gfm::DELTA].sin());
         let i_own = rot(c, -s, i_bench);
         let nc = n_control(self.model);
-        let vo = [x[nc + 2], x[nc + 3]];
+        let vo = [x[nc + filter::V_OD], x[nc + filter::V_OQ]];
         let t = terminal(None, vo, i_own);
         let mut d = vec![S::c(0.0); x.len()];
         detailed(self.model, self.v_dc, x, &t, wf, &mut d);
@@ -134,7 +135,11 @@ impl<'a> Bench<'a> {
     /// Terminal voltage in the bench's frame.
     fn voltage(&self, x: &[f64]) -> [f64; 2] {
         let nc = n_control(self.model);
-        rot(x[0].cos(), x[0].sin(), [x[nc + 2], x[nc + 3]])
+        rot(
+            x[gfm::DELTA].cos(),
+            x[gfm::DELTA].sin(),
+            [x[nc + filter::V_OD], x[nc + filter::V_OQ]],
+        )
     }
 
     /// The operating point: Newton on ẋ = 0 with δ = 0 (the bench's frame locked to the
@@ -145,7 +150,7 @@ impl<'a> Bench<'a> {
         let n = nc + 4;
         let v0 = model.v0();
         let mut x = vec![0.0; n];
-        x[nc + 2] = v0;
+        x[nc + filter::V_OD] = v0;
         let mut omega = model.omega_0();
         let mut i_op = [p_op / (1.5 * v0), 0.0];
         for _ in 0..2 {
@@ -173,7 +178,7 @@ impl<'a> Bench<'a> {
             let u = sol.u;
             x[1..].copy_from_slice(&u[..n - 1]);
             omega = u[n - 1];
-            let v = x[nc + 2].hypot(x[nc + 3]);
+            let v = x[nc + filter::V_OD].hypot(x[nc + filter::V_OQ]);
             i_op = [p_op / (1.5 * v), 0.0];
         }
         Ok(Bench {

@@ -28,11 +28,17 @@ fn starts_at_equilibrium_and_grows_after_networking() {
         "{:?}",
         s.stages[0].envelopes
     );
-    let i0 = tr.x[0][11];
+    // IBR 1's coupling-inductor current, by name.
+    let g = sys.ig_index(0).unwrap();
+    let (d, q) = (
+        g + grid_sim::layout::branch::D,
+        g + grid_sim::layout::branch::Q,
+    );
+    let i0 = tr.x[0][d];
     for (t, x) in tr.t.iter().zip(&tr.x) {
         if *t < 0.4 {
             assert!(
-                (x[11].hypot(x[12]) - i0.hypot(tr.x[0][12])).abs() < 1e-6 * i0.abs(),
+                (x[d].hypot(x[q]) - i0.hypot(tr.x[0][q])).abs() < 1e-6 * i0.abs(),
                 "drift at t = {t}"
             );
         }

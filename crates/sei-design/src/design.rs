@@ -41,7 +41,7 @@ pub enum DesignError {
     #[error("points: {0} is not in [2, {MAX_TRADEOFF_POINTS}]")]
     Points(usize),
     #[error(
-        "{field} = {value} is not a finite number: sigma {sigma} is too extreme for this gamma"
+        "{field} = {value:e} is not a normal finite number (zero, subnormal or infinite): sigma {sigma:e} is too extreme for this gamma"
     )]
     NonFinite {
         field: &'static str,
