@@ -1166,7 +1166,7 @@ fn r04_extreme_times_rates_and_special_files_end_cleanly() {
             "9999-12-31T23:59:59Z",
         ],
     );
-    assert!(code == 0 || code == 1, "{err}");
+    assert_eq!(code, 2, "a time outside 1970-9998 is a usage error: {err}");
     assert!(!err.contains("panicked"), "{err}");
     let (code, err) = run_within(
         "gain-cert",
@@ -1307,4 +1307,134 @@ fn r06_values_from_the_command_line_are_usage_errors() {
     );
     let out = ok("gain-cert", &["gain", "--model", s(&f), "--json"]);
     assert!(!out.contains('\u{202e}'), "{out}");
+}
+
+// Found by the second review round; each failed before its fix.
+
+#[test]
+fn r07_fleet_trust_dirs_special_files_and_run_inputs_are_protected() {
+    let m = Maker::new();
+    let pubk = bytes(&m.pubkey());
+    let fleet = m.write(
+        "fleet.json",
+        r#"{"trust":"keys","ibrs":[{"cert":"c.json","out":"keys/acme.pub"}]}"#,
+    );
+    let (code, _, err) = run("sei-design", &["design", "--fleet", s(&fleet), "--force"]);
+    assert_eq!(code, 5, "{err}");
+    assert_eq!(bytes(&m.pubkey()), pubk);
+    // A public key file is never replaced, even by a command that does not read it.
+    let (code, _, err) = run(
+        "gain-cert",
+        &[
+            "certify",
+            "--model",
+            s(&m.p("m.json")),
+            "--key",
+            s(&m.key()),
+            "--product",
+            "P",
+            "--out",
+            s(&m.pubkey()),
+            "--opening",
+            s(&m.p("o9.json")),
+            "--force",
+        ],
+    );
+    assert_eq!(code, 5, "{err}");
+    assert_eq!(bytes(&m.pubkey()), pubk);
+    // A FIFO as an output (with --force) is never replaced, and as an input is refused.
+    let fifo = m.p("fifo");
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .unwrap()
+        .success());
+    let (code, _, err) = run(
+        "sei-design",
+        &[
+            "design",
+            "--cert",
+            s(&m.p("c.json")),
+            "--pub",
+            s(&m.pubkey()),
+            "--out",
+            s(&fifo),
+            "--force",
+        ],
+    );
+    assert_eq!(code, 5, "{err}");
+    let (code, err) = run_within(
+        "grid-sim",
+        &["probe-gain", s(&fifo)],
+        Duration::from_secs(20),
+    );
+    assert_eq!(code, 3, "{err}");
+    // A scenario whose parameter file lies in the run directory: --force refuses.
+    let d = m.p("run");
+    std::fs::create_dir(&d).unwrap();
+    std::fs::copy(spec("ibr/gfm-pogaku.json"), d.join("summary.json")).unwrap();
+    let text = std::fs::read_to_string(spec("scenarios/two-ibr.json"))
+        .unwrap()
+        .replace(
+            "\"../ibr/gfm-pogaku.json\"",
+            &serde_json::to_string(&d.join("summary.json").display().to_string()).unwrap(),
+        )
+        .replace("\"../", &format!("\"{}/", root().join("specs").display()));
+    let f = m.write("s2.json", &text);
+    let (code, _, err) = run("grid-sim", &["run", s(&f), "--out", s(&d), "--force"]);
+    assert_eq!(code, 5, "{err}");
+    assert!(d.join("summary.json").exists());
+}
+
+#[test]
+fn r08_far_times_product_lines_and_messages_are_bounded() {
+    let m = Maker::new();
+    let key =
+        sei_cert::SecretKey::from_file_text(&std::fs::read_to_string(m.key()).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(m.p("c.json")).unwrap()).unwrap();
+    let mut p: sei_cert::Payload = serde_json::from_value(v["payload"].clone()).unwrap();
+    p.expires_at = Some("9999-12-31T23:59:59-23:59".into());
+    let f = m.write("far.json", &sei_cert::sign(&p, &key).unwrap());
+    let (code, _, err) = run(
+        "gain-cert",
+        &["verify", "--cert", s(&f), "--pub", s(&m.pubkey())],
+    );
+    assert_eq!(code, 1, "{err}");
+    for at in ["9999-12-31T23:59:59-23:59", "0000-01-01T00:00:00+23:59"] {
+        let (code, _, err) = run(
+            "gain-cert",
+            &[
+                "certify",
+                "--model",
+                s(&m.p("m.json")),
+                "--key",
+                s(&m.key()),
+                "--product",
+                "P",
+                "--issued-at",
+                at,
+                "--out",
+                s(&m.p("t.json")),
+            ],
+        );
+        assert_eq!(code, 2, "{at}: {err}");
+    }
+    // 2000 one-state models: above the work of one --max-states model.
+    let one = r#"{"a":[[-1.0]],"b":[[1.0]],"c":[[1.0]]}"#;
+    let f = m.write("line.json", &format!("[{}]", vec![one; 2000].join(",")));
+    let (code, _, err) = run("gain-cert", &["gain", "--model", s(&f)]);
+    assert_eq!(code, 3, "{err}");
+    // An unknown field with an escape sequence in its name is escaped in the message.
+    let f = m.write("u.json", "{\"ibrs\": [], \"x\\u001b[2J\": 1}");
+    let (code, _, err) = run("grid-sim", &["eig", s(&f)]);
+    assert_eq!(code, 3);
+    assert!(!err.contains('\u{1b}'), "{err}");
+    let (code, _, err) = run(
+        "sei-design",
+        &[
+            "check", "--gamma", "nan", "--alpha", "1", "--beta", "1", "--kappa", "1",
+        ],
+    );
+    assert_eq!(code, 2, "{err}");
 }

@@ -157,9 +157,26 @@ pub fn decimal_round_up(x: f64, sig: u32) -> Option<String> {
 
 /// Parses an RFC 3339 time.
 pub fn parse_time(field: &str, s: &str) -> Result<OffsetDateTime, CertError> {
-    OffsetDateTime::parse(s, &Rfc3339).map_err(|e| CertError::Field {
+    let t = OffsetDateTime::parse(s, &Rfc3339).map_err(|e| CertError::Field {
         field: field.into(),
         detail: format!("\"{}\" is not an RFC 3339 time: {e}", sei_io::text::safe(s)),
+    })?;
+    in_range(field, s, t)
+}
+
+/// The UTC time of `t`, refused outside the years 1970 to 9998 (a certificate's times,
+/// and the clock it is checked against, are in that range; the arithmetic of the validity
+/// window stays representable).
+fn in_range(field: &str, s: &str, t: OffsetDateTime) -> Result<OffsetDateTime, CertError> {
+    let utc = OffsetDateTime::from_unix_timestamp(t.unix_timestamp())
+        .ok()
+        .filter(|u| (1970..=9998).contains(&u.year()));
+    utc.ok_or_else(|| CertError::Field {
+        field: field.into(),
+        detail: format!(
+            "\"{}\" is outside the years 1970 to 9998 (UTC)",
+            sei_io::text::safe(s)
+        ),
     })
 }
 
@@ -167,27 +184,30 @@ pub fn parse_time(field: &str, s: &str) -> Result<OffsetDateTime, CertError> {
 /// RFC 3339. The one convention of every `--at`, `--expires` and `--issued-at` flag.
 pub fn parse_when(flag: &str, s: &str) -> Result<OffsetDateTime, CertError> {
     if let Ok(t) = OffsetDateTime::parse(s, &Rfc3339) {
-        return Ok(t);
+        return in_range(flag, s, t);
     }
     let fmt = time::macros::format_description!("[year]-[month]-[day]");
     time::Date::parse(s, &fmt)
-        .map(|d| d.midnight().assume_utc())
+        .map_err(|_| ())
+        .and_then(|d| in_range(flag, s, d.midnight().assume_utc()).map_err(|_| ()))
         .map_err(|_| CertError::Field {
             field: flag.into(),
             detail: format!(
-                "\"{}\" is neither YYYY-MM-DD nor an RFC 3339 time (2030-01-01T12:00:00Z)",
+                "\"{}\" is neither YYYY-MM-DD nor an RFC 3339 time (2030-01-01T12:00:00Z) of the years 1970 to 9998",
                 sei_io::text::safe(s)
             ),
         })
 }
 
 /// Formats a time as RFC 3339 in UTC, whole seconds.
+/// Empty when `t` has no UTC representation (never for a time from [`parse_time`] or
+/// [`parse_when`]); a certificate check compares the result with the text it read, so an
+/// empty string is a refusal, never a panic.
 pub fn format_time(t: OffsetDateTime) -> String {
-    let t = t
-        .to_offset(time::UtcOffset::UTC)
-        .replace_nanosecond(0)
-        .unwrap_or(t);
-    t.format(&Rfc3339).unwrap_or_default()
+    match OffsetDateTime::from_unix_timestamp(t.unix_timestamp()) {
+        Ok(u) => u.format(&Rfc3339).unwrap_or_default(),
+        Err(_) => String::new(),
+    }
 }
 
 /// Signs a payload and returns the certificate file's text (pretty JSON).
@@ -353,7 +373,10 @@ fn check_signed_fields(p: &Payload, signer: &PublicKey) -> Result<(), Refusal> {
         ("expires_at", p.expires_at.as_ref()),
     ] {
         if let Some(t) = t {
-            let canonical = OffsetDateTime::parse(t, &Rfc3339).map(format_time);
+            let canonical = OffsetDateTime::parse(t, &Rfc3339)
+                .map(format_time)
+                .map_err(|_| ())
+                .and_then(|c| if c.is_empty() { Err(()) } else { Ok(c) });
             if canonical.as_deref() != Ok(t.as_str()) {
                 return Err(Refusal::Malformed(format!(
                     "payload.{field}: \"{}\" is not a UTC time in the form YYYY-MM-DDTHH:MM:SSZ",

@@ -16,7 +16,7 @@ pub fn read_text(path: &Path) -> Result<String> {
 /// Reads an LTI model file (one model or an array of models).
 pub fn read_models(path: &Path, max_states: usize) -> Result<Vec<NamedModel>> {
     let text = read_text(path)?;
-    parse_models(&text, max_states).map_err(|e| match e {
+    let models = parse_models(&text, max_states).map_err(|e| match e {
         sei_numerics::NumericsError::TooLarge { n, limit } => Error::Limit {
             path: path.into(),
             source: sei_io::limit::LimitError {
@@ -31,7 +31,22 @@ pub fn read_models(path: &Path, max_states: usize) -> Result<Vec<NamedModel>> {
             path: path.into(),
             detail: e.to_string(),
         },
-    })
+    })?;
+    // A product line is held to the work of one model of --max-states states.
+    let work: f64 = models.iter().map(|m| seconds_for(m.sys.nstates())).sum();
+    let limit = seconds_for(max_states);
+    if work > limit {
+        return Err(Error::Limit {
+            path: path.into(),
+            source: sei_io::limit::LimitError {
+                what: "product line".into(),
+                estimate: format!("about {work:.0} s of work for {} models", models.len()),
+                limit: format!("{limit:.0} s (one model of {max_states} states)"),
+                hint: "--max-states raises the limit".into(),
+            },
+        });
+    }
+    Ok(models)
 }
 
 /// Rough wall time of the certified γ of an `n`-state model on the project's 2-core

@@ -108,7 +108,19 @@ fn sei_refs_inner(sys: &System, t: f64) -> Result<Vec<Option<SeiRef>>, String> {
 
 /// Linearises at the equilibrium of the topology in force at `t` and analyses the modes.
 pub fn analyse(sys: &System, t: f64) -> crate::Result<Analysis> {
-    analyse_inner(sys, t).map_err(crate::Error::Computation)
+    let a = analyse_inner(sys, t).map_err(crate::Error::Computation)?;
+    let finite = a.max_real_eig.is_finite()
+        && a.eigenvalues.iter().all(|m| {
+            m.re.is_finite()
+                && m.im.is_finite()
+                && m.participation.iter().all(|p| p.factor.is_finite())
+        });
+    if !finite {
+        return Err(crate::Error::Computation(format!(
+            "the eigenvalues at t = {t} s are not finite: the linearisation overflows (extreme parameters)"
+        )));
+    }
+    Ok(a)
 }
 
 fn analyse_inner(sys: &System, t: f64) -> Result<Analysis, String> {

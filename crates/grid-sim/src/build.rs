@@ -9,6 +9,11 @@ use crate::model::{
 use crate::scenario::{resolve, Fidelity, LoadSpec, Scenario};
 use std::path::Path;
 
+/// Reads a file a scenario names: a regular file of at most 256 MiB of UTF-8 text.
+fn read_file(p: &Path) -> std::io::Result<String> {
+    sei_io::output::read_text(p, sei_io::output::MAX_INPUT_BYTES).map_err(std::io::Error::other)
+}
+
 /// Most events a scenario may hold.
 pub const MAX_EVENTS: usize = 10_000;
 
@@ -23,6 +28,7 @@ pub const MAX_NAME: usize = 64;
 /// character (figures are named after inverters).
 fn check_name(field: String, name: &str) -> Result<(), String> {
     let ok = !name.is_empty()
+        && name != "all"
         && name.chars().count() <= MAX_NAME
         && !name.starts_with('.')
         && !name.contains(['/', '\\', ':'])
@@ -33,7 +39,7 @@ fn check_name(field: String, name: &str) -> Result<(), String> {
         Err(bad(
             field,
             format!(
-                "\"{}\" is not a name: 1 to {MAX_NAME} printable characters, no '/', '\\', ':', not starting with '.'",
+                "\"{}\" is not a name: 1 to {MAX_NAME} printable characters, no '/', '\\', ':', not starting with '.', not \"all\" (the figures of all inverters)",
                 sei_io::text::safe(name)
             ),
         ))
@@ -143,7 +149,7 @@ fn opt_pos(field: &str, x: Option<f64>) -> Result<Option<f64>, String> {
 impl System {
     /// Validates a scenario and assembles the system; `base` resolves relative paths.
     pub fn build(sc: &Scenario, base: &Path) -> crate::Result<System> {
-        Self::build_with(sc, base, &|p: &Path| std::fs::read_to_string(p))
+        Self::build_with(sc, base, &read_file)
     }
 
     /// As [`System::build`], reading referenced files through `read` (e.g. embedded copies).
@@ -409,6 +415,14 @@ impl System {
             offsets.push(n_ibr_states);
             n_ibr_states += ibr.model.state_names(fidelity).len();
         }
+        if let Some(n) = &sc.name {
+            if sei_io::text::safe(n) != n.as_str() || n.chars().count() > 200 {
+                return Err(bad(
+                    "name".into(),
+                    "must be printable text (no control or text-direction characters, no backslash), at most 200 characters",
+                ));
+            }
+        }
         let mut sys = System {
             name: sc.name.clone().unwrap_or_default(),
             omega_0: sc.omega_0,
@@ -524,10 +538,7 @@ fn ibr_file(
         connected: true,
         sei: None,
     };
-    ibr_model(&spec, 0, Path::new("."), &|p: &Path| {
-        std::fs::read_to_string(p)
-    })
-    .map_err(|e| e.replacen("ibrs[0].", "", 1))
+    ibr_model(&spec, 0, Path::new("."), &read_file).map_err(|e| e.replacen("ibrs[0].", "", 1))
 }
 
 fn ibr_model(

@@ -580,11 +580,14 @@ fn summarise_inner(
 /// Zoom windows of a run: ±10 ms around each of `simulation.zoom`, by default around each
 /// distinct event time and the end, clipped to [0, t_end].
 pub fn zoom_windows(sys: &System) -> Vec<(f64, f64, f64)> {
-    let centres = sys.zoom.clone().unwrap_or_else(|| {
+    let mut centres = sys.zoom.clone().unwrap_or_else(|| {
         let mut c: Vec<f64> = sys.stage_times().into_iter().skip(1).collect();
         c.push(sys.t_end);
         c
     });
+    // One window per centre, named by its millisecond: centres in one millisecond are one.
+    centres.sort_by(f64::total_cmp);
+    centres.dedup_by(|a, b| (*a * 1e3).round() == (*b * 1e3).round());
     centres
         .iter()
         .map(|&t| (t, (t - 0.01).max(0.0), (t + 0.01).min(sys.t_end)))
@@ -651,6 +654,32 @@ fn carrier_inner(sys: &System) -> Result<f64, String> {
     Ok(fs.unwrap_or(DEFAULT_FS))
 }
 
+/// The integration step of an EMT run: `requested`, refused above RK4's stability bound for
+/// the network; by default T_s/20, or the largest T_s/(20k) within the bound.
+pub fn step(sys: &System, requested: Option<f64>) -> crate::Result<f64> {
+    let period = 1.0 / carrier(sys)?;
+    let bound = stability_bound(sys)?;
+    match requested {
+        Some(h) if h > bound.step => Err(crate::Error::Computation(format!(
+            "EMT: --step {h} s exceeds RK4's stability bound for this network, {:.3e} s = 2.7/|λ| with |λ| = {:.4e}/s (its fastest mode, at t = {} s, seen in the stationary frame); use a smaller step",
+            bound.step, bound.lambda, bound.t
+        ))),
+        Some(h) => Ok(h),
+        None => {
+            let k = (period / 20.0 / bound.step).ceil().max(1.0);
+            let h = period / (20.0 * k);
+            if h.is_finite() && h > 0.0 {
+                Ok(h)
+            } else {
+                Err(crate::Error::Computation(format!(
+                    "EMT: no step is within RK4's stability bound ({:.3e} s)",
+                    bound.step
+                )))
+            }
+        }
+    }
+}
+
 /// Runs the EMT model of `sys` from its t = 0 equilibrium to t_end.
 pub fn simulate(
     sys: &System,
@@ -668,23 +697,7 @@ fn simulate_inner(
     let model = EmtModel::new(sys)?;
     let f_s = model.carrier()?;
     let period = 1.0 / f_s;
-    let bound = stability_bound(sys)?;
-    let h = match opts.step {
-        Some(h) => {
-            if h > bound.step {
-                return Err(format!(
-                    "EMT: --step {h} s exceeds RK4's stability bound for this network, {:.3e} s = 2.7/|λ| with |λ| = {:.4e}/s (its fastest mode, at t = {} s, seen in the stationary frame); use a smaller step",
-                    bound.step, bound.lambda, bound.t
-                ));
-            }
-            h
-        }
-        // T_s/20, or the largest T_s/(20k) within the bound.
-        None => {
-            let k = (period / 20.0 / bound.step).ceil().max(1.0);
-            period / (20.0 * k)
-        }
-    };
+    let h = step(sys, opts.step)?;
     if !(h > 0.0 && h.is_finite() && opts.output_step > 0.0) {
         return Err("EMT: the step and the output step must be positive".into());
     }

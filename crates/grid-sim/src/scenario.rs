@@ -224,3 +224,24 @@ pub fn resolve(base: &Path, p: &Path) -> PathBuf {
         base.join(p)
     }
 }
+
+/// The files a scenario file names, itself first (parameter files and SEI design files,
+/// resolved against its directory): what no output of a run may replace or delete. A
+/// file that cannot be parsed names only itself (the run refuses it anyway).
+pub fn inputs(path: &Path) -> Vec<PathBuf> {
+    let mut v = vec![path.to_path_buf()];
+    let Ok(text) = sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES) else {
+        return v;
+    };
+    let Ok(sc) = parse(&text) else {
+        return v;
+    };
+    let base = path.parent().unwrap_or(Path::new("."));
+    for ibr in &sc.ibrs {
+        v.push(resolve(base, &ibr.params));
+        if let Some(d) = ibr.sei.as_ref().and_then(|z| z.design.as_ref()) {
+            v.push(resolve(base, d));
+        }
+    }
+    v
+}

@@ -19,6 +19,7 @@ fn parse_overrides_inner(
     for s in set {
         let (k, v) = s
             .split_once('=')
+            .filter(|(k, _)| !k.trim().is_empty())
             .ok_or_else(|| format!("--set {s}: expected KEY=VALUE"))?;
         if m.contains_key(k.trim()) {
             return Err(format!("--set {s}: {} is set twice", k.trim()));
@@ -138,6 +139,32 @@ pub struct Report {
     pub checks: Vec<Check>,
     /// The files of the report directory (`--out`), this one included.
     pub files: Vec<String>,
+}
+
+/// The files a manifest names, itself first, with the files its scenarios name: what no
+/// output of `validate` may replace or delete.
+pub fn inputs(path: &Path) -> Vec<PathBuf> {
+    let mut v = vec![path.to_path_buf()];
+    let Ok((m, base)) = read_manifest(path) else {
+        return v;
+    };
+    let at = |p: &Path| crate::scenario::resolve(&base, p);
+    v.extend(m.trusted_keys.iter().map(|k| at(k)));
+    if let Some(d) = &m.trust_dir {
+        v.push(at(d));
+        if let Ok(rd) = std::fs::read_dir(at(d)) {
+            v.extend(rd.filter_map(|e| e.ok().map(|e| e.path())));
+        }
+    }
+    for c in &m.certificates {
+        v.push(at(&c.file));
+        v.extend(c.black_box.iter().map(|b| at(b)));
+    }
+    v.extend(m.designs.iter().map(|d| at(&d.file)));
+    for s in &m.scenarios {
+        v.extend(crate::scenario::inputs(&at(&s.file)));
+    }
+    v
 }
 
 /// Reads a manifest and checks that every file it names exists, before anything runs.
@@ -487,7 +514,7 @@ fn scenario_check(
     let output_step = crate::sim::SimOptions::for_system(&sys).output_step;
     let emt_step = match mode {
         SimMode::Dq => None,
-        _ => Some(1.0 / (20.0 * crate::emt::carrier(&sys)?)),
+        _ => Some(crate::emt::step(&sys, None)?),
     };
     crate::budget::Budget::default()
         .check(&crate::budget::estimate(&sys, output_step, emt_step))

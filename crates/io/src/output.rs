@@ -24,6 +24,8 @@ use std::path::{Path, PathBuf};
 pub const SECRET_KEY_TYPE: &str = "sei-ed25519-secret-key";
 /// `type` of a commitment opening file.
 pub const OPENING_TYPE: &str = "sei-model-opening";
+/// `type` of a public key file (never replaced either: it is what an operator trusts).
+pub const PUBLIC_KEY_TYPE: &str = "sei-ed25519-public-key";
 
 /// How an output is written.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -159,6 +161,9 @@ fn secret_content(v: &serde_json::Value) -> Option<String> {
             match o.get("type").and_then(|t| t.as_str()) {
                 Some(SECRET_KEY_TYPE) => return Some("a secret signing key".into()),
                 Some(OPENING_TYPE) => return Some("a commitment opening".into()),
+                Some(PUBLIC_KEY_TYPE) => {
+                    return Some("a key file (trusted keys are never replaced)".into())
+                }
                 _ => {}
             }
             if ["a", "b", "c"].iter().all(|k| o.contains_key(*k)) {
@@ -193,6 +198,16 @@ impl Plan {
     /// Declares an input of the command.
     pub fn input(mut self, p: &Path) -> Self {
         self.inputs.push(p.to_path_buf());
+        self
+    }
+
+    /// Declares every file of a directory as an input (a trust directory).
+    pub fn input_dir(mut self, d: &Path) -> Self {
+        self.inputs.push(d.to_path_buf());
+        if let Ok(rd) = std::fs::read_dir(d) {
+            self.inputs
+                .extend(rd.filter_map(|e| e.ok().map(|e| e.path())));
+        }
         self
     }
 
@@ -259,6 +274,12 @@ fn check_target(p: &Path, kind: Kind, force: bool) -> Result<(), OutputError> {
         return Err(OutputError::WrongKind {
             path: p.into(),
             detail: "is a directory, not a file".into(),
+        });
+    }
+    if !std::fs::metadata(p).is_ok_and(|m| m.is_file()) {
+        return Err(OutputError::WrongKind {
+            path: p.into(),
+            detail: "is not a regular file (a device, a pipe, a socket or a dangling link); it is never replaced".into(),
         });
     }
     if let Some(why) = secret_reason(p) {
@@ -383,7 +404,7 @@ fn commit(staged: Vec<Staged>) -> Result<(), OutputError> {
 
 /// The files a previous run listed as its own, from the `files` array of its manifest.
 fn listed_files(dir: &Path, manifest: &str) -> Option<Vec<String>> {
-    let text = std::fs::read_to_string(dir.join(manifest)).ok()?;
+    let text = read_text(&dir.join(manifest), 16 << 20).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     let files = v.get("files")?.as_array()?;
     files
@@ -502,6 +523,7 @@ impl StagedDir {
             use std::os::unix::fs::PermissionsExt;
             let _ = std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o755));
         }
+        live::add(tmp.path());
         Ok(Self {
             target: target.into(),
             tmp: Some(tmp),
@@ -524,6 +546,7 @@ impl StagedDir {
         let Some(tmp) = self.tmp.take() else {
             return Ok(());
         };
+        live::remove(tmp.path());
         let staged = tmp.keep();
         let target = self.target.clone();
         let old = if std::fs::symlink_metadata(&target).is_ok() {
@@ -560,6 +583,52 @@ impl StagedDir {
         }
         Ok(())
     }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if let Some(t) = &self.tmp {
+            live::remove(t.path());
+        }
+    }
+}
+
+/// The staging directories of this process, removed when it is interrupted.
+mod live {
+    use std::path::{Path, PathBuf};
+    use std::sync::Mutex;
+
+    static DIRS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+    pub fn add(p: &Path) {
+        if let Ok(mut d) = DIRS.lock() {
+            d.push(p.to_path_buf());
+        }
+    }
+
+    pub fn remove(p: &Path) {
+        if let Ok(mut d) = DIRS.lock() {
+            d.retain(|x| x != p);
+        }
+    }
+
+    pub fn clean() {
+        if let Ok(d) = DIRS.lock() {
+            for p in d.iter() {
+                let _ = std::fs::remove_dir_all(p);
+            }
+        }
+    }
+}
+
+/// Installs the handler that, on Ctrl-C or SIGTERM (`timeout`, a CI cancel), removes the
+/// staging directories of unfinished runs and ends the process with status 130: an
+/// interrupted command leaves nothing behind either.
+pub fn clean_up_on_interrupt() {
+    let _ = ctrlc::set_handler(|| {
+        live::clean();
+        std::process::exit(130);
+    });
 }
 
 /// Reads a text file, refusing files above `limit` bytes and text that is not UTF-8.

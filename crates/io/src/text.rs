@@ -84,6 +84,24 @@ pub fn json<T: serde::Serialize + ?Sized>(v: &T) -> String {
     out
 }
 
+/// A message for the terminal, made one line of printable text whatever it holds: the
+/// characters [`safe`] escapes are escaped, backslashes are left as they are (the parts of
+/// the message that came from files were escaped already; this pass is the last guard).
+pub fn line(s: &str) -> Cow<'_, str> {
+    if !s.chars().any(is_unsafe) {
+        return Cow::Borrowed(s);
+    }
+    let mut out = String::with_capacity(s.len() + 8);
+    for c in s.chars() {
+        if is_unsafe(c) {
+            let _ = write!(out, "\\u{{{:x}}}", c as u32);
+        } else {
+            out.push(c);
+        }
+    }
+    Cow::Owned(out)
+}
+
 /// [`safe`] for a path.
 pub fn path(p: &std::path::Path) -> String {
     safe(&p.to_string_lossy()).into_owned()

@@ -26,6 +26,9 @@ pub struct NamedModel {
 /// at 2000); `--max-states` raises it.
 pub const DEFAULT_MAX_STATES: usize = 1000;
 
+/// Most models of a product-line file.
+pub const MAX_MODELS: usize = 1000;
+
 /// Largest magnitude of a model entry.
 pub const MAX_MAGNITUDE: f64 = 1e100;
 /// Smallest magnitude of a non-zero model entry.
@@ -158,6 +161,15 @@ pub fn parse_models(text: &str, max_states: usize) -> Result<Vec<NamedModel>> {
             if items.is_empty() {
                 return Err(NumericsError::Empty(
                     "the file holds an empty array of models".into(),
+                ));
+            }
+            if items.len() > MAX_MODELS {
+                return Err(invalid(
+                    String::new(),
+                    format!(
+                        "{} models, above the {MAX_MODELS} a product-line file may hold",
+                        items.len()
+                    ),
                 ));
             }
             items

@@ -81,10 +81,13 @@ pub fn design_one(r: &Request, keys: &[PublicKey], now: OffsetDateTime) -> Resul
 
 /// Parses a fleet file into requests (paths resolved against its directory).
 pub fn read_fleet(path: &Path) -> Result<(Fleet, Vec<Request>)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::Input {
-        path: path.into(),
-        detail: format!("cannot read: {e}"),
-    })?;
+    let text =
+        sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES).map_err(|detail| {
+            Error::Input {
+                path: path.into(),
+                detail,
+            }
+        })?;
     let f: Fleet = sei_io::json::parse(&text).map_err(|e| Error::Input {
         path: path.into(),
         detail: e.to_string(),

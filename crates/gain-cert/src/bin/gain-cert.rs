@@ -220,6 +220,7 @@ fn run(cli: Cli) -> Result<()> {
                             .into(),
                 });
             }
+            let made = !out.exists();
             std::fs::create_dir_all(&out).map_err(|source| {
                 Error::Output(sei_io::output::OutputError::Io {
                     path: out.clone(),
@@ -233,7 +234,12 @@ fn run(cli: Cli) -> Result<()> {
             let plan = Plan::new(false)
                 .output(&kp, Kind::Secret)
                 .output(&pp, Kind::Public);
-            plan.check()?;
+            if let Err(e) = plan.check() {
+                if made {
+                    let _ = std::fs::remove_dir(&out);
+                }
+                return Err(e.into());
+            }
             let key = sei_cert::SecretKey::generate(&name).map_err(|e| Error::Usage {
                 flag: "keygen".into(),
                 detail: e.to_string(),
@@ -480,6 +486,7 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    sei_io::output::clean_up_on_interrupt();
     if let Err(e) = sei_io::text::check_args(std::env::args_os()) {
         eprintln!("gain-cert: error: {e}");
         return sei_io::Exit::Usage.into();
@@ -488,7 +495,7 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("gain-cert: error: {e}");
+            eprintln!("gain-cert: error: {}", sei_io::text::line(&e.to_string()));
             e.exit().into()
         }
     }

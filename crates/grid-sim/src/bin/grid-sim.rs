@@ -371,10 +371,7 @@ fn simulate_into(
     }
     let emt_step = match emt.mode {
         Mode::Dq => None,
-        Mode::Emt => Some(match emt.step {
-            Some(h) => h,
-            None => 1.0 / (20.0 * grid_sim::emt::carrier(sys)?),
-        }),
+        Mode::Emt => Some(grid_sim::emt::step(sys, emt.step)?),
     };
     let est = grid_sim::budget::estimate(sys, opts.output_step, emt_step);
     limits
@@ -402,8 +399,10 @@ fn run(
     positive("--rtol", rtol)?;
     positive("--atol", atol)?;
     positive("--output-step", output_step)?;
+    let inputs = grid_sim::scenario::inputs(scenario);
+    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     let staged =
-        StagedDir::new(out, force, "summary.json", &run_file, &[scenario]).map_err(Fail::output)?;
+        StagedDir::new(out, force, "summary.json", &run_file, &inputs).map_err(Fail::output)?;
     let sys = grid_sim::load(scenario)?;
     let d = grid_sim::sim::SimOptions::for_system(&sys);
     let opts = grid_sim::sim::SimOptions {
@@ -495,6 +494,7 @@ fn eig(scenario: &Path, at: f64, json: bool) -> Result<Exit, Fail> {
 }
 
 fn main() -> ExitCode {
+    sei_io::output::clean_up_on_interrupt();
     if let Err(e) = sei_io::text::check_args(std::env::args_os()) {
         eprintln!("grid-sim: error: {e}");
         return sei_io::Exit::Usage.into();
@@ -569,7 +569,7 @@ fn main() -> ExitCode {
     match r {
         Ok(e) => e.into(),
         Err(f) => {
-            eprintln!("grid-sim: error: {}", f.msg);
+            eprintln!("grid-sim: error: {}", sei_io::text::line(&f.msg));
             f.exit.into()
         }
     }
@@ -673,7 +673,9 @@ fn validate(
     };
     let staged = out
         .map(|d| {
-            StagedDir::new(d, force, "report.json", &|n| n == "junit.xml", &[manifest])
+            let inputs = grid_sim::validate::inputs(manifest);
+            let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+            StagedDir::new(d, force, "report.json", &|n| n == "junit.xml", &inputs)
                 .map_err(Fail::output)
         })
         .transpose()?;

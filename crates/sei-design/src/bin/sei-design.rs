@@ -37,16 +37,16 @@ struct Trust {
 }
 
 impl Trust {
-    /// The key files, and every file of the trust directory: inputs no output may replace.
-    fn inputs(&self) -> Vec<PathBuf> {
-        let mut v = self.pubs.clone();
-        if let Some(d) = &self.trust {
-            v.push(d.clone());
-            if let Ok(rd) = std::fs::read_dir(d) {
-                v.extend(rd.filter_map(|e| e.ok().map(|e| e.path())));
-            }
+    /// Declares the key files and every file of the trust directory `dir` (the command
+    /// line's, or a fleet file's) as inputs no output may replace.
+    fn inputs(&self, mut plan: Plan, dir: Option<&Path>) -> Plan {
+        for p in &self.pubs {
+            plan = plan.input(p);
         }
-        v
+        if let Some(d) = dir {
+            plan = plan.input_dir(d);
+        }
+        plan
     }
 }
 
@@ -181,8 +181,8 @@ fn design_files(
 ) -> Result<Vec<sei_design::design_file::DesignFile>> {
     // The output policy first: no design may replace an input, a secret, another design of
     // this run, or (without --force) any existing file.
-    let mut plan = Plan::new(force);
-    for p in trust.inputs().iter().chain(fleet.iter()) {
+    let mut plan = trust.inputs(Plan::new(force), trust_dir);
+    for p in fleet.iter() {
         plan = plan.input(p);
     }
     for r in reqs {
@@ -217,6 +217,19 @@ fn run(cli: Cli) -> Result<i32> {
             kappa,
             json,
         } => {
+            for (flag, x) in [
+                ("--gamma", gamma),
+                ("--alpha", alpha),
+                ("--beta", beta),
+                ("--kappa", kappa),
+            ] {
+                if !x.is_finite() {
+                    return Err(Error::Usage {
+                        flag: flag.into(),
+                        detail: format!("{x} is not a finite number"),
+                    });
+                }
+            }
             let c = constraints::check(gamma, alpha, beta, kappa);
             if json {
                 print!("{}", pretty(&c));
@@ -377,10 +390,7 @@ fn run(cli: Cli) -> Result<i32> {
                     ),
                 });
             }
-            let mut plan = Plan::new(force).input(&cert);
-            for p in trust.inputs() {
-                plan = plan.input(&p);
-            }
+            let mut plan = trust.inputs(Plan::new(force).input(&cert), trust.trust.as_deref());
             if let Some(p) = &svg {
                 plan = plan.output(p, Kind::Public);
             }
@@ -469,6 +479,7 @@ fn run(cli: Cli) -> Result<i32> {
 }
 
 fn main() -> ExitCode {
+    sei_io::output::clean_up_on_interrupt();
     if let Err(e) = sei_io::text::check_args(std::env::args_os()) {
         eprintln!("sei-design: error: {e}");
         return sei_io::Exit::Usage.into();
@@ -476,7 +487,7 @@ fn main() -> ExitCode {
     match run(Cli::parse()) {
         Ok(code) => ExitCode::from(code as u8),
         Err(e) => {
-            eprintln!("sei-design: error: {e}");
+            eprintln!("sei-design: error: {}", sei_io::text::line(&e.to_string()));
             e.exit().into()
         }
     }
