@@ -1180,13 +1180,27 @@ fn r04_extreme_times_rates_and_special_files_end_cleanly() {
             "probe-gain",
             &spec("ibr/gfm-pogaku.json"),
             "--set",
-            "omega_c=1e-300",
+            "omega_c=1e-6",
             "--points",
             "3",
         ],
         Duration::from_secs(20),
     );
-    assert_eq!(code, 6, "{err}");
+    assert_eq!(
+        code, 6,
+        "a tiny omega_c starts the probe's band near 0 Hz: {err}"
+    );
+    let (code, err) = run_within(
+        "grid-sim",
+        &[
+            "probe-gain",
+            &spec("ibr/gfm-pogaku.json"),
+            "--set",
+            "omega_c=1e-300",
+        ],
+        Duration::from_secs(20),
+    );
+    assert_eq!(code, 3, "outside the physical range: {err}");
     let mut sc: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(spec("scenarios/two-ibr-noise-30db.json")).unwrap(),
     )
@@ -1437,4 +1451,102 @@ fn r08_far_times_product_lines_and_messages_are_bounded() {
         ],
     );
     assert_eq!(code, 2, "{err}");
+}
+
+// Found by the third review round; each failed before its fix.
+
+#[test]
+fn r09_array_forms_wide_models_loose_gates_and_huge_parameters_are_refused() {
+    let m = Maker::new();
+    // An opening (or a certificate) written as a JSON array is not accepted, and such a
+    // file is still never replaced.
+    let o: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(m.p("c.opening.json")).unwrap()).unwrap();
+    let arr: Vec<serde_json::Value> = ["type", "product", "salt_hex", "commitment"]
+        .iter()
+        .map(|k| o[*k].clone())
+        .collect();
+    let f = m.write("op.json", &serde_json::to_string(&arr).unwrap());
+    let (code, _, err) = run(
+        "gain-cert",
+        &[
+            "audit",
+            "--cert",
+            s(&m.p("c.json")),
+            "--opening",
+            s(&f),
+            "--model",
+            s(&m.p("m.json")),
+            "--pub",
+            s(&m.pubkey()),
+        ],
+    );
+    assert_eq!(code, 3, "{err}");
+    let before = bytes(&f);
+    let (code, _, err) = run(
+        "gain-cert",
+        &[
+            "certify",
+            "--model",
+            s(&m.p("m.json")),
+            "--key",
+            s(&m.key()),
+            "--product",
+            "P",
+            "--out",
+            s(&f),
+            "--opening",
+            s(&m.p("n.json")),
+            "--force",
+        ],
+    );
+    assert_eq!(code, 5, "{err}");
+    assert_eq!(bytes(&f), before);
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(m.p("c.json")).unwrap()).unwrap();
+    let f = m.write(
+        "carr.json",
+        &serde_json::to_string(&vec![c["payload"].clone(), c["signature"].clone()]).unwrap(),
+    );
+    let (code, _, _) = run(
+        "gain-cert",
+        &["verify", "--cert", s(&f), "--pub", s(&m.pubkey())],
+    );
+    assert_eq!(code, 1);
+    // A one-state model with 1000 inputs and outputs is above the size limit.
+    let n = 1000;
+    let b = format!("[[{}]]", vec!["1"; n].join(","));
+    let c = format!("[{}]", vec!["[1]"; n].join(","));
+    let f = m.write(
+        "wide.json",
+        &format!("{{\"a\":[[-1]],\"b\":{b},\"c\":{c}}}"),
+    );
+    let (code, _, err) = run("gain-cert", &["gain", "--model", s(&f)]);
+    assert_eq!(code, 6, "{err}");
+    // A gate whose probe tolerance checks nothing.
+    let man = m.write(
+        "v.json",
+        r#"{"trusted_keys":["keys/acme.pub"],"certificates":[{"name":"A","file":"c.json"}],"probe_tolerance":1e300}"#,
+    );
+    let (code, _, err) = run("grid-sim", &["validate", s(&man)]);
+    assert_eq!(code, 3, "{err}");
+    // A parameter far outside physics is refused naming it, before any model is written.
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(spec("ibr/gfm-pogaku.json")).unwrap())
+            .unwrap();
+    v["kic"] = 1.7e308.into();
+    let f = m.write("ibr.json", &v.to_string());
+    let (code, _, err) = run(
+        "gain-cert",
+        &["model", "--ibr", s(&f), "--out", s(&m.p("x.json"))],
+    );
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("kic"), "{err}");
+    assert!(!m.p("x.json").exists());
+    // A system above --max-states is refused before any equilibrium is solved.
+    let (code, _, err) = run(
+        "grid-sim",
+        &["eig", &spec("scenarios/ten-ibr.json"), "--max-states", "10"],
+    );
+    assert_eq!(code, 6, "{err}");
 }

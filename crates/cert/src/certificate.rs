@@ -257,7 +257,14 @@ struct File {
 /// signature, whichever field was touched, and a field this verifier does not understand
 /// is refused rather than ignored.
 pub fn verify(text: &str, trusted: &[PublicKey], now: OffsetDateTime) -> Result<Verified, Refusal> {
-    let file: File = sei_io::json::parse(text).map_err(|e| Refusal::Malformed(e.to_string()))?;
+    let file: File =
+        sei_io::json::parse_object(text).map_err(|e| Refusal::Malformed(e.to_string()))?;
+    sei_io::json::require_objects(
+        &file.payload,
+        "payload",
+        &["port", "method", "model_commitment"],
+    )
+    .map_err(|e| Refusal::Malformed(e.to_string()))?;
     let block = file.signature;
     if block.alg != "ed25519" {
         return Err(Refusal::Malformed(format!(

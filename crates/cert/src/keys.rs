@@ -167,7 +167,8 @@ impl SecretKey {
     /// Parses a secret key file's text.
     pub fn from_file_text(text: &str) -> Result<Self, CertError> {
         check_type(text, SECRET_TYPE)?;
-        let f: SecretFile = sei_io::json::parse(text).map_err(|e| key_err("", e.to_string()))?;
+        let f: SecretFile =
+            sei_io::json::parse_object(text).map_err(|e| key_err("", e.to_string()))?;
         check_name(&f.name)?;
         let bytes =
             hex::decode(&f.secret_key_hex).map_err(|_| key_err("secret_key_hex", "is not hex"))?;
@@ -197,7 +198,8 @@ impl PublicKey {
     /// Parses a public key file's text.
     pub fn from_file_text(text: &str) -> Result<Self, CertError> {
         check_type(text, PUBLIC_TYPE)?;
-        let f: PublicFile = sei_io::json::parse(text).map_err(|e| key_err("", e.to_string()))?;
+        let f: PublicFile =
+            sei_io::json::parse_object(text).map_err(|e| key_err("", e.to_string()))?;
         check_name(&f.name)?;
         let bytes =
             hex::decode(&f.public_key_hex).map_err(|_| key_err("public_key_hex", "is not hex"))?;

@@ -21,9 +21,9 @@ pub fn read_models(path: &Path, max_states: usize) -> Result<Vec<NamedModel>> {
             path: path.into(),
             source: sei_io::limit::LimitError {
                 what: "a: model size".into(),
-                estimate: format!("{n} states (about {:.0} s of work)", seconds_for(n)),
-                limit: format!("{limit} states"),
-                hint: "the work grows as the cube of the states; --max-states raises the limit"
+                estimate: format!("{n} states, inputs and outputs (about {:.0} s of work)", seconds_for(n)),
+                limit: format!("{limit}"),
+                hint: "the work grows as the cube of states + inputs + outputs; --max-states raises the limit"
                     .into(),
             },
         },

@@ -183,7 +183,7 @@ pub fn audit(
         path: opening_path.into(),
         detail: d,
     };
-    let o: Opening = sei_io::json::parse(opening_text).map_err(|e| bad(e.to_string()))?;
+    let o: Opening = sei_io::json::parse_object(opening_text).map_err(|e| bad(e.to_string()))?;
     if o.kind != OPENING_TYPE {
         return Err(bad(format!(
             "type: is \"{}\", expected \"{OPENING_TYPE}\"",

@@ -421,7 +421,7 @@ fn bad_model_files_are_refused_cleanly() {
         ("c-mismatch", format!("{{\"a\": [[-1,0],[0,-2]], \"b\": {ok_b}, \"c\": [[1]]}}"), "c: C has 1 columns"),
         ("d-mismatch", format!("{{\"a\": [[-1,0],[0,-2]], \"b\": {ok_b}, \"c\": [[1,0]], \"d\": [[1,2]]}}"), "d: D is 1x2, expected 1x1"),
         ("second-of-array", "[{\"a\": [[-1]], \"b\": [[1]], \"c\": [[1]]}, {\"a\": [[-1]], \"b\": [[1,2]], \"c\": [[1]], \"d\": [[0]]}]".into(), "[1].d: D is 1x1, expected 1x2"),
-        ("unstable", format!("{{\"a\": [[1,0],[0,-2]], \"b\": {ok_b}, \"c\": [[1,0]]}}"), "a: A is not Hurwitz: eigenvalue +1.000000e0"),
+        ("unstable", format!("{{\"a\": [[1,0],[0,-2]], \"b\": {ok_b}, \"c\": [[1,0]]}}"), "a: A is not Hurwitz to working precision: eigenvalue +1.000000e0"),
         ("marginal", format!("{{\"a\": [[0,1],[-1,0]], \"b\": {ok_b}, \"c\": [[1,0]]}}"), "a: A is not Hurwitz"),
         ("integrator", format!("{{\"a\": [[0,0],[0,-2]], \"b\": {ok_b}, \"c\": [[1,0]]}}"), "a: A is not Hurwitz"),
     ];
@@ -482,7 +482,7 @@ fn size_limit_and_wrong_key_type_are_refused() {
     assert_eq!(r.code, 6, "work above a limit is exit 6");
     assert!(
         r.stderr
-            .contains("8 states (about 0 s of work), above the limit of 4 states"),
+            .contains("8 states, inputs and outputs (about 0 s of work), above the limit of 4"),
         "{}",
         r.stderr
     );
@@ -513,7 +513,7 @@ fn size_limit_and_wrong_key_type_are_refused() {
     for (body, expect) in [
         (
             r#"{"kind":"gfl","lf":-1,"rf":0.1,"cf":5e-5,"lc":3.5e-4,"rc":0.03,"kpc":10.5,"kic":16000,"kpp":0.37,"kip":2.14,"p_ref":2500,"q_ref":0,"omega_0":314.16,"v0":311.1}"#,
-            "lf: must be a finite positive number",
+            "lf: must be a positive number in [1e-12, 1e12]",
         ),
         (
             r#"{"kind":"gfl","lf":1e-3,"rf":0.1,"cf":5e-5,"lc":3.5e-4,"rc":0.03,"kpc":10.5,"kic":16000,"kpp":0.37,"kip":2.14,"p_ref":2500,"q_ref":0,"omega_0":314.16,"v0":311.1,"kxx":1}"#,

@@ -23,7 +23,14 @@ pub struct Budget {
     pub max_bytes: f64,
     /// Largest estimated step count; `--max-steps`.
     pub max_steps: f64,
+    /// Most states of the system; `--max-states`. The equilibrium, the eigenanalysis and the
+    /// BDF's Jacobian are dense: their memory grows as n², their time as n³.
+    pub max_states: usize,
 }
+
+/// Default `--max-states` of a system: about 200 inverters (17.6 s and 868 MB for `eig` on
+/// 200 inverters, measured by a review on the project's machine).
+pub const DEFAULT_MAX_STATES: usize = 3000;
 
 /// Default `--max-memory`, GiB.
 pub const DEFAULT_MAX_MEMORY_GIB: f64 = 4.0;
@@ -37,6 +44,7 @@ impl Default for Budget {
         Self {
             max_bytes: sei_io::limit::gib(DEFAULT_MAX_MEMORY_GIB),
             max_steps: DEFAULT_MAX_STEPS,
+            max_states: DEFAULT_MAX_STATES,
         }
     }
 }
@@ -50,6 +58,8 @@ pub struct Estimate {
     pub bytes: f64,
     /// Integration steps.
     pub steps: f64,
+    /// States of the system.
+    pub states: usize,
 }
 
 /// The estimate of a run of `sys` sampled every `output_step` s; `emt_step` is the EMT
@@ -72,6 +82,20 @@ pub fn estimate(sys: &System, output_step: f64, emt_step: Option<f64>) -> Estima
         samples,
         bytes: 8.0 * samples * width * factor + noise,
         steps,
+        states: sys.nstates(),
+    }
+}
+
+impl Budget {
+    /// Refuses a system of more states than the dense linear algebra is allowed.
+    pub fn check_states(&self, n: usize) -> Result<(), LimitError> {
+        check(
+            "states of the system",
+            n as f64,
+            self.max_states as f64,
+            "states",
+            "the dense equilibrium and eigenanalysis grow as n^3 in time and n^2 in memory; raise --max-states",
+        )
     }
 }
 
@@ -87,6 +111,7 @@ impl Budget {
     /// Refuses an estimate above the limits, or above this machine's memory whatever the
     /// limit says (a run that cannot fit would be killed, not refused).
     pub fn check(&self, e: &Estimate) -> Result<(), LimitError> {
+        self.check_states(e.states)?;
         check(
             "memory of the run (output table and sampled state)",
             e.bytes,

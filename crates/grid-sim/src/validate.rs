@@ -241,15 +241,15 @@ fn read_manifest(path: &Path) -> Result<(Manifest, PathBuf), String> {
             missing.join("; ")
         ));
     }
-    for (field, v) in [
-        ("probe_tolerance", m.probe_tolerance),
-        ("max_growth_rate", m.max_growth_rate),
+    for (field, v, max) in [
+        ("probe_tolerance", m.probe_tolerance, 1.0),
+        ("max_growth_rate", m.max_growth_rate, 10.0),
     ] {
         if let Some(x) = v {
-            if !(x.is_finite() && x >= 0.0) {
+            if !(x.is_finite() && x >= 0.0 && x <= max) {
                 return Err(format!(
-                    "{}: {field}: {x} must be finite and >= 0",
-                    path.display()
+                    "{}: {field}: {x:e} must be in [0, {max}] (a gate that tolerates more checks nothing)",
+                    sei_io::text::path(path)
                 ));
             }
         }
@@ -511,6 +511,9 @@ fn scenario_check(
     max_growth: f64,
 ) -> Result<(bool, String), crate::Error> {
     let sys = crate::load(path)?;
+    crate::budget::Budget::default()
+        .check_states(sys.nstates())
+        .map_err(crate::Error::Limit)?;
     let output_step = crate::sim::SimOptions::for_system(&sys).output_step;
     let emt_step = match mode {
         SimMode::Dq => None,

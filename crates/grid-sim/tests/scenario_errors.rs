@@ -71,7 +71,7 @@ fn refusals() {
         &format!(
             r#"{{{BUSES}, "ibrs": [{{"name": "A", "params": "IBR_FILE", "bus": "1", "overrides": {{"lf": -1}}}}], {sim}}}"#
         ),
-        "lf: must be a finite positive number",
+        "lf: must be a positive number in [1e-12, 1e12]",
     );
     refuse(
         &format!(

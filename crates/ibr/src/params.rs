@@ -91,35 +91,46 @@ pub enum IbrParams {
     Gfl(GflParams),
 }
 
+/// Largest magnitude of an inverter parameter: far beyond any physical one (a gain of 10¹²,
+/// a capacitance of 10⁻¹² F), and small enough that the model's entries stay far inside
+/// the range `gain-cert` accepts.
+pub const MAX_PARAM: f64 = 1e12;
+/// Smallest magnitude of a non-zero inverter parameter.
+pub const MIN_PARAM: f64 = 1e-12;
+
 fn positive(field: &'static str, x: f64) -> Result<(), IbrError> {
-    if x.is_finite() && x > 0.0 {
+    if x.is_finite() && (MIN_PARAM..=MAX_PARAM).contains(&x) {
         Ok(())
     } else {
         Err(IbrError::Value {
             field,
-            detail: format!("must be a finite positive number, got {x}"),
+            detail: format!(
+                "must be a positive number in [{MIN_PARAM:e}, {MAX_PARAM:e}], got {x:e}"
+            ),
         })
     }
 }
 
 fn nonneg(field: &'static str, x: f64) -> Result<(), IbrError> {
-    if x.is_finite() && x >= 0.0 {
+    if x == 0.0 || (x.is_finite() && (MIN_PARAM..=MAX_PARAM).contains(&x)) {
         Ok(())
     } else {
         Err(IbrError::Value {
             field,
-            detail: format!("must be a finite non-negative number, got {x}"),
+            detail: format!(
+                "must be 0 or a positive number in [{MIN_PARAM:e}, {MAX_PARAM:e}], got {x:e}"
+            ),
         })
     }
 }
 
 fn finite(field: &'static str, x: f64) -> Result<(), IbrError> {
-    if x.is_finite() {
+    if x.is_finite() && x.abs() <= MAX_PARAM {
         Ok(())
     } else {
         Err(IbrError::Value {
             field,
-            detail: format!("must be finite, got {x}"),
+            detail: format!("must be a number of magnitude at most {MAX_PARAM:e}, got {x:e}"),
         })
     }
 }

@@ -215,6 +215,43 @@ pub fn from_value<T: DeserializeOwned>(v: serde_json::Value) -> Result<T, JsonEr
     })
 }
 
+/// [`parse`] for a file whose document is one JSON object (every signed or trusted file): an
+/// array is refused, although serde would fill a struct from one, member by position.
+pub fn parse_object<T: DeserializeOwned>(text: &str) -> Result<T, JsonError> {
+    let v = value(text)?;
+    require_objects(&v, "", &[])?;
+    parse(text)
+}
+
+/// Refuses `v` unless it is an object and so is each member named in `nested` (paths
+/// with '.' between names), where present.
+pub fn require_objects(
+    v: &serde_json::Value,
+    field: &str,
+    nested: &[&str],
+) -> Result<(), JsonError> {
+    if !v.is_object() {
+        return Err(JsonError::field(field, "must be a JSON object"));
+    }
+    for n in nested {
+        let mut cur = Some(v);
+        for part in n.split('.') {
+            cur = cur.and_then(|c| c.get(part));
+        }
+        if let Some(c) = cur {
+            if !c.is_object() {
+                let path = if field.is_empty() {
+                    n.to_string()
+                } else {
+                    format!("{field}.{n}")
+                };
+                return Err(JsonError::field(path, "must be a JSON object"));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Parses `text` strictly into a [`serde_json::Value`] (no duplicate names).
 pub fn value(text: &str) -> Result<serde_json::Value, JsonError> {
     parse(text)

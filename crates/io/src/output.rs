@@ -171,7 +171,14 @@ fn secret_content(v: &serde_json::Value) -> Option<String> {
             }
             None
         }
-        serde_json::Value::Array(items) => items.first().and_then(secret_content),
+        serde_json::Value::Array(items) => match items.first() {
+            Some(serde_json::Value::String(t))
+                if t == SECRET_KEY_TYPE || t == OPENING_TYPE || t == PUBLIC_KEY_TYPE =>
+            {
+                Some("key or opening material (in array form)".into())
+            }
+            first => first.and_then(secret_content),
+        },
         _ => None,
     }
 }

@@ -19,10 +19,10 @@ pub enum NumericsError {
     #[error("{0}")]
     Empty(String),
     /// `A` has an eigenvalue with non-negative real part: the L2 gain is infinite (Lemma 3's premise fails).
-    #[error("a: A is not Hurwitz: eigenvalue {re:+.6e} {im:+.6e}j has real part >= 0 (margin {margin:.3e}); the L2 gain is infinite")]
+    #[error("a: A is not Hurwitz to working precision: eigenvalue {re:+.6e} {im:+.6e}j has real part >= -{margin:.3e} (the margin of double precision at this matrix's scale); the L2 gain is infinite or cannot be certified")]
     NotHurwitz { re: f64, im: f64, margin: f64 },
     /// The model is larger than the configured limit.
-    #[error("a: {n} states exceeds the limit of {limit}")]
+    #[error("a: {n} states, inputs and outputs exceed the limit of {limit}")]
     TooLarge { n: usize, limit: usize },
     /// A dense decomposition failed to converge.
     #[error("{0} did not converge")]

@@ -22,7 +22,7 @@ pub struct NamedModel {
 }
 
 /// Default limit on the number of states accepted from a file: the work grows as n³
-/// (about 6 s and 300 MB at 1000 states on the project's 2-core machine, 49 s and 1.1 GB
+/// (7.2 s and 295 MB at 996 states with 2 inputs and 2 outputs on the project's 2-core machine, 49 s and 1.1 GB
 /// at 2000); `--max-states` raises it.
 pub const DEFAULT_MAX_STATES: usize = 1000;
 
@@ -133,6 +133,14 @@ pub fn model_from_value(v: &Value, max_states: usize) -> Result<NamedModel> {
     }
     let b = get("b")?;
     let c = get("c")?;
+    // The work grows as the cube of the Hamiltonian's size, which counts inputs and outputs.
+    let size = a.len() + b.first().map_or(0, Vec::len) + c.len();
+    if size > max_states {
+        return Err(NumericsError::TooLarge {
+            n: size,
+            limit: max_states,
+        });
+    }
     let a = mat_from_rows("a", &a, 0)?;
     let b = mat_from_rows("b", &b, 0)?;
     let c = mat_from_rows("c", &c, a.ncols())?;

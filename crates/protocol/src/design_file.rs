@@ -119,6 +119,9 @@ impl DesignFile {
 
     /// Parses a design file's text, checking the format tag and that α, β, κ are finite.
     pub fn parse(text: &str) -> Result<Self, String> {
+        let v = sei_io::json::value(text).map_err(|e| e.to_string())?;
+        sei_io::json::require_objects(&v, "", &["constraints", "certificate"])
+            .map_err(|e| e.to_string())?;
         let d: DesignFile = sei_io::json::parse(text).map_err(|e| e.to_string())?;
         if d.format != FORMAT {
             return Err(format!(
@@ -141,8 +144,10 @@ impl DesignFile {
             ("sigma_target", self.sigma_target),
             ("gamma", self.gamma),
         ] {
-            if !(x.is_finite() && x > 0.0) {
-                return Err(format!("{f}: {x} must be a finite positive number"));
+            if !(x.is_finite() && (1e-100..=1e100).contains(&x)) {
+                return Err(format!(
+                    "{f}: {x:e} must be a positive number in [1e-100, 1e100]"
+                ));
             }
         }
         for (f, x) in [("effort", self.effort), ("margin", self.margin)] {

@@ -137,6 +137,9 @@ enum Cmd {
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
+        /// Most states of the system (exit 6 above it).
+        #[arg(long, default_value_t = grid_sim::budget::DEFAULT_MAX_STATES)]
+        max_states: usize,
     },
 }
 
@@ -180,6 +183,9 @@ struct LimitArgs {
     /// Largest estimated number of integration steps (exit 6 above it).
     #[arg(long, default_value_t = grid_sim::budget::DEFAULT_MAX_STEPS)]
     max_steps: f64,
+    /// Most states of the system (exit 6 above it).
+    #[arg(long, default_value_t = grid_sim::budget::DEFAULT_MAX_STATES)]
+    max_states: usize,
 }
 
 impl LimitArgs {
@@ -197,6 +203,7 @@ impl LimitArgs {
         Ok(grid_sim::budget::Budget {
             max_bytes: sei_io::limit::gib(self.max_memory),
             max_steps: self.max_steps,
+            max_states: self.max_states,
         })
     }
 }
@@ -365,6 +372,11 @@ fn simulate_into(
 ) -> Result<Exit, Fail> {
     positive("--output-step", Some(opts.output_step))?;
     positive("--step", emt.step)?;
+    let budget = limits.budget()?;
+    // The size first: the EMT step below already solves every stage's eigenvalues.
+    budget
+        .check_states(sys.nstates())
+        .map_err(|e| Fail::new(Exit::Limit, e))?;
     if emt.mode == Mode::Emt {
         // A scenario the EMT mode cannot represent is a bad input, not a failed run.
         grid_sim::emt::EmtModel::new(sys)?;
@@ -374,10 +386,7 @@ fn simulate_into(
         Mode::Emt => Some(grid_sim::emt::step(sys, emt.step)?),
     };
     let est = grid_sim::budget::estimate(sys, opts.output_step, emt_step);
-    limits
-        .budget()?
-        .check(&est)
-        .map_err(|e| Fail::new(Exit::Limit, e))?;
+    budget.check(&est).map_err(|e| Fail::new(Exit::Limit, e))?;
     let summary = run_mode(sys, opts, emt, staged.path(), dq).map_err(Fail::computation)?;
     let out = staged.target().to_path_buf();
     staged.publish().map_err(Fail::output)?;
@@ -441,8 +450,14 @@ fn reproduce(
     })
 }
 
-fn eig(scenario: &Path, at: f64, json: bool) -> Result<Exit, Fail> {
+fn eig(scenario: &Path, at: f64, json: bool, max_states: usize) -> Result<Exit, Fail> {
     let sys = grid_sim::load(scenario)?;
+    grid_sim::budget::Budget {
+        max_states,
+        ..Default::default()
+    }
+    .check_states(sys.nstates())
+    .map_err(|e| Fail::new(Exit::Limit, e))?;
     if !(at.is_finite() && at >= 0.0 && at <= sys.t_end) {
         return Err(Fail::usage(format!(
             "--at: {at} is outside [0, t_end = {}]",
@@ -564,7 +579,12 @@ fn main() -> ExitCode {
             json,
             at,
         } => validate(&manifest, out.as_deref(), force, json, at.as_deref()),
-        Cmd::Eig { scenario, at, json } => eig(&scenario, at, json),
+        Cmd::Eig {
+            scenario,
+            at,
+            json,
+            max_states,
+        } => eig(&scenario, at, json, max_states),
     };
     match r {
         Ok(e) => e.into(),
