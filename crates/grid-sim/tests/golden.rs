@@ -13,8 +13,9 @@
 //! frequencies 1e-8 (Newton converges to 1e-10, the dense eigensolver is backward stable);
 //! numbers read off a trajectory (energies, envelope slopes, settling, overshoot) 1e-5,
 //! the BDF's tolerance being 1e-6 and its step sequence free to differ across CPUs by a
-//! rounding; step counts 5%; probe gains 1e-7; γ brackets 1e-10; the frequencies of
-//! maxima (peaks) 1e-6.
+//! rounding; settling times 0.5 ms (five output samples: a threshold crossing read off a
+//! sampled trajectory); step counts 5%; probe gains 1e-7; γ brackets 1e-10; the
+//! frequencies of maxima (peaks) 1e-6.
 
 use serde_json::{json, Value};
 use std::path::PathBuf;
@@ -29,6 +30,8 @@ fn golden_path() -> PathBuf {
 fn tolerance(key: &str) -> (f64, bool) {
     match key {
         "steps" => (0.05, true),
+        // A threshold crossing read off samples 0.1 ms apart: a few samples of play.
+        "settling_time" => (5e-4, false),
         "re" | "im" | "max_real_eig" | "omega" | "freq_hz" | "equilibrium" => (1e-8, false),
         "gamma_max" | "gamma_half_amplitude" | "gamma_double_settle" => (1e-7, false),
         // The argument of a flat maximum moves as the square root of a rounding.
