@@ -168,8 +168,26 @@ impl System {
         read: &dyn Fn(&Path) -> std::io::Result<String>,
     ) -> Result<System, String> {
         pos("omega_0".into(), sc.omega_0)?;
+        if !(1.0..=1e5).contains(&sc.omega_0) {
+            return Err(bad(
+                "omega_0".into(),
+                format!(
+                    "{:e} rad/s is outside [1, 1e5] rad/s (a power system's frequency)",
+                    sc.omega_0
+                ),
+            ));
+        }
         let sim = &sc.simulation;
         pos("simulation.t_end".into(), sim.t_end)?;
+        if sim.t_end < 1e-6 {
+            return Err(bad(
+                "simulation.t_end".into(),
+                format!(
+                    "{:e} s is shorter than 1 µs, less than one step of any mode",
+                    sim.t_end
+                ),
+            ));
+        }
         let fidelity = sim.model;
         let mut buses: Vec<Bus> = Vec::new();
         for (i, b) in sc.buses.iter().enumerate() {
