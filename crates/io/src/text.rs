@@ -26,17 +26,24 @@ fn is_unsafe(c: char) -> bool {
 /// `s` with every control or text-direction character shown as `\u{..}` (a backslash is
 /// doubled, so the escaped form is unambiguous). Printable text is unchanged.
 pub fn safe(s: &str) -> Cow<'_, str> {
-    if !s.chars().any(|c| is_unsafe(c) || c == '\\') {
+    escape(s, true)
+}
+
+/// `s` with the characters [`safe`] names written as `\u{..}`; backslashes doubled when
+/// `backslash` (so that the escaped form is unambiguous).
+fn escape(s: &str, backslash: bool) -> Cow<'_, str> {
+    let special = |c: char| is_unsafe(c) || (backslash && c == '\\');
+    if !s.chars().any(special) {
         return Cow::Borrowed(s);
     }
     let mut out = String::with_capacity(s.len() + 8);
     for c in s.chars() {
-        if c == '\\' {
-            out.push_str("\\\\");
-        } else if is_unsafe(c) {
-            let _ = write!(out, "\\u{{{:x}}}", c as u32);
-        } else {
+        if !special(c) {
             out.push(c);
+        } else if c == '\\' {
+            out.push_str("\\\\");
+        } else {
+            let _ = write!(out, "\\u{{{:x}}}", c as u32);
         }
     }
     Cow::Owned(out)
@@ -88,18 +95,7 @@ pub fn json<T: serde::Serialize + ?Sized>(v: &T) -> String {
 /// characters [`safe`] escapes are escaped, backslashes are left as they are (the parts of
 /// the message that came from files were escaped already; this pass is the last guard).
 pub fn line(s: &str) -> Cow<'_, str> {
-    if !s.chars().any(is_unsafe) {
-        return Cow::Borrowed(s);
-    }
-    let mut out = String::with_capacity(s.len() + 8);
-    for c in s.chars() {
-        if is_unsafe(c) {
-            let _ = write!(out, "\\u{{{:x}}}", c as u32);
-        } else {
-            out.push(c);
-        }
-    }
-    Cow::Owned(out)
+    escape(s, false)
 }
 
 /// [`safe`] for a path.
@@ -146,6 +142,8 @@ mod tests {
         assert_eq!(safe("x\u{202e}y"), "x\\u{202e}y");
         assert_eq!(safe("\\u{a}"), "\\\\u{a}");
         assert_eq!(safe("\u{9b}"), "\\u{9b}");
+        // The last guard leaves backslashes (already escaped parts stay readable).
+        assert_eq!(line("a\\u{1b} \u{1b}"), "a\\u{1b} \\u{1b}");
     }
 
     #[test]
