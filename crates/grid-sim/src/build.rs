@@ -632,8 +632,11 @@ fn sei_from(
         )),
     };
     for (f, v) in [("alpha", alpha), ("beta", beta), ("kappa", kappa)] {
-        if !v.is_finite() {
-            return Err(bad(format!("{field}.{f}"), "must be finite"));
+        if !(v.is_finite() && (v == 0.0 || (1e-100..=1e100).contains(&v.abs()))) {
+            return Err(bad(
+                format!("{field}.{f}"),
+                format!("{v:e} must be 0 or of magnitude in [1e-100, 1e100]"),
+            ));
         }
     }
     if !(z.armed_at.is_finite() && z.armed_at >= 0.0 && z.armed_at <= t_end) {
