@@ -72,14 +72,8 @@ fn every_documented_example_exits_with_its_code() {
         covered.insert((words[0].to_string(), code));
     }
     for tool in ["gain-cert", "sei-design", "grid-sim"] {
-        for e in [
-            Exit::Success,
-            Exit::Rejected,
-            Exit::Usage,
-            Exit::Input,
-            Exit::Computation,
-            Exit::Output,
-        ] {
+        // Every code of the table but `limit`, which sei-design has no work to refuse for.
+        for e in Exit::ALL.iter().filter(|e| **e != Exit::Limit) {
             assert!(
                 covered.contains(&(tool.to_string(), e.code() as i32)),
                 "{tool} has no example of {e:?}"

@@ -65,6 +65,25 @@ impl Maker {
     fn pubkey(&self) -> PathBuf {
         self.p("keys/acme.pub")
     }
+    /// `gain-cert certify` of this maker's model with its key, product `product`, to `out`,
+    /// with `extra` flags: (exit code, stdout, stderr).
+    fn certify(&self, product: &str, out: &Path, extra: &[&str]) -> (i32, String, String) {
+        let (model, key) = (self.p("m.json"), self.key());
+        let mut args = vec![
+            "certify",
+            "--model",
+            s(&model),
+            "--key",
+            s(&key),
+            "--product",
+            product,
+            "--out",
+            s(out),
+        ];
+        args.extend_from_slice(extra);
+        run("gain-cert", &args)
+    }
+
     fn write(&self, name: &str, text: &str) -> PathBuf {
         let p = self.p(name);
         std::fs::write(&p, text).unwrap();
@@ -226,61 +245,21 @@ fn f01_an_output_may_not_be_an_input_or_collide_and_a_failed_certify_touches_not
     assert!(err.contains("same file"), "{err}");
     // certify with --force onto the existing certificate fails (its opening exists and is
     // a secret; and an opening in a path that cannot be written): both files untouched.
-    let key = m.key();
-    for extra in [vec![], vec!["--opening", "/dev/null/x.json"]] {
-        let mut args = vec![
-            "certify",
-            "--model",
-            s(&model),
-            "--key",
-            s(&key),
-            "--product",
-            "Q",
-            "--out",
-            s(&cert),
-            "--force",
-        ];
-        args.extend(extra);
-        let (code, _, err) = run("gain-cert", &args);
+    for extra in [
+        vec!["--force"],
+        vec!["--force", "--opening", "/dev/null/x.json"],
+    ] {
+        let (code, _, err) = m.certify("Q", &cert, &extra);
         assert_eq!(code, 5, "{err}");
         assert_eq!(bytes(&cert), cert0);
         assert_eq!(bytes(&m.p("c.opening.json")), opening0);
     }
     // An existing certificate needs --force; with it (and a new opening) it is replaced.
-    let (code, _, _) = run(
-        "gain-cert",
-        &[
-            "certify",
-            "--model",
-            s(&model),
-            "--key",
-            s(&m.key()),
-            "--product",
-            "Q",
-            "--out",
-            s(&cert),
-            "--opening",
-            s(&m.p("o2.json")),
-        ],
-    );
+    let o2 = m.p("o2.json");
+    let (code, _, _) = m.certify("Q", &cert, &["--opening", s(&o2)]);
     assert_eq!(code, 5);
-    ok(
-        "gain-cert",
-        &[
-            "certify",
-            "--model",
-            s(&model),
-            "--key",
-            s(&m.key()),
-            "--product",
-            "Q",
-            "--out",
-            s(&cert),
-            "--opening",
-            s(&m.p("o2.json")),
-            "--force",
-        ],
-    );
+    let (code, _, err) = m.certify("Q", &cert, &["--opening", s(&o2), "--force"]);
+    assert_eq!(code, 0, "{err}");
     assert_ne!(bytes(&cert), cert0);
 }
 
@@ -533,20 +512,7 @@ fn f08_untrusted_text_is_escaped_before_it_is_printed() {
     assert!(!err.contains('\u{1b}'), "{err}");
     assert!(err.contains("\\u{a}valid: forged"), "{err}");
     // A product label with control characters is refused at certify...
-    let (code, _, _) = run(
-        "gain-cert",
-        &[
-            "certify",
-            "--model",
-            s(&m.p("m.json")),
-            "--key",
-            s(&m.key()),
-            "--product",
-            "A\u{1b}[2J",
-            "--out",
-            s(&m.p("z.json")),
-        ],
-    );
+    let (code, _, _) = m.certify("A\u{1b}[2J", &m.p("z.json"), &[]);
     assert_eq!(code, 2);
     // ...and one signed by another tool is printed escaped.
     let key =
@@ -965,20 +931,7 @@ fn f13_refusals_are_consistent_and_name_the_field() {
             s(&inside),
         ],
     );
-    let (c3, _, _) = run(
-        "gain-cert",
-        &[
-            "certify",
-            "--model",
-            s(&m.p("m.json")),
-            "--key",
-            s(&m.key()),
-            "--product",
-            "P",
-            "--out",
-            s(&inside),
-        ],
-    );
+    let (c3, _, _) = m.certify("P", &inside, &[]);
     assert_eq!((c1, c2, c3), (5, 5, 5));
 }
 
@@ -1337,22 +1290,10 @@ fn r07_fleet_trust_dirs_special_files_and_run_inputs_are_protected() {
     assert_eq!(code, 5, "{err}");
     assert_eq!(bytes(&m.pubkey()), pubk);
     // A public key file is never replaced, even by a command that does not read it.
-    let (code, _, err) = run(
-        "gain-cert",
-        &[
-            "certify",
-            "--model",
-            s(&m.p("m.json")),
-            "--key",
-            s(&m.key()),
-            "--product",
-            "P",
-            "--out",
-            s(&m.pubkey()),
-            "--opening",
-            s(&m.p("o9.json")),
-            "--force",
-        ],
+    let (code, _, err) = m.certify(
+        "P",
+        &m.pubkey(),
+        &["--opening", s(&m.p("o9.json")), "--force"],
     );
     assert_eq!(code, 5, "{err}");
     assert_eq!(bytes(&m.pubkey()), pubk);
@@ -1416,22 +1357,7 @@ fn r08_far_times_product_lines_and_messages_are_bounded() {
     );
     assert_eq!(code, 1, "{err}");
     for at in ["9999-12-31T23:59:59-23:59", "0000-01-01T00:00:00+23:59"] {
-        let (code, _, err) = run(
-            "gain-cert",
-            &[
-                "certify",
-                "--model",
-                s(&m.p("m.json")),
-                "--key",
-                s(&m.key()),
-                "--product",
-                "P",
-                "--issued-at",
-                at,
-                "--out",
-                s(&m.p("t.json")),
-            ],
-        );
+        let (code, _, err) = m.certify("P", &m.p("t.json"), &["--issued-at", at]);
         assert_eq!(code, 2, "{at}: {err}");
     }
     // 2000 one-state models: above the work of one --max-states model.
@@ -1483,23 +1409,7 @@ fn r09_array_forms_wide_models_loose_gates_and_huge_parameters_are_refused() {
     );
     assert_eq!(code, 3, "{err}");
     let before = bytes(&f);
-    let (code, _, err) = run(
-        "gain-cert",
-        &[
-            "certify",
-            "--model",
-            s(&m.p("m.json")),
-            "--key",
-            s(&m.key()),
-            "--product",
-            "P",
-            "--out",
-            s(&f),
-            "--opening",
-            s(&m.p("n.json")),
-            "--force",
-        ],
-    );
+    let (code, _, err) = m.certify("P", &f, &["--opening", s(&m.p("n.json")), "--force"]);
     assert_eq!(code, 5, "{err}");
     assert_eq!(bytes(&f), before);
     let c: serde_json::Value =

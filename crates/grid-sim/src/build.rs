@@ -402,7 +402,7 @@ impl System {
                 buses[b].rl |= load.rl.is_some();
                 Action::Load { bus: b, load }
             } else {
-                unreachable!("exactly one action was checked above")
+                return Err(bad(field, "no action given"));
             };
             // Two events at one instant on one line, IBR or bus would race: which one
             // wins would depend on the order in the file.

@@ -263,7 +263,22 @@ impl Plan {
     /// Checks the plan again and publishes `contents[i]` at the i-th output, all or none.
     pub fn publish(&self, contents: &[&[u8]]) -> Result<(), OutputError> {
         self.check()?;
-        assert_eq!(contents.len(), self.outputs.len(), "one content per output");
+        if contents.len() != self.outputs.len() {
+            return Err(OutputError::Io {
+                path: self
+                    .outputs
+                    .first()
+                    .map_or_else(PathBuf::new, |(p, _)| p.clone()),
+                source: std::io::Error::new(
+                    std::io::ErrorKind::InvalidInput,
+                    format!(
+                        "{} contents for {} outputs",
+                        contents.len(),
+                        self.outputs.len()
+                    ),
+                ),
+            });
+        }
         let mut staged = Vec::with_capacity(contents.len());
         for ((p, kind), bytes) in self.outputs.iter().zip(contents) {
             staged.push(stage_file(p, *kind, bytes)?);

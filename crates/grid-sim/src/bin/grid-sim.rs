@@ -239,6 +239,12 @@ impl Fail {
     }
 }
 
+/// A run's directory, staged under the output policy; `inputs` may not lie inside it.
+fn stage_run(out: &Path, force: bool, inputs: &[PathBuf]) -> Result<StagedDir, Fail> {
+    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    StagedDir::new(out, force, "summary.json", &run_file, &inputs).map_err(Fail::output)
+}
+
 /// The kinds of file a run directory holds: what `--force` may replace.
 fn run_file(name: &str) -> bool {
     name == "timeseries.csv" || name.ends_with(".svg") || name.ends_with(".png")
@@ -408,10 +414,7 @@ fn run(
     positive("--rtol", rtol)?;
     positive("--atol", atol)?;
     positive("--output-step", output_step)?;
-    let inputs = grid_sim::scenario::inputs(scenario);
-    let inputs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
-    let staged =
-        StagedDir::new(out, force, "summary.json", &run_file, &inputs).map_err(Fail::output)?;
+    let staged = stage_run(out, force, &grid_sim::scenario::inputs(scenario))?;
     let sys = grid_sim::load(scenario)?;
     let d = grid_sim::sim::SimOptions::for_system(&sys);
     let opts = grid_sim::sim::SimOptions {
@@ -437,8 +440,7 @@ fn reproduce(
 ) -> Result<Exit, Fail> {
     positive("--output-step", output_step)?;
     let sys = grid_sim::paper::load(name)?;
-    let staged =
-        StagedDir::new(out, force, "summary.json", &run_file, &[]).map_err(Fail::output)?;
+    let staged = stage_run(out, force, &[])?;
     let d = grid_sim::sim::SimOptions::for_system(&sys);
     let opts = grid_sim::sim::SimOptions {
         output_step: output_step.unwrap_or(d.output_step),

@@ -131,3 +131,11 @@ fn a_run_directory_is_new_or_replaces_only_the_tools_own_files() {
     let left: Vec<_> = std::fs::read_dir(d.path()).unwrap().collect();
     assert_eq!(left.len(), 1, "{left:?}");
 }
+
+#[test]
+fn a_plan_refuses_contents_that_do_not_match_its_outputs() {
+    let d = tempfile::tempdir().unwrap();
+    let plan = Plan::new(false).output(&d.path().join("a.json"), Kind::Public);
+    assert!(matches!(plan.publish(&[]), Err(OutputError::Io { .. })));
+    assert!(!d.path().join("a.json").exists());
+}
