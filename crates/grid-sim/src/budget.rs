@@ -28,8 +28,8 @@ pub struct Budget {
     pub max_states: usize,
 }
 
-/// Default `--max-states` of a system: about 200 inverters (17.6 s and 868 MB for `eig` on
-/// 200 inverters, measured by a review on the project's machine).
+/// Default `--max-states` of a system: about 200 detailed inverters, where the dense
+/// equilibrium and eigenanalysis take tens of seconds and most of a gigabyte.
 pub const DEFAULT_MAX_STATES: usize = 3000;
 
 /// Default `--max-memory`, GiB.

@@ -304,7 +304,8 @@ pub fn default_band(model: &IbrModel) -> (f64, f64) {
 pub const MAX_POINTS: usize = 400;
 
 /// Most RK4 steps a probe may take in all (the default probe of a `specs/ibr/` inverter
-/// takes about 2·10⁷; a band reaching very low frequencies takes many more per point).
+/// is estimated at 4.6·10⁶, `tests/probe.rs`; a band reaching very low frequencies takes
+/// many more per point).
 pub const MAX_STEPS: f64 = 2e8;
 
 /// RK4 steps of one measurement at ω (as `Bench::column` takes them), settling included.

@@ -139,3 +139,18 @@ fn cli_probe_gain() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stdout).contains("CONTRADICTED"));
 }
+
+/// The probe's work estimate: the default probe of every GFM file of `specs/ibr/` (one band,
+/// from 5 ω_c to π f_s) is estimated at 4.649376·10⁶ RK4 steps, 43 times below
+/// `MAX_STEPS`, so the limit refuses only bands that reach far lower frequencies
+/// (docs/cli.md's limits table).
+#[test]
+fn the_default_probe_is_far_inside_the_step_limit() {
+    let opts = grid_sim::probe::ProbeOptions::default();
+    for f in ["gfm-pogaku", "gfm-kiv78", "gfm-kiv10"] {
+        let m = grid_sim::build::ibr_from_file(&ibr(f), &Default::default()).unwrap();
+        let n = grid_sim::probe::estimate_steps(&m, &opts);
+        assert!((n / 4.649376e6 - 1.0).abs() < 1e-6, "{f}: {n:e}");
+        assert!(n <= grid_sim::probe::MAX_STEPS / 40.0, "{f}: {n:e}");
+    }
+}

@@ -22,7 +22,7 @@ pub struct NamedModel {
 }
 
 /// Default limit on the number of states accepted from a file: the work grows as n³
-/// (7.2 s and 295 MB at 996 states with 2 inputs and 2 outputs on the project's 2-core machine, 49 s and 1.1 GB
+/// (a median of 6.9 s and 295 MB at 996 states with 2 inputs and 2 outputs, docs/performance.md; 49 s and 1.1 GB
 /// at 2000); `--max-states` raises it.
 pub const DEFAULT_MAX_STATES: usize = 1000;
 
