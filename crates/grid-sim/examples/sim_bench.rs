@@ -39,17 +39,19 @@ fn main() {
     for _ in 0..repeats {
         let t = Instant::now();
         let r = match converter {
-            None => {
-                grid_sim::sim::simulate(&sys, &grid_sim::sim::SimOptions::default(), &mut |_| {})
-                    .map(|tr| tr.steps)
-            }
+            None => grid_sim::sim::simulate(
+                &sys,
+                &grid_sim::sim::SimOptions::default(),
+                &mut grid_sim::sim::quiet,
+            )
+            .map(|tr| tr.steps),
             Some(c) => grid_sim::emt::simulate(
                 &sys,
                 &grid_sim::emt::EmtOptions {
                     converter: c,
                     ..Default::default()
                 },
-                &mut |_| {},
+                &mut grid_sim::sim::quiet,
             )
             .map(|tr| tr.steps),
         };

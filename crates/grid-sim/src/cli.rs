@@ -273,7 +273,10 @@ impl EmtArgs {
 
 /// Runs `f` with a progress callback that drives a bar on stderr when it is a terminal
 /// (nothing is drawn in CI or through a pipe).
-fn with_progress<T>(sys: &crate::model::System, f: impl FnOnce(&mut dyn FnMut(f64)) -> T) -> T {
+fn with_progress<T>(
+    sys: &crate::model::System,
+    f: impl FnOnce(&mut crate::sim::Progress) -> T,
+) -> T {
     use std::io::IsTerminal;
     let pb = std::io::stderr().is_terminal().then(|| {
         let pb = indicatif::ProgressBar::new(1000);
@@ -289,6 +292,7 @@ fn with_progress<T>(sys: &crate::model::System, f: impl FnOnce(&mut dyn FnMut(f6
         if let Some(p) = &pb {
             p.set_position((1000.0 * t / t_end) as u64);
         }
+        std::ops::ControlFlow::Continue(())
     };
     let r = f(&mut tick);
     if let Some(p) = &pb {
@@ -298,7 +302,7 @@ fn with_progress<T>(sys: &crate::model::System, f: impl FnOnce(&mut dyn FnMut(f6
 }
 
 /// A d-q run given the progress callback.
-type DqRun<'a> = dyn FnMut(&mut dyn FnMut(f64)) -> crate::Result<crate::output::Summary> + 'a;
+type DqRun<'a> = dyn FnMut(&mut crate::sim::Progress) -> crate::Result<crate::output::Summary> + 'a;
 
 /// A run in the mode `emt` asks for, with the progress bar: `dq` is the d-q run (a
 /// scenario's or an embedded case's), the EMT mode is the same for both.
@@ -514,63 +518,11 @@ fn eig(
 /// `grid-sim probe-gain`: exit 0 when consistent (or no certificate), 1 when the probe
 /// contradicts the certificate.
 #[allow(clippy::too_many_arguments)]
-/// The FMU-only options of `probe-gain`.
-struct FmuPort {
-    operating_point: Vec<String>,
-    inputs: Vec<String>,
-    outputs: Vec<String>,
-    timeout: f64,
-}
-
-/// The gain probe of an FMU's port.
-fn probe_fmu(
-    ibr: &Path,
-    set: &[String],
-    port: &FmuPort,
-    opts: &crate::probe::ProbeOptions,
-) -> crate::Result<crate::probe::ProbeResult> {
-    use sei_fmi::port::parse_assignment;
-    if !(port.timeout > 0.0 && port.timeout <= 86_400.0) {
-        return Err(crate::Error::Usage(
-            "--fmu-timeout: must be in (0, 86400] seconds".into(),
-        ));
-    }
-    let set = set
-        .iter()
-        .map(|s| parse_assignment(s).map_err(|e| crate::Error::Usage(format!("--set: {e}"))))
-        .collect::<crate::Result<Vec<_>>>()?;
-    let operating_point = port
-        .operating_point
-        .iter()
-        .map(|s| match parse_assignment(s) {
-            Ok((n, v)) if v.len() == 1 => Ok((n, v[0])),
-            Ok((n, _)) => Err(crate::Error::Usage(format!(
-                "--operating-point: {n}: one value"
-            ))),
-            Err(e) => Err(crate::Error::Usage(format!("--operating-point: {e}"))),
-        })
-        .collect::<crate::Result<Vec<_>>>()?;
-    let req = sei_fmi::port::PortRequest {
-        set,
-        operating_point,
-        inputs: port.inputs.clone(),
-        outputs: port.outputs.clone(),
-    };
-    let worker =
-        sei_fmi::Worker::this_program().map_err(|e| crate::Error::Computation(e.to_string()))?;
-    let options = sei_fmi::Options {
-        timeout: std::time::Duration::from_secs_f64(port.timeout),
-        ..sei_fmi::Options::default()
-    };
-    crate::probe_fmu::probe_fmu(ibr, &req, opts, worker, options)
-}
-
-#[allow(clippy::too_many_arguments)]
 fn probe_gain(
     o: &mut dyn Write,
     ibr: &Path,
     set: &[String],
-    port: &FmuPort,
+    port: &crate::probe_fmu::FmuPort,
     json: bool,
     cert: Option<&Path>,
     pubs: &[PathBuf],
@@ -588,20 +540,7 @@ fn probe_gain(
         None => None,
         Some(c) => Some(crate::validate::certified_gamma(c, pubs, trust)?),
     };
-    let r = if crate::probe_fmu::is_fmu(ibr) {
-        probe_fmu(ibr, set, port, &opts)?
-    } else {
-        if !(port.operating_point.is_empty() && port.inputs.is_empty() && port.outputs.is_empty()) {
-            return Err(crate::Error::Usage(
-                "--operating-point, --inputs and --outputs apply to an FMU only".into(),
-            ));
-        }
-        let overrides = crate::validate::parse_overrides(set)?;
-        let model = crate::build::ibr_from_file(ibr, &overrides)
-            .and_then(|m| crate::probe::supports(&m).map(|()| m))
-            .map_err(|e| e.context(safe_path(ibr)))?;
-        crate::probe::probe(&model, &opts).map_err(|e| e.context(safe_path(ibr)))?
-    };
+    let r = crate::probe_fmu::probe_file(ibr, set, port, &opts)?;
     let verdict = certified.map(|g| (g, r.gamma_max <= g * (1.0 + tol)));
     if json {
         let mut v = serde_json::to_value(&r)
@@ -771,7 +710,7 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             o,
             &ibr,
             &set,
-            &FmuPort {
+            &crate::probe_fmu::FmuPort {
                 operating_point,
                 inputs,
                 outputs,

@@ -1099,7 +1099,7 @@ impl Stage<'_, '_> {
 pub fn simulate(
     sys: &System,
     opts: &EmtOptions,
-    progress: &mut dyn FnMut(f64),
+    progress: &mut crate::sim::Progress,
 ) -> crate::Result<EmtTrace> {
     let model = EmtModel::new(sys)?;
     let f_s = model.carrier()?;
@@ -1223,8 +1223,9 @@ pub fn simulate(
                 tr.failure = Some(format!("non-finite state at t = {t:.6} s"));
                 return Ok(tr);
             }
-            if tr.steps % 2000 == 0 {
-                progress(t);
+            if tr.steps % 2000 == 0 && progress(t).is_break() {
+                tr.failure = Some(crate::sim::interrupted_at(t));
+                return Ok(tr);
             }
         }
     }

@@ -138,7 +138,7 @@ pub fn reproduce(
     name: &str,
     opts: &crate::sim::SimOptions,
     out: &Path,
-    progress: &mut dyn FnMut(f64),
+    progress: &mut crate::sim::Progress,
 ) -> crate::Result<crate::output::Summary> {
     let sys = load(name)?;
     let mut overlays = |table: &crate::output::Table| {
@@ -149,7 +149,7 @@ pub fn reproduce(
             for other in &c.cases[1..] {
                 if !others.iter().any(|o| o.0 == *other) {
                     let s = load(other)?;
-                    let t = crate::sim::simulate(&s, opts, &mut |_| {})?;
+                    let t = crate::sim::simulate(&s, opts, &mut crate::sim::quiet)?;
                     let tab = crate::output::table(&s, &t)?;
                     others.push((other, s, tab));
                 }

@@ -239,3 +239,79 @@ pub fn probe_fmu(
         ]))
     })
 }
+
+/// The FMU-only options of `probe-gain`.
+pub struct FmuPort {
+    pub operating_point: Vec<String>,
+    pub inputs: Vec<String>,
+    pub outputs: Vec<String>,
+    /// Per-call deadline of the FMU (s).
+    pub timeout: f64,
+}
+
+/// The gain probe of an FMU's port, from the CLI's strings.
+fn probe_port(
+    ibr: &Path,
+    set: &[String],
+    port: &FmuPort,
+    opts: &crate::probe::ProbeOptions,
+) -> crate::Result<crate::probe::ProbeResult> {
+    use sei_fmi::port::parse_assignment;
+    if !(port.timeout > 0.0 && port.timeout <= 86_400.0) {
+        return Err(crate::Error::Usage(
+            "--fmu-timeout: must be in (0, 86400] seconds".into(),
+        ));
+    }
+    let set = set
+        .iter()
+        .map(|s| parse_assignment(s).map_err(|e| crate::Error::Usage(format!("--set: {e}"))))
+        .collect::<crate::Result<Vec<_>>>()?;
+    let operating_point = port
+        .operating_point
+        .iter()
+        .map(|s| match parse_assignment(s) {
+            Ok((n, v)) if v.len() == 1 => Ok((n, v[0])),
+            Ok((n, _)) => Err(crate::Error::Usage(format!(
+                "--operating-point: {n}: one value"
+            ))),
+            Err(e) => Err(crate::Error::Usage(format!("--operating-point: {e}"))),
+        })
+        .collect::<crate::Result<Vec<_>>>()?;
+    let req = sei_fmi::port::PortRequest {
+        set,
+        operating_point,
+        inputs: port.inputs.clone(),
+        outputs: port.outputs.clone(),
+    };
+    let worker =
+        sei_fmi::Worker::this_program().map_err(|e| crate::Error::Computation(e.to_string()))?;
+    let options = sei_fmi::Options {
+        timeout: std::time::Duration::from_secs_f64(port.timeout),
+        ..sei_fmi::Options::default()
+    };
+    probe_fmu(ibr, &req, opts, worker, options)
+}
+
+/// `grid-sim probe-gain`'s probe of `ibr`: an FMU through its port (`port`), or an inverter
+/// parameter file with the `set` overrides.
+pub fn probe_file(
+    ibr: &Path,
+    set: &[String],
+    port: &FmuPort,
+    opts: &crate::probe::ProbeOptions,
+) -> crate::Result<crate::probe::ProbeResult> {
+    let at = sei_io::text::path(ibr);
+    if is_fmu(ibr) {
+        return probe_port(ibr, set, port, opts);
+    }
+    if !(port.operating_point.is_empty() && port.inputs.is_empty() && port.outputs.is_empty()) {
+        return Err(crate::Error::Usage(
+            "--operating-point, --inputs and --outputs apply to an FMU only".into(),
+        ));
+    }
+    let overrides = crate::validate::parse_overrides(set)?;
+    let model = crate::build::ibr_from_file(ibr, &overrides)
+        .and_then(|m| crate::probe::supports(&m).map(|()| m))
+        .map_err(|e| e.context(&at))?;
+    crate::probe::probe(&model, opts).map_err(|e| e.context(&at))
+}

@@ -13,7 +13,7 @@ pub fn run_to_dir(
     sys: &System,
     opts: &SimOptions,
     out: &Path,
-    progress: &mut dyn FnMut(f64),
+    progress: &mut crate::sim::Progress,
 ) -> crate::Result<Summary> {
     run_to_dir_keep(sys, opts, out, progress, &mut |_| Ok(Vec::new())).map(|(s, _)| s)
 }
@@ -114,7 +114,7 @@ pub fn run_to_dir_keep(
     sys: &System,
     opts: &SimOptions,
     out: &Path,
-    progress: &mut dyn FnMut(f64),
+    progress: &mut crate::sim::Progress,
     extra: &mut ExtraFigures,
 ) -> crate::Result<(Summary, Trace)> {
     let trace = simulate(sys, opts, progress)?;
@@ -137,7 +137,7 @@ pub fn run_emt_to_dir(
     sys: &System,
     opts: &crate::emt::EmtOptions,
     out: &Path,
-    progress: &mut dyn FnMut(f64),
+    progress: &mut crate::sim::Progress,
 ) -> crate::Result<Summary> {
     let mut tr = crate::emt::simulate(sys, opts, progress)?;
     let (mut s, table) = crate::emt::summarise(sys, &mut tr)?;

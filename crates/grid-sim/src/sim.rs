@@ -85,12 +85,23 @@ pub fn boundaries(sys: &System) -> Vec<f64> {
     b
 }
 
+/// The progress callback of a simulation: called with the simulated time after each step
+/// (or every few steps); `Break` stops the run there, as a run that stopped early
+/// ([`Trace::failure`] says "interrupted"). The Python package uses it for Ctrl-C.
+pub type Progress<'a> = dyn FnMut(f64) -> std::ops::ControlFlow<()> + 'a;
+
+/// A progress callback that reports nothing and never stops the run.
+pub fn quiet(_t: f64) -> std::ops::ControlFlow<()> {
+    std::ops::ControlFlow::Continue(())
+}
+
+/// The failure text of a run that its progress callback stopped at `t`.
+pub fn interrupted_at(t: f64) -> String {
+    format!("interrupted at t = {t:.6} s")
+}
+
 /// Runs the scenario from its t = 0 equilibrium to `t_end`.
-pub fn simulate(
-    sys: &System,
-    opts: &SimOptions,
-    progress: &mut dyn FnMut(f64),
-) -> crate::Result<Trace> {
+pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> crate::Result<Trace> {
     if !(opts.output_step > 0.0 && opts.rtol > 0.0 && opts.atol > 0.0) {
         return Err(crate::Error::Computation(
             "simulation: rtol, atol and output_step must be positive".into(),
@@ -197,7 +208,10 @@ pub fn simulate(
                 Ok(OdeSolverStopReason::TstopReached) => break,
                 Ok(_) => {
                     trace.steps += 1;
-                    progress(t_now);
+                    if progress(t_now).is_break() {
+                        trace.failure = Some(interrupted_at(t_now));
+                        return Ok(trace);
+                    }
                     if trace.steps - window_start.0 >= COLLAPSE_WINDOW {
                         let mean = (t_now - window_start.1) / (trace.steps - window_start.0) as f64;
                         if mean < MIN_MEAN_STEP {

@@ -603,8 +603,11 @@ fn scenario_check(
         .map_err(crate::Error::Limit)?;
     let (s, failure) = match mode {
         SimMode::Dq => {
-            let tr =
-                crate::sim::simulate(&sys, &crate::sim::SimOptions::for_system(&sys), &mut |_| {})?;
+            let tr = crate::sim::simulate(
+                &sys,
+                &crate::sim::SimOptions::for_system(&sys),
+                &mut crate::sim::quiet,
+            )?;
             (crate::output::summary(&sys, &tr)?, tr.failure)
         }
         SimMode::Emt | SimMode::EmtAverage => {
@@ -617,7 +620,7 @@ fn scenario_check(
                 output_step: crate::sim::SimOptions::for_system(&sys).output_step,
                 ..Default::default()
             };
-            let mut tr = crate::emt::simulate(&sys, &opts, &mut |_| {})?;
+            let mut tr = crate::emt::simulate(&sys, &opts, &mut crate::sim::quiet)?;
             (crate::emt::summarise(&sys, &mut tr)?.0, tr.failure)
         }
     };

@@ -7,7 +7,12 @@ use grid_sim::sim::{simulate, SimOptions};
 
 fn run(name: &str) -> grid_sim::output::Summary {
     let sys = grid_sim::paper::load(name).unwrap();
-    let tr = simulate(&sys, &SimOptions::for_system(&sys), &mut |_| {}).unwrap();
+    let tr = simulate(
+        &sys,
+        &SimOptions::for_system(&sys),
+        &mut grid_sim::sim::quiet,
+    )
+    .unwrap();
     summary(&sys, &tr).unwrap()
 }
 
@@ -173,12 +178,17 @@ fn the_condition_holds_for_the_tuned_gain_and_fails_for_a_destabilising_one() {
 #[test]
 fn the_angle_droop_runs_in_the_emt_mode() {
     let sys = grid_sim::paper::load("two-ibr-angle-droop").unwrap();
-    let dq = simulate(&sys, &SimOptions::for_system(&sys), &mut |_| {}).unwrap();
+    let dq = simulate(
+        &sys,
+        &SimOptions::for_system(&sys),
+        &mut grid_sim::sim::quiet,
+    )
+    .unwrap();
     let opts = grid_sim::emt::EmtOptions {
         converter: grid_sim::emt::Converter::Average,
         ..Default::default()
     };
-    let tr = grid_sim::emt::simulate(&sys, &opts, &mut |_| {}).unwrap();
+    let tr = grid_sim::emt::simulate(&sys, &opts, &mut grid_sim::sim::quiet).unwrap();
     assert!(tr.failure.is_none(), "{:?}", tr.failure);
     let cols = grid_sim::emt::EmtModel::new(&sys).unwrap().columns();
     let head = grid_sim::output::header(&sys);

@@ -14,7 +14,7 @@ fn emt(sys: &grid_sim::model::System, converter: Converter, step: Option<f64>) -
             step,
             ..Default::default()
         },
-        &mut |_| {},
+        &mut grid_sim::sim::quiet,
     )
     .unwrap();
     assert!(tr.failure.is_none(), "{:?}", tr.failure);
@@ -70,8 +70,12 @@ fn park_and_the_carrier() {
 #[test]
 fn emt_tracks_the_dq_model_on_two_ibr() {
     let sys = load("two-ibr");
-    let dq =
-        grid_sim::sim::simulate(&sys, &grid_sim::sim::SimOptions::default(), &mut |_| {}).unwrap();
+    let dq = grid_sim::sim::simulate(
+        &sys,
+        &grid_sim::sim::SimOptions::default(),
+        &mut grid_sim::sim::quiet,
+    )
+    .unwrap();
     let dq_summary = grid_sim::output::summary(&sys, &dq).unwrap();
     let h = header(&sys);
     for (converter, tol_i, tol_g) in [
@@ -126,7 +130,7 @@ fn mg2_current_spectrum(converter: Converter, step: f64, f_lo: f64) -> Vec<(f64,
             step: Some(step),
             output_step: H,
         },
-        &mut |_| {},
+        &mut grid_sim::sim::quiet,
     )
     .unwrap();
     assert!(tr.failure.is_none(), "{:?}", tr.failure);
@@ -281,7 +285,7 @@ fn the_step_respects_rk4s_stability_bound() {
             step: Some(1e-5),
             ..Default::default()
         },
-        &mut |_| {},
+        &mut grid_sim::sim::quiet,
     )
     .unwrap_err();
     assert!(e.to_string().contains("stability bound"), "{e}");
@@ -292,8 +296,12 @@ fn the_step_respects_rk4s_stability_bound() {
 #[test]
 fn emt_tracks_the_dq_model_with_a_gfl_inverter() {
     let sys = load("gfm-gfl");
-    let dq =
-        grid_sim::sim::simulate(&sys, &grid_sim::sim::SimOptions::default(), &mut |_| {}).unwrap();
+    let dq = grid_sim::sim::simulate(
+        &sys,
+        &grid_sim::sim::SimOptions::default(),
+        &mut grid_sim::sim::quiet,
+    )
+    .unwrap();
     let tr = emt(&sys, Converter::Average, None);
     let h = header(&sys);
     for name in ["GFL.i_od", "GFL.i_oq", "GFM.i_od"] {

@@ -91,7 +91,7 @@ fn case(name: &str) -> Value {
 fn figures_of(sys: &grid_sim::model::System) -> Value {
     let sys = sys.clone();
     let opts = grid_sim::sim::SimOptions::for_system(&sys);
-    let trace = grid_sim::sim::simulate(&sys, &opts, &mut |_| {}).unwrap();
+    let trace = grid_sim::sim::simulate(&sys, &opts, &mut grid_sim::sim::quiet).unwrap();
     let table = grid_sim::output::table(&sys, &trace).unwrap();
     let summary =
         grid_sim::output::summary_of(&sys, &table, trace.steps, trace.failure.clone()).unwrap();
@@ -126,7 +126,7 @@ fn emt(name: &str, converter: grid_sim::emt::Converter) -> Value {
         output_step: grid_sim::sim::SimOptions::for_system(&sys).output_step,
         ..Default::default()
     };
-    let mut tr = grid_sim::emt::simulate(&sys, &opts, &mut |_| {}).unwrap();
+    let mut tr = grid_sim::emt::simulate(&sys, &opts, &mut grid_sim::sim::quiet).unwrap();
     let (s, _) = grid_sim::emt::summarise(&sys, &mut tr).unwrap();
     let env: Vec<Value> = s
         .stages
@@ -146,12 +146,12 @@ fn emt(name: &str, converter: grid_sim::emt::Converter) -> Value {
 /// recovered terminal currents from the d-q run's per IBR (A), and the growth rates.
 fn emt_against_dq(converter: grid_sim::emt::Converter) -> Value {
     let sys = grid_sim::paper::load("two-ibr").unwrap();
-    let dq = grid_sim::sim::simulate(&sys, &Default::default(), &mut |_| {}).unwrap();
+    let dq = grid_sim::sim::simulate(&sys, &Default::default(), &mut grid_sim::sim::quiet).unwrap();
     let opts = grid_sim::emt::EmtOptions {
         converter,
         ..Default::default()
     };
-    let mut tr = grid_sim::emt::simulate(&sys, &opts, &mut |_| {}).unwrap();
+    let mut tr = grid_sim::emt::simulate(&sys, &opts, &mut grid_sim::sim::quiet).unwrap();
     let cols = grid_sim::emt::EmtModel::new(&sys).unwrap().columns();
     let head = grid_sim::output::header(&sys);
     let at = |v: &[String], n: &str| v.iter().position(|c| c == n).unwrap();

@@ -42,7 +42,7 @@ fn simplified_model_looks_stable_where_the_detailed_model_is_not() {
     let df = (a_s.islands[0].freq_hz - a_d.islands[0].freq_hz).abs();
     assert!(df < 1e-4, "steady states differ by {df} Hz");
 
-    let tr = simulate(&simple, &SimOptions::default(), &mut |_| {}).unwrap();
+    let tr = simulate(&simple, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
     assert!(tr.failure.is_none(), "{:?}", tr.failure);
     let s = summary(&simple, &tr).unwrap();
     assert!(s.stages.iter().all(|st| st.stable));
@@ -71,7 +71,7 @@ fn grid_following_ibr_holds_its_set_point_through_a_load_step() {
         let eta = a.state("GFL.eta").unwrap();
         assert!((eta - (a.islands[0].omega - sys.omega_0)).abs() < 1e-9);
     }
-    let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+    let tr = simulate(&sys, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
     assert!(tr.failure.is_none(), "{:?}", tr.failure);
     let p_gfl0 = at(&sys, &tr, 0.0, "GFL.P");
     assert!((p_gfl0 - 2500.0).abs() < 1e-6 * 2500.0, "{p_gfl0}");
@@ -101,7 +101,7 @@ fn an_ibr_breaker_opens_and_recloses() {
     let eq = |n: &str| a.state(n).unwrap();
     assert!(eq("IBR2.P").abs() < 1e-6);
     assert!(a.state("IBR2.i_gD").is_none());
-    let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+    let tr = simulate(&sys, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
     assert!(tr.failure.is_none(), "{:?}", tr.failure);
     let p2 = at(&sys, &tr, 0.7999, "IBR2.P");
     let w2 = at(&sys, &tr, 0.7999, "IBR2.omega");
@@ -135,7 +135,7 @@ fn record_selects_columns() {
     sys.t_end = 0.01;
     sys.events.clear();
     sys.record = Some(vec!["IBR1.*".into(), "line tie.i_D".into()]);
-    let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+    let tr = simulate(&sys, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
     let text = grid_sim::output::csv(&sys, &tr).unwrap();
     let head = text.lines().next().unwrap();
     assert_eq!(

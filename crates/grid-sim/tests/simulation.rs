@@ -9,7 +9,7 @@ use grid_sim::sim::{simulate, SimOptions};
 
 fn run(name: &str) -> (grid_sim::model::System, grid_sim::sim::Trace) {
     let sys = load(name);
-    let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+    let tr = simulate(&sys, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
     assert!(tr.failure.is_none(), "{:?}", tr.failure);
     (sys, tr)
 }
@@ -96,8 +96,8 @@ fn same_scenario_same_bytes() {
     let dir = tempfile::tempdir().unwrap();
     let opts = SimOptions::default();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
-    grid_sim::run::run_to_dir(&sys, &opts, &a, &mut |_| {}).unwrap();
-    grid_sim::run::run_to_dir(&sys, &opts, &b, &mut |_| {}).unwrap();
+    grid_sim::run::run_to_dir(&sys, &opts, &a, &mut grid_sim::sim::quiet).unwrap();
+    grid_sim::run::run_to_dir(&sys, &opts, &b, &mut grid_sim::sim::quiet).unwrap();
     let mut names: Vec<_> = std::fs::read_dir(&a)
         .unwrap()
         .map(|e| e.unwrap().file_name())
@@ -316,7 +316,7 @@ fn constant_power_loads() {
 fn seis_are_robust_to_sensor_noise() {
     let mut clean = load("two-ibr-sei");
     clean.t_end = 0.8;
-    let c = simulate(&clean, &SimOptions::default(), &mut |_| {}).unwrap();
+    let c = simulate(&clean, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
     let mean_tail = |sys: &grid_sim::model::System, tr: &grid_sim::sim::Trace, k: usize| {
         let o = sys.ig_index(k).unwrap();
         let v: Vec<f64> =
@@ -333,7 +333,7 @@ fn seis_are_robust_to_sensor_noise() {
     for name in ["two-ibr-noise-50db", "two-ibr-noise-30db"] {
         let mut sys = load(name);
         sys.t_end = 0.8;
-        let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+        let tr = simulate(&sys, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
         assert!(tr.failure.is_none(), "{name}: {:?}", tr.failure);
         for k in 0..2 {
             let (m0, _) = mean_tail(&clean, &c, k);
@@ -346,7 +346,7 @@ fn seis_are_robust_to_sensor_noise() {
             assert!(p2p < 0.2 * m0, "{name} IBR{}: ripple {p2p}", k + 1);
         }
         if name.ends_with("50db") {
-            let again = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+            let again = simulate(&sys, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
             assert_eq!(csv(&sys, &tr).unwrap(), csv(&sys, &again).unwrap());
             let mut other = sys.clone();
             if let Some(z) = other.ibrs[0].sei.as_mut() {
@@ -354,7 +354,7 @@ fn seis_are_robust_to_sensor_noise() {
                     n.seed += 1;
                 }
             }
-            let diff = simulate(&other, &SimOptions::default(), &mut |_| {}).unwrap();
+            let diff = simulate(&other, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
             assert_ne!(csv(&sys, &tr).unwrap(), csv(&other, &diff).unwrap());
         }
     }

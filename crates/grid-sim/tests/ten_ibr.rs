@@ -22,7 +22,7 @@ fn networking_the_three_microgrids_is_unstable() {
     // and the current amplitudes at IBR 1 grow after the first tie closes
     let mut short = sys.clone();
     short.t_end = 0.9;
-    let tr = simulate(&short, &SimOptions::default(), &mut |_| {}).unwrap();
+    let tr = simulate(&short, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
     let s = summary(&short, &tr).unwrap();
     let e = &s.stages[1].envelopes[0];
     assert_eq!(e.ibr, "IBR1");
@@ -40,7 +40,7 @@ fn one_sei_at_ibr5_stabilises_all_three_events() {
             a.islands.len()
         );
     }
-    let tr = simulate(&sys, &SimOptions::default(), &mut |_| {}).unwrap();
+    let tr = simulate(&sys, &SimOptions::default(), &mut grid_sim::sim::quiet).unwrap();
     assert!(tr.failure.is_none());
     let s = summary(&sys, &tr).unwrap();
     for st in &s.stages[1..] {
@@ -97,7 +97,7 @@ fn emt_modes_give_the_same_verdicts() {
                     converter,
                     ..Default::default()
                 },
-                &mut |_| {},
+                &mut grid_sim::sim::quiet,
             )
             .unwrap();
             assert!(
