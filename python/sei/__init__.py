@@ -38,6 +38,19 @@ from ._sei import (
 
 __version__ = _sei.__version__
 
+# The exit status of each exception class, from the one table of docs/cli.md.
+SeiError.exit_code = 1
+for _cls, _code in (
+    (RejectedError, 1),
+    (UsageError, 2),
+    (InputError, 3),
+    (ComputationError, 4),
+    (OutputError, 5),
+    (LimitError, 6),
+):
+    _cls.exit_code = _code
+del _cls, _code
+
 __all__ = [
     "Gain",
     "Check",

@@ -17,43 +17,43 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
 create_exception!(
-    _sei,
+    sei,
     SeiError,
     PyException,
     "Base class of the toolkit's errors."
 );
 create_exception!(
-    _sei,
+    sei,
     RejectedError,
     SeiError,
     "The answer is no (exit 1): a certificate refused, a check failed."
 );
 create_exception!(
-    _sei,
+    sei,
     UsageError,
     SeiError,
     "An argument is invalid (exit 2)."
 );
 create_exception!(
-    _sei,
+    sei,
     InputError,
     SeiError,
     "An input file or value is unreadable or invalid (exit 3); the message names the file and the field."
 );
 create_exception!(
-    _sei,
+    sei,
     ComputationError,
     SeiError,
     "The input is valid but its computation failed or was refused (exit 4)."
 );
 create_exception!(
-    _sei,
+    sei,
     OutputError,
     SeiError,
     "An output was refused or could not be written (exit 5); nothing was written."
 );
 create_exception!(
-    _sei,
+    sei,
     LimitError,
     SeiError,
     "The estimated work exceeds a limit (exit 6)."

@@ -1,0 +1,132 @@
+"""Scenarios from Python against `grid-sim`: eigenvalues, runs, limits, Ctrl-C, the GIL."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import sei
+
+
+def test_eig_equals_cli(root, cli):
+    path = root / "specs/scenarios/two-ibr.json"
+    r = cli("grid-sim", "eig", path, "--at", "0.5", "--json")
+    assert r.returncode == 0, r.stderr
+    ref = json.loads(r.stdout)
+    e = sei.Scenario.load(path).eig(0.5)
+    assert np.array_equal(e.values, np.array([complex(m["re"], m["im"]) for m in ref["eigenvalues"]]))
+    assert e.stable == ref["stable"] is False
+    # The seed's two-IBR case: the tie makes a growing mode near 8 Hz.
+    k = int(np.argmax(e.values.real))
+    assert e.values[k].real > 0.5 and 45 < abs(e.values[k].imag) < 55
+    assert e.participation[k][0][0].startswith("IBR")
+
+
+def test_sei_stabilises_every_stage(root):
+    s = sei.Scenario.load(root / "specs/scenarios/two-ibr-sei.json")
+    assert s.eig(0.0).stable and s.eig(0.5).stable
+    assert s.eig(0.5).max_real_eig < -1.0
+    with pytest.raises(sei.UsageError, match="outside"):
+        s.eig(s.t_end + 1)
+
+
+def test_run_equals_cli_csv(root, cli, tmp_path):
+    path = root / "specs/scenarios/two-ibr-sei.json"
+    out = tmp_path / "run"
+    r = cli("grid-sim", "run", path, "--out", out, "--json")
+    assert r.returncode == 0, r.stderr
+    res = sei.Scenario.load(path).run()
+    with open(out / "timeseries.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], np.array(rows[1:], dtype=float)
+    assert len(res.t) == body.shape[0] == 20001
+    for k, name in enumerate(header):
+        # The CSV holds each float's shortest round-trip text: the same bits.
+        assert np.array_equal(res[name], body[:, k]), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert [s["stable"] for s in res.summary["stages"]] == [s["stable"] for s in summary["stages"]]
+    df = res.to_pandas()
+    assert df.index.name == "t" and "IBR1.i_od" in df.columns
+
+
+def test_emt_average_run(root):
+    sc = json.loads((root / "specs/scenarios/two-ibr-sei.json").read_text())
+    sc["simulation"] = {"t_end": 0.05}
+    sc["events"] = []
+    s = sei.Scenario.from_dict(sc, base=root / "specs/scenarios")
+    r = s.run("emt", converter="average")
+    assert "IBR1.i_a" in r.columns
+    assert r.t[-1] == pytest.approx(0.05)
+    # Balanced three-wire network: the phase currents sum to zero.
+    total = r["IBR1.i_a"] + r["IBR1.i_b"] + r["IBR1.i_c"]
+    assert np.max(np.abs(total)) < 1e-9 * np.max(np.abs(r["IBR1.i_a"]))
+
+
+def test_bad_requests(root):
+    s = sei.Scenario.load(root / "specs/scenarios/two-ibr.json")
+    with pytest.raises(sei.UsageError, match="mode"):
+        s.run("phasor")
+    with pytest.raises(sei.UsageError, match="output_step"):
+        s.run(output_step=-1.0)
+    with pytest.raises(sei.InputError, match="scenario dict"):
+        sei.Scenario.from_dict({"name": "x"})
+    with pytest.raises(sei.InputError, match="missing.json"):
+        sei.Scenario.load(root / "missing.json")
+    sc = json.loads((root / "specs/scenarios/two-ibr.json").read_text())
+    sc["simulation"]["t_end"] = 1e5
+    with pytest.raises(sei.LimitError):
+        sei.Scenario.from_dict(sc, base=root / "specs/scenarios").run()
+
+
+LONG = """
+import json, sys, sei
+sc = json.load(open(sys.argv[1]))
+sc["simulation"] = {"t_end": 60.0, "output_step": 0.01}
+s = sei.Scenario.from_dict(sc, base=sys.argv[2])
+print("started", flush=True)
+s.run("emt")  # about 20 s of switching EMT on the project's machine
+print("finished", flush=True)
+"""
+
+
+def test_ctrl_c_interrupts_a_run(root, tmp_path):
+    p = subprocess.Popen(
+        [sys.executable, "-c", LONG, str(root / "specs/scenarios/two-ibr-sei.json"),
+         str(root / "specs/scenarios")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    assert p.stdout.readline().strip() == "started"
+    time.sleep(1.0)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    waited = time.monotonic() - sent
+    assert "finished" not in out
+    assert "KeyboardInterrupt" in err, err
+    assert waited < 5.0, waited  # the run checks for a signal every 0.1 s
+
+
+def test_gil_is_released_during_a_run(root):
+    s = sei.Scenario.load(root / "specs/scenarios/ten-ibr-sei5.json")
+    done = threading.Event()
+    ticks = 0
+
+    def work():
+        s.run()
+        done.set()
+
+    t = threading.Thread(target=work)
+    t.start()
+    while not done.is_set():
+        ticks += 1
+        time.sleep(0.001)
+    t.join()
+    # With the GIL held for the whole run this thread could not have ticked at all.
+    assert ticks > 50, ticks
