@@ -638,6 +638,9 @@ fn validate(py: Python<'_>, manifest: PathBuf, at: Option<String>) -> PyResult<S
 /// The extension module.
 #[pymodule]
 fn _sei(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // faer's dense kernels on the calling thread, as the CLI tools run them (measured
+    // faster at the sizes this toolkit works with, `docs/performance.md`).
+    sei_numerics::prefer_sequential();
     let py = m.py();
     for (name, ty) in [
         ("SeiError", py.get_type::<SeiError>()),
