@@ -92,20 +92,23 @@ fn py_err(e: impl Classified) -> PyErr {
     raise(e.exit(), e.to_string())
 }
 
-/// Runs `f` with the GIL released, turning a panic into `ComputationError`.
-fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> PyResult<T> + Send) -> PyResult<T> {
-    py.detach(|| {
-        catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|p| {
-            let what = p
-                .downcast_ref::<String>()
-                .cloned()
-                .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
-                .unwrap_or_default();
-            Err(ComputationError::new_err(format!(
-                "internal error (please report it): {what}"
-            )))
-        })
+/// Runs `f`, turning a panic into `ComputationError`: none unwinds into Python.
+fn guarded<T>(f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
+    catch_unwind(AssertUnwindSafe(f)).unwrap_or_else(|p| {
+        let what = p
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_default();
+        Err(ComputationError::new_err(format!(
+            "internal error (please report it): {what}"
+        )))
     })
+}
+
+/// Runs `f` with the GIL released, [`guarded`].
+fn detached<T: Send>(py: Python<'_>, f: impl FnOnce() -> PyResult<T> + Send) -> PyResult<T> {
+    py.detach(|| guarded(f))
 }
 
 /// JSON text of a result.
@@ -188,34 +191,38 @@ fn ofp_index(py: Python<'_>, model: Blocks) -> PyResult<String> {
 /// errors. Returns (A, B, C, D) as (bytes, rows, cols) and the state names.
 #[pyfunction]
 fn ibr_model(text: &str, origin: &str) -> PyResult<(Vec<Block>, Vec<String>)> {
-    let bad = |e: String| InputError::new_err(format!("{}: {e}", sei_io::text::safe(origin)));
-    let p = sei_ibr::parse_ibr(text).map_err(|e| bad(e.to_string()))?;
-    let sys = sei_ibr::linear_model(&p).map_err(|e| bad(e.to_string()))?;
-    let m = [sys.a(), sys.b(), sys.c(), sys.d()]
-        .iter()
-        .map(|m| matrix_bytes(m))
-        .collect();
-    let names = sei_ibr::state_names(&p)
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    Ok((m, names))
+    guarded(|| {
+        let bad = |e: String| InputError::new_err(format!("{}: {e}", sei_io::text::safe(origin)));
+        let p = sei_ibr::parse_ibr(text).map_err(|e| bad(e.to_string()))?;
+        let sys = sei_ibr::linear_model(&p).map_err(|e| bad(e.to_string()))?;
+        let m = [sys.a(), sys.b(), sys.c(), sys.d()]
+            .iter()
+            .map(|m| matrix_bytes(m))
+            .collect();
+        let names = sei_ibr::state_names(&p)
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        Ok((m, names))
+    })
 }
 
 /// `gain-cert keygen --json`: NAME.key (secret) and NAME.pub in `out`.
 #[pyfunction]
 fn keygen(out: PathBuf, name: String) -> PyResult<String> {
-    let mut o = String::new();
-    gain_cert::cli::keygen(
-        gain_cert::cli::KeygenArgs {
-            out,
-            name,
-            json: true,
-        },
-        &mut o,
-    )
-    .map_err(py_err)?;
-    Ok(o)
+    guarded(|| {
+        let mut o = String::new();
+        gain_cert::cli::keygen(
+            gain_cert::cli::KeygenArgs {
+                out,
+                name,
+                json: true,
+            },
+            &mut o,
+        )
+        .map_err(py_err)?;
+        Ok(o)
+    })
 }
 
 /// `gain-cert certify --json`.
@@ -281,20 +288,22 @@ fn verify(
     trust_dir: Option<PathBuf>,
     at: Option<String>,
 ) -> PyResult<String> {
-    let keys = trusted(&pubs, trust_dir.as_deref())?;
-    let now = when(at.as_deref())?;
-    let v = gain_cert::check::verify_file(&cert, &keys, now).map_err(py_err)?;
-    json(&serde_json::json!({
-        "payload": v.payload,
-        "gamma": v.gamma,
-        "key_id": v.signer.key_id,
-    }))
+    guarded(|| {
+        let keys = trusted(&pubs, trust_dir.as_deref())?;
+        let now = when(at.as_deref())?;
+        let v = gain_cert::check::verify_file(&cert, &keys, now).map_err(py_err)?;
+        json(&serde_json::json!({
+            "payload": v.payload,
+            "gamma": v.gamma,
+            "key_id": v.signer.key_id,
+        }))
+    })
 }
 
 /// Lemma 2 at (γ, α, β, κ).
 #[pyfunction]
 fn check(gamma: f64, alpha: f64, beta: f64, kappa: f64) -> PyResult<String> {
-    json(&sei_protocol::lemma2::check(gamma, alpha, beta, kappa))
+    guarded(|| json(&sei_protocol::lemma2::check(gamma, alpha, beta, kappa)))
 }
 
 fn objective(name: &str) -> PyResult<sei_design::design_file::Objective> {
@@ -318,25 +327,27 @@ fn design_gamma(
     objective_name: &str,
     margin: f64,
 ) -> PyResult<String> {
-    let obj = objective(objective_name)?;
-    let bad = |e: sei_design::design::DesignError| UsageError::new_err(e.to_string());
-    let target = match sigma {
-        Some(s) => s,
-        None => sei_design::design::default_sigma(gamma, margin).map_err(bad)?,
-    };
-    let p = sei_design::design::design(gamma, target, obj, margin).map_err(bad)?;
-    json(&serde_json::json!({
-        "alpha": p.alpha,
-        "beta": p.beta,
-        "kappa": p.kappa,
-        "sigma": p.sigma,
-        "sigma_target": target,
-        "gamma": gamma,
-        "effort": p.effort,
-        "objective": objective_name,
-        "margin": margin,
-        "constraints": sei_protocol::lemma2::check(gamma, p.alpha, p.beta, p.kappa),
-    }))
+    guarded(|| {
+        let obj = objective(objective_name)?;
+        let bad = |e: sei_design::design::DesignError| UsageError::new_err(e.to_string());
+        let target = match sigma {
+            Some(s) => s,
+            None => sei_design::design::default_sigma(gamma, margin).map_err(bad)?,
+        };
+        let p = sei_design::design::design(gamma, target, obj, margin).map_err(bad)?;
+        json(&serde_json::json!({
+            "alpha": p.alpha,
+            "beta": p.beta,
+            "kappa": p.kappa,
+            "sigma": p.sigma,
+            "sigma_target": target,
+            "gamma": gamma,
+            "effort": p.effort,
+            "objective": objective_name,
+            "margin": margin,
+            "constraints": sei_protocol::lemma2::check(gamma, p.alpha, p.beta, p.kappa),
+        }))
+    })
 }
 
 /// `sei-design design --json` for one certificate; with `out`, the design file is written
@@ -355,54 +366,58 @@ fn design_certificate(
     out: Option<PathBuf>,
     force: bool,
 ) -> PyResult<String> {
-    let obj = objective(objective_name)?;
-    match out {
-        Some(out) => {
-            let mut o = String::new();
-            sei_design::cli::design(
-                sei_design::cli::DesignArgs {
-                    certs: vec![cert],
-                    fleet: None,
-                    trust: sei_design::cli::Trust {
-                        trust: trust_dir,
-                        pubs,
-                        at,
+    guarded(|| {
+        let obj = objective(objective_name)?;
+        match out {
+            Some(out) => {
+                let mut o = String::new();
+                sei_design::cli::design(
+                    sei_design::cli::DesignArgs {
+                        certs: vec![cert],
+                        fleet: None,
+                        trust: sei_design::cli::Trust {
+                            trust: trust_dir,
+                            pubs,
+                            at,
+                        },
+                        sigma,
+                        objective: obj,
+                        margin,
+                        out: Some(out),
+                        out_dir: None,
+                        force,
+                        json: true,
                     },
+                    &mut o,
+                )
+                .map_err(py_err)?;
+                Ok(o)
+            }
+            None => {
+                let keys = trusted(&pubs, trust_dir.as_deref())?;
+                let now = when(at.as_deref())?;
+                let req = sei_design::fleet::Request {
+                    cert,
                     sigma,
                     objective: obj,
                     margin,
-                    out: Some(out),
-                    out_dir: None,
-                    force,
-                    json: true,
-                },
-                &mut o,
-            )
-            .map_err(py_err)?;
-            Ok(o)
+                    out: PathBuf::new(),
+                };
+                let d = sei_design::fleet::design_one(&req, &keys, now).map_err(py_err)?;
+                json(&d)
+            }
         }
-        None => {
-            let keys = trusted(&pubs, trust_dir.as_deref())?;
-            let now = when(at.as_deref())?;
-            let req = sei_design::fleet::Request {
-                cert,
-                sigma,
-                objective: obj,
-                margin,
-                out: PathBuf::new(),
-            };
-            let d = sei_design::fleet::design_one(&req, &keys, now).map_err(py_err)?;
-            json(&d)
-        }
-    }
+    })
 }
 
 /// The network's passivity index λ_Rmin/λ_Cmax (Theorem 1) from a network file's text.
 #[pyfunction]
 fn network_index(text: &str, origin: &str) -> PyResult<String> {
-    let at = |d: String| InputError::new_err(format!("{}: {d}", sei_io::text::safe(origin)));
-    let net = sei_design::network::parse(text).map_err(at)?;
-    json(&sei_design::network::passivity_index(&net).map_err(at)?)
+    guarded(|| {
+        let at = |d: String| InputError::new_err(format!("{}: {d}", sei_io::text::safe(origin)));
+        let net = sei_design::network::parse(text).map_err(at)?;
+        json(&sei_design::network::passivity_index(&net).map_err(at)?)
+    })
 }
 
 /// A progress callback that looks for a pending signal (Ctrl-C) every 0.1 s of wall time
@@ -435,18 +450,23 @@ impl Scenario {
     /// Reads and assembles a scenario file (its parameter files relative to it).
     #[staticmethod]
     fn load(path: PathBuf) -> PyResult<Scenario> {
-        Ok(Scenario {
-            sys: grid_sim::load(&path).map_err(py_err)?,
+        guarded(|| {
+            Ok(Scenario {
+                sys: grid_sim::load(&path).map_err(py_err)?,
+            })
         })
     }
 
     /// Assembles a scenario from its JSON text; relative paths resolve against `base`.
     #[staticmethod]
     fn from_text(text: &str, base: PathBuf, origin: &str) -> PyResult<Scenario> {
-        let at = sei_io::text::safe(origin);
-        let sc = grid_sim::scenario::parse(text).map_err(|e| py_err(e.context(&at)))?;
-        let sys = grid_sim::model::System::build(&sc, &base).map_err(|e| py_err(e.context(&at)))?;
-        Ok(Scenario { sys })
+        guarded(|| {
+            let at = sei_io::text::safe(origin);
+            let sc = grid_sim::scenario::parse(text).map_err(|e| py_err(e.context(&at)))?;
+            let sys =
+                grid_sim::model::System::build(&sc, &base).map_err(|e| py_err(e.context(&at)))?;
+            Ok(Scenario { sys })
+        })
     }
 
     /// The state names, in order.
