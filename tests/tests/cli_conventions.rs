@@ -22,7 +22,14 @@ const TOOLS: &[(&str, &[&str])] = &[
     ("sei-design", &["check", "design", "tradeoff", "network"]),
     (
         "grid-sim",
-        &["run", "reproduce", "probe-gain", "validate", "eig"],
+        &[
+            "run",
+            "reproduce",
+            "probe-gain",
+            "validate",
+            "eig",
+            "generate",
+        ],
     ),
 ];
 

@@ -4,7 +4,7 @@
 //! code by its kind ([`crate::Error::exit`]).
 
 use clap::{Parser, Subcommand};
-use sei_io::output::StagedDir;
+use sei_io::output::{Kind, Plan, StagedDir};
 use sei_io::text::{path as safe_path, safe};
 use sei_io::Exit;
 use std::fmt::Write;
@@ -118,6 +118,55 @@ pub enum Cmd {
         /// Check certificate validity at this time instead of now (YYYY-MM-DD or RFC 3339).
         #[arg(long, alias = "now")]
         at: Option<String>,
+    },
+    /// Generate a synthetic networked microgrid (docs/scenario.md, "Generated networks"):
+    /// DIR/scenario.json and the parameter files it names, seeded and deterministic.
+    Generate {
+        /// The directory to write (created; its files may not exist unless --force).
+        #[arg(long)]
+        out: PathBuf,
+        /// Number of inverters N (one per bus), at most 10 000.
+        #[arg(long)]
+        ibrs: usize,
+        /// Number of microgrids K; microgrid k is tied to k + 1 at --tie-at.
+        #[arg(long, default_value_t = 1)]
+        microgrids: usize,
+        /// Radial microgrids (random trees) or meshed (trees plus ⌈n/5⌉ chords).
+        #[arg(long, value_enum, default_value_t = crate::generate::Topology::Radial)]
+        topology: crate::generate::Topology,
+        /// Seed of the ChaCha8 generator.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Every n-th inverter is the weakly damped GFM (K_iv = 78); 0: none.
+        #[arg(long, default_value_t = 4)]
+        weak_every: usize,
+        /// Every n-th inverter is grid-following (never a microgrid's first); 0: none.
+        #[arg(long, default_value_t = 0)]
+        gfl_every: usize,
+        /// Every n-th bus has an R + L load; 0: none.
+        #[arg(long, default_value_t = 0)]
+        rl_every: usize,
+        /// Every n-th bus has a constant-power load; 0: none.
+        #[arg(long, default_value_t = 0)]
+        cpl_every: usize,
+        /// Which inverters get an SEI designed for --sigma.
+        #[arg(long, value_enum, default_value_t = crate::generate::SeiChoice::None)]
+        sei: crate::generate::SeiChoice,
+        /// Target OFP index of the SEI designs (S).
+        #[arg(long, default_value_t = 0.3)]
+        sigma: f64,
+        /// When the ties between microgrids close (s).
+        #[arg(long, default_value_t = 0.4)]
+        tie_at: f64,
+        /// Simulated time (s).
+        #[arg(long, default_value_t = 1.0)]
+        t_end: f64,
+        /// Replace existing files of the same names in --out.
+        #[arg(long)]
+        force: bool,
+        /// Print what was written as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Our reconstruction of the distributed condition the seed's intrusive method tunes
     /// its angle droops to (docs/angle-droop.md): per angle-droop IBR, m_delta against
@@ -679,6 +728,66 @@ fn validate(
     })
 }
 
+/// `grid-sim generate`: the scenario and its parameter files, published together.
+fn generate(
+    o: &mut dyn Write,
+    spec: &crate::generate::Spec,
+    out: &Path,
+    force: bool,
+    json: bool,
+) -> crate::Result<Exit> {
+    let sc = crate::generate::scenario(spec)?;
+    let text = sei_io::text::json(&sc) + "\n";
+    let made = !out.exists();
+    std::fs::create_dir_all(out).map_err(|source| {
+        crate::Error::Output(sei_io::output::OutputError::Io {
+            path: out.to_path_buf(),
+            source,
+        })
+    })?;
+    let files = ["scenario.json", "gfm.json", "gfl.json"].map(|f| out.join(f));
+    let plan = files
+        .iter()
+        .fold(Plan::new(force), |p, f| p.output(f, Kind::Public));
+    let r = plan.check().and_then(|()| {
+        plan.publish(&[
+            text.as_bytes(),
+            crate::generate::GFM_PARAMS.as_bytes(),
+            crate::generate::GFL_PARAMS.as_bytes(),
+        ])
+    });
+    if let Err(e) = r {
+        if made {
+            let _ = std::fs::remove_dir(out);
+        }
+        return Err(crate::Error::Output(e));
+    }
+    let lines = sc["lines"].as_array().map_or(0, |l| l.len());
+    if json {
+        let v = serde_json::json!({
+            "scenario": files[0].display().to_string(),
+            "files": files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
+            "ibrs": spec.ibrs,
+            "buses": spec.ibrs,
+            "lines": lines,
+            "ties": spec.microgrids - 1,
+        });
+        sei_io::say!(o, "{}", sei_io::text::json(&v));
+    } else {
+        sei_io::say!(
+            o,
+            "{}: {} inverters, {} buses, {} lines, {} ties closing at {} s",
+            safe_path(&files[0]),
+            spec.ibrs,
+            spec.ibrs,
+            lines,
+            spec.microgrids - 1,
+            spec.tie_at
+        );
+    }
+    Ok(Exit::Success)
+}
+
 /// Runs a subcommand, writing what it prints to `o`; its exit status when it completes
 /// (a run that stopped early, a probe or a validation that found a contradiction).
 pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
@@ -751,6 +860,39 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             max_states,
         } => eig(o, &scenario, at, json, max_states),
         Cmd::AngleDroopCheck { scenario, at, json } => angle_droop_check(o, &scenario, at, json),
+        Cmd::Generate {
+            out,
+            ibrs,
+            microgrids,
+            topology,
+            seed,
+            weak_every,
+            gfl_every,
+            rl_every,
+            cpl_every,
+            sei,
+            sigma,
+            tie_at,
+            t_end,
+            force,
+            json,
+        } => {
+            let spec = crate::generate::Spec {
+                ibrs,
+                microgrids,
+                topology,
+                seed,
+                weak_every,
+                gfl_every,
+                rl_every,
+                cpl_every,
+                sei,
+                sigma,
+                tie_at,
+                t_end,
+            };
+            generate(o, &spec, &out, force, json)
+        }
     }
 }
 

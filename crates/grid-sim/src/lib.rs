@@ -31,6 +31,7 @@ pub mod dynamics;
 pub mod emt;
 pub mod equilibrium;
 pub mod error;
+pub mod generate;
 pub mod intrusive;
 pub mod layout;
 pub mod model;
