@@ -97,8 +97,11 @@ fn junit_reports_are_well_formed_xml_for_any_name() {
     let r = grid_sim::validate::Report {
         manifest: nasty.into(),
         passed: false,
+        total: 2,
+        partition: None,
         checks: vec![
             grid_sim::validate::Check {
+                index: 0,
                 kind: "certificate".into(),
                 name: nasty.into(),
                 passed: false,
@@ -106,6 +109,7 @@ fn junit_reports_are_well_formed_xml_for_any_name() {
                 seconds: 0.0,
             },
             grid_sim::validate::Check {
+                index: 1,
                 kind: "design".into(),
                 name: nasty.into(),
                 passed: true,

@@ -118,6 +118,27 @@ pub enum Cmd {
         /// Check certificate validity at this time instead of now (YYYY-MM-DD or RFC 3339).
         #[arg(long, alias = "now")]
         at: Option<String>,
+        /// Run shard K of N of the checks (K/N, cargo-nextest's count convention; join the
+        /// shards' reports with `grid-sim merge`).
+        #[arg(long, value_name = "K/N")]
+        partition: Option<String>,
+    },
+    /// Join the JSON reports of `validate --partition K/N` (every shard exactly once) into
+    /// the report of the whole manifest; exit 1 if a check failed.
+    Merge {
+        /// The shards' report.json files.
+        #[arg(required = true)]
+        reports: Vec<PathBuf>,
+        /// Write DIR/report.json and DIR/junit.xml (a new directory, or with --force a
+        /// previous report's).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace a previous report directory at --out.
+        #[arg(long)]
+        force: bool,
+        /// Print the JSON report instead of the summary.
+        #[arg(long)]
+        json: bool,
     },
     /// Generate a synthetic networked microgrid (docs/scenario.md, "Generated networks"):
     /// DIR/scenario.json and the parameter files it names, seeded and deterministic.
@@ -656,6 +677,7 @@ fn validate(
     force: bool,
     json: bool,
     now: Option<&str>,
+    part: Option<crate::partition::Partition>,
 ) -> crate::Result<Exit> {
     let now = match now {
         None => time::OffsetDateTime::now_utc(),
@@ -682,12 +704,65 @@ fn validate(
             );
         }
     };
-    let mut r = crate::validate::run(
+    let r = crate::validate::run_partition(
         manifest,
         now,
         &crate::probe::ProbeOptions::default(),
+        part,
         &mut note,
     )?;
+    publish_report(o, r, staged, json)
+}
+
+/// `grid-sim merge`: the shards' reports joined; exit 1 if a check failed.
+fn merge(
+    o: &mut dyn Write,
+    reports: &[PathBuf],
+    out: Option<&Path>,
+    force: bool,
+    json: bool,
+) -> crate::Result<Exit> {
+    let staged = out
+        .map(|d| {
+            let inputs: Vec<&Path> = reports.iter().map(PathBuf::as_path).collect();
+            StagedDir::new(d, force, "report.json", &|n| n == "junit.xml", &inputs)
+                .map_err(crate::Error::Output)
+        })
+        .transpose()?;
+    let names: Vec<String> = reports.iter().map(|p| safe_path(p)).collect();
+    let parsed = reports
+        .iter()
+        .zip(&names)
+        .map(|(p, n)| {
+            sei_io::output::read_text(p, sei_io::output::MAX_INPUT_BYTES)
+                .and_then(|t| crate::partition::parse_report(&t))
+                .map_err(|e| crate::Error::Input(format!("{n}: {e}")))
+        })
+        .collect::<crate::Result<Vec<_>>>()?;
+    let r = crate::partition::merge(&parsed, &names)?;
+    if !json {
+        for c in &r.checks {
+            sei_io::say!(
+                o,
+                "{} {:<11} {}: {}",
+                if c.passed { "PASS" } else { "FAIL" },
+                c.kind,
+                safe(&c.name),
+                safe(&c.detail)
+            );
+        }
+    }
+    publish_report(o, r, staged, json)
+}
+
+/// Writes a report into its staged directory (if any) and prints it; exit 1 if a check
+/// failed.
+fn publish_report(
+    o: &mut dyn Write,
+    mut r: crate::validate::Report,
+    staged: Option<StagedDir>,
+    json: bool,
+) -> crate::Result<Exit> {
     if let Some(st) = staged {
         r.files = vec!["report.json".into(), "junit.xml".into()];
         let text = sei_io::text::json(&r) + "\n";
@@ -710,8 +785,12 @@ fn validate(
             .collect();
         sei_io::say!(
             o,
-            "{}: {} of {} checks passed{}",
+            "{}{}: {} of {} checks passed{}",
             safe(&r.manifest),
+            r.partition.as_ref().map_or(String::new(), |p| format!(
+                " (shard {p}, {} checks in all)",
+                r.total
+            )),
             r.checks.len() - failed.len(),
             r.checks.len(),
             if failed.is_empty() {
@@ -852,7 +931,28 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             force,
             json,
             at,
-        } => validate(o, &manifest, out.as_deref(), force, json, at.as_deref()),
+            partition,
+        } => {
+            let part = partition
+                .as_deref()
+                .map(crate::partition::Partition::parse)
+                .transpose()?;
+            validate(
+                o,
+                &manifest,
+                out.as_deref(),
+                force,
+                json,
+                at.as_deref(),
+                part,
+            )
+        }
+        Cmd::Merge {
+            reports,
+            out,
+            force,
+            json,
+        } => merge(o, &reports, out.as_deref(), force, json),
         Cmd::Eig {
             scenario,
             at,

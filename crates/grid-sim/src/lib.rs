@@ -38,6 +38,7 @@ pub mod model;
 pub mod noise;
 pub mod output;
 pub mod paper;
+pub mod partition;
 pub mod plots;
 pub mod probe;
 pub mod probe_fmu;

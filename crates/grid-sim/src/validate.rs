@@ -121,8 +121,11 @@ pub enum SimMode {
 }
 
 /// One check's outcome.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct Check {
+    /// Its number in the manifest's order of checks (the partition's key).
+    pub index: usize,
     /// `certificate`, `gain-probe`, `design`, `scenario`.
     pub kind: String,
     pub name: String,
@@ -134,10 +137,15 @@ pub struct Check {
 }
 
 /// The report.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct Report {
     pub manifest: String,
     pub passed: bool,
+    /// Number of checks of the whole manifest (this report's shard holds some of them).
+    pub total: usize,
+    /// `K/N` for a shard's report (`--partition`), `null` for the whole manifest.
+    pub partition: Option<String>,
     pub checks: Vec<Check>,
     /// The files of the report directory (`--out`), this one included.
     pub files: Vec<String>,
@@ -268,39 +276,75 @@ pub fn run(
     probe: &crate::probe::ProbeOptions,
     note: &mut dyn FnMut(&Check),
 ) -> crate::Result<Report> {
+    run_partition(path, now, probe, None, note)
+}
+
+/// As [`run`], for shard `part` of the manifest's checks ([`crate::partition`]); `None`:
+/// the whole manifest (a report without a `partition`).
+pub fn run_partition(
+    path: &Path,
+    now: OffsetDateTime,
+    probe: &crate::probe::ProbeOptions,
+    shard: Option<crate::partition::Partition>,
+    note: &mut dyn FnMut(&Check),
+) -> crate::Result<Report> {
     let (m, base) = load(path)?;
     let at = |p: &Path| base.join(p);
     let pubs: Vec<PathBuf> = m.trusted_keys.iter().map(|p| at(p)).collect();
     let dir = m.trust_dir.as_ref().map(|d| at(d));
     let keys = sei_design::trust::load_keys(&pubs, dir.as_deref())
         .map_err(|e| crate::Error::Input(e.to_string()))?;
+    let part = shard.unwrap_or(crate::partition::Partition::ALL);
     let mut out = Checks {
         list: Vec::new(),
         note,
+        next: 0,
+        part,
     };
     let gammas = certificate_checks(&m, &base, &keys, now, &mut out);
     probe_checks(&m, &base, &gammas, probe, &mut out);
     let checked_designs = design_checks(&m, &base, &gammas, &mut out);
     scenario_checks(&m, &base, &checked_designs, &mut out);
+    let total = out.next;
     let checks = out.list;
     Ok(Report {
         manifest: m.name.clone().unwrap_or_else(|| path.display().to_string()),
         passed: checks.iter().all(|c| c.passed),
+        total,
+        partition: shard.map(|p| p.label()),
         checks,
         files: Vec::new(),
     })
 }
 
-/// The checks of a run so far, each announced to `note` as it is made.
+/// The checks of a run so far, each announced to `note` as it is made. Every check of the
+/// manifest passes through here in order, numbered by `next`; only the shard's own are kept.
 struct Checks<'n> {
     list: Vec<Check>,
     note: &'n mut dyn FnMut(&Check),
+    next: usize,
+    part: crate::partition::Partition,
 }
 
 impl Checks<'_> {
-    fn push(&mut self, c: Check) {
-        (self.note)(&c);
-        self.list.push(c);
+    /// Whether the next check is this shard's (an expensive one not: [`Checks::skip`] it).
+    fn owns_next(&self) -> bool {
+        self.part.owns(self.next)
+    }
+
+    /// Numbers the next check and keeps it if it is this shard's.
+    fn push(&mut self, mut c: Check) {
+        c.index = self.next;
+        self.next += 1;
+        if self.part.owns(c.index) {
+            (self.note)(&c);
+            self.list.push(c);
+        }
+    }
+
+    /// Numbers the next check without making it (another shard's).
+    fn skip(&mut self) {
+        self.next += 1;
     }
 }
 
@@ -343,6 +387,7 @@ fn certificate_checks(
         };
         gammas.push((c.name.clone(), g));
         out.push(Check {
+            index: 0,
             kind: "certificate".into(),
             name: c.name.clone(),
             passed,
@@ -403,6 +448,10 @@ fn probe_checks(
     let tol = m.probe_tolerance.unwrap_or(0.02);
     for c in &m.certificates {
         let Some(bb) = &c.black_box else { continue };
+        if !out.owns_next() {
+            out.skip();
+            continue;
+        }
         let t0 = std::time::Instant::now();
         let (passed, detail) = match gamma_of(gammas, &c.name) {
             None => (
@@ -434,6 +483,7 @@ fn probe_checks(
             },
         };
         out.push(Check {
+            index: 0,
             kind: "gain-probe".into(),
             name: c.name.clone(),
             passed,
@@ -469,6 +519,7 @@ fn design_checks(m: &Manifest, base: &Path, gammas: &Gammas, out: &mut Checks<'_
             }
         }
         out.push(Check {
+            index: 0,
             kind: "design".into(),
             name,
             passed,
@@ -479,44 +530,107 @@ fn design_checks(m: &Manifest, base: &Path, gammas: &Gammas, out: &mut Checks<'_
     checked_designs
 }
 
-/// 4. The scenarios, simulated.
+/// 4. The scenarios, simulated: this shard's on every core, reported in order.
 fn scenario_checks(m: &Manifest, base: &Path, checked_designs: &[PathBuf], out: &mut Checks<'_>) {
+    let first = out.next;
+    let owned: Vec<&ScenarioEntry> = (m.scenarios.iter().enumerate())
+        .filter(|(i, _)| out.part.owns(first + i))
+        .map(|(_, s)| s)
+        .collect();
+    let mut results =
+        parallel_map(&owned, &|s| scenario_entry(m, base, checked_designs, s)).into_iter();
+    for (i, s) in m.scenarios.iter().enumerate() {
+        if !out.part.owns(first + i) {
+            out.skip();
+            continue;
+        }
+        let c = results.next().flatten().unwrap_or_else(|| Check {
+            index: 0,
+            kind: "scenario".into(),
+            name: s.file.display().to_string(),
+            passed: false,
+            detail: "internal error: the check's thread panicked (please report it)".into(),
+            seconds: 0.0,
+        });
+        out.push(c);
+    }
+}
+
+/// `f` of every item on every core (at most one thread per item), in the items' order;
+/// `None` where `f` panicked.
+fn parallel_map<T: Sync, R: Send>(items: &[T], f: &(dyn Fn(&T) -> R + Sync)) -> Vec<Option<R>> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, items.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut out: Vec<Option<R>> = (0..items.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(item) = items.get(k) else { break };
+                        mine.push((k, f(item)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        for h in handles {
+            if let Ok(mine) = h.join() {
+                for (k, r) in mine {
+                    out[k] = Some(r);
+                }
+            }
+        }
+    });
+    out
+}
+
+/// One scenario check.
+fn scenario_entry(
+    m: &Manifest,
+    base: &Path,
+    checked_designs: &[PathBuf],
+    s: &ScenarioEntry,
+) -> Check {
     let at = |p: &Path| base.join(p);
     let max_growth = m.max_growth_rate.unwrap_or(0.05);
-    for s in &m.scenarios {
-        let t0 = std::time::Instant::now();
-        let name = match s.mode {
-            SimMode::Dq => s.file.display().to_string(),
-            SimMode::Emt => format!("{} (EMT, switching)", s.file.display()),
-            SimMode::EmtAverage => format!("{} (EMT, averaged)", s.file.display()),
-        };
-        let unchecked = if m.allow_unchecked_seis {
-            Vec::new()
-        } else {
-            unchecked_seis(&at(&s.file), checked_designs)
-        };
-        let (passed, detail) = if !unchecked.is_empty() {
-            (
-                false,
-                format!(
-                    "SEIs not made from a design this manifest checks: {} (list their design files under \"designs\", or set \"allow_unchecked_seis\": true)",
-                    unchecked.join(", ")
-                ),
-            )
-        } else {
-            match scenario_check(&at(&s.file), s.mode, max_growth) {
-                Ok(x) => x,
-                Err(crate::Error::Limit(e)) => (false, format!("refused before it ran: {e}")),
-                Err(e) => (false, e.to_string()),
-            }
-        };
-        out.push(Check {
-            kind: "scenario".into(),
-            name,
-            passed,
-            detail,
-            seconds: t0.elapsed().as_secs_f64(),
-        });
+    let t0 = std::time::Instant::now();
+    let name = match s.mode {
+        SimMode::Dq => s.file.display().to_string(),
+        SimMode::Emt => format!("{} (EMT, switching)", s.file.display()),
+        SimMode::EmtAverage => format!("{} (EMT, averaged)", s.file.display()),
+    };
+    let unchecked = if m.allow_unchecked_seis {
+        Vec::new()
+    } else {
+        unchecked_seis(&at(&s.file), checked_designs)
+    };
+    let (passed, detail) = if !unchecked.is_empty() {
+        (
+            false,
+            format!(
+                "SEIs not made from a design this manifest checks: {} (list their design files under \"designs\", or set \"allow_unchecked_seis\": true)",
+                unchecked.join(", ")
+            ),
+        )
+    } else {
+        match scenario_check(&at(&s.file), s.mode, max_growth) {
+            Ok(x) => x,
+            Err(crate::Error::Limit(e)) => (false, format!("refused before it ran: {e}")),
+            Err(e) => (false, e.to_string()),
+        }
+    };
+    Check {
+        index: 0,
+        kind: "scenario".into(),
+        name,
+        passed,
+        detail,
+        seconds: t0.elapsed().as_secs_f64(),
     }
 }
 

@@ -1,0 +1,141 @@
+//! Sharded validation: `grid-sim validate --partition K/N` runs the K-th of N disjoint
+//! shares of a manifest's checks, and `grid-sim merge` joins the shards' reports into the
+//! report of the whole manifest (`docs/ci.md`).
+//!
+//! The convention is cargo-nextest's `count:K/N`: the checks of a manifest, in the order
+//! `validate` makes them (certificates, gain probes, designs, scenarios), are numbered
+//! 0, 1, …, and check i belongs to shard (i mod N) + 1. The numbering depends on the
+//! manifest alone, so the N shards are disjoint and together complete, on any machines.
+//! Every shard still verifies every certificate and design (milliseconds), because the
+//! probes and scenarios it owns depend on them; it reports and runs only its own checks.
+
+use crate::validate::{Check, Report};
+
+/// Most shards of one manifest.
+pub const MAX_SHARDS: usize = 10_000;
+
+/// Shard `index` (1-based) of `count`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Partition {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Partition {
+    /// The whole manifest.
+    pub const ALL: Partition = Partition { index: 1, count: 1 };
+
+    /// Parses `K/N` with 1 ≤ K ≤ N ≤ [`MAX_SHARDS`].
+    pub fn parse(s: &str) -> crate::Result<Partition> {
+        let bad = || {
+            crate::Error::Usage(format!(
+                "--partition: \"{}\" is not K/N with 1 <= K <= N <= {MAX_SHARDS}",
+                sei_io::text::safe(s)
+            ))
+        };
+        let (k, n) = s.split_once('/').ok_or_else(bad)?;
+        let (k, n): (usize, usize) = (
+            k.trim().parse().map_err(|_| bad())?,
+            n.trim().parse().map_err(|_| bad())?,
+        );
+        if !(1 <= k && k <= n && n <= MAX_SHARDS) {
+            return Err(bad());
+        }
+        Ok(Partition { index: k, count: n })
+    }
+
+    /// Whether check number `i` (0-based, in the manifest's order) is this shard's.
+    pub fn owns(&self, i: usize) -> bool {
+        i % self.count + 1 == self.index
+    }
+
+    /// `K/N`.
+    pub fn label(&self) -> String {
+        format!("{}/{}", self.index, self.count)
+    }
+}
+
+/// A shard report's text, parsed strictly (the format `validate --json` writes).
+pub fn parse_report(text: &str) -> Result<Report, String> {
+    sei_io::json::parse_object(text).map_err(|e| e.to_string())
+}
+
+/// The report of the whole manifest from the reports of its N shards: they must name the
+/// same manifest and total, be shards 1/N … N/N exactly once, and hold every check number
+/// 0 … total − 1 exactly once. `names[i]` names report i in errors.
+pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
+    let bad = |i: usize, m: String| crate::Error::Input(format!("{}: {m}", names[i]));
+    let first = reports
+        .first()
+        .ok_or_else(|| crate::Error::Usage("merge: give the shards' report files".into()))?;
+    let n = reports.len();
+    let mut seen_shard = vec![false; n];
+    let mut checks: Vec<Option<Check>> = vec![None; first.total];
+    for (i, r) in reports.iter().enumerate() {
+        if r.manifest != first.manifest || r.total != first.total {
+            return Err(bad(
+                i,
+                format!(
+                    "manifest \"{}\" with {} checks, but {} is \"{}\" with {}",
+                    sei_io::text::safe(&r.manifest),
+                    r.total,
+                    names[0],
+                    sei_io::text::safe(&first.manifest),
+                    first.total
+                ),
+            ));
+        }
+        let p = r
+            .partition
+            .as_deref()
+            .ok_or_else(|| bad(i, "partition: not a shard's report".into()))
+            .and_then(|s| Partition::parse(s).map_err(|e| bad(i, e.to_string())))?;
+        if p.count != n {
+            return Err(bad(
+                i,
+                format!(
+                    "partition: {} is one of {} shards, {n} given",
+                    p.label(),
+                    p.count
+                ),
+            ));
+        }
+        if std::mem::replace(&mut seen_shard[p.index - 1], true) {
+            return Err(bad(
+                i,
+                format!("partition: shard {} given twice", p.label()),
+            ));
+        }
+        for c in &r.checks {
+            if c.index >= first.total || !p.owns(c.index) {
+                return Err(bad(
+                    i,
+                    format!("check {} is not one of shard {}'s", c.index, p.label()),
+                ));
+            }
+            if checks[c.index].replace(c.clone()).is_some() {
+                return Err(bad(i, format!("check {} appears twice", c.index)));
+            }
+        }
+    }
+    let checks = checks
+        .into_iter()
+        .enumerate()
+        .map(|(k, c)| {
+            c.ok_or_else(|| {
+                crate::Error::Input(format!(
+                    "check {k} is in no shard's report (shard {} of {n})",
+                    k % n + 1
+                ))
+            })
+        })
+        .collect::<crate::Result<Vec<_>>>()?;
+    Ok(Report {
+        manifest: first.manifest.clone(),
+        passed: checks.iter().all(|c| c.passed),
+        total: first.total,
+        partition: None,
+        checks,
+        files: Vec::new(),
+    })
+}
