@@ -120,27 +120,149 @@ pub fn analyse(sys: &System, t: f64) -> crate::Result<Analysis> {
     Ok(a)
 }
 
-fn analyse_unchecked(sys: &System, t: f64) -> crate::Result<Analysis> {
+/// How the eigenvalues were computed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Method {
+    /// Every eigenvalue, dense (the default).
+    Dense,
+    /// The `count` rightmost found by shift-invert Arnoldi on the sparse Jacobian
+    /// ([`sei_numerics::eigs`]), at the shifts [`SPARSE_SHIFTS`].
+    Sparse { count: usize },
+}
+
+/// Shifts of the sparse eigenanalysis, 1 + jω: ω from 0 to beyond the inverters' fastest
+/// controllers (rad/s). The real part 1 keeps the shift off the angle references' exact 0.
+pub const SPARSE_SHIFTS: [f64; 6] = [0.0, 60.0, 400.0, 2000.0, 8000.0, 30000.0];
+
+/// What the sparse eigenanalysis did and found.
+#[derive(Clone, Debug, Serialize)]
+pub struct SparseInfo {
+    pub states: usize,
+    pub nonzeros: usize,
+    /// Right-hand-side evaluations of the compressed Jacobian.
+    pub colours: usize,
+    pub shifts: Vec<sei_numerics::eigs::ShiftReport>,
+    /// Eigenvalues found over all shifts (conjugates included), before keeping `count`.
+    pub found: usize,
+    pub max_residual: f64,
+}
+
+/// The linearisation at the equilibrium of the topology in force at `t`, and what names it.
+struct Linearised {
+    eq: Equilibrium,
+    active: Vec<usize>,
+    names: Vec<String>,
+    xa: Vec<f64>,
+    topo: crate::model::Topology,
+    refs: Vec<Option<SeiRef>>,
+}
+
+fn linearise(sys: &System, t: f64) -> crate::Result<Linearised> {
     let topo = sys.topology_at(t);
     let refs = sei_refs(sys, t)?;
     let eq = solve(sys, &topo, &refs)?;
     let active = sys.active_states(&topo);
-    let n = active.len();
-    let names = sys.state_names();
-    let wf = crate::dynamics::Frames {
-        bus: eq.frames.bus.iter().map(|&w| Dual::c(w)).collect(),
-        ibr: eq.frames.ibr.iter().map(|&w| Dual::c(w)).collect(),
-    };
     let xa: Vec<f64> = active.iter().map(|&i| eq.x[i]).collect();
-    let f = |u: &[Dual]| -> Vec<Dual> {
-        let mut xs: Vec<Dual> = eq.x.iter().map(|&v| Dual::c(v)).collect();
-        for (k, &i) in active.iter().enumerate() {
+    Ok(Linearised {
+        eq,
+        active,
+        names: sys.state_names(),
+        xa,
+        topo,
+        refs,
+    })
+}
+
+/// The right-hand side on the active states, over dual numbers.
+fn rhs_active<'a>(sys: &'a System, l: &'a Linearised) -> impl Fn(&[Dual]) -> Vec<Dual> + 'a {
+    let wf = crate::dynamics::Frames {
+        bus: l.eq.frames.bus.iter().map(|&w| Dual::c(w)).collect(),
+        ibr: l.eq.frames.ibr.iter().map(|&w| Dual::c(w)).collect(),
+    };
+    move |u: &[Dual]| -> Vec<Dual> {
+        let mut xs: Vec<Dual> = l.eq.x.iter().map(|&v| Dual::c(v)).collect();
+        for (k, &i) in l.active.iter().enumerate() {
             xs[i] = u[k];
         }
-        let d = sys.rhs(&topo, &wf, &refs, &xs);
-        active.iter().map(|&i| d[i]).collect()
-    };
-    let j = jacobian(n, &xa, &f);
+        let d = sys.rhs(&l.topo, &wf, &l.refs, &xs);
+        l.active.iter().map(|&i| d[i]).collect()
+    }
+}
+
+/// A mode from its eigenvalue and right and left eigenvectors (any scaling).
+fn mode_of(l: &Linearised, z: c64, v: &[c64], w: &[c64], scale: f64) -> Mode {
+    let n = v.len();
+    let mut part: Vec<(usize, f64)> = (0..n).map(|k| (k, (v[k] * w[k]).norm())).collect();
+    let total: f64 = part.iter().map(|p| p.1).sum::<f64>().max(f64::MIN_POSITIVE);
+    for p in &mut part {
+        p.1 /= total;
+    }
+    let delta_share: f64 = part
+        .iter()
+        .filter(|p| l.names[l.active[p.0]].ends_with(".delta"))
+        .map(|p| p.1)
+        .sum();
+    part.sort_by(|a, b| b.1.total_cmp(&a.1));
+    Mode {
+        re: z.re,
+        im: z.im,
+        damping: if z.norm() > 0.0 {
+            -z.re / z.norm()
+        } else {
+            0.0
+        },
+        freq_hz: z.im.abs() / (2.0 * std::f64::consts::PI),
+        angle_reference: z.norm() < 1e-7 * scale && delta_share > 0.5,
+        participation: part
+            .iter()
+            .take(4)
+            .map(|&(k, fct)| Participation {
+                state: l.names[l.active[k]].clone(),
+                factor: fct,
+            })
+            .collect(),
+    }
+}
+
+/// The analysis from the modes.
+fn assemble(sys: &System, t: f64, l: &Linearised, mut modes: Vec<Mode>) -> Analysis {
+    modes.sort_by(|a, b| b.re.total_cmp(&a.re).then(b.im.total_cmp(&a.im)));
+    let max_real_eig = modes
+        .iter()
+        .filter(|m| !m.angle_reference)
+        .map(|m| m.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let islands =
+        l.eq.islands
+            .iter()
+            .zip(&l.eq.island_omega)
+            .map(|(isl, &w)| IslandInfo {
+                buses: isl.iter().map(|&b| sys.buses[b].name.clone()).collect(),
+                omega: w,
+                freq_hz: w / (2.0 * std::f64::consts::PI),
+            })
+            .collect();
+    Analysis {
+        t,
+        islands,
+        stable: max_real_eig < 0.0,
+        max_real_eig,
+        eigenvalues: modes,
+        newton_iterations: l.eq.iterations,
+        newton_residual: l.eq.residual,
+        equilibrium: l
+            .active
+            .iter()
+            .map(|&i| (l.names[i].clone(), l.eq.x[i]))
+            .collect(),
+    }
+}
+
+fn analyse_unchecked(sys: &System, t: f64) -> crate::Result<Analysis> {
+    let l = linearise(sys, t)?;
+    let n = l.active.len();
+    let f = rhs_active(sys, &l);
+    let j = jacobian(n, &l.xa, &f);
     let jm = Mat::from_fn(n, n, |r, c| j[r][c]);
     let eig = jm.eigen().map_err(|_| {
         crate::Error::Computation("eigendecomposition of the Jacobian did not converge".to_string())
@@ -156,74 +278,61 @@ fn analyse_unchecked(sys: &System, t: f64) -> crate::Result<Analysis> {
     });
     let w = v.partial_piv_lu().solve(&eye); // rows: left eigenvectors
     let scale = lam.iter().map(|z| z.norm()).fold(0.0, f64::max).max(1.0);
-    let delta_idx: Vec<usize> = (0..n)
-        .filter(|&k| names[active[k]].ends_with(".delta"))
-        .collect();
-    let mut modes: Vec<Mode> = (0..n)
+    let modes = (0..n)
         .map(|m| {
-            let mut part: Vec<(usize, f64)> = (0..n)
-                .map(|k| (k, (v[(k, m)] * w[(m, k)]).norm()))
-                .collect();
-            let total: f64 = part.iter().map(|p| p.1).sum::<f64>().max(f64::MIN_POSITIVE);
-            for p in &mut part {
-                p.1 /= total;
-            }
-            let delta_share: f64 = part
-                .iter()
-                .filter(|p| delta_idx.contains(&p.0))
-                .map(|p| p.1)
-                .sum();
-            part.sort_by(|a, b| b.1.total_cmp(&a.1));
-            let z = lam[m];
-            let angle_reference = z.norm() < 1e-7 * scale && delta_share > 0.5;
-            Mode {
-                re: z.re,
-                im: z.im,
-                damping: if z.norm() > 0.0 {
-                    -z.re / z.norm()
-                } else {
-                    0.0
-                },
-                freq_hz: z.im.abs() / (2.0 * std::f64::consts::PI),
-                angle_reference,
-                participation: part
-                    .iter()
-                    .take(4)
-                    .map(|&(k, fct)| Participation {
-                        state: names[active[k]].clone(),
-                        factor: fct,
-                    })
-                    .collect(),
-            }
+            let vm: Vec<c64> = (0..n).map(|k| v[(k, m)]).collect();
+            let wm: Vec<c64> = (0..n).map(|k| w[(m, k)]).collect();
+            mode_of(&l, lam[m], &vm, &wm, scale)
         })
         .collect();
-    modes.sort_by(|a, b| b.re.total_cmp(&a.re).then(b.im.total_cmp(&a.im)));
-    let max_real_eig = modes
+    Ok(assemble(sys, t, &l, modes))
+}
+
+/// The eigenvalues nearest each of [`SPARSE_SHIFTS`] (`count` per shift) by shift-invert
+/// Arnoldi on the sparse Jacobian, with participation factors from left eigenvectors
+/// (inverse iteration on the transpose), and what the sparse path did. Complete inside each
+/// shift's disk ([`SparseInfo::shifts`]); the verdict is over the eigenvalues found. The
+/// droop-only model is refused (its Jacobian is dense).
+pub fn analyse_sparse(sys: &System, t: f64, count: usize) -> crate::Result<(Analysis, SparseInfo)> {
+    if count == 0 {
+        return Err(crate::Error::Usage("--count: at least 1".into()));
+    }
+    let l = linearise(sys, t)?;
+    let n = l.active.len();
+    let f = rhs_active(sys, &l);
+    let jac = crate::sparsity::jacobian(sys, &l.topo, &l.active, &l.xa, &f)?.ok_or_else(|| {
+        crate::Error::Usage(
+            "--sparse: the droop-only model's Jacobian is dense; drop --sparse".into(),
+        )
+    })?;
+    let a = jac.matrix.as_ref();
+    let shifts: Vec<c64> = SPARSE_SHIFTS.iter().map(|&w| c64::new(1.0, w)).collect();
+    let opts = sei_numerics::eigs::EigsOptions {
+        count: count.min(n),
+        ..Default::default()
+    };
+    let num = |e: sei_numerics::NumericsError| {
+        crate::Error::Computation(format!("sparse eigenanalysis: {e}"))
+    };
+    let (pairs, reports) = sei_numerics::eigs::shift_invert(a, &shifts, &opts).map_err(num)?;
+    let scale = pairs
         .iter()
-        .filter(|m| !m.angle_reference)
-        .map(|m| m.re)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let islands = eq
-        .islands
-        .iter()
-        .zip(&eq.island_omega)
-        .map(|(isl, &w)| IslandInfo {
-            buses: isl.iter().map(|&b| sys.buses[b].name.clone()).collect(),
-            omega: w,
-            freq_hz: w / (2.0 * std::f64::consts::PI),
-        })
-        .collect();
-    Ok(Analysis {
-        t,
-        islands,
-        stable: max_real_eig < 0.0,
-        max_real_eig,
-        eigenvalues: modes,
-        newton_iterations: eq.iterations,
-        newton_residual: eq.residual,
-        equilibrium: active
-            .iter()
-            .map(|&i| (names[i].clone(), eq.x[i]))
-            .collect(),
-    })
+        .map(|p| p.lambda.norm())
+        .fold(0.0, f64::max)
+        .max(1.0);
+    let keep: Vec<&sei_numerics::eigs::EigPair> = pairs.iter().collect();
+    let mut modes = Vec::with_capacity(keep.len());
+    for p in &keep {
+        let w = sei_numerics::eigs::left_vector(a, p.lambda).map_err(num)?;
+        modes.push(mode_of(&l, p.lambda, &p.vector, &w, scale));
+    }
+    let info = SparseInfo {
+        states: n,
+        nonzeros: jac.nnz,
+        colours: jac.colours,
+        max_residual: pairs.iter().map(|p| p.residual).fold(0.0, f64::max),
+        found: pairs.len(),
+        shifts: reports,
+    };
+    Ok((assemble(sys, t, &l, modes), info))
 }

@@ -217,6 +217,14 @@ pub enum Cmd {
         /// Most states of the system (exit 6 above it).
         #[arg(long, default_value_t = crate::budget::DEFAULT_MAX_STATES)]
         max_states: usize,
+        /// The eigenvalues nearest six shifts along the imaginary axis by shift-invert
+        /// Arnoldi on the sparse Jacobian, instead of every eigenvalue dense
+        /// (docs/scenario.md: complete inside each shift's disk only).
+        #[arg(long)]
+        sparse: bool,
+        /// With --sparse: eigenvalues wanted per shift.
+        #[arg(long, default_value_t = 20)]
+        count: usize,
     },
 }
 
@@ -524,6 +532,7 @@ fn eig(
     at: f64,
     json: bool,
     max_states: usize,
+    sparse: Option<usize>,
 ) -> crate::Result<Exit> {
     let sys = crate::load(scenario)?;
     crate::budget::Budget {
@@ -538,10 +547,47 @@ fn eig(
             sys.t_end
         )));
     }
-    let a = crate::analysis::analyse(&sys, at).map_err(|e| e.context(safe_path(scenario)))?;
+    let (a, info) = match sparse {
+        None => (crate::analysis::analyse(&sys, at), None),
+        Some(count) => match crate::analysis::analyse_sparse(&sys, at, count) {
+            Ok((a, i)) => (Ok(a), Some(i)),
+            Err(e) => (Err(e), None),
+        },
+    };
+    let a = a.map_err(|e| e.context(safe_path(scenario)))?;
     if json {
-        sei_io::say!(o, "{}", sei_io::text::json(&a));
+        let mut v = serde_json::to_value(&a)
+            .map_err(|e| crate::Error::Computation(format!("analysis: {e}")))?;
+        if let (Some(i), Some(obj)) = (&info, v.as_object_mut()) {
+            let iv = serde_json::to_value(i)
+                .map_err(|e| crate::Error::Computation(format!("analysis: {e}")))?;
+            obj.insert("sparse".into(), iv);
+        }
+        sei_io::say!(o, "{}", sei_io::text::json(&v));
         return Ok(Exit::Success);
+    }
+    if let Some(i) = &info {
+        sei_io::say!(
+            o,
+            "sparse: {} states, {} nonzeros, {} colours; {} eigenvalues found (largest residual {:.1e}), the {} rightmost shown",
+            i.states,
+            i.nonzeros,
+            i.colours,
+            i.found,
+            i.max_residual,
+            a.eigenvalues.len()
+        );
+        for r in &i.shifts {
+            sei_io::say!(
+                o,
+                "  shift {:.0}{:+.0}j: {} nearest within {:.4e} of it ({} Arnoldi steps)",
+                r.shift_re,
+                r.shift_im,
+                r.found,
+                r.radius,
+                r.steps
+            );
+        }
     }
     for isl in &a.islands {
         sei_io::say!(o, "island {:?}: {:.6} Hz", isl.buses, isl.freq_hz);
@@ -958,7 +1004,9 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             at,
             json,
             max_states,
-        } => eig(o, &scenario, at, json, max_states),
+            sparse,
+            count,
+        } => eig(o, &scenario, at, json, max_states, sparse.then_some(count)),
         Cmd::AngleDroopCheck { scenario, at, json } => angle_droop_check(o, &scenario, at, json),
         Cmd::Generate {
             out,

@@ -45,6 +45,7 @@ pub mod probe_fmu;
 pub mod run;
 pub mod scenario;
 pub mod sim;
+pub mod sparsity;
 pub mod step_response;
 pub mod validate;
 

@@ -17,6 +17,7 @@
 
 pub mod balance;
 pub mod eig;
+pub mod eigs;
 pub mod error;
 pub mod freq;
 pub mod hamiltonian;

@@ -1,0 +1,116 @@
+//! The sparse eigenanalysis (`grid-sim eig --sparse`) against the dense one on generated
+//! networks: the same rightmost eigenvalues, the same verdict.
+
+use grid_sim::analysis::{analyse, analyse_sparse};
+use grid_sim::generate::{scenario, SeiChoice, Spec, Topology, GFL_PARAMS, GFM_PARAMS};
+
+fn load(spec: &Spec, dir: &std::path::Path) -> grid_sim::model::System {
+    let sc = scenario(spec).unwrap();
+    std::fs::write(dir.join("scenario.json"), sei_io::text::json(&sc)).unwrap();
+    std::fs::write(dir.join("gfm.json"), GFM_PARAMS).unwrap();
+    std::fs::write(dir.join("gfl.json"), GFL_PARAMS).unwrap();
+    grid_sim::load(&dir.join("scenario.json")).unwrap()
+}
+
+/// The sparse path against the dense one: every eigenvalue it reports is a dense
+/// eigenvalue, and every dense eigenvalue inside a shift's disk (the region where the sparse
+/// path claims completeness) is reported; the verdicts agree. Tolerance 5e-5 relative:
+/// these networks have clusters of nearly identical, ill-conditioned slow modes (many equal
+/// inverters). There the dense solver disagrees with itself (faer's `eigen` and
+/// `eigenvalues` on the same 298-state Jacobian differ by 1.1e-6 relative at −1.1892), and
+/// the two paths differ by up to 1.8e-5 relative (−2.05421 against −2.05425, inside a
+/// cluster of 20 modes between −2.0 and −2.1). The growing mode of the
+/// unstable network: 15.601730 against 15.601722 (5e-7).
+fn agree(spec: Spec, t: f64, count: usize) {
+    let dir = tempfile::tempdir().unwrap();
+    let sys = load(&spec, dir.path());
+    let dense = analyse(&sys, t).unwrap();
+    let (sparse, info) = analyse_sparse(&sys, t, count).unwrap();
+    assert!(info.max_residual <= 1e-10, "{}", info.max_residual);
+    assert_eq!(sparse.stable, dense.stable);
+    assert!(
+        (sparse.max_real_eig - dense.max_real_eig).abs()
+            <= 5e-5 * dense.max_real_eig.abs().max(1.0)
+    );
+    let near = |a: (f64, f64), b: (f64, f64)| {
+        let scale = a.0.hypot(a.1).max(1.0);
+        (a.0 - b.0).hypot(a.1 - b.1) <= 5e-5 * scale
+    };
+    for s in &sparse.eigenvalues {
+        assert!(
+            dense
+                .eigenvalues
+                .iter()
+                .any(|d| near((d.re, d.im), (s.re, s.im))),
+            "sparse {} {} is no dense eigenvalue",
+            s.re,
+            s.im
+        );
+    }
+    let mut inside = 0;
+    for d in &dense.eigenvalues {
+        let covered = info
+            .shifts
+            .iter()
+            .any(|r| (d.re - r.shift_re).hypot(d.im.abs() - r.shift_im) < r.radius * (1.0 - 1e-6));
+        if covered {
+            inside += 1;
+            assert!(
+                sparse
+                    .eigenvalues
+                    .iter()
+                    .any(|s| near((d.re, d.im), (s.re, s.im))),
+                "dense {} {} inside a shift's disk was not found",
+                d.re,
+                d.im
+            );
+        }
+    }
+    assert!(inside >= count, "{inside}");
+    // The rightmost found is the dense rightmost, and names the same state.
+    let (s1, d1) = (&sparse.eigenvalues[1], &dense.eigenvalues[1]);
+    assert!(near((d1.re, d1.im.abs()), (s1.re, s1.im.abs())));
+}
+
+#[test]
+fn twenty_inverters_with_seis() {
+    agree(
+        Spec {
+            sei: SeiChoice::All,
+            ..Spec::new(20, 2)
+        },
+        0.5,
+        20,
+    );
+}
+
+#[test]
+fn twenty_inverters_without_seis_unstable() {
+    agree(Spec::new(20, 2), 0.5, 10);
+}
+
+#[test]
+fn fifty_inverters_meshed_mixed() {
+    agree(
+        Spec {
+            topology: Topology::Meshed,
+            gfl_every: 5,
+            rl_every: 3,
+            cpl_every: 7,
+            sei: SeiChoice::All,
+            seed: 7,
+            ..Spec::new(50, 3)
+        },
+        0.0,
+        20,
+    );
+}
+
+#[test]
+fn droop_model_is_refused() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../specs/scenarios/two-ibr-simplified.json");
+    let sys = grid_sim::load(&path).unwrap();
+    let e = analyse_sparse(&sys, 0.5, 5).unwrap_err();
+    assert_eq!(e.exit(), sei_io::Exit::Usage, "{e}");
+}
