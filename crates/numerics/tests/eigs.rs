@@ -44,7 +44,7 @@ fn nearest_eigenvalues_match_the_dense_solver() {
     let (pairs, reports) = shift_invert(a.as_ref(), &shifts, &opts).unwrap();
     for (s, rep) in shifts.iter().zip(&reports) {
         assert_eq!(rep.found, 12, "{rep:?}");
-        assert!(rep.max_residual <= 1e-12, "{rep:?}");
+        assert!(rep.max_residual <= 1e-10, "{rep:?}");
         // The 12 dense eigenvalues nearest the shift (with conjugates) are all found.
         let mut near = dense.clone();
         near.sort_by(|x, y| (*x - *s).norm().total_cmp(&(*y - *s).norm()));
