@@ -216,7 +216,28 @@ pub fn newton(
     what: &str,
 ) -> crate::Result<NewtonResult> {
     use faer::linalg::solvers::Solve;
-    let n = u0.len();
+    let dense = |u: &[f64], r: &[f64]| -> crate::Result<Vec<f64>> {
+        let n = u.len();
+        let j = jacobian(n, u, f);
+        let jm = faer::Mat::from_fn(n, n, |a, b| j[a][b]);
+        let rhs = faer::Mat::from_fn(n, 1, |a, _| -r[a]);
+        let step = jm.partial_piv_lu().solve(&rhs);
+        Ok((0..n).map(|a| step[(a, 0)]).collect())
+    };
+    newton_with(u0, f, max_iter, what, &dense)
+}
+
+/// A Newton step: the solution of J(u) s = −r.
+pub type StepSolver<'a> = dyn Fn(&[f64], &[f64]) -> crate::Result<Vec<f64>> + 'a;
+
+/// [`newton`] with the linear solve of each step given (a sparse one, say).
+pub fn newton_with(
+    u0: Vec<f64>,
+    f: &dyn Fn(&[Dual]) -> Vec<Dual>,
+    max_iter: usize,
+    what: &str,
+    solve_step: &StepSolver,
+) -> crate::Result<NewtonResult> {
     let resid = |u: &[f64]| -> Vec<f64> {
         let ud: Vec<Dual> = u.iter().map(|&v| Dual::c(v)).collect();
         f(&ud).iter().map(|d| d.v).collect()
@@ -231,11 +252,7 @@ pub fn newton(
                 "{what}: the residual is not finite (the operating point diverged)"
             )));
         }
-        let j = jacobian(n, &u, f);
-        let jm = faer::Mat::from_fn(n, n, |a, b| j[a][b]);
-        let rhs = faer::Mat::from_fn(n, 1, |a, _| -r[a]);
-        let step = jm.partial_piv_lu().solve(&rhs);
-        let step: Vec<f64> = (0..n).map(|a| step[(a, 0)]).collect();
+        let step = solve_step(&u, &r)?;
         if step.iter().any(|v| !v.is_finite()) {
             return Err(crate::Error::Computation(format!(
                 "{what}: no operating point: the equations are singular at iteration {iterations} \

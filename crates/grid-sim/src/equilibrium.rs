@@ -8,7 +8,7 @@
 //! The Jacobian is exact (forward-mode AD, [`crate::dual`]). Started from it, a simulation
 //! in the ω₀ frame has no transient: the same phasors simply rotate at ω_isl − ω₀.
 
-use crate::dual::{newton, Dual, NewtonResult, Scalar};
+use crate::dual::{newton, newton_with, Dual, NewtonResult, Scalar};
 use crate::dynamics::Frames;
 use crate::layout::{droop, filter, gfl, gfm};
 use crate::model::{IbrModel, SeiRef, System, Topology};
@@ -143,8 +143,23 @@ fn groups(sys: &System, topo: &Topology) -> crate::Result<Groups> {
     })
 }
 
+/// Unknowns from which the steady-state Newton solves its steps with the sparse Jacobian
+/// ([`crate::sparsity`]) and a sparse LU instead of the dense ones (detailed model).
+pub const SPARSE_NEWTON_MIN: usize = 400;
+
 /// Solves ẋ = 0 for `topo` with SEI references `sei` (None: SEI inactive).
 pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> crate::Result<Equilibrium> {
+    solve_with(sys, topo, sei, SPARSE_NEWTON_MIN)
+}
+
+/// [`solve`] with the sparse Newton steps from `sparse_min` unknowns on (`usize::MAX`:
+/// always dense; the tests compare the two).
+pub fn solve_with(
+    sys: &System,
+    topo: &Topology,
+    sei: &[Option<SeiRef>],
+    sparse_min: usize,
+) -> crate::Result<Equilibrium> {
     let gr = groups(sys, topo)?;
     // A group with an angle-droop inverter runs at that inverter's ω₀ (its angle is held
     // against the common reference), so its frequency is known and no angle is fixed; in
@@ -216,12 +231,30 @@ pub fn solve(sys: &System, topo: &Topology, sei: &[Option<SeiRef>]) -> crate::Re
         .map(|&i| x[i])
         .chain(w0.iter().copied())
         .collect();
+    let pattern = (u0.len() >= sparse_min)
+        .then(|| crate::sparsity::pattern(sys, topo, &active, &unknown, free.len(), false))
+        .flatten();
     let NewtonResult {
         u,
         f,
         iterations,
         residual: res,
-    } = newton(u0, &eval, 60, "steady-state solve")?;
+    } = match &pattern {
+        None => newton(u0, &eval, 60, "steady-state solve")?,
+        Some(p) => {
+            let sparse_step = |u: &[f64], r: &[f64]| -> crate::Result<Vec<f64>> {
+                use faer::linalg::solvers::Solve;
+                let j = crate::sparsity::compressed(p, u, &eval, &|i| names[active[i]].clone())?;
+                let Ok(lu) = j.matrix.sp_lu() else {
+                    return Ok(vec![f64::NAN; u.len()]); // singular: reported by Newton
+                };
+                let rhs = faer::Mat::from_fn(u.len(), 1, |a, _| -r[a]);
+                let s = lu.solve(&rhs);
+                Ok((0..u.len()).map(|a| s[(a, 0)]).collect())
+            };
+            newton_with(u0, &eval, 60, "steady-state solve", &sparse_step)?
+        }
+    };
     let tol = 1e-6;
     if !(res <= tol) {
         let (k, v) =

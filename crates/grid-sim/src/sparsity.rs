@@ -21,7 +21,7 @@ use crate::scenario::Fidelity;
 use faer::sparse::{SparseColMat, Triplet};
 
 /// The state indices (of the whole state vector) each row reads.
-fn rows(sys: &System, topo: &Topology) -> Option<Vec<Vec<usize>>> {
+fn rows_of(sys: &System, topo: &Topology) -> Option<Vec<Vec<usize>>> {
     if sys.fidelity != Fidelity::Detailed {
         return None; // the droop model's network is one dense phasor solve
     }
@@ -118,43 +118,61 @@ pub fn colour(rows: &[Vec<usize>], ncols: usize) -> (Vec<usize>, usize) {
 /// A sparse Jacobian and how it was made.
 pub struct SparseJacobian {
     pub matrix: SparseColMat<usize, f64>,
-    /// Right-hand-side evaluations (colours), and the check's.
+    /// Right-hand-side evaluations (colours).
     pub colours: usize,
     pub nnz: usize,
 }
 
-/// The Jacobian of `f` (the right-hand side restricted to `active` states, as in
-/// [`crate::analysis`]) at `x`, sparse; `None` for the droop-only model.
-pub fn jacobian(
+/// The pattern of the right-hand side's rows `rows` (state indices) against the unknowns:
+/// column k < `cols.len()` is state `cols[k]`, and `dense` more columns (the islands'
+/// frequencies of the steady-state solve) reach every row. `diagonal`: row k also holds
+/// column k (the shifts need it). `None` for the droop-only model.
+pub fn pattern(
     sys: &System,
     topo: &Topology,
-    active: &[usize],
-    x: &[f64],
-    f: &dyn Fn(&[Dual]) -> Vec<Dual>,
-) -> crate::Result<Option<SparseJacobian>> {
-    let Some(full) = rows(sys, topo) else {
-        return Ok(None);
-    };
-    let n = active.len();
+    rows: &[usize],
+    cols: &[usize],
+    dense: usize,
+    diagonal: bool,
+) -> Option<Vec<Vec<usize>>> {
+    let full = rows_of(sys, topo)?;
     let mut pos = vec![usize::MAX; sys.nstates()];
-    for (k, &i) in active.iter().enumerate() {
+    for (k, &i) in cols.iter().enumerate() {
         pos[i] = k;
     }
-    let pattern: Vec<Vec<usize>> = active
-        .iter()
-        .map(|&i| {
-            let mut r: Vec<usize> = full[i]
-                .iter()
-                .map(|&c| pos[c])
-                .filter(|&c| c != usize::MAX)
-                .collect();
-            r.push(pos[i]); // the diagonal, for the shifts
-            r.sort_unstable();
-            r.dedup();
-            r
-        })
-        .collect();
-    let (col_colour, colours) = colour(&pattern, n);
+    let nc = cols.len();
+    Some(
+        rows.iter()
+            .enumerate()
+            .map(|(k, &i)| {
+                let mut r: Vec<usize> = full[i]
+                    .iter()
+                    .map(|&c| pos[c])
+                    .filter(|&c| c != usize::MAX)
+                    .chain(nc..nc + dense)
+                    .collect();
+                if diagonal {
+                    r.push(k);
+                }
+                r.sort_unstable();
+                r.dedup();
+                r
+            })
+            .collect(),
+    )
+}
+
+/// The Jacobian of `f` at `x` with the given row `pattern`, one evaluation per colour, then
+/// checked against the directional derivative along a fixed pseudo-random direction;
+/// `row_name` names a row in the error.
+pub fn compressed(
+    pattern: &[Vec<usize>],
+    x: &[f64],
+    f: &dyn Fn(&[Dual]) -> Vec<Dual>,
+    row_name: &dyn Fn(usize) -> String,
+) -> crate::Result<SparseJacobian> {
+    let n = x.len();
+    let (col_colour, colours) = colour(pattern, n);
     let mut trip = Vec::new();
     let mut xd: Vec<Dual> = x.iter().map(|&v| Dual { v, d: 0.0 }).collect();
     for c in 0..colours {
@@ -171,7 +189,7 @@ pub fn jacobian(
         }
     }
     let nnz = trip.len();
-    let matrix = SparseColMat::try_new_from_triplets(n, n, &trip)
+    let matrix = SparseColMat::try_new_from_triplets(pattern.len(), n, &trip)
         .map_err(|e| crate::Error::Computation(format!("sparse Jacobian: {e:?}")))?;
     // The check: J r against the directional derivative along r.
     let mut s: u64 = 0x2545_F491_4F6C_DD1D;
@@ -187,28 +205,45 @@ pub fn jacobian(
         xk.d = *rk;
     }
     let y = f(&xd);
-    let mut jr = vec![0.0; n];
-    let mut mag = vec![0.0; n];
+    let m = pattern.len();
+    let mut jr = vec![0.0; m];
+    let mut mag = vec![0.0; m];
     for (j, rj) in r.iter().enumerate() {
         for (i, v) in matrix.row_idx_of_col(j).zip(matrix.val_of_col(j)) {
             jr[i] += v * rj;
             mag[i] += (v * rj).abs();
         }
     }
-    for i in 0..n {
+    for i in 0..m {
         if (jr[i] - y[i].d).abs() > 1e-9 * (mag[i] + y[i].d.abs()) + 1e-300 {
             return Err(crate::Error::Computation(format!(
-                "sparse Jacobian: row {} (state {}) reads a state its declared pattern lacks (J r = {:e}, directional derivative {:e})",
-                i,
-                sys.state_names()[active[i]],
+                "sparse Jacobian: row {i} ({}) reads a state its declared pattern lacks (J r = {:e}, directional derivative {:e})",
+                row_name(i),
                 jr[i],
                 y[i].d
             )));
         }
     }
-    Ok(Some(SparseJacobian {
+    Ok(SparseJacobian {
         matrix,
         colours,
         nnz,
-    }))
+    })
+}
+
+/// The Jacobian of `f` (the right-hand side restricted to the `active` states, as in
+/// [`crate::analysis`]) at `x`, sparse, with its diagonal explicit; `None` for the
+/// droop-only model.
+pub fn jacobian(
+    sys: &System,
+    topo: &Topology,
+    active: &[usize],
+    x: &[f64],
+    f: &dyn Fn(&[Dual]) -> Vec<Dual>,
+) -> crate::Result<Option<SparseJacobian>> {
+    let Some(p) = pattern(sys, topo, active, active, 0, true) else {
+        return Ok(None);
+    };
+    let names = sys.state_names();
+    compressed(&p, x, f, &|i| names[active[i]].clone()).map(Some)
 }

@@ -114,3 +114,29 @@ fn droop_model_is_refused() {
     let e = analyse_sparse(&sys, 0.5, 5).unwrap_err();
     assert_eq!(e.exit(), sei_io::Exit::Usage, "{e}");
 }
+
+#[test]
+fn sparse_and_dense_newton_find_the_same_operating_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let sys = load(
+        &Spec {
+            sei: SeiChoice::All,
+            gfl_every: 5,
+            cpl_every: 7,
+            ..Spec::new(50, 2)
+        },
+        dir.path(),
+    );
+    for t in [0.0, 0.5] {
+        let topo = sys.topology_at(t);
+        let refs = grid_sim::analysis::sei_refs(&sys, t).unwrap();
+        let s = grid_sim::equilibrium::solve_with(&sys, &topo, &refs, 0).unwrap();
+        let d = grid_sim::equilibrium::solve_with(&sys, &topo, &refs, usize::MAX).unwrap();
+        for (a, b) in s.x.iter().zip(&d.x) {
+            assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{a} vs {b}");
+        }
+        for (a, b) in s.island_omega.iter().zip(&d.island_omega) {
+            assert!((a - b).abs() <= 1e-12 * b.abs(), "{a} vs {b}");
+        }
+    }
+}
