@@ -143,45 +143,11 @@ pub enum Cmd {
     /// Generate a synthetic networked microgrid (docs/scenario.md, "Generated networks"):
     /// DIR/scenario.json and the parameter files it names, seeded and deterministic.
     Generate {
+        #[command(flatten)]
+        spec: crate::generate::Spec,
         /// The directory to write (created; its files may not exist unless --force).
         #[arg(long)]
         out: PathBuf,
-        /// Number of inverters N (one per bus), at most 10 000.
-        #[arg(long)]
-        ibrs: usize,
-        /// Number of microgrids K; microgrid k is tied to k + 1 at --tie-at.
-        #[arg(long, default_value_t = 1)]
-        microgrids: usize,
-        /// Radial microgrids (random trees) or meshed (trees plus ⌈n/5⌉ chords).
-        #[arg(long, value_enum, default_value_t = crate::generate::Topology::Radial)]
-        topology: crate::generate::Topology,
-        /// Seed of the ChaCha8 generator.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Every n-th inverter is the weakly damped GFM (K_iv = 78); 0: none.
-        #[arg(long, default_value_t = 4)]
-        weak_every: usize,
-        /// Every n-th inverter is grid-following (never a microgrid's first); 0: none.
-        #[arg(long, default_value_t = 0)]
-        gfl_every: usize,
-        /// Every n-th bus has an R + L load; 0: none.
-        #[arg(long, default_value_t = 0)]
-        rl_every: usize,
-        /// Every n-th bus has a constant-power load; 0: none.
-        #[arg(long, default_value_t = 0)]
-        cpl_every: usize,
-        /// Which inverters get an SEI designed for --sigma.
-        #[arg(long, value_enum, default_value_t = crate::generate::SeiChoice::None)]
-        sei: crate::generate::SeiChoice,
-        /// Target OFP index of the SEI designs (S).
-        #[arg(long, default_value_t = 0.3)]
-        sigma: f64,
-        /// When the ties between microgrids close (s).
-        #[arg(long, default_value_t = 0.4)]
-        tie_at: f64,
-        /// Simulated time (s).
-        #[arg(long, default_value_t = 1.0)]
-        t_end: f64,
         /// Replace existing files of the same names in --out.
         #[arg(long)]
         force: bool,
@@ -1009,38 +975,11 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
         } => eig(o, &scenario, at, json, max_states, sparse.then_some(count)),
         Cmd::AngleDroopCheck { scenario, at, json } => angle_droop_check(o, &scenario, at, json),
         Cmd::Generate {
+            spec,
             out,
-            ibrs,
-            microgrids,
-            topology,
-            seed,
-            weak_every,
-            gfl_every,
-            rl_every,
-            cpl_every,
-            sei,
-            sigma,
-            tie_at,
-            t_end,
             force,
             json,
-        } => {
-            let spec = crate::generate::Spec {
-                ibrs,
-                microgrids,
-                topology,
-                seed,
-                weak_every,
-                gfl_every,
-                rl_every,
-                cpl_every,
-                sei,
-                sigma,
-                tie_at,
-                t_end,
-            };
-            generate(o, &spec, &out, force, json)
-        }
+        } => generate(o, &spec, &out, force, json),
     }
 }
 

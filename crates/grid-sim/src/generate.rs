@@ -41,6 +41,13 @@ pub const LINE_XR: (f64, f64) = (0.4, 1.8);
 pub const LOAD_R: (f64, f64) = (20.0, 25.0);
 /// Constant-power load range (W).
 pub const CPL_P: (f64, f64) = (1000.0, 3000.0);
+/// Defaults of `grid-sim generate`.
+pub const DEFAULT_SEED: u64 = 1;
+pub const DEFAULT_WEAK_EVERY: usize = 4;
+pub const DEFAULT_SIGMA: f64 = 0.3;
+pub const DEFAULT_TIE_AT: f64 = 0.4;
+pub const DEFAULT_T_END: f64 = 1.0;
+
 /// Most inverters a generated network may have (about 13 states each).
 pub const MAX_IBRS: usize = 10_000;
 
@@ -60,45 +67,64 @@ pub enum Topology {
     Meshed,
 }
 
-/// What to generate.
-#[derive(Clone, Debug)]
+/// What to generate: the options of `grid-sim generate` (its `--help` is these comments).
+#[derive(Clone, Debug, clap::Args)]
 pub struct Spec {
+    /// Number of inverters N (one per bus), at most 10 000.
+    #[arg(long)]
     pub ibrs: usize,
+    /// Number of microgrids K; microgrid k is tied to k + 1 at --tie-at.
+    #[arg(long, default_value_t = 1)]
     pub microgrids: usize,
+    /// Radial microgrids (random trees) or meshed (trees plus ⌈n/5⌉ chords).
+    #[arg(long, value_enum, default_value_t = Topology::Radial)]
     pub topology: Topology,
+    /// Seed of the ChaCha8 generator.
+    #[arg(long, default_value_t = DEFAULT_SEED)]
     pub seed: u64,
-    /// Every n-th GFM has K_iv = 78 (0: none).
+    /// Every n-th inverter is the weakly damped GFM (K_iv = 78); 0: none.
+    #[arg(long, default_value_t = DEFAULT_WEAK_EVERY)]
     pub weak_every: usize,
-    /// Every n-th inverter is grid-following (0: none).
+    /// Every n-th inverter is grid-following (never a microgrid's first); 0: none.
+    #[arg(long, default_value_t = 0)]
     pub gfl_every: usize,
-    /// Every n-th bus has an R + L load (0: none).
+    /// Every n-th bus has an R + L load; 0: none.
+    #[arg(long, default_value_t = 0)]
     pub rl_every: usize,
-    /// Every n-th bus has a constant-power load (0: none).
+    /// Every n-th bus has a constant-power load; 0: none.
+    #[arg(long, default_value_t = 0)]
     pub cpl_every: usize,
+    /// Which inverters get an SEI designed for --sigma.
+    #[arg(long, value_enum, default_value_t = SeiChoice::None)]
     pub sei: SeiChoice,
     /// Target OFP index of the SEI designs (S).
+    #[arg(long, default_value_t = DEFAULT_SIGMA)]
     pub sigma: f64,
-    /// When the ties close (s).
+    /// When the ties between microgrids close (s).
+    #[arg(long, default_value_t = DEFAULT_TIE_AT)]
     pub tie_at: f64,
+    /// Simulated time (s).
+    #[arg(long, default_value_t = DEFAULT_T_END)]
     pub t_end: f64,
 }
 
 impl Spec {
-    /// The defaults of `grid-sim generate` for `ibrs` inverters in `microgrids`.
+    /// The defaults of `grid-sim generate` (the `Default*` constants, which its command
+    /// line shares) for `ibrs` inverters in `microgrids`.
     pub fn new(ibrs: usize, microgrids: usize) -> Spec {
         Spec {
             ibrs,
             microgrids,
             topology: Topology::Radial,
-            seed: 1,
-            weak_every: 4,
+            seed: DEFAULT_SEED,
+            weak_every: DEFAULT_WEAK_EVERY,
             gfl_every: 0,
             rl_every: 0,
             cpl_every: 0,
             sei: SeiChoice::None,
-            sigma: 0.3,
-            tie_at: 0.4,
-            t_end: 1.0,
+            sigma: DEFAULT_SIGMA,
+            tie_at: DEFAULT_TIE_AT,
+            t_end: DEFAULT_T_END,
         }
     }
 

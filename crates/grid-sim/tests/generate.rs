@@ -2,17 +2,10 @@
 //! and the seed's claim on them: with an SEI at every inverter, every topology stage is
 //! stable; without, the same network is not.
 
-use grid_sim::generate::{scenario, SeiChoice, Spec, Topology, GFL_PARAMS, GFM_PARAMS};
-use std::path::Path;
+mod common;
 
-/// Writes the generated scenario with its parameter files and loads it.
-fn load(spec: &Spec, dir: &Path) -> grid_sim::model::System {
-    let sc = scenario(spec).unwrap();
-    std::fs::write(dir.join("scenario.json"), sei_io::text::json(&sc)).unwrap();
-    std::fs::write(dir.join("gfm.json"), GFM_PARAMS).unwrap();
-    std::fs::write(dir.join("gfl.json"), GFL_PARAMS).unwrap();
-    grid_sim::load(&dir.join("scenario.json")).unwrap()
-}
+use common::generated as load;
+use grid_sim::generate::{scenario, SeiChoice, Spec, Topology};
 
 #[test]
 fn same_seed_same_network_other_seed_other_network() {

@@ -2,15 +2,10 @@
 //! networks: the same rightmost eigenvalues, the same verdict.
 
 use grid_sim::analysis::{analyse, analyse_sparse};
-use grid_sim::generate::{scenario, SeiChoice, Spec, Topology, GFL_PARAMS, GFM_PARAMS};
+mod common;
 
-fn load(spec: &Spec, dir: &std::path::Path) -> grid_sim::model::System {
-    let sc = scenario(spec).unwrap();
-    std::fs::write(dir.join("scenario.json"), sei_io::text::json(&sc)).unwrap();
-    std::fs::write(dir.join("gfm.json"), GFM_PARAMS).unwrap();
-    std::fs::write(dir.join("gfl.json"), GFL_PARAMS).unwrap();
-    grid_sim::load(&dir.join("scenario.json")).unwrap()
-}
+use common::generated as load;
+use grid_sim::generate::{SeiChoice, Spec, Topology};
 
 /// The sparse path against the dense one: every eigenvalue it reports is a dense
 /// eigenvalue, and every dense eigenvalue inside a shift's disk (the region where the sparse

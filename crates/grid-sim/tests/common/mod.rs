@@ -30,3 +30,17 @@ pub fn cli<S: AsRef<std::ffi::OsStr>>(args: &[S]) -> std::process::Output {
         .output()
         .unwrap()
 }
+
+/// A generated network (`grid-sim generate`) written into `dir` with its parameter files,
+/// and loaded.
+pub fn generated(
+    spec: &grid_sim::generate::Spec,
+    dir: &std::path::Path,
+) -> grid_sim::model::System {
+    use grid_sim::generate::{scenario, GFL_PARAMS, GFM_PARAMS};
+    let sc = scenario(spec).unwrap();
+    std::fs::write(dir.join("scenario.json"), sei_io::text::json(&sc)).unwrap();
+    std::fs::write(dir.join("gfm.json"), GFM_PARAMS).unwrap();
+    std::fs::write(dir.join("gfl.json"), GFL_PARAMS).unwrap();
+    grid_sim::load(&dir.join("scenario.json")).unwrap()
+}
