@@ -300,10 +300,24 @@ fn verify(
     })
 }
 
-/// Lemma 2 at (γ, α, β, κ).
+/// Lemma 2 at (γ, α, β, κ): `sei-design check --json` (non-finite values refused as there).
 #[pyfunction]
 fn check(gamma: f64, alpha: f64, beta: f64, kappa: f64) -> PyResult<String> {
-    guarded(|| json(&sei_protocol::lemma2::check(gamma, alpha, beta, kappa)))
+    guarded(|| {
+        let mut o = String::new();
+        sei_design::cli::check(
+            sei_design::cli::CheckArgs {
+                gamma,
+                alpha,
+                beta,
+                kappa,
+                json: true,
+            },
+            &mut o,
+        )
+        .map_err(py_err)?;
+        Ok(o)
+    })
 }
 
 fn objective(name: &str) -> PyResult<sei_design::design_file::Objective> {

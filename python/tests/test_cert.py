@@ -83,6 +83,8 @@ def test_check_and_design_from_gamma():
     c = sei.check(4.4277, 0.00045, 1.67, 0.36)  # the seed's IBR1 SEI
     assert c.feasible and c.sigma == pytest.approx(0.5 * (1 / 1.67 + 0.00045 / 0.36))
     assert not sei.check(4.4277, 0.00045, 1.0, 0.36).feasible
+    with pytest.raises(sei.UsageError, match="gamma"):
+        sei.check(float("nan"), 0.00045, 1.67, 0.36)
     d = sei.design(4.4277, sigma=0.3)
     assert d.sigma == pytest.approx(0.3, rel=1e-12)
     assert sei.check(d.gamma, d.alpha, d.beta, d.kappa).feasible

@@ -74,9 +74,9 @@ def test_against_python_control_ab13dd():
 
 
 def test_ofp_index_of_passive_system():
-    # G(s) = 1/(s + 1) + 0.5: Re G(jw) >= 0.5, so it is input-passive; its OFP index
-    # (output-feedback) is the largest rho with Re G >= rho |G|^2: min over w of
-    # Re G/|G|^2 = 0.5/... at w = 0: G = 1.5, Re/|G|^2 = 1/1.5.
+    # G(s) = 1/(s + 1) + 0.5. Its OFP index is the largest rho with Re G >= rho |G|^2 on
+    # the axis: Re G/|G|^2 = (1.5 + 0.5 w^2)/(2.25 + 0.25 w^2), increasing in w, so its
+    # minimum is at w = 0: 1.5/2.25 = 2/3.
     r = sei.ofp_index([[-1.0]], [[1.0]], [[1.0]], [[0.5]])
     assert r["rho_lower"] <= r["rho_upper"]
     assert r["rho_lower"] == pytest.approx(2.0 / 3.0, rel=1e-6)

@@ -70,7 +70,7 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
         .ok_or_else(|| crate::Error::Usage("merge: give the shards' report files".into()))?;
     let n = reports.len();
     let mut seen_shard = vec![false; n];
-    let mut checks: Vec<Option<Check>> = vec![None; first.total];
+    let mut parts = Vec::with_capacity(n);
     for (i, r) in reports.iter().enumerate() {
         if r.manifest != first.manifest || r.total != first.total {
             return Err(bad(
@@ -106,6 +106,22 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
                 format!("partition: shard {} given twice", p.label()),
             ));
         }
+        parts.push(p);
+    }
+    // Complete and disjoint shards hold exactly `total` checks between them: checked before
+    // anything is sized by `total`, which a crafted report could make huge.
+    let held: usize = reports.iter().map(|r| r.checks.len()).sum();
+    if let Some(i) = reports.iter().position(|r| r.total != held) {
+        return Err(bad(
+            i,
+            format!(
+                "total: {} checks, but the {n} reports hold {held} between them (a shard is missing, repeated or from another run)",
+                reports[i].total
+            ),
+        ));
+    }
+    let mut checks: Vec<Option<Check>> = vec![None; first.total];
+    for (i, (r, p)) in reports.iter().zip(&parts).enumerate() {
         for c in &r.checks {
             if c.index >= first.total || !p.owns(c.index) {
                 return Err(bad(

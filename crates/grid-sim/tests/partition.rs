@@ -143,7 +143,17 @@ fn merge_refuses_missing_duplicate_and_foreign_shards() {
     assert!(e.to_string().contains("is not one of shard 2/3's"), "{e}");
     let mut other = c.clone();
     other.total += 1;
-    assert!(merge(&[a, b, other], &names).is_err());
+    assert!(merge(&[a.clone(), b.clone(), other], &names).is_err());
+    // A crafted total cannot make merge allocate it.
+    let huge: Vec<_> = [&a, &b, &c]
+        .iter()
+        .map(|r| Report {
+            total: usize::MAX,
+            ..(*r).clone()
+        })
+        .collect();
+    let e = merge(&huge, &names).unwrap_err();
+    assert!(e.to_string().contains("hold"), "{e}");
     // A report with an unknown member is not a report.
     assert!(parse_report(r#"{"manifest": "x", "passed": true, "total": 0, "partition": null, "checks": [], "files": [], "extra": 1}"#).is_err());
 }

@@ -7,6 +7,11 @@ mod common;
 use common::generated as load;
 use grid_sim::generate::{SeiChoice, Spec, Topology};
 
+/// The generated 20-inverter network with SEIs (its 298 states).
+fn spec_is_twenty_with_seis(sys: &grid_sim::model::System) -> bool {
+    sys.ibrs.len() == 20 && sys.ibrs.iter().all(|i| i.sei.is_some())
+}
+
 /// The sparse path against the dense one: every eigenvalue it reports is a dense
 /// eigenvalue, and every dense eigenvalue inside a shift's disk (the region where the sparse
 /// path claims completeness) is reported; the verdicts agree. Tolerance 5e-5 relative:
@@ -22,6 +27,10 @@ fn agree(spec: Spec, t: f64, count: usize) {
     let dense = analyse(&sys, t).unwrap();
     let (sparse, info) = analyse_sparse(&sys, t, count).unwrap();
     assert!(info.max_residual <= 1e-10, "{}", info.max_residual);
+    // The colouring's figure quoted in docs/scenario.md: 20 inverters, seed 1.
+    if spec_is_twenty_with_seis(&sys) {
+        assert_eq!(info.colours, 31);
+    }
     assert_eq!(sparse.stable, dense.stable);
     assert!(
         (sparse.max_real_eig - dense.max_real_eig).abs()
