@@ -428,7 +428,9 @@ fn design_certificate(
 #[pyfunction]
 fn network_index(text: &str, origin: &str) -> PyResult<String> {
     guarded(|| {
-        let at = |d: String| InputError::new_err(format!("{}: {d}", sei_io::text::safe(origin)));
+        let at = |d: sei_io::json::JsonError| {
+            InputError::new_err(format!("{}: {d}", sei_io::text::safe(origin)))
+        };
         let net = sei_design::network::parse(text).map_err(at)?;
         json(&sei_design::network::passivity_index(&net).map_err(at)?)
     })

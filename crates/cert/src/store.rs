@@ -19,7 +19,7 @@ pub fn read_public_key(path: &Path) -> Result<PublicKey, StoreError> {
         path: path.into(),
         detail,
     };
-    let text = sei_io::output::read_text(path, 64 << 10).map_err(err)?;
+    let text = sei_io::output::read_text(path, 64 << 10).map_err(|e| err(e.to_string()))?;
     PublicKey::from_file_text(&text).map_err(|e| err(e.to_string()))
 }
 

@@ -17,14 +17,32 @@ pub const DQ_INPUTS: [&str; 2] = ["i_od", "i_oq"];
 /// The default d-q port outputs.
 pub const DQ_OUTPUTS: [&str; 2] = ["v_od", "v_oq"];
 
+/// A command-line assignment `name=value` that does not parse.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum AssignmentError {
+    /// No `=`.
+    #[error("{0:?}: expected name=value")]
+    NoEquals(String),
+    /// Nothing before `=`.
+    #[error("{0:?}: the name is empty")]
+    EmptyName(String),
+    /// A value that is not a finite number.
+    #[error("{name}: {value:?} is not a finite number")]
+    NotANumber { name: String, value: String },
+    /// Nothing after `=`.
+    #[error("{0}: no value")]
+    NoValue(String),
+}
+
 /// An assignment `name=value` or `name=v1 v2 …` (commas or spaces; arrays row-major).
-pub fn parse_assignment(s: &str) -> std::result::Result<(String, Vec<f64>), String> {
+pub fn parse_assignment(s: &str) -> std::result::Result<(String, Vec<f64>), AssignmentError> {
+    let shown = |t: &str| sei_io::text::line(t).to_string();
     let (name, vals) = s
         .split_once('=')
-        .ok_or_else(|| format!("{:?}: expected name=value", sei_io::text::line(s)))?;
+        .ok_or_else(|| AssignmentError::NoEquals(shown(s)))?;
     let name = name.trim();
     if name.is_empty() {
-        return Err(format!("{:?}: the name is empty", sei_io::text::line(s)));
+        return Err(AssignmentError::EmptyName(shown(s)));
     }
     let values = vals
         .split(|c: char| c == ',' || c.is_whitespace())
@@ -33,13 +51,14 @@ pub fn parse_assignment(s: &str) -> std::result::Result<(String, Vec<f64>), Stri
             t.parse::<f64>()
                 .ok()
                 .filter(|x| x.is_finite())
-                .ok_or_else(|| {
-                    format!("{name}: {:?} is not a finite number", sei_io::text::line(t))
+                .ok_or_else(|| AssignmentError::NotANumber {
+                    name: name.to_string(),
+                    value: shown(t),
                 })
         })
         .collect::<std::result::Result<Vec<_>, _>>()?;
     if values.is_empty() {
-        return Err(format!("{name}: no value"));
+        return Err(AssignmentError::NoValue(name.to_string()));
     }
     Ok((name.to_string(), values))
 }

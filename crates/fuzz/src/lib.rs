@@ -326,7 +326,9 @@ fn secret_key(text: &str, _: &Path) -> Result<(), String> {
 }
 
 fn design(text: &str, _: &Path) -> Result<(), String> {
-    sei_design::design_file::DesignFile::parse(text).map(|_| ())
+    sei_design::design_file::DesignFile::parse(text)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 fn model(text: &str, _: &Path) -> Result<(), String> {
@@ -352,8 +354,10 @@ fn scenario(text: &str, base: &Path) -> Result<(), String> {
 }
 
 fn network(text: &str, _: &Path) -> Result<(), String> {
-    let n = sei_design::network::parse(text)?;
-    sei_design::network::passivity_index(&n).map(|_| ())
+    let n = sei_design::network::parse(text).map_err(|e| e.to_string())?;
+    sei_design::network::passivity_index(&n)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 fn manifest(text: &str, base: &Path) -> Result<(), String> {

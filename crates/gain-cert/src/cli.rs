@@ -434,7 +434,7 @@ fn model_of_fmu(fmu: &std::path::Path, a: &ModelArgs) -> Result<(serde_json::Val
     let set = a
         .set
         .iter()
-        .map(|s| parse_assignment(s).map_err(|e| usage("--set", e)))
+        .map(|s| parse_assignment(s).map_err(|e| usage("--set", e.to_string())))
         .collect::<Result<Vec<_>>>()?;
     let operating_point = a
         .operating_point
@@ -442,7 +442,7 @@ fn model_of_fmu(fmu: &std::path::Path, a: &ModelArgs) -> Result<(serde_json::Val
         .map(|s| match parse_assignment(s) {
             Ok((n, v)) if v.len() == 1 => Ok((n, v[0])),
             Ok((n, _)) => Err(usage("--operating-point", format!("{n}: one value"))),
-            Err(e) => Err(usage("--operating-point", e)),
+            Err(e) => Err(usage("--operating-point", e.to_string())),
         })
         .collect::<Result<Vec<_>>>()?;
     let req = PortRequest {
@@ -670,7 +670,7 @@ pub fn check_sei(a: CheckSeiArgs, o: &mut dyn std::fmt::Write) -> Result<()> {
     let text = io::read_text(&design)?;
     let d = sei_protocol::design_file::DesignFile::parse(&text).map_err(|detail| Error::Input {
         path: design.clone(),
-        detail,
+        detail: detail.to_string(),
     })?;
     let checks = crate::sei_check::check_sei(&model, &models, &design, &d)?;
     if json {

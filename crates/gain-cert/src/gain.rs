@@ -64,7 +64,7 @@ pub fn analyse(
         path: path.into(),
         detail: match index {
             Some(i) => format!("[{i}]: {d}"),
-            None => d,
+            None => d.to_string(),
         },
     })?;
     let ev = sei_numerics::eig::eigenvalues(m.sys.a()).map_err(at)?;
@@ -103,27 +103,38 @@ pub fn check_tol(rel_tol: f64) -> Result<()> {
     }
 }
 
+/// Why a computed norm cannot be reported as a certified number.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum Unreportable {
+    /// γ = 0: B or C is zero.
+    #[error(
+        "gamma is 0: the output does not respond to the input (B or C is zero); \
+         a certificate of gamma = 0 would claim an ideal voltage source"
+    )]
+    Zero,
+    /// γ or its lower bound is not finite.
+    #[error("gamma overflows ({0:e}): the model's entries are too large for double precision")]
+    Overflow(f64),
+    /// γ or its lower bound is subnormal.
+    #[error(
+        "gamma {0:e} is below the normal range of double precision (subnormal): \
+         the model's scale cannot be certified"
+    )]
+    Subnormal(f64),
+}
+
 /// Refuses a norm that cannot be reported as a certified number: γ must be a finite,
 /// normal, positive number and its bracket finite.
-pub fn reportable(h: &HinfNorm) -> std::result::Result<(), String> {
+pub fn reportable(h: &HinfNorm) -> std::result::Result<(), Unreportable> {
     let g = h.gamma_upper;
     if g == 0.0 {
-        return Err(
-            "gamma is 0: the output does not respond to the input (B or C is zero); \
-            a certificate of gamma = 0 would claim an ideal voltage source"
-                .into(),
-        );
+        return Err(Unreportable::Zero);
     }
     if !g.is_finite() || !h.gamma_lower.is_finite() {
-        return Err(format!(
-            "gamma overflows ({g:e}): the model's entries are too large for double precision"
-        ));
+        return Err(Unreportable::Overflow(g));
     }
     if !(g.is_normal() && g > 0.0 && h.gamma_lower.is_normal()) {
-        return Err(format!(
-            "gamma {g:e} is below the normal range of double precision (subnormal): \
-             the model's scale cannot be certified"
-        ));
+        return Err(Unreportable::Subnormal(g));
     }
     Ok(())
 }

@@ -9,7 +9,7 @@ use std::path::Path;
 pub fn read_text(path: &Path) -> Result<String> {
     sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES).map_err(|detail| Error::Read {
         path: path.into(),
-        detail,
+        detail: detail.to_string(),
     })
 }
 

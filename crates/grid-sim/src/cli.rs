@@ -746,9 +746,10 @@ fn merge(
         .iter()
         .zip(&names)
         .map(|(p, n)| {
-            sei_io::output::read_text(p, sei_io::output::MAX_INPUT_BYTES)
-                .and_then(|t| crate::partition::parse_report(&t))
-                .map_err(|e| crate::Error::Input(format!("{n}: {e}")))
+            let bad = |e: &dyn std::fmt::Display| crate::Error::Input(format!("{n}: {e}"));
+            let text = sei_io::output::read_text(p, sei_io::output::MAX_INPUT_BYTES)
+                .map_err(|e| bad(&e))?;
+            crate::partition::parse_report(&text).map_err(|e| bad(&e))
         })
         .collect::<crate::Result<Vec<_>>>()?;
     let r = crate::partition::merge(&parsed, &names)?;

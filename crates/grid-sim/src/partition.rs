@@ -56,8 +56,8 @@ impl Partition {
 }
 
 /// A shard report's text, parsed strictly (the format `validate --json` writes).
-pub fn parse_report(text: &str) -> Result<Report, String> {
-    sei_io::json::parse_object(text).map_err(|e| e.to_string())
+pub fn parse_report(text: &str) -> Result<Report, sei_io::json::JsonError> {
+    sei_io::json::parse_object(text)
 }
 
 /// The report of the whole manifest from the reports of its N shards: they must name the

@@ -501,9 +501,11 @@ fn design_checks(m: &Manifest, base: &Path, gammas: &Gammas, out: &mut Checks<'_
         let t0 = std::time::Instant::now();
         let name = d.file.display().to_string();
         let (passed, detail) = match (
-            sei_io::output::read_text(&at(&d.file), sei_io::output::MAX_INPUT_BYTES).and_then(
-                |t| sei_design::design_file::DesignFile::parse(&t).map_err(|e| e.to_string()),
-            ),
+            sei_io::output::read_text(&at(&d.file), sei_io::output::MAX_INPUT_BYTES)
+                .map_err(|e| e.to_string())
+                .and_then(|t| {
+                    sei_design::design_file::DesignFile::parse(&t).map_err(|e| e.to_string())
+                }),
             gamma_of(gammas, &d.certificate),
         ) {
             (Err(e), _) => (false, format!("unreadable design: {e}")),

@@ -672,24 +672,38 @@ pub fn clean_up_on_interrupt() {
     });
 }
 
+/// Why an input file could not be read as text.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file system refused (missing, no permission).
+    #[error("cannot read: {0}")]
+    Io(#[from] std::io::Error),
+    /// A directory, a device or a pipe.
+    #[error("cannot read: not a regular file (a directory, a device or a pipe)")]
+    NotAFile,
+    /// Larger than the limit.
+    #[error("is {len} bytes, above the limit of {limit} bytes for an input file")]
+    TooLarge { len: u64, limit: u64 },
+    /// Not UTF-8.
+    #[error("is not UTF-8 text (invalid byte at offset {offset})")]
+    NotUtf8 { offset: usize },
+}
+
 /// Reads a text file, refusing files above `limit` bytes and text that is not UTF-8.
-pub fn read_text(path: &Path, limit: u64) -> Result<String, String> {
-    let meta = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
+pub fn read_text(path: &Path, limit: u64) -> Result<String, ReadError> {
+    let meta = std::fs::metadata(path)?;
     if !meta.is_file() {
-        return Err("cannot read: not a regular file (a directory, a device or a pipe)".into());
+        return Err(ReadError::NotAFile);
     }
     if meta.len() > limit {
-        return Err(format!(
-            "is {} bytes, above the limit of {limit} bytes for an input file",
-            meta.len()
-        ));
+        return Err(ReadError::TooLarge {
+            len: meta.len(),
+            limit,
+        });
     }
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
-    String::from_utf8(bytes).map_err(|e| {
-        format!(
-            "is not UTF-8 text (invalid byte at offset {})",
-            e.utf8_error().valid_up_to()
-        )
+    let bytes = std::fs::read(path)?;
+    String::from_utf8(bytes).map_err(|e| ReadError::NotUtf8 {
+        offset: e.utf8_error().valid_up_to(),
     })
 }
 

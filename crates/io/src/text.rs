@@ -53,17 +53,29 @@ fn escape(s: &str, backslash: bool) -> Cow<'_, str> {
 /// argument (tool, argument number and its escaped form in the message): such an argument
 /// is never a meaningful value, and echoed in an error message it would reach the
 /// terminal raw.
-pub fn check_args(args: impl IntoIterator<Item = std::ffi::OsString>) -> Result<(), String> {
+pub fn check_args(
+    args: impl IntoIterator<Item = std::ffi::OsString>,
+) -> Result<(), UnsafeArgument> {
     for (i, a) in args.into_iter().enumerate().skip(1) {
         let a = a.to_string_lossy();
         if a.chars().any(is_unsafe) {
-            return Err(format!(
-                "argument {i} (\"{}\") holds a control or text-direction character",
-                safe(&a)
-            ));
+            return Err(UnsafeArgument {
+                index: i,
+                shown: safe(&a).into_owned(),
+            });
         }
     }
     Ok(())
+}
+
+/// A command-line argument holding a control or text-direction character.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("argument {index} (\"{shown}\") holds a control or text-direction character")]
+pub struct UnsafeArgument {
+    /// Position on the command line (1 is the first argument after the tool).
+    pub index: usize,
+    /// The argument, escaped by [`safe`].
+    pub shown: String,
 }
 
 /// Pretty JSON of `v` for a terminal: the characters [`safe`] escapes are written as JSON

@@ -2,6 +2,7 @@
 //! `gain-cert check-sei` read.
 
 use crate::lemma2::Check;
+use sei_io::json::JsonError;
 use serde::{Deserialize, Serialize};
 
 /// How α, β, κ were chosen.
@@ -118,15 +119,14 @@ impl DesignFile {
     }
 
     /// Parses a design file's text, checking the format tag and that α, β, κ are finite.
-    pub fn parse(text: &str) -> Result<Self, String> {
-        let v = sei_io::json::value(text).map_err(|e| e.to_string())?;
-        sei_io::json::require_objects(&v, "", &["constraints", "certificate"])
-            .map_err(|e| e.to_string())?;
-        let d: DesignFile = sei_io::json::parse(text).map_err(|e| e.to_string())?;
+    pub fn parse(text: &str) -> Result<Self, JsonError> {
+        let v = sei_io::json::value(text)?;
+        sei_io::json::require_objects(&v, "", &["constraints", "certificate"])?;
+        let d: DesignFile = sei_io::json::parse(text)?;
         if d.format != FORMAT {
-            return Err(format!(
-                "format: is \"{}\", expected \"{FORMAT}\"",
-                d.format
+            return Err(JsonError::field(
+                "format",
+                format!("is \"{}\", expected \"{FORMAT}\"", d.format),
             ));
         }
         d.check_finite()?;
@@ -135,7 +135,7 @@ impl DesignFile {
 
     /// Every number of the file is finite (and α, β, κ, σ, γ positive): what is written
     /// and what is read obey the same rule.
-    pub fn check_finite(&self) -> Result<(), String> {
+    pub fn check_finite(&self) -> Result<(), JsonError> {
         for (f, x) in [
             ("alpha", self.alpha),
             ("beta", self.beta),
@@ -145,14 +145,15 @@ impl DesignFile {
             ("gamma", self.gamma),
         ] {
             if !(x.is_finite() && (1e-100..=1e100).contains(&x)) {
-                return Err(format!(
-                    "{f}: {x:e} must be a positive number in [1e-100, 1e100]"
+                return Err(JsonError::field(
+                    f,
+                    format!("{x:e} must be a positive number in [1e-100, 1e100]"),
                 ));
             }
         }
         for (f, x) in [("effort", self.effort), ("margin", self.margin)] {
             if !x.is_finite() {
-                return Err(format!("{f}: {x} must be a finite number"));
+                return Err(JsonError::field(f, format!("{x} must be a finite number")));
             }
         }
         Ok(())

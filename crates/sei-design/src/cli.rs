@@ -492,16 +492,16 @@ pub fn network(a: NetworkArgs, o: &mut dyn std::fmt::Write) -> Result<i32> {
         sei_io::output::read_text(&path, sei_io::output::MAX_INPUT_BYTES).map_err(|detail| {
             Error::Input {
                 path: path.clone(),
-                detail,
+                detail: detail.to_string(),
             }
         })?;
     let net = network::parse(&text).map_err(|d| Error::Input {
         path: path.clone(),
-        detail: d,
+        detail: d.to_string(),
     })?;
     let idx = network::passivity_index(&net).map_err(|d| Error::Input {
         path: path.clone(),
-        detail: d,
+        detail: d.to_string(),
     })?;
     if json {
         let _ = o.write_str(&pretty(&idx));

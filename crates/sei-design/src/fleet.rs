@@ -85,7 +85,7 @@ pub fn read_fleet(path: &Path) -> Result<(Fleet, Vec<Request>)> {
         sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES).map_err(|detail| {
             Error::Input {
                 path: path.into(),
-                detail,
+                detail: detail.to_string(),
             }
         })?;
     let f: Fleet = sei_io::json::parse(&text).map_err(|e| Error::Input {

@@ -15,6 +15,7 @@
 //! `{"nodes": ["IBR1", "IBR2"], "branches": [{"name": "tie", "from": "IBR1", "to": "IBR2", "r": 0.23, "l": 3.18e-4}, ...]}`;
 //! `"ground"` is the neutral.
 
+use sei_io::json::JsonError;
 use serde::{Deserialize, Serialize};
 
 /// Name of the neutral node.
@@ -64,37 +65,51 @@ pub struct NetworkIndex {
 }
 
 /// Parses and validates a network; errors name the field.
-pub fn parse(text: &str) -> Result<Network, String> {
-    let n: Network = sei_io::json::parse(text).map_err(|e| e.to_string())?;
+pub fn parse(text: &str) -> Result<Network, JsonError> {
+    let n: Network = sei_io::json::parse(text)?;
     let mut seen = std::collections::BTreeSet::new();
     for (i, name) in n.nodes.iter().enumerate() {
         if name == GROUND {
-            return Err(format!(
-                "nodes[{i}]: \"{GROUND}\" is the neutral and is not listed as a node"
+            return Err(JsonError::field(
+                format!("nodes[{i}]"),
+                format!("\"{GROUND}\" is the neutral and is not listed as a node"),
             ));
         }
         if !seen.insert(name.as_str()) {
-            return Err(format!("nodes[{i}]: duplicate node \"{name}\""));
+            return Err(JsonError::field(
+                format!("nodes[{i}]"),
+                format!("duplicate node \"{name}\""),
+            ));
         }
     }
     for (i, b) in n.branches.iter().enumerate() {
         for (field, node) in [("from", &b.from), ("to", &b.to)] {
             if node != GROUND && !seen.contains(node.as_str()) {
-                return Err(format!(
-                    "branches[{i}].{field}: node \"{node}\" does not exist"
+                return Err(JsonError::field(
+                    format!("branches[{i}].{field}"),
+                    format!("node \"{node}\" does not exist"),
                 ));
             }
         }
         if b.from == b.to {
-            return Err(format!("branches[{i}]: from and to are the same node"));
+            return Err(JsonError::field(
+                format!("branches[{i}]"),
+                "from and to are the same node",
+            ));
         }
         if !(b.r.is_finite() && b.r > 0.0) {
-            return Err(format!("branches[{i}].r: must be a finite positive resistance (Theorem 1 needs R ≻ 0), got {}", b.r));
+            return Err(JsonError::field(
+                format!("branches[{i}].r"),
+                format!(
+                    "must be a finite positive resistance (Theorem 1 needs R ≻ 0), got {}",
+                    b.r
+                ),
+            ));
         }
         if !(b.l.is_finite() && b.l > 0.0) {
-            return Err(format!(
-                "branches[{i}].l: must be a finite positive inductance, got {}",
-                b.l
+            return Err(JsonError::field(
+                format!("branches[{i}].l"),
+                format!("must be a finite positive inductance, got {}", b.l),
             ));
         }
     }
@@ -102,7 +117,7 @@ pub fn parse(text: &str) -> Result<Network, String> {
 }
 
 /// Theorem 1's index.
-pub fn passivity_index(net: &Network) -> Result<NetworkIndex, String> {
+pub fn passivity_index(net: &Network) -> Result<NetworkIndex, JsonError> {
     let nn = net.nodes.len();
     let mb = net.branches.len();
     let idx = |name: &str| net.nodes.iter().position(|x| x == name);
@@ -119,20 +134,24 @@ pub fn passivity_index(net: &Network) -> Result<NetworkIndex, String> {
     let lambda_c_max = if nn == 0 || mb == 0 {
         0.0
     } else {
-        let s = c0
-            .singular_values()
-            .map_err(|_| "SVD of the incidence matrix did not converge".to_string())?;
+        let s = c0.singular_values().map_err(|_| {
+            JsonError::field("branches", "SVD of the incidence matrix did not converge")
+        })?;
         s.first().copied().unwrap_or(0.0).powi(2)
     };
     if !(lambda_c_max > 0.0) {
-        return Err("branches: CᵀC has no positive eigenvalue (no branch touches an IBR node), so Theorem 1 gives no index".into());
+        return Err(JsonError::field(
+            "branches",
+            "CᵀC has no positive eigenvalue (no branch touches an IBR node), \
+             so Theorem 1 gives no index",
+        ));
     }
     let (k, b) = net
         .branches
         .iter()
         .enumerate()
         .min_by(|x, y| x.1.r.total_cmp(&y.1.r))
-        .ok_or_else(|| "branches: empty".to_string())?;
+        .ok_or_else(|| JsonError::field("branches", "empty"))?;
     Ok(NetworkIndex {
         passivity_index: b.r / lambda_c_max,
         lambda_r_min: b.r,

@@ -3,16 +3,27 @@
 use crate::design::TradeoffRow;
 use plotters::prelude::*;
 
+/// The plotting backend refused to draw (its message).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct PlotError(String);
+
+impl PlotError {
+    fn new(e: impl std::fmt::Display) -> Self {
+        Self(e.to_string())
+    }
+}
+
 /// Renders the trade-off curve of both objectives; `chosen` marks a design (σ, effort).
 pub fn tradeoff_svg(
     rows: &[TradeoffRow],
     gamma: f64,
     chosen: Option<(f64, f64)>,
-) -> Result<String, String> {
+) -> Result<String, PlotError> {
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, (720, 440)).into_drawing_area();
-        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        root.fill(&WHITE).map_err(PlotError::new)?;
         let xs: Vec<f64> = rows.iter().map(|r| r.sigma).collect();
         let (xmin, xmax) = (
             xs.iter().cloned().fold(f64::INFINITY, f64::min),
@@ -32,19 +43,19 @@ pub fn tradeoff_svg(
             .x_label_area_size(40)
             .y_label_area_size(56)
             .build_cartesian_2d((xmin..xmax).log_scale(), 0.0..ymax)
-            .map_err(|e| e.to_string())?;
+            .map_err(PlotError::new)?;
         chart
             .configure_mesh()
             .x_desc("σ (S)")
             .y_desc("effort (dimensionless)")
             .draw()
-            .map_err(|e| e.to_string())?;
+            .map_err(PlotError::new)?;
         chart
             .draw_series(LineSeries::new(
                 rows.iter().map(|r| (r.sigma, r.min_effort.effort)),
                 BLUE.stroke_width(2),
             ))
-            .map_err(|e| e.to_string())?
+            .map_err(PlotError::new)?
             .label("min-effort")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLUE));
         chart
@@ -52,13 +63,13 @@ pub fn tradeoff_svg(
                 rows.iter().map(|r| (r.sigma, r.paper.effort)),
                 RED.stroke_width(2),
             ))
-            .map_err(|e| e.to_string())?
+            .map_err(PlotError::new)?
             .label("paper rule")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RED));
         if let Some((s, e)) = chosen {
             chart
                 .draw_series(std::iter::once(Circle::new((s, e), 5, BLACK.filled())))
-                .map_err(|e| e.to_string())?
+                .map_err(PlotError::new)?
                 .label("this design")
                 .legend(|(x, y)| Circle::new((x + 9, y), 4, BLACK.filled()));
         }
@@ -67,8 +78,8 @@ pub fn tradeoff_svg(
             .border_style(BLACK)
             .background_style(WHITE)
             .draw()
-            .map_err(|e| e.to_string())?;
-        root.present().map_err(|e| e.to_string())?;
+            .map_err(PlotError::new)?;
+        root.present().map_err(PlotError::new)?;
     }
     Ok(out)
 }
