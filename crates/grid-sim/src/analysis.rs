@@ -120,6 +120,85 @@ pub fn analyse(sys: &System, t: f64) -> crate::Result<Analysis> {
     Ok(a)
 }
 
+/// The stability verdict of one topology without its modes: what a sweep needs.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Verdict {
+    /// Largest real part over the eigenvalues but the angle references.
+    pub max_real_eig: f64,
+    /// Damping ratio −Re λ/|λ| of that eigenvalue.
+    pub damping: f64,
+    /// Angle-reference eigenvalues excluded (one per island whose frequency is free).
+    pub angle_references: usize,
+}
+
+/// [`analyse`]'s verdict from the eigenvalues alone (no eigenvectors, no participation
+/// factors), with the Jacobian compressed by colouring where the model allows
+/// ([`crate::sparsity`]): about 3× cheaper, for sweeps. Without eigenvectors an angle
+/// reference is told by its modulus: of the eigenvalues with |λ| < 10⁻⁷·max|λ|, the
+/// smallest, at most one per frequency group (island or disconnected inverter), are
+/// excluded. `analysis::tests` and `tests/sweep.rs` check it equals [`analyse`].
+pub fn verdict(sys: &System, t: f64) -> crate::Result<Verdict> {
+    verdict_with(sys, t, &sei_refs(sys, t)?)
+}
+
+/// [`verdict`] with the SEI references in force at `t` given ([`sei_refs`]): a sweep
+/// solves them once for all stages.
+pub fn verdict_with(sys: &System, t: f64, refs: &[Option<SeiRef>]) -> crate::Result<Verdict> {
+    let l = linearise_with(sys, t, refs.to_vec())?;
+    let n = l.active.len();
+    let f = rhs_active(sys, &l);
+    let no_convergence =
+        || crate::Error::Computation("eigenvalues of the Jacobian did not converge".to_string());
+    let lam: Vec<c64> = match crate::sparsity::jacobian(sys, &l.topo, &l.active, &l.xa, &f)? {
+        // Block diagonal by islands (and disconnected inverters): the eigenvalues of
+        // each block, cubic in the block's size, not the whole system's.
+        Some(j) => {
+            let mut lam = Vec::with_capacity(n);
+            let d = j.matrix.to_dense();
+            for block in crate::sparsity::components(&j.matrix) {
+                let b = Mat::from_fn(block.len(), block.len(), |r, c| d[(block[r], block[c])]);
+                lam.extend(b.eigenvalues().map_err(|_| no_convergence())?);
+            }
+            lam
+        }
+        None => {
+            let j = jacobian(n, &l.xa, &f);
+            Mat::from_fn(n, n, |r, c| j[r][c])
+                .eigenvalues()
+                .map_err(|_| no_convergence())?
+        }
+    };
+    let scale = lam.iter().map(|z| z.norm()).fold(0.0, f64::max).max(1.0);
+    let groups = l.eq.islands.len() + l.topo.connected.iter().filter(|c| !**c).count();
+    let mut by_modulus: Vec<usize> = (0..lam.len()).collect();
+    by_modulus.sort_by(|&a, &b| lam[a].norm().total_cmp(&lam[b].norm()));
+    let excluded: Vec<usize> = by_modulus
+        .into_iter()
+        .take(groups)
+        .take_while(|&k| lam[k].norm() < 1e-7 * scale)
+        .collect();
+    let worst = (0..lam.len())
+        .filter(|k| !excluded.contains(k))
+        .max_by(|&a, &b| lam[a].re.total_cmp(&lam[b].re));
+    let (max_real_eig, damping) = match worst {
+        Some(k) if lam[k].re.is_finite() && lam[k].im.is_finite() => {
+            let z = lam[k];
+            (z.re, if z.norm() > 0.0 { -z.re / z.norm() } else { 0.0 })
+        }
+        Some(_) => {
+            return Err(crate::Error::Computation(format!(
+                "the eigenvalues at t = {t} s are not finite: the linearisation overflows (extreme parameters)"
+            )))
+        }
+        None => (f64::NEG_INFINITY, 1.0),
+    };
+    Ok(Verdict {
+        max_real_eig,
+        damping,
+        angle_references: excluded.len(),
+    })
+}
+
 /// How the eigenvalues were computed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Method {
@@ -158,8 +237,11 @@ struct Linearised {
 }
 
 fn linearise(sys: &System, t: f64) -> crate::Result<Linearised> {
+    linearise_with(sys, t, sei_refs(sys, t)?)
+}
+
+fn linearise_with(sys: &System, t: f64, refs: Vec<Option<SeiRef>>) -> crate::Result<Linearised> {
     let topo = sys.topology_at(t);
-    let refs = sei_refs(sys, t)?;
     let eq = solve(sys, &topo, &refs)?;
     let active = sys.active_states(&topo);
     let xa: Vec<f64> = active.iter().map(|&i| eq.x[i]).collect();

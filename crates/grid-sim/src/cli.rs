@@ -124,7 +124,8 @@ pub enum Cmd {
         partition: Option<String>,
     },
     /// Join the JSON reports of `validate --partition K/N` (every shard exactly once) into
-    /// the report of the whole manifest; exit 1 if a check failed.
+    /// the report of the whole manifest, exit 1 if a check failed; or the sweep.json files
+    /// of `sweep --partition K/N` into the whole sweep's.
     Merge {
         /// The shards' report.json files.
         #[arg(required = true)]
@@ -154,6 +155,45 @@ pub enum Cmd {
         /// Print what was written as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Draw M members of a base scenario's family of topologies and switching sequences
+    /// (docs/sweep.md) and give every stage of each an eigenvalue verdict, with the base's
+    /// SEIs and without any: the stable fractions, the worst member, DIR/sweep.json,
+    /// DIR/members.csv, DIR/histogram.svg and .png, and the worst members as scenario files.
+    Sweep {
+        /// The base scenario (docs/scenario.md).
+        scenario: PathBuf,
+        /// Members of the sweep, at most 1 000 000.
+        #[arg(long, default_value_t = crate::sweep::DEFAULT_MEMBERS)]
+        members: usize,
+        /// Seed of the draws (member i is the i-th stream of it).
+        #[arg(long, default_value_t = crate::sweep::DEFAULT_SEED)]
+        seed: u64,
+        /// Evaluate shard K of N of the members (K/N, cargo-nextest's count convention;
+        /// join the shards' sweep.json with `grid-sim merge`).
+        #[arg(long, value_name = "K/N")]
+        partition: Option<String>,
+        /// Write member I's scenario file and the files it names into --out instead of
+        /// sweeping (rerun it with `grid-sim run` or `grid-sim eig`).
+        #[arg(long, value_name = "I")]
+        member: Option<usize>,
+        /// Write the sweep's files to this directory (new, or with --force a previous
+        /// sweep's).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace a previous sweep's directory at --out.
+        #[arg(long)]
+        force: bool,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Exit 1 unless every member with SEIs (or, if the base has none, every member) is
+        /// stable at every stage.
+        #[arg(long)]
+        require_stable: bool,
+        /// Most states of the base system (exit 6 above it).
+        #[arg(long, default_value_t = crate::budget::DEFAULT_MAX_STATES)]
+        max_states: usize,
     },
     /// Our reconstruction of the distributed condition the seed's intrusive method tunes
     /// its angle droops to (docs/angle-droop.md): per angle-droop IBR, m_delta against
@@ -726,6 +766,35 @@ fn validate(
     publish_report(o, r, staged, json)
 }
 
+/// `grid-sim merge` of `sweep --partition` reports: the whole sweep's sweep.json,
+/// members.csv and histogram (the worst members are rewritten by `sweep --member`).
+fn merge_sweeps(
+    o: &mut dyn Write,
+    reports: &[PathBuf],
+    texts: &[String],
+    names: &[String],
+    out: Option<&Path>,
+    force: bool,
+    json: bool,
+) -> crate::Result<Exit> {
+    let staged = out
+        .map(|d| {
+            let inputs: Vec<&Path> = reports.iter().map(PathBuf::as_path).collect();
+            StagedDir::new(d, force, "sweep.json", &sweep_owned, &inputs)
+                .map_err(crate::Error::Output)
+        })
+        .transpose()?;
+    let parsed = texts
+        .iter()
+        .zip(names)
+        .map(|(t, n)| {
+            crate::sweep::parse_report(t).map_err(|e| crate::Error::Input(format!("{n}: {e}")))
+        })
+        .collect::<crate::Result<Vec<_>>>()?;
+    let r = crate::sweep::merge(&parsed, names)?;
+    publish_sweep(o, r, None, staged, json, false)
+}
+
 /// `grid-sim merge`: the shards' reports joined; exit 1 if a check failed.
 fn merge(
     o: &mut dyn Write,
@@ -742,14 +811,26 @@ fn merge(
         })
         .transpose()?;
     let names: Vec<String> = reports.iter().map(|p| safe_path(p)).collect();
-    let parsed = reports
+    let texts = reports
         .iter()
         .zip(&names)
         .map(|(p, n)| {
-            let bad = |e: &dyn std::fmt::Display| crate::Error::Input(format!("{n}: {e}"));
-            let text = sei_io::output::read_text(p, sei_io::output::MAX_INPUT_BYTES)
-                .map_err(|e| bad(&e))?;
-            crate::partition::parse_report(&text).map_err(|e| bad(&e))
+            sei_io::output::read_text(p, sei_io::output::MAX_INPUT_BYTES)
+                .map_err(|e| crate::Error::Input(format!("{n}: {e}")))
+        })
+        .collect::<crate::Result<Vec<_>>>()?;
+    let is_sweep = |t: &str| {
+        sei_io::json::value(t)
+            .is_ok_and(|v| v.get("format").and_then(|f| f.as_str()) == Some(crate::sweep::FORMAT))
+    };
+    if texts.iter().any(|t| is_sweep(t)) {
+        return merge_sweeps(o, reports, &texts, &names, out, force, json);
+    }
+    let parsed = texts
+        .iter()
+        .zip(&names)
+        .map(|(t, n)| {
+            crate::partition::parse_report(t).map_err(|e| crate::Error::Input(format!("{n}: {e}")))
         })
         .collect::<crate::Result<Vec<_>>>()?;
     let r = crate::partition::merge(&parsed, &names)?;
@@ -981,7 +1062,259 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             force,
             json,
         } => generate(o, &spec, &out, force, json),
+        Cmd::Sweep {
+            scenario,
+            members,
+            seed,
+            partition,
+            member,
+            out,
+            force,
+            json,
+            require_stable,
+            max_states,
+        } => {
+            let part = partition
+                .as_deref()
+                .map(crate::partition::Partition::parse)
+                .transpose()?;
+            let run = SweepRun {
+                members,
+                seed,
+                part,
+                out: out.as_deref(),
+                force,
+                json,
+                require_stable,
+                max_states,
+            };
+            match member {
+                Some(i) => sweep_member(o, &scenario, &run, i),
+                None => sweep(o, &scenario, &run),
+            }
+        }
     }
+}
+
+/// What `grid-sim sweep` was asked.
+struct SweepRun<'a> {
+    members: usize,
+    seed: u64,
+    part: Option<crate::partition::Partition>,
+    out: Option<&'a Path>,
+    force: bool,
+    json: bool,
+    require_stable: bool,
+    max_states: usize,
+}
+
+/// The family of a sweep's base scenario, its size checked.
+fn sweep_family(scenario: &Path, max_states: usize) -> crate::Result<crate::sweep::Family> {
+    let family = crate::sweep::Family::load(scenario)?;
+    crate::budget::Budget {
+        max_states,
+        ..Default::default()
+    }
+    .check_states(family.states)
+    .map_err(crate::Error::Limit)?;
+    Ok(family)
+}
+
+/// `grid-sim sweep --member I --out DIR`: member I's scenario and its files.
+fn sweep_member(o: &mut dyn Write, scenario: &Path, a: &SweepRun, i: usize) -> crate::Result<Exit> {
+    let out = a
+        .out
+        .ok_or_else(|| crate::Error::Usage("--member: give --out DIR to write it to".into()))?;
+    if i >= a.members {
+        return Err(crate::Error::Usage(format!(
+            "--member: {i} is not below --members {}",
+            a.members
+        )));
+    }
+    let family = sweep_family(scenario, a.max_states)?;
+    let files = family.member_files(a.seed, i)?;
+    let made = !out.exists();
+    std::fs::create_dir_all(out).map_err(|source| {
+        crate::Error::Output(sei_io::output::OutputError::Io {
+            path: out.to_path_buf(),
+            source,
+        })
+    })?;
+    let plan = files
+        .iter()
+        .fold(Plan::new(a.force).input(scenario), |p, (n, _)| {
+            p.output(&out.join(n), Kind::Public)
+        });
+    let bodies: Vec<&[u8]> = files.iter().map(|(_, b)| b.as_slice()).collect();
+    if let Err(e) = plan.check().and_then(|()| plan.publish(&bodies)) {
+        if made {
+            let _ = std::fs::remove_dir(out);
+        }
+        return Err(crate::Error::Output(e));
+    }
+    let main = out.join(&files[0].0);
+    if a.json {
+        let v = serde_json::json!({
+            "scenario": main.display().to_string(),
+            "files": files.iter().map(|f| f.0.clone()).collect::<Vec<_>>(),
+        });
+        sei_io::say!(o, "{}", sei_io::text::json(&v));
+    } else {
+        sei_io::say!(
+            o,
+            "{}: member {i} of {} (seed {})",
+            safe_path(&main),
+            safe_path(scenario),
+            a.seed
+        );
+    }
+    Ok(Exit::Success)
+}
+
+/// `grid-sim sweep`: exit 0, or 1 with --require-stable when a member is not stable.
+fn sweep(o: &mut dyn Write, scenario: &Path, a: &SweepRun) -> crate::Result<Exit> {
+    let staged = a
+        .out
+        .map(|d| {
+            StagedDir::new(d, a.force, "sweep.json", &sweep_owned, &[scenario])
+                .map_err(crate::Error::Output)
+        })
+        .transpose()?;
+    let family = sweep_family(scenario, a.max_states)?;
+    let todo = crate::sweep::owned(a.members, a.part).len();
+    let pb = {
+        use std::io::IsTerminal;
+        std::io::stderr().is_terminal().then(|| {
+            let pb = indicatif::ProgressBar::new(todo as u64);
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} members  {elapsed} (about {eta} left)",
+            ) {
+                pb.set_style(style);
+            }
+            pb
+        })
+    };
+    let tick = || {
+        if let Some(p) = &pb {
+            p.inc(1);
+        }
+    };
+    let r = crate::sweep::run(
+        &family,
+        &scenario.display().to_string(),
+        a.seed,
+        a.members,
+        a.part,
+        &tick,
+    );
+    if let Some(p) = &pb {
+        p.finish_and_clear();
+    }
+    let r = r?;
+    publish_sweep(o, r, Some(&family), staged, a.json, a.require_stable)
+}
+
+/// The files a sweep directory may hold.
+fn sweep_owned(n: &str) -> bool {
+    matches!(n, "members.csv" | "histogram.svg" | "histogram.png")
+        || (n.starts_with("member-") || n.starts_with("input-")) && n.ends_with(".json")
+}
+
+/// Writes a sweep's directory (when staged) and prints its summary.
+fn publish_sweep(
+    o: &mut dyn Write,
+    mut r: crate::sweep::Report,
+    family: Option<&crate::sweep::Family>,
+    staged: Option<StagedDir>,
+    json: bool,
+    require_stable: bool,
+) -> crate::Result<Exit> {
+    let mut worst: Vec<usize> = [r.summary.with_seis.as_ref(), Some(&r.summary.without_seis)]
+        .into_iter()
+        .flatten()
+        .filter_map(|t| t.worst_member)
+        .collect();
+    worst.dedup();
+    if let Some(st) = staged {
+        let svg = crate::sweep::histogram_svg(&r)?;
+        let mut files: Vec<(String, Vec<u8>)> = vec![
+            ("members.csv".into(), crate::sweep::csv(&r).into_bytes()),
+            ("histogram.png".into(), crate::plots::png(&svg)?),
+            ("histogram.svg".into(), svg.into_bytes()),
+        ];
+        if let Some(f) = family {
+            for &i in &worst {
+                for (name, bytes) in f.member_files(r.seed, i)? {
+                    if !files.iter().any(|(n, _)| *n == name) {
+                        files.push((name, bytes));
+                    }
+                }
+            }
+        }
+        r.files = std::iter::once("sweep.json".to_string())
+            .chain(files.iter().map(|f| f.0.clone()))
+            .collect();
+        files.push((
+            "sweep.json".into(),
+            (sei_io::text::json(&r) + "\n").into_bytes(),
+        ));
+        for (name, bytes) in &files {
+            crate::run::write_file(st.path(), name, bytes)?;
+        }
+        st.publish().map_err(crate::Error::Output)?;
+    }
+    if json {
+        sei_io::say!(o, "{}", sei_io::text::json(&r));
+    } else {
+        sei_io::say!(
+            o,
+            "{}: {} members (seed {}{}), {} states",
+            safe(&r.base),
+            r.results.len(),
+            r.seed,
+            r.partition.as_ref().map_or(String::new(), |p| format!(
+                ", shard {p} of {} members",
+                r.members
+            )),
+            r.states
+        );
+        for (label, t) in [
+            ("with SEIs", r.summary.with_seis.as_ref()),
+            ("without SEIs", Some(&r.summary.without_seis)),
+        ] {
+            let Some(t) = t else { continue };
+            sei_io::say!(
+                o,
+                "  {label:<13} {} stable ({:.2} %), {} unstable, {} failed; worst max Re λ {}{}",
+                t.stable,
+                100.0 * t.stable_fraction,
+                t.unstable,
+                t.failed,
+                t.worst_max_real_eig
+                    .map_or("-".into(), |m| format!("{m:+.4}/s")),
+                t.worst_member
+                    .map_or(String::new(), |i| format!(" (member {i})")),
+            );
+        }
+        for i in &worst {
+            sei_io::say!(
+                o,
+                "  member {i} as a scenario file: grid-sim sweep {} --seed {} --member {i} --out member-{i}",
+                safe(&r.base),
+                r.seed
+            );
+        }
+    }
+    let judged = r
+        .summary
+        .with_seis
+        .as_ref()
+        .unwrap_or(&r.summary.without_seis);
+    Ok(if require_stable && judged.stable < judged.evaluated {
+        Exit::Rejected
+    } else {
+        Exit::Success
+    })
 }
 
 /// `grid-sim angle-droop-check`: exit 0 when the condition holds at every angle-droop IBR,

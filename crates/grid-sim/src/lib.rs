@@ -47,6 +47,7 @@ pub mod scenario;
 pub mod sim;
 pub mod sparsity;
 pub mod step_response;
+pub mod sweep;
 pub mod validate;
 
 pub use error::{Error, Result};

@@ -247,3 +247,37 @@ pub fn jacobian(
     let names = sys.state_names();
     compressed(&p, x, f, &|i| names[active[i]].clone()).map(Some)
 }
+
+/// The connected components of a square matrix's graph (i ~ j when a_ij or a_ji is
+/// stored), each as sorted indices, in order of their smallest index: a permutation that
+/// makes the matrix block diagonal, so its eigenvalues are those of the blocks.
+pub fn components(a: &SparseColMat<usize, f64>) -> Vec<Vec<usize>> {
+    let n = a.ncols();
+    let mut parent: Vec<usize> = (0..n).collect();
+    fn root(p: &mut [usize], mut i: usize) -> usize {
+        while p[i] != i {
+            p[i] = p[p[i]];
+            i = p[i];
+        }
+        i
+    }
+    for j in 0..n {
+        for i in a.row_idx_of_col(j) {
+            let (ri, rj) = (root(&mut parent, i), root(&mut parent, j));
+            if ri != rj {
+                parent[ri.max(rj)] = ri.min(rj);
+            }
+        }
+    }
+    let mut index_of_root = vec![usize::MAX; n];
+    let mut out: Vec<Vec<usize>> = Vec::new();
+    for i in 0..n {
+        let r = root(&mut parent, i);
+        if index_of_root[r] == usize::MAX {
+            index_of_root[r] = out.len();
+            out.push(Vec::new());
+        }
+        out[index_of_root[r]].push(i);
+    }
+    out
+}
