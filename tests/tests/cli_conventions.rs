@@ -29,6 +29,9 @@ const TOOLS: &[(&str, &[&str])] = &[
             "validate",
             "eig",
             "generate",
+            "merge",
+            "sweep",
+            "angle-droop-check",
         ],
     ),
 ];

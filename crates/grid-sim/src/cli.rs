@@ -191,6 +191,10 @@ pub enum Cmd {
         /// stable at every stage.
         #[arg(long)]
         require_stable: bool,
+        /// Simulate the worst member (with SEIs when the base has them) in the d-q model
+        /// and check that no current envelope grows; fails like --require-stable.
+        #[arg(long)]
+        simulate_worst: bool,
         /// Most states of the base system (exit 6 above it).
         #[arg(long, default_value_t = crate::budget::DEFAULT_MAX_STATES)]
         max_states: usize,
@@ -1072,6 +1076,7 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             force,
             json,
             require_stable,
+            simulate_worst,
             max_states,
         } => {
             let part = partition
@@ -1086,6 +1091,7 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
                 force,
                 json,
                 require_stable,
+                simulate_worst,
                 max_states,
             };
             match member {
@@ -1105,6 +1111,7 @@ struct SweepRun<'a> {
     force: bool,
     json: bool,
     require_stable: bool,
+    simulate_worst: bool,
     max_states: usize,
 }
 
@@ -1210,7 +1217,18 @@ fn sweep(o: &mut dyn Write, scenario: &Path, a: &SweepRun) -> crate::Result<Exit
     if let Some(p) = &pb {
         p.finish_and_clear();
     }
-    let r = r?;
+    let mut r = r?;
+    if a.simulate_worst {
+        let with = r.summary.with_seis.is_some();
+        let judged = r
+            .summary
+            .with_seis
+            .as_ref()
+            .unwrap_or(&r.summary.without_seis);
+        if let Some(i) = judged.worst_member {
+            r.time_domain = Some(family.simulate(a.seed, i, with)?);
+        }
+    }
     publish_sweep(o, r, Some(&family), staged, a.json, a.require_stable)
 }
 
@@ -1294,6 +1312,23 @@ fn publish_sweep(
                     .map_or("-".into(), |m| format!("{m:+.4}/s")),
                 t.worst_member
                     .map_or(String::new(), |i| format!(" (member {i})")),
+            );
+        }
+        if let Some(td) = &r.time_domain {
+            sei_io::say!(
+                o,
+                "  member {} simulated ({} SEIs, d-q): {}; largest envelope growth {}",
+                td.member,
+                if td.with_seis { "with" } else { "without" },
+                if td.stable {
+                    "no envelope grows"
+                } else {
+                    "GROWS or stopped"
+                },
+                td.max_growth_rate
+                    .map_or("not fitted (stages too short)".into(), |g| format!(
+                        "{g:+.3}/s"
+                    ))
             );
         }
         for i in &worst {

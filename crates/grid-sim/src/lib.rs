@@ -21,6 +21,13 @@
 //! | [`paper`] | the seed's embedded case studies |
 //! | [`error`] | the errors, by kind, and the exit code of each kind |
 //! | [`validate`] | `grid-sim validate`: certificates, gain probes, designs, scenarios → reports |
+//! | [`partition`] | `--partition K/N` shards and `merge` of their reports |
+//! | [`generate`] | `grid-sim generate`: synthetic networked microgrids, seeded |
+//! | [`sweep`] | `grid-sim sweep`: a base scenario's family of topologies, a verdict per stage |
+//! | [`sparsity`] | the Jacobian's pattern from the block structure, colouring, compression |
+//! | [`intrusive`] | the angle-droop condition of the seed's intrusive comparison |
+//! | [`step_response`] | overshoot, undershoot and settling times as `stepinfo` defines them |
+//! | [`probe_fmu`] | the gain probe of an inverter FMU |
 
 pub mod analysis;
 pub mod budget;

@@ -516,8 +516,59 @@ pub struct Report {
     pub states: usize,
     pub summary: Summary,
     pub results: Vec<Member>,
+    /// The time-domain check of the worst member (`--simulate-worst`).
+    pub time_domain: Option<TimeDomain>,
     /// The files written beside the report (the output policy's list).
     pub files: Vec<String>,
+}
+
+/// Envelope growth above which a simulated stage counts as growing (1/s): `validate`'s
+/// default `max_growth_rate`.
+pub const MAX_GROWTH_RATE: f64 = 0.05;
+
+/// A member simulated in the d-q model over the base's `t_end`: its current envelopes per
+/// stage (`docs/scenario.md`, "Time-domain simulation").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeDomain {
+    pub member: usize,
+    pub with_seis: bool,
+    /// Largest envelope growth rate over the stages and inverters (1/s); `None` when no
+    /// stage is long enough to fit one.
+    pub max_growth_rate: Option<f64>,
+    /// No envelope grows faster than [`MAX_GROWTH_RATE`] and the run completed.
+    pub stable: bool,
+    /// Why the run stopped early, if it did.
+    pub failure: Option<String>,
+}
+
+impl Family {
+    /// Simulates member `index` (with the base's SEIs or without any) in the d-q model.
+    pub fn simulate(&self, seed: u64, index: usize, with_seis: bool) -> crate::Result<TimeDomain> {
+        let mut v = self.member(seed, index)?;
+        if !with_seis {
+            strip_seis(&mut v);
+        }
+        let sys = self.system(&v)?;
+        let opts = crate::sim::SimOptions::for_system(&sys);
+        crate::budget::Budget::default()
+            .check(&crate::budget::estimate(&sys, opts.output_step, None))
+            .map_err(crate::Error::Limit)?;
+        let tr = crate::sim::simulate(&sys, &opts, &mut crate::sim::quiet)?;
+        let summary = crate::output::summary(&sys, &tr)?;
+        let max_growth_rate = summary
+            .stages
+            .iter()
+            .flat_map(|st| st.envelopes.iter().filter_map(|e| e.growth_rate))
+            .reduce(f64::max);
+        Ok(TimeDomain {
+            member: index,
+            with_seis,
+            max_growth_rate,
+            stable: tr.failure.is_none() && max_growth_rate.is_none_or(|g| g <= MAX_GROWTH_RATE),
+            failure: tr.failure,
+        })
+    }
 }
 
 /// The members a sweep (or its shard) evaluates.
@@ -582,6 +633,7 @@ pub fn run(
         states: family.states,
         summary: Summary::of(&results),
         results,
+        time_domain: None,
         files: Vec::new(),
     })
 }
@@ -671,6 +723,7 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
         partition: None,
         summary: Summary::of(&results),
         results,
+        time_domain: None,
         ..first.clone()
     })
 }

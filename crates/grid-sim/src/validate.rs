@@ -558,37 +558,14 @@ fn scenario_checks(m: &Manifest, base: &Path, checked_designs: &[PathBuf], out: 
     }
 }
 
-/// `f` of every item on every core (at most one thread per item), in the items' order;
-/// `None` where `f` panicked.
+/// `f` of every item on every core (rayon), in the items' order; `None` where `f`
+/// panicked (that item alone).
 fn parallel_map<T: Sync, R: Send>(items: &[T], f: &(dyn Fn(&T) -> R + Sync)) -> Vec<Option<R>> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .clamp(1, items.len().max(1));
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let mut out: Vec<Option<R>> = (0..items.len()).map(|_| None).collect();
-    std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..threads)
-            .map(|_| {
-                scope.spawn(|| {
-                    let mut mine = Vec::new();
-                    loop {
-                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                        let Some(item) = items.get(k) else { break };
-                        mine.push((k, f(item)));
-                    }
-                    mine
-                })
-            })
-            .collect();
-        for h in handles {
-            if let Ok(mine) = h.join() {
-                for (k, r) in mine {
-                    out[k] = Some(r);
-                }
-            }
-        }
-    });
-    out
+    use rayon::prelude::*;
+    items
+        .par_iter()
+        .map(|item| std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(item))).ok())
+        .collect()
 }
 
 /// One scenario check.

@@ -319,3 +319,35 @@ fn cli_shards_merge_to_the_unsharded_sweep() {
         std::fs::read(dir.path().join("whole/members.csv")).unwrap()
     );
 }
+
+/// The figures docs/sweep.md quotes for the first 200 members of the ten-IBR family (seed
+/// 1), pinned: the worst member and its largest real part (to 1e-9 relative: the
+/// computation is deterministic, and 1e-9 leaves room for another platform's roundoff in
+/// the eigenvalue iteration), and the worst member with SEIs simulated (its envelope fit to
+/// 1e-6 relative: the BDF's tolerances are 1e-6).
+#[test]
+fn the_ten_ibr_family_figures_of_the_docs() {
+    let f = Family::load(&common::scenario("ten-ibr-sei5")).unwrap();
+    let r = run(&f, "ten-ibr-sei5", 1, 200, None, &none).unwrap();
+    let w = r.summary.with_seis.as_ref().unwrap();
+    let wo = &r.summary.without_seis;
+    assert_eq!((w.stable, w.unstable, w.failed), (200, 0, 0));
+    assert_eq!((wo.stable, wo.unstable, wo.failed), (0, 200, 0));
+    let close = |a: f64, b: f64, tol: f64| (a - b).abs() < tol * b.abs();
+    assert_eq!(w.worst_member, Some(30));
+    assert!(
+        close(w.worst_max_real_eig.unwrap(), -1.9112932659579813, 1e-9),
+        "{w:?}"
+    );
+    assert_eq!(wo.worst_member, Some(6));
+    assert!(
+        close(wo.worst_max_real_eig.unwrap(), 10.134620864080407, 1e-9),
+        "{wo:?}"
+    );
+    let td = f.simulate(1, 30, true).unwrap();
+    assert!(td.stable && td.failure.is_none());
+    assert!(
+        close(td.max_growth_rate.unwrap(), -1.7771181883496292, 1e-6),
+        "{td:?}"
+    );
+}
