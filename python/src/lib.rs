@@ -569,6 +569,7 @@ impl Scenario {
             rtol: rtol.unwrap_or(d.rtol),
             atol: atol.unwrap_or(d.atol),
             output_step: output_step.unwrap_or(d.output_step),
+            ..d
         };
         let mut pending = None;
         let r = detached(py, || {

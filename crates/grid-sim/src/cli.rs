@@ -247,6 +247,25 @@ pub enum Mode {
     Emt,
 }
 
+/// The d-q BDF's linear algebra.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Jacobian {
+    /// Sparse from [`crate::sim::SPARSE_BDF_MIN`] states.
+    Auto,
+    Dense,
+    Sparse,
+}
+
+impl Jacobian {
+    fn sparse_min(self) -> usize {
+        match self {
+            Jacobian::Auto => crate::sim::SPARSE_BDF_MIN,
+            Jacobian::Dense => usize::MAX,
+            Jacobian::Sparse => 0,
+        }
+    }
+}
+
 /// The EMT converter model.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ConverterArg {
@@ -271,6 +290,10 @@ pub struct RunArgs {
     pub output_step: Option<f64>,
     #[command(flatten)]
     pub emt: EmtArgs,
+    /// d-q mode: the BDF's Jacobian and LU, `dense`, `sparse` (faer's sparse LU on the
+    /// declared pattern) or `auto` (sparse from 400 states, docs/performance.md).
+    #[arg(long, value_enum, default_value_t = Jacobian::Auto)]
+    pub jacobian: Jacobian,
     #[command(flatten)]
     pub limits: LimitArgs,
     /// Print the summary as JSON.
@@ -514,6 +537,7 @@ fn run_scenario(
         rtol: rtol.unwrap_or(d.rtol),
         atol: atol.unwrap_or(d.atol),
         output_step: run.output_step.unwrap_or(d.output_step),
+        sparse_min: run.jacobian.sparse_min(),
     };
     let path = staged.path().to_path_buf();
     simulate_into(o, &sys, &opts, run, staged, &mut |tick| {
@@ -528,6 +552,7 @@ fn reproduce(o: &mut dyn Write, name: &str, run: &RunArgs) -> crate::Result<Exit
     let d = crate::sim::SimOptions::for_system(&sys);
     let opts = crate::sim::SimOptions {
         output_step: run.output_step.unwrap_or(d.output_step),
+        sparse_min: run.jacobian.sparse_min(),
         ..d
     };
     let path = staged.path().to_path_buf();

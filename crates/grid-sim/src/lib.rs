@@ -52,6 +52,7 @@ pub mod probe_fmu;
 pub mod run;
 pub mod scenario;
 pub mod sim;
+pub mod sparse_ode;
 pub mod sparsity;
 pub mod step_response;
 pub mod sweep;

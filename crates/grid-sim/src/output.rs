@@ -419,6 +419,23 @@ fn envelope(sys: &System, table: &Table, k: usize, ta: f64, tb: f64) -> Envelope
     }
 }
 
+/// States from which a run's stage verdicts come from the sparse eigenanalysis (the 20
+/// eigenvalues nearest each of [`crate::analysis::SPARSE_SHIFTS`]) instead of the dense
+/// one: the crossover of `docs/performance.md` ("Sparse eigenanalysis"), near 150
+/// inverters.
+pub const SPARSE_EIG_MIN: usize = 2000;
+
+/// The analysis of the topology at `t`: dense below [`SPARSE_EIG_MIN`] active states,
+/// sparse from there (detailed model).
+fn stage_analysis(sys: &System, t: f64) -> crate::Result<crate::analysis::Analysis> {
+    let active = sys.active_states(&sys.topology_at(t)).len();
+    if active >= SPARSE_EIG_MIN && sys.fidelity == crate::scenario::Fidelity::Detailed {
+        Ok(crate::analysis::analyse_sparse(sys, t, 20)?.0)
+    } else {
+        analyse(sys, t)
+    }
+}
+
 /// Stage verdicts (eigenvalues) and envelope trends (time series) of a trace's [`table`].
 pub fn summary(sys: &System, trace: &Trace) -> crate::Result<Summary> {
     summary_of(sys, &table(sys, trace)?, trace.steps, trace.failure.clone())
@@ -441,7 +458,7 @@ pub fn summary_of(
         if tb <= ta {
             continue;
         }
-        let a = analyse(sys, ta)?;
+        let a = stage_analysis(sys, ta)?;
         stages.push(Stage {
             t_start: ta,
             t_end: tb,

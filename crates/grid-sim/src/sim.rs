@@ -35,7 +35,14 @@ pub struct SimOptions {
     pub atol: f64,
     /// Output sampling step (s).
     pub output_step: f64,
+    /// States from which the BDF runs on the sparse Jacobian with faer's sparse LU
+    /// ([`crate::sparse_ode`]) instead of the dense Jacobian and LU (detailed model).
+    pub sparse_min: usize,
 }
+
+/// The default of [`SimOptions::sparse_min`]: the crossover measured in
+/// `docs/performance.md` ("Sparse BDF").
+pub const SPARSE_BDF_MIN: usize = 400;
 
 impl Default for SimOptions {
     fn default() -> Self {
@@ -43,6 +50,7 @@ impl Default for SimOptions {
             rtol: 1e-6,
             atol: 1e-6,
             output_step: 1e-4,
+            sparse_min: SPARSE_BDF_MIN,
         }
     }
 }
@@ -55,6 +63,7 @@ impl SimOptions {
             rtol: sys.rtol.unwrap_or(d.rtol),
             atol: sys.atol.unwrap_or(d.atol),
             output_step: sys.output_step.unwrap_or(d.output_step),
+            sparse_min: d.sparse_min,
         }
     }
 }
@@ -119,6 +128,7 @@ pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> cra
     out_times.extend((0..=nout).map(|k| (k as f64 * opts.output_step).min(sys.t_end)));
     let mut next = 0;
     let mut trace = Trace::default();
+    let all: Vec<usize> = (0..n).collect();
     let wf: Frames<f64> = Frames::uniform(sys, sys.omega_0);
     let wfd: Frames<Dual> = Frames::uniform(sys, sys.omega_0);
     let bounds = boundaries(sys);
@@ -140,101 +150,150 @@ pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> cra
             x[i] = 0.0;
         }
         let x_start = x.clone();
-        let problem = OdeBuilder::<M>::new()
-            .t0(ta)
-            .rtol(opts.rtol)
-            .atol([opts.atol])
-            .rhs_implicit(
-                |xs: &[f64], _p: &[f64], t: f64, y: &mut [f64]| {
-                    let d = sys.rhs(&topo, &wf, &noisy(&refs, t), xs);
-                    y.copy_from_slice(&d);
-                },
-                // The noise only shifts the SEI references, which enter the right-hand side
-                // additively: the Jacobian does not depend on it.
-                |xs: &[f64], _p: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
-                    let xd: Vec<Dual> = xs
-                        .iter()
-                        .zip(v)
-                        .map(|(&a, &b)| Dual { v: a, d: b })
-                        .collect();
-                    let d = sys.rhs(&topo, &wfd, &refs, &xd);
-                    for (yi, di) in y.iter_mut().zip(d) {
-                        *yi = di.d;
-                    }
-                },
-            )
-            .init(
-                move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&x_start),
-                n,
-            )
-            .build()
-            .map_err(|e| crate::Error::Computation(format!("simulation setup at t = {ta}: {e}")))?;
-        let mut solver = problem
-            .bdf::<LS>()
-            .map_err(|e| crate::Error::Computation(format!("BDF setup at t = {ta}: {e}")))?;
-        solver
-            .set_stop_time(tb)
-            .map_err(|e| crate::Error::Computation(format!("stop time {tb}: {e}")))?;
-        // diffsol's default cap is 5000 steps per solver; noisy runs need more. Ours is a
-        // generous bound on the whole run instead.
-        solver.config_mut().maximum_number_timesteps = MAX_STEPS;
-        let mut window_start = (trace.steps, ta);
-        let mut sample = solver.state().y.clone();
-        loop {
-            let r = solver.step();
-            let t_now = solver.state().t;
-            // Sample every output time the step has passed.
-            while next < out_times.len() && out_times[next] <= t_now && out_times[next] >= ta {
-                match solver.interpolate_inplace(out_times[next], &mut sample) {
-                    Ok(()) => {
-                        let v: Vec<f64> = (0..n).map(|i| sample.get_index(i)).collect();
-                        if v.iter().any(|z| !z.is_finite()) {
-                            trace.failure =
-                                Some(format!("non-finite state at t = {}", out_times[next]));
-                            return Ok(trace);
-                        }
-                        trace.t.push(out_times[next]);
-                        trace.x.push(v);
-                    }
-                    Err(e) => {
-                        trace.failure =
-                            Some(format!("interpolation at t = {}: {e}", out_times[next]));
-                        return Ok(trace);
-                    }
-                }
-                next += 1;
+        let f = |xs: &[f64], t: f64, y: &mut [f64]| {
+            let d = sys.rhs(&topo, &wf, &noisy(&refs, t), xs);
+            y.copy_from_slice(&d);
+        };
+        // The noise only shifts the SEI references, which enter the right-hand side
+        // additively: the Jacobian does not depend on it.
+        let jv = |xs: &[f64], _t: f64, v: &[f64], y: &mut [f64]| {
+            let xd: Vec<Dual> = xs
+                .iter()
+                .zip(v)
+                .map(|(&a, &b)| Dual { v: a, d: b })
+                .collect();
+            let d = sys.rhs(&topo, &wfd, &refs, &xd);
+            for (yi, di) in y.iter_mut().zip(d) {
+                *yi = di.d;
             }
-            match r {
-                Ok(OdeSolverStopReason::TstopReached) => break,
-                Ok(_) => {
-                    trace.steps += 1;
-                    if progress(t_now).is_break() {
-                        trace.failure = Some(interrupted_at(t_now));
-                        return Ok(trace);
-                    }
-                    if trace.steps - window_start.0 >= COLLAPSE_WINDOW {
-                        let mean = (t_now - window_start.1) / (trace.steps - window_start.0) as f64;
-                        if mean < MIN_MEAN_STEP {
-                            trace.failure = Some(format!(
-                                "step size collapsed at t = {t_now:.6} s (mean step {mean:.2e} s over the last {COLLAPSE_WINDOW} steps)"
-                            ));
-                            return Ok(trace);
-                        }
-                        window_start = (trace.steps, t_now);
-                    }
-                }
-                Err(e) => {
-                    trace.failure = Some(format!("integration failed at t = {t_now:.6} s: {e}"));
-                    return Ok(trace);
-                }
+        };
+        let setup = |what: &str, e: diffsol::DiffsolError| {
+            crate::Error::Computation(format!("{what} at t = {ta}: {e}"))
+        };
+        let pattern = (n >= opts.sparse_min)
+            .then(|| crate::sparsity::pattern(sys, &topo, &all, &all, 0, true))
+            .flatten();
+        let end = match pattern {
+            Some(pattern) => {
+                let eqn = crate::sparse_ode::SegmentEqn::new(f, jv, x_start, &pattern)?;
+                let problem = OdeBuilder::<crate::sparse_ode::SparseMat>::new()
+                    .t0(ta)
+                    .rtol(opts.rtol)
+                    .atol([opts.atol])
+                    .build_from_eqn(eqn)
+                    .map_err(|e| setup("simulation setup", e))?;
+                let mut solver = problem
+                    .bdf::<diffsol::FaerSparseLU<f64>>()
+                    .map_err(|e| setup("BDF setup", e))?;
+                solver.config_mut().maximum_number_timesteps = MAX_STEPS;
+                drive(&mut solver, ta, tb, &out_times, &mut next, &mut trace, progress)?
             }
-        }
-        let y = &solver.state().y;
-        x = (0..n).map(|i| y.get_index(i)).collect();
+            None => {
+                let problem = OdeBuilder::<M>::new()
+                    .t0(ta)
+                    .rtol(opts.rtol)
+                    .atol([opts.atol])
+                    .rhs_implicit(
+                        |xs: &[f64], _p: &[f64], t: f64, y: &mut [f64]| f(xs, t, y),
+                        |xs: &[f64], _p: &[f64], t: f64, v: &[f64], y: &mut [f64]| {
+                            jv(xs, t, v, y)
+                        },
+                    )
+                    .init(
+                        move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&x_start),
+                        n,
+                    )
+                    .build()
+                    .map_err(|e| setup("simulation setup", e))?;
+                let mut solver = problem.bdf::<LS>().map_err(|e| setup("BDF setup", e))?;
+                // diffsol's default cap is 5000 steps per solver; noisy runs need more. Ours
+                // is a generous bound on the whole run instead.
+                solver.config_mut().maximum_number_timesteps = MAX_STEPS;
+                drive(&mut solver, ta, tb, &out_times, &mut next, &mut trace, progress)?
+            }
+        };
+        let Some(y) = end else {
+            return Ok(trace);
+        };
+        x = y;
         if x.iter().any(|z| !z.is_finite()) {
             trace.failure = Some(format!("non-finite state at t = {tb}"));
             return Ok(trace);
         }
     }
     Ok(trace)
+}
+
+/// Steps one segment's solver to `tb`, sampling every output time it passes into `trace`;
+/// the state at `tb`, or `None` when the run stopped there (`trace.failure` says why).
+fn drive<'a, Eqn, S>(
+    solver: &mut S,
+    ta: f64,
+    tb: f64,
+    out_times: &[f64],
+    next: &mut usize,
+    trace: &mut Trace,
+    progress: &mut Progress,
+) -> crate::Result<Option<Vec<f64>>>
+where
+    Eqn: diffsol::OdeEquations<T = f64> + 'a,
+    S: OdeSolverMethod<'a, Eqn>,
+{
+    solver
+        .set_stop_time(tb)
+        .map_err(|e| crate::Error::Computation(format!("stop time {tb}: {e}")))?;
+    let n = solver.state().y.len();
+    let mut window_start = (trace.steps, ta);
+    let mut sample = solver.state().y.clone();
+    loop {
+        let r = solver.step();
+        let t_now = solver.state().t;
+        // Sample every output time the step has passed.
+        while *next < out_times.len() && out_times[*next] <= t_now && out_times[*next] >= ta {
+            match solver.interpolate_inplace(out_times[*next], &mut sample) {
+                Ok(()) => {
+                    let v: Vec<f64> = (0..n).map(|i| sample.get_index(i)).collect();
+                    if v.iter().any(|z| !z.is_finite()) {
+                        trace.failure =
+                            Some(format!("non-finite state at t = {}", out_times[*next]));
+                        return Ok(None);
+                    }
+                    trace.t.push(out_times[*next]);
+                    trace.x.push(v);
+                }
+                Err(e) => {
+                    trace.failure =
+                        Some(format!("interpolation at t = {}: {e}", out_times[*next]));
+                    return Ok(None);
+                }
+            }
+            *next += 1;
+        }
+        match r {
+            Ok(OdeSolverStopReason::TstopReached) => break,
+            Ok(_) => {
+                trace.steps += 1;
+                if progress(t_now).is_break() {
+                    trace.failure = Some(interrupted_at(t_now));
+                    return Ok(None);
+                }
+                if trace.steps - window_start.0 >= COLLAPSE_WINDOW {
+                    let mean = (t_now - window_start.1) / (trace.steps - window_start.0) as f64;
+                    if mean < MIN_MEAN_STEP {
+                        trace.failure = Some(format!(
+                            "step size collapsed at t = {t_now:.6} s (mean step {mean:.2e} s over the last {COLLAPSE_WINDOW} steps)"
+                        ));
+                        return Ok(None);
+                    }
+                    window_start = (trace.steps, t_now);
+                }
+            }
+            Err(e) => {
+                trace.failure = Some(format!("integration failed at t = {t_now:.6} s: {e}"));
+                return Ok(None);
+            }
+        }
+    }
+    let y = &solver.state().y;
+    Ok(Some((0..n).map(|i| y.get_index(i)).collect()))
 }

@@ -144,3 +144,56 @@ fn sparse_and_dense_newton_find_the_same_operating_point() {
         }
     }
 }
+
+/// The d-q run with the sparse BDF (faer's sparse LU, the declared pattern) against the
+/// dense BDF on the same generated network: every sampled state within 1e-6 of its range
+/// over the run. The two share the integrator and the Jacobian's values; they differ in
+/// the LU's roundoff only, so their steps coincide and the trajectories agree far below
+/// the integration tolerance (1e-6): measured 5e-11 (20 inverters) and 4e-9 (50, a growing
+/// mode amplifies the roundoff).
+fn same_trajectories(spec: Spec, t_end: f64) {
+    let dir = tempfile::tempdir().unwrap();
+    let mut sys = load(&spec, dir.path());
+    sys.t_end = t_end;
+    let base = grid_sim::sim::SimOptions::for_system(&sys);
+    let run = |sparse_min: usize| {
+        let o = grid_sim::sim::SimOptions {
+            output_step: 1e-3,
+            sparse_min,
+            ..base
+        };
+        grid_sim::sim::simulate(&sys, &o, &mut grid_sim::sim::quiet).unwrap()
+    };
+    let (dense, sparse) = (run(usize::MAX), run(0));
+    assert!(dense.failure.is_none() && sparse.failure.is_none());
+    assert_eq!(dense.t, sparse.t);
+    let n = sys.nstates();
+    let mut worst = 0.0f64;
+    for i in 0..n {
+        let (lo, hi) = dense
+            .x
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x[i]), b.max(x[i])));
+        let range = (hi - lo).max(1e-3 * hi.abs().max(lo.abs())).max(1e-9);
+        for (a, b) in dense.x.iter().zip(&sparse.x) {
+            worst = worst.max((a[i] - b[i]).abs() / range);
+        }
+    }
+    assert!(worst < 1e-6, "largest difference {worst:e} of a state's range");
+}
+
+#[test]
+fn sparse_bdf_runs_the_dense_trajectories_twenty() {
+    same_trajectories(
+        Spec {
+            sei: SeiChoice::All,
+            ..Spec::new(20, 2)
+        },
+        0.6,
+    );
+}
+
+#[test]
+fn sparse_bdf_runs_the_dense_trajectories_fifty_unstable() {
+    same_trajectories(Spec::new(50, 2), 0.5);
+}
