@@ -58,6 +58,7 @@ __all__ = [
     "Eigen",
     "RunResult",
     "Scenario",
+    "Segment",
     "linfnorm",
     "ibr_model",
     "ofp_index",
@@ -396,6 +397,28 @@ class RunResult:
         return pd.DataFrame(self.columns).set_index("t")
 
 
+class Segment:
+    """ẋ = f(x) of one d-q segment (its topology and SEI references, the ω₀ frame, no
+    sensor noise): exactly what ``grid-sim run`` integrates there."""
+
+    def __init__(self, inner: "_sei.Segment"):
+        self._inner = inner
+
+    def rhs(self, x: Sequence[float]) -> _np.ndarray:
+        """ẋ at state ``x``."""
+        xs = _np.ascontiguousarray(x, dtype="<f8")
+        return _np.frombuffer(self._inner.rhs(xs.tobytes()), dtype="<f8").copy()
+
+    def jac_sparsity(self) -> Tuple[_np.ndarray, _np.ndarray]:
+        """The Jacobian's nonzeros (rows, columns), as the sparse BDF declares them."""
+        r, c = self._inner.jac_sparsity()
+        return _np.asarray(r, dtype=_np.intp), _np.asarray(c, dtype=_np.intp)
+
+    def zeroed_states(self) -> _np.ndarray:
+        """States set to zero when the segment starts (opened lines, disconnected IBRs)."""
+        return _np.asarray(self._inner.zeroed_states(), dtype=_np.intp)
+
+
 class Scenario:
     """A networked-microgrid scenario (``specs/formats/scenario.md``), assembled."""
 
@@ -419,6 +442,26 @@ class Scenario:
     @property
     def state_names(self) -> List[str]:
         return list(self._inner.state_names())
+
+    def segments(self) -> List[float]:
+        """The d-q run's segment boundaries: 0, every event and SEI arming time, ``t_end``."""
+        return list(self._inner.segments())
+
+    def initial_state(self) -> _np.ndarray:
+        """The state a d-q run starts from (the t = 0 equilibrium), in ``state_names`` order."""
+        return _np.frombuffer(self._inner.initial_state(), dtype="<f8").copy()
+
+    def segment(self, t: float) -> "Segment":
+        """The right-hand side of the d-q segment that starts at ``t`` (for a peer integrator)."""
+        return Segment(_sei.Segment(self._inner, float(t)))
+
+    def states(
+        self, *, output_step: float = 1e-3, rtol: float = 1e-6, atol: float = 1e-6
+    ) -> Tuple[_np.ndarray, _np.ndarray]:
+        """The d-q run's raw states: sample times (k,) and states (k, n), as ``run`` integrates."""
+        t, x = self._inner.states(float(output_step), float(rtol), float(atol))
+        t = _np.frombuffer(t, dtype="<f8").copy()
+        return t, _np.frombuffer(x, dtype="<f8").reshape(len(t), -1).copy()
 
     def eig(self, t: float = 0.0, *, max_states: int = 20_000) -> Eigen:
         """Eigenvalues and participation factors of the topology in force at ``t``."""

@@ -456,6 +456,69 @@ fn interruptible(pending: &mut Option<PyErr>) -> impl FnMut(f64) -> std::ops::Co
 }
 
 /// A networked-microgrid scenario, assembled (`grid-sim`'s model).
+/// The right-hand side of one d-q segment (`grid_sim::sim::Segment`): what `run`
+/// integrates, for a peer integrator.
+#[pyclass(frozen, module = "sei._sei")]
+struct Segment {
+    scenario: Py<Scenario>,
+    segment: grid_sim::sim::Segment,
+}
+
+#[pymethods]
+impl Segment {
+    /// The segment of `scenario` that starts at `t`.
+    #[new]
+    fn new(py: Python<'_>, scenario: Py<Scenario>, t: f64) -> PyResult<Segment> {
+        let segment = {
+            let sys = &scenario.get().sys;
+            if !(t.is_finite() && t >= 0.0 && t <= sys.t_end) {
+                return Err(UsageError::new_err(format!(
+                    "t: {t} is outside [0, t_end = {}]",
+                    sys.t_end
+                )));
+            }
+            detached(py, || grid_sim::sim::Segment::at(sys, t).map_err(py_err))?
+        };
+        Ok(Segment { scenario, segment })
+    }
+
+    /// ẋ = f(x), float64 bytes in and out.
+    fn rhs(&self, x: &[u8]) -> PyResult<Vec<u8>> {
+        if x.len() % 8 != 0 {
+            return Err(UsageError::new_err("x: float64 bytes"));
+        }
+        let xs: Vec<f64> = x
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+            .collect();
+        let d = self
+            .segment
+            .eval(&self.scenario.get().sys, &xs)
+            .map_err(py_err)?;
+        Ok(d.iter().flat_map(|v| v.to_le_bytes()).collect())
+    }
+
+    /// The Jacobian's nonzeros (rows, columns) the sparse BDF uses.
+    fn jac_sparsity(&self) -> PyResult<(Vec<usize>, Vec<usize>)> {
+        let p = self
+            .segment
+            .pattern(&self.scenario.get().sys)
+            .ok_or_else(|| UsageError::new_err("the droop-only model has no sparse pattern"))?;
+        let rows = p
+            .iter()
+            .enumerate()
+            .flat_map(|(r, c)| std::iter::repeat_n(r, c.len()))
+            .collect();
+        let cols = p.into_iter().flatten().collect();
+        Ok((rows, cols))
+    }
+
+    /// States set to zero when the segment starts.
+    fn zeroed_states(&self) -> Vec<usize> {
+        self.segment.zeroed(&self.scenario.get().sys)
+    }
+}
+
 #[pyclass(frozen, module = "sei._sei")]
 struct Scenario {
     sys: grid_sim::model::System,
@@ -496,6 +559,55 @@ impl Scenario {
         self.sys.t_end
     }
 
+    /// The segment boundaries of a d-q run: 0, every event and SEI arming time, t_end.
+    fn segments(&self) -> Vec<f64> {
+        grid_sim::sim::boundaries(&self.sys)
+    }
+
+    /// The d-q run's raw states (`grid_sim::sim::simulate`, BDF; dense or sparse by its
+    /// size, as `run --jacobian auto`): the sample times and the samples × states, float64
+    /// bytes. The work is estimated first and refused above the default limits.
+    fn states(
+        &self,
+        py: Python<'_>,
+        output_step: f64,
+        rtol: f64,
+        atol: f64,
+    ) -> PyResult<(Vec<u8>, Vec<u8>)> {
+        let sys = &self.sys;
+        detached(py, || {
+            let opts = grid_sim::sim::SimOptions {
+                rtol,
+                atol,
+                output_step,
+                ..grid_sim::sim::SimOptions::for_system(sys)
+            };
+            grid_sim::budget::Budget::default()
+                .check(&grid_sim::budget::estimate(sys, output_step, None))
+                .map_err(|e| py_err(grid_sim::Error::Limit(e)))?;
+            let tr =
+                grid_sim::sim::simulate(sys, &opts, &mut grid_sim::sim::quiet).map_err(py_err)?;
+            if let Some(f) = tr.failure {
+                return Err(ComputationError::new_err(f));
+            }
+            let t = tr.t.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let x =
+                tr.x.iter()
+                    .flatten()
+                    .flat_map(|v| v.to_le_bytes())
+                    .collect();
+            Ok((t, x))
+        })
+    }
+
+    /// The state a d-q run starts from (float64 bytes): the t = 0 equilibrium.
+    fn initial_state(&self, py: Python<'_>) -> PyResult<Vec<u8>> {
+        let sys = &self.sys;
+        detached(py, || {
+            let x = grid_sim::sim::initial_state(sys).map_err(py_err)?;
+            Ok(x.iter().flat_map(|v| v.to_le_bytes()).collect())
+        })
+    }
     /// Small-signal analysis of the topology at time `t`: `grid-sim eig --json`.
     fn eig(&self, py: Python<'_>, t: f64, max_states: usize) -> PyResult<String> {
         let sys = &self.sys;
@@ -691,6 +803,7 @@ fn _sei(m: &Bound<'_, PyModule>) -> PyResult<()> {
         m.add(name, ty)?;
     }
     m.add_class::<Scenario>()?;
+    m.add_class::<Segment>()?;
     m.add_function(wrap_pyfunction!(linfnorm, m)?)?;
     m.add_function(wrap_pyfunction!(ofp_index, m)?)?;
     m.add_function(wrap_pyfunction!(ibr_model, m)?)?;

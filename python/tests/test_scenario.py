@@ -130,3 +130,51 @@ def test_gil_is_released_during_a_run(root):
     t.join()
     # With the GIL held for the whole run this thread could not have ticked at all.
     assert ticks > 50, ticks
+
+
+def test_segments_give_a_peer_integrator_the_same_model(root):
+    """`Segment.rhs` is what a d-q run integrates: SciPy's BDF on it, from the run's
+    initial state, restarted at the same boundaries with the declared Jacobian pattern,
+    follows `Scenario.states` to integration accuracy (both
+    rtol = atol = 1e-6: 1e-4 of each state's peak, at least 1 in its unit, through the tie's
+    transient; python/bench/grid_scipy.py measures 1.5e-5 on 50 inverters)."""
+    scipy = pytest.importorskip("scipy")
+    from scipy.integrate import solve_ivp
+
+    s = sei.Scenario.load(root / "specs/scenarios/two-ibr-sei.json")
+    s_end = sei.Scenario.from_dict(
+        {**json.loads((root / "specs/scenarios/two-ibr-sei.json").read_text()),
+         "simulation": {"t_end": 0.6}},
+        base=root / "specs/scenarios",
+    )
+    x0 = s_end.initial_state()
+    assert len(x0) == len(s_end.state_names)
+    # In the ω₀ frame the equilibrium rotates slowly (δ̇ = ω_isl − ω₀), so ẋ is small but
+    # not zero there.
+    f0 = s_end.segment(0.0).rhs(x0)
+    assert f0.shape == x0.shape and np.isfinite(f0).all()
+    assert s_end.segments() == [0.0, 0.4, 0.6]
+    t, x = s_end.states(output_step=1e-3)
+    assert np.allclose(x[0], x0, rtol=1e-12, atol=1e-12)  # open lines zeroed at the start
+    n = len(x0)
+    xs, y = [], x0.copy()
+    segs = s_end.segments()
+    for k, (ta, tb) in enumerate(zip(segs, segs[1:])):
+        seg = s_end.segment(ta)
+        y[seg.zeroed_states()] = 0.0
+        r, c = seg.jac_sparsity()
+        assert set(zip(range(n), range(n))) <= set(zip(r.tolist(), c.tolist()))
+        pattern = scipy.sparse.csc_matrix((np.ones(len(r)), (r, c)), shape=(n, n))
+        want = t[((t >= ta) if k == 0 else (t > ta)) & (t <= tb)]
+        sol = solve_ivp(lambda _t, v: seg.rhs(v), (ta, tb), y, method="BDF", rtol=1e-6,
+                        atol=1e-6, jac_sparsity=pattern, t_eval=want)
+        assert sol.status == 0
+        xs.append(sol.y.T)
+        y = sol.y[:, -1].copy()
+    xs = np.vstack(xs)
+    scale = np.maximum(np.abs(x).max(axis=0), 1.0)
+    assert (np.abs(xs - x) / scale).max() < 1e-4
+    with pytest.raises(sei.UsageError, match="states"):
+        s.segment(0.0).rhs([1.0, 2.0])
+    with pytest.raises(sei.UsageError, match="outside"):
+        s.segment(-1.0)

@@ -2,9 +2,11 @@
 //! `scripts/bench_grid_scipy.py` and `docs/performance.md`.
 //!
 //! `cargo build --release -p grid-sim --example sim_bench`
-//! `target/release/examples/sim_bench SCENARIO [REPEATS] [dq|switching|average]`
+//! `target/release/examples/sim_bench SCENARIO [REPEATS] [dq|switching|average] [auto|dense|sparse]`
 //!
-//! `dq` (default): `grid_sim::sim::simulate` (BDF) from the t = 0 equilibrium to t_end.
+//! `dq` (default): `grid_sim::sim::simulate` (BDF) from the t = 0 equilibrium to t_end, with
+//! the Jacobian and LU the fourth argument names (default `auto`: sparse from
+//! `grid_sim::sim::SPARSE_BDF_MIN` states).
 //! `switching`, `average`: `grid_sim::emt::simulate` with that converter, default step.
 
 use std::time::Instant;
@@ -34,6 +36,15 @@ fn main() {
             std::process::exit(2);
         }
     };
+    let sparse_min = match args.get(4).map_or("auto", |s| s.as_str()) {
+        "auto" => grid_sim::sim::SPARSE_BDF_MIN,
+        "dense" => usize::MAX,
+        "sparse" => 0,
+        j => {
+            eprintln!("unknown Jacobian {j}");
+            std::process::exit(2);
+        }
+    };
     let mut times = Vec::new();
     let mut steps = 0;
     for _ in 0..repeats {
@@ -41,7 +52,10 @@ fn main() {
         let r = match converter {
             None => grid_sim::sim::simulate(
                 &sys,
-                &grid_sim::sim::SimOptions::default(),
+                &grid_sim::sim::SimOptions {
+                    sparse_min,
+                    ..Default::default()
+                },
                 &mut grid_sim::sim::quiet,
             )
             .map(|tr| tr.steps),
@@ -67,6 +81,6 @@ fn main() {
     times.sort_by(f64::total_cmp);
     println!(
         "{}",
-        serde_json::json!({"scenario": path, "mode": mode, "ibrs": sys.ibrs.len(), "median_s": times[times.len() / 2], "steps": steps, "repeats": repeats, "t_end": sys.t_end})
+        serde_json::json!({"scenario": path, "mode": mode, "ibrs": sys.ibrs.len(), "states": sys.nstates(), "median_s": times[times.len() / 2], "steps": steps, "repeats": repeats, "t_end": sys.t_end})
     );
 }

@@ -28,9 +28,17 @@ pub struct Budget {
     pub max_states: usize,
 }
 
-/// Default `--max-states` of a system: about 200 detailed inverters, where the dense
-/// equilibrium and eigenanalysis take tens of seconds and most of a gigabyte.
+/// Default `--max-states` of a system for the dense analyses (`grid-sim eig`, `sweep`):
+/// about 200 detailed inverters, where the dense equilibrium and eigenanalysis take tens of
+/// seconds and most of a gigabyte.
 pub const DEFAULT_MAX_STATES: usize = 3000;
+
+/// Default `--max-states` where every step is sparse at that size (`grid-sim run` and
+/// `reproduce`: the Newton from 400 unknowns, the BDF from 200 states, the stage
+/// eigenanalysis from 2000; `grid-sim eig --sparse`): about 1300 detailed inverters. The
+/// 1000-inverter run takes 7 s and the sparse eigenanalysis of one stage about a minute
+/// (`docs/performance.md`).
+pub const SPARSE_MAX_STATES: usize = 20_000;
 
 /// Default `--max-memory`, GiB.
 pub const DEFAULT_MAX_MEMORY_GIB: f64 = 4.0;
@@ -94,7 +102,7 @@ impl Budget {
             n as f64,
             self.max_states as f64,
             "states",
-            "the dense equilibrium and eigenanalysis grow as n^3 in time and n^2 in memory; raise --max-states",
+            "raise --max-states (the dense analyses grow as n^3 in time and n^2 in memory; the sparse ones about linearly)",
         )
     }
 }

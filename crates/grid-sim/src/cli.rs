@@ -224,9 +224,9 @@ pub enum Cmd {
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
-        /// Most states of the system (exit 6 above it).
-        #[arg(long, default_value_t = crate::budget::DEFAULT_MAX_STATES)]
-        max_states: usize,
+        /// Most states of the system (exit 6 above it); default 3000, with --sparse 20000.
+        #[arg(long)]
+        max_states: Option<usize>,
         /// The eigenvalues nearest six shifts along the imaginary axis by shift-invert
         /// Arnoldi on the sparse Jacobian, instead of every eigenvalue dense
         /// (docs/scenario.md: complete inside each shift's disk only).
@@ -291,7 +291,7 @@ pub struct RunArgs {
     #[command(flatten)]
     pub emt: EmtArgs,
     /// d-q mode: the BDF's Jacobian and LU, `dense`, `sparse` (faer's sparse LU on the
-    /// declared pattern) or `auto` (sparse from 400 states, docs/performance.md).
+    /// declared pattern) or `auto` (sparse from 200 states, docs/performance.md).
     #[arg(long, value_enum, default_value_t = Jacobian::Auto)]
     pub jacobian: Jacobian,
     #[command(flatten)]
@@ -324,7 +324,7 @@ pub struct LimitArgs {
     #[arg(long, default_value_t = crate::budget::DEFAULT_MAX_STEPS)]
     pub max_steps: f64,
     /// Most states of the system (exit 6 above it).
-    #[arg(long, default_value_t = crate::budget::DEFAULT_MAX_STATES)]
+    #[arg(long, default_value_t = crate::budget::SPARSE_MAX_STATES)]
     pub max_states: usize,
 }
 
@@ -1083,7 +1083,18 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             max_states,
             sparse,
             count,
-        } => eig(o, &scenario, at, json, max_states, sparse.then_some(count)),
+        } => eig(
+            o,
+            &scenario,
+            at,
+            json,
+            max_states.unwrap_or(if sparse {
+                crate::budget::SPARSE_MAX_STATES
+            } else {
+                crate::budget::DEFAULT_MAX_STATES
+            }),
+            sparse.then_some(count),
+        ),
         Cmd::AngleDroopCheck { scenario, at, json } => angle_droop_check(o, &scenario, at, json),
         Cmd::Generate {
             spec,

@@ -40,9 +40,10 @@ pub struct SimOptions {
     pub sparse_min: usize,
 }
 
-/// The default of [`SimOptions::sparse_min`]: the crossover measured in
-/// `docs/performance.md` ("Sparse BDF").
-pub const SPARSE_BDF_MIN: usize = 400;
+/// The default of [`SimOptions::sparse_min`]. The sparse path is faster from 150 states
+/// on (`docs/performance.md`, "Sparse BDF"); 200 keeps the seed's embedded cases (at most
+/// 150 states), whose figures the golden tests pin, on the dense path they were pinned with.
+pub const SPARSE_BDF_MIN: usize = 200;
 
 impl Default for SimOptions {
     fn default() -> Self {
@@ -117,9 +118,7 @@ pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> cra
         ));
     }
     let n = sys.nstates();
-    let eq0 = solve(sys, &sys.topology_at(0.0), &sei_refs(sys, 0.0)?)
-        .map_err(|e| e.context("initial equilibrium"))?;
-    let mut x = eq0.x.clone();
+    let mut x = initial_state(sys)?;
     let nout = (sys.t_end / opts.output_step).round() as usize;
     let mut out_times: Vec<f64> = Vec::new();
     out_times
@@ -186,7 +185,15 @@ pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> cra
                     .bdf::<diffsol::FaerSparseLU<f64>>()
                     .map_err(|e| setup("BDF setup", e))?;
                 solver.config_mut().maximum_number_timesteps = MAX_STEPS;
-                drive(&mut solver, ta, tb, &out_times, &mut next, &mut trace, progress)?
+                drive(
+                    &mut solver,
+                    ta,
+                    tb,
+                    &out_times,
+                    &mut next,
+                    &mut trace,
+                    progress,
+                )?
             }
             None => {
                 let problem = OdeBuilder::<M>::new()
@@ -195,9 +202,7 @@ pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> cra
                     .atol([opts.atol])
                     .rhs_implicit(
                         |xs: &[f64], _p: &[f64], t: f64, y: &mut [f64]| f(xs, t, y),
-                        |xs: &[f64], _p: &[f64], t: f64, v: &[f64], y: &mut [f64]| {
-                            jv(xs, t, v, y)
-                        },
+                        |xs: &[f64], _p: &[f64], t: f64, v: &[f64], y: &mut [f64]| jv(xs, t, v, y),
                     )
                     .init(
                         move |_p: &[f64], _t: f64, y: &mut [f64]| y.copy_from_slice(&x_start),
@@ -209,7 +214,15 @@ pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> cra
                 // diffsol's default cap is 5000 steps per solver; noisy runs need more. Ours
                 // is a generous bound on the whole run instead.
                 solver.config_mut().maximum_number_timesteps = MAX_STEPS;
-                drive(&mut solver, ta, tb, &out_times, &mut next, &mut trace, progress)?
+                drive(
+                    &mut solver,
+                    ta,
+                    tb,
+                    &out_times,
+                    &mut next,
+                    &mut trace,
+                    progress,
+                )?
             }
         };
         let Some(y) = end else {
@@ -262,8 +275,7 @@ where
                     trace.x.push(v);
                 }
                 Err(e) => {
-                    trace.failure =
-                        Some(format!("interpolation at t = {}: {e}", out_times[*next]));
+                    trace.failure = Some(format!("interpolation at t = {}: {e}", out_times[*next]));
                     return Ok(None);
                 }
             }
@@ -296,4 +308,57 @@ where
     }
     let y = &solver.state().y;
     Ok(Some((0..n).map(|i| y.get_index(i)).collect()))
+}
+
+/// The right-hand side a d-q run integrates over the segment that starts at `t` (the
+/// topology and SEI references in force then, the common frame at ω₀, without sensor
+/// noise), for a peer integrator or a binding: [`simulate`] integrates exactly this.
+#[derive(Clone, Debug)]
+pub struct Segment {
+    topo: crate::model::Topology,
+    refs: Vec<Option<crate::model::SeiRef>>,
+    wf: Frames<f64>,
+}
+
+impl Segment {
+    /// The segment of `sys` starting at `t`.
+    pub fn at(sys: &System, t: f64) -> crate::Result<Segment> {
+        Ok(Segment {
+            topo: sys.topology_at(t),
+            refs: sei_refs(sys, t)?,
+            wf: Frames::uniform(sys, sys.omega_0),
+        })
+    }
+
+    /// ẋ = f(x); `x` must hold [`System::nstates`] values.
+    pub fn eval(&self, sys: &System, x: &[f64]) -> crate::Result<Vec<f64>> {
+        if x.len() != sys.nstates() {
+            return Err(crate::Error::Usage(format!(
+                "x: {} values, the system has {} states",
+                x.len(),
+                sys.nstates()
+            )));
+        }
+        Ok(sys.rhs(&self.topo, &self.wf, &self.refs, x))
+    }
+
+    /// The Jacobian's pattern (`[row] = columns`, diagonal included) the sparse BDF uses;
+    /// `None` for the droop-only model.
+    pub fn pattern(&self, sys: &System) -> Option<Vec<Vec<usize>>> {
+        let all: Vec<usize> = (0..sys.nstates()).collect();
+        crate::sparsity::pattern(sys, &self.topo, &all, &all, 0, true)
+    }
+
+    /// States set to zero when the segment starts (lines that open, inverters that
+    /// disconnect), as [`simulate`] does.
+    pub fn zeroed(&self, sys: &System) -> Vec<usize> {
+        sys.zeroed_states(&self.topo)
+    }
+}
+
+/// The state [`simulate`] starts from: the equilibrium of the t = 0 topology.
+pub fn initial_state(sys: &System) -> crate::Result<Vec<f64>> {
+    Ok(solve(sys, &sys.topology_at(0.0), &sei_refs(sys, 0.0)?)
+        .map_err(|e| e.context("initial equilibrium"))?
+        .x)
 }

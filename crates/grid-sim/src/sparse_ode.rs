@@ -10,8 +10,7 @@
 
 use diffsol::{
     ConstantOp, FaerSparseMat, JacobianColoring, Matrix, MatrixCommon, NonLinearOp,
-    NonLinearOpJacobian, Op, OdeEquations, OdeEquationsRef, ParameterisedOp, UnitCallable,
-    Vector,
+    NonLinearOpJacobian, OdeEquations, OdeEquationsRef, Op, ParameterisedOp, UnitCallable, Vector,
 };
 use diffsol_la::MatrixSparsity;
 
@@ -52,11 +51,12 @@ where
             .flat_map(|(r, cols)| cols.iter().map(move |&c| (r, c)))
             .collect();
         nz.sort_unstable_by_key(|&(r, c)| (c, r));
-        let sparsity = <<SparseMat as Matrix>::Sparsity as MatrixSparsity<SparseMat>>::try_from_indices(
-            n,
-            n,
-            nz.clone(),
-        )
+        let sparsity =
+            <<SparseMat as Matrix>::Sparsity as MatrixSparsity<SparseMat>>::try_from_indices(
+                n,
+                n,
+                nz.clone(),
+            )
             .map_err(|e| crate::Error::Computation(format!("sparse Jacobian pattern: {e}")))?;
         let coloring = JacobianColoring::new(&sparsity, &nz, ctx);
         Ok(Self {

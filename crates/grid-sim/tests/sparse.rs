@@ -173,13 +173,18 @@ fn same_trajectories(spec: Spec, t_end: f64) {
         let (lo, hi) = dense
             .x
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x[i]), b.max(x[i])));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(x[i]), b.max(x[i]))
+            });
         let range = (hi - lo).max(1e-3 * hi.abs().max(lo.abs())).max(1e-9);
         for (a, b) in dense.x.iter().zip(&sparse.x) {
             worst = worst.max((a[i] - b[i]).abs() / range);
         }
     }
-    assert!(worst < 1e-6, "largest difference {worst:e} of a state's range");
+    assert!(
+        worst < 1e-6,
+        "largest difference {worst:e} of a state's range"
+    );
 }
 
 #[test]
