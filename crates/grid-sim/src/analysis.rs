@@ -402,12 +402,15 @@ pub fn analyse_sparse(sys: &System, t: f64, count: usize) -> crate::Result<(Anal
         .map(|p| p.lambda.norm())
         .fold(0.0, f64::max)
         .max(1.0);
-    let keep: Vec<&sei_numerics::eigs::EigPair> = pairs.iter().collect();
-    let mut modes = Vec::with_capacity(keep.len());
-    for p in &keep {
-        let w = sei_numerics::eigs::left_vector(a, p.lambda).map_err(num)?;
-        modes.push(mode_of(&l, p.lambda, &p.vector, &w, scale));
-    }
+    // One sparse LU per left eigenvector: on every core.
+    use rayon::prelude::*;
+    let modes = pairs
+        .par_iter()
+        .map(|p| {
+            let w = sei_numerics::eigs::left_vector(a, p.lambda).map_err(num)?;
+            Ok(mode_of(&l, p.lambda, &p.vector, &w, scale))
+        })
+        .collect::<crate::Result<Vec<Mode>>>()?;
     let info = SparseInfo {
         states: n,
         nonzeros: jac.nnz,

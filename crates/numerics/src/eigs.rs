@@ -3,12 +3,13 @@
 //! For a shift σ, the eigenvalues θ of (A − σI)⁻¹ are 1/(λ − σ): those of A nearest σ
 //! become the largest in magnitude, which Arnoldi's method finds first. One sparse LU of
 //! A − σI (faer, complex) serves every step. After m steps with the orthonormal basis V_m
-//! (modified Gram–Schmidt, applied twice) and the Hessenberg H_m, each eigenpair (θ, y) of
+//! (classical Gram–Schmidt, applied twice) and the Hessenberg H_m, each eigenpair (θ, y) of
 //! H_m gives λ = σ + 1/θ and x = V_m y; nearest σ first, pairs are accepted while their Ritz
 //! estimate |h_{m+1,m} y_m| is at most `tol`·|θ| (so every pair nearer σ than an accepted
 //! one is accepted too), and each reports its true residual ‖A x − λ x‖ / (‖A‖₁ ‖x‖),
-//! computed with A itself. If fewer than `count` pairs converge, the basis is rebuilt with
-//! twice the steps (up to `max_steps` or n).
+//! computed with A itself. If fewer than `count` pairs converge, the factorisation is
+//! extended to twice the steps (up to `max_steps` or n), the steps taken kept. The shifts
+//! run in parallel (rayon), each with its own LU and basis.
 //!
 //! A real A has conjugate pairs: the shifts are taken in the closed upper half-plane and each
 //! accepted λ with Im λ ≠ 0 brings its conjugate.
@@ -88,10 +89,6 @@ fn matvec(a: SparseColMatRef<'_, usize, f64>, x: &[c64]) -> Vec<c64> {
     y
 }
 
-fn dot(a: &[c64], b: &[c64]) -> c64 {
-    a.iter().zip(b).map(|(x, y)| x.conj() * *y).sum()
-}
-
 fn norm(a: &[c64]) -> f64 {
     a.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt()
 }
@@ -138,33 +135,46 @@ pub fn shift_invert(
         ));
     }
     let anorm = norm1(a).max(f64::MIN_POSITIVE);
+    let mmax = opts.max_steps.max(1).min(n);
+    // The shifts are independent: one sparse LU and one Krylov basis each, on every core.
+    use rayon::prelude::*;
+    let per_shift: Vec<Result<(Vec<EigPair>, ShiftReport)>> = shifts
+        .par_iter()
+        .map(|&s| {
+            let lu = shifted(a, s)?
+                .sp_lu()
+                .map_err(|_| NumericsError::Decomposition("sparse LU of A - sigma I"))?;
+            let mut krylov = Krylov::new(n, mmax);
+            let mut m = (2 * opts.count + 20).min(mmax);
+            let pairs = loop {
+                krylov.extend(&lu, m)?;
+                let pairs = krylov.ritz(a, anorm, s, opts.tol)?;
+                if pairs.len() >= opts.count.min(n) || krylov.done() || m >= mmax {
+                    break pairs;
+                }
+                m = (2 * m).min(mmax);
+            };
+            let take: Vec<EigPair> = pairs.into_iter().take(opts.count).collect();
+            let report = ShiftReport {
+                shift_re: s.re,
+                shift_im: s.im,
+                found: take.len(),
+                radius: take
+                    .iter()
+                    .map(|p| (p.lambda - s).norm())
+                    .fold(0.0, f64::max),
+                steps: krylov.steps,
+                max_residual: take.iter().map(|p| p.residual).fold(0.0, f64::max),
+            };
+            Ok((take, report))
+        })
+        .collect();
     let mut found: Vec<Vec<EigPair>> = Vec::new();
     let mut reports = Vec::new();
-    for &s in shifts {
-        let lu = shifted(a, s)?
-            .sp_lu()
-            .map_err(|_| NumericsError::Decomposition("sparse LU of A - sigma I"))?;
-        let mut m = (2 * opts.count + 20).min(n).min(opts.max_steps.max(1));
-        let (pairs, steps) = loop {
-            let pairs = arnoldi(a, anorm, &lu, s, m, opts.tol)?;
-            if pairs.len() >= opts.count.min(n) || m >= n || m >= opts.max_steps {
-                break (pairs, m);
-            }
-            m = (2 * m).min(n).min(opts.max_steps);
-        };
-        let take: Vec<EigPair> = pairs.into_iter().take(opts.count).collect();
-        reports.push(ShiftReport {
-            shift_re: s.re,
-            shift_im: s.im,
-            found: take.len(),
-            radius: take
-                .iter()
-                .map(|p| (p.lambda - s).norm())
-                .fold(0.0, f64::max),
-            steps,
-            max_residual: take.iter().map(|p| p.residual).fold(0.0, f64::max),
-        });
+    for r in per_shift {
+        let (take, report) = r?;
         found.push(take);
+        reports.push(report);
     }
     // An eigenvalue found from several shifts is kept from the nearest shift that found it:
     // a pair of shift j is dropped when a nearer shift i has it within its radius (shift i
@@ -213,95 +223,133 @@ pub fn shift_invert(
     Ok((all, reports))
 }
 
-/// m Arnoldi steps on (A − σI)⁻¹; the accepted pairs, nearest σ first.
-fn arnoldi(
-    a: SparseColMatRef<'_, usize, f64>,
-    anorm: f64,
-    lu: &faer::sparse::linalg::solvers::Lu<usize, c64>,
-    s: c64,
-    m: usize,
-    tol: f64,
-) -> Result<Vec<EigPair>> {
-    let n = a.nrows();
-    let mut v: Vec<Vec<c64>> = vec![start(n)];
-    let mut h = Mat::<c64>::zeros(m + 1, m);
-    let mut steps = m;
-    for j in 0..m {
-        let rhs = Mat::<c64>::from_fn(n, 1, |i, _| v[j][i]);
-        let sol = lu.solve(&rhs);
-        let mut w: Vec<c64> = (0..n).map(|i| sol[(i, 0)]).collect();
-        for _ in 0..2 {
-            for (i, vi) in v.iter().enumerate() {
-                let c = dot(vi, &w);
-                h[(i, j)] += c;
-                for (wk, vk) in w.iter_mut().zip(vi) {
-                    *wk -= c * *vk;
+/// An Arnoldi factorisation of (A − σI)⁻¹, extended step by step: (A − σI)⁻¹ V_m =
+/// V_{m+1} H̄_m, V orthonormal (classical Gram–Schmidt applied twice, CGS2, as matrix–
+/// vector products: as stable as modified Gram–Schmidt twice, and BLAS-2 fast).
+struct Krylov {
+    /// The basis, n × (mmax + 1); columns 0 ..= steps are set.
+    v: Mat<c64>,
+    h: Mat<c64>,
+    /// Steps taken.
+    steps: usize,
+    /// An invariant subspace was found: every Ritz pair is exact.
+    invariant: bool,
+}
+
+impl Krylov {
+    fn new(n: usize, mmax: usize) -> Krylov {
+        let s = start(n);
+        let mut v = Mat::<c64>::zeros(n, mmax + 1);
+        for (i, z) in s.into_iter().enumerate() {
+            v[(i, 0)] = z;
+        }
+        Krylov {
+            v,
+            h: Mat::<c64>::zeros(mmax + 1, mmax),
+            steps: 0,
+            invariant: false,
+        }
+    }
+
+    /// No further step can add anything.
+    fn done(&self) -> bool {
+        self.invariant || self.steps >= self.v.nrows()
+    }
+
+    /// Continues the factorisation to `m` steps (the steps already taken are kept).
+    fn extend(
+        &mut self,
+        lu: &faer::sparse::linalg::solvers::Lu<usize, c64>,
+        m: usize,
+    ) -> Result<()> {
+        while self.steps < m.min(self.h.ncols()) && !self.invariant {
+            let j = self.steps;
+            let mut w = lu.solve(self.v.as_ref().subcols(j, 1));
+            for _ in 0..2 {
+                let basis = self.v.as_ref().subcols(0, j + 1);
+                let c = basis.adjoint() * w.as_ref();
+                w -= basis * c.as_ref();
+                for i in 0..=j {
+                    self.h[(i, j)] += c[(i, 0)];
                 }
             }
-        }
-        let beta = norm(&w);
-        if !beta.is_finite() {
-            return Err(NumericsError::Decomposition(
-                "shift-invert: A - sigma I is singular",
-            ));
-        }
-        h[(j + 1, j)] = c64::new(beta, 0.0);
-        if beta <= 1e-14 * h[(0, 0)].norm().max(f64::MIN_POSITIVE) {
-            steps = j + 1; // an invariant subspace: every Ritz pair is exact
-            break;
-        }
-        v.push(w.into_iter().map(|z| z / beta).collect());
-    }
-    let beta_last = if steps == m {
-        h[(m, m - 1)].norm()
-    } else {
-        0.0
-    };
-    let hm = Mat::<c64>::from_fn(steps, steps, |i, j| h[(i, j)]);
-    let e = hm
-        .eigen()
-        .map_err(|_| NumericsError::Decomposition("eigenvalues of the Arnoldi matrix"))?;
-    let (u, theta) = (e.U(), e.S().column_vector());
-    // Nearest σ first; accepted while they converge, so that every Ritz value nearer σ than
-    // an accepted one is accepted too.
-    let mut order: Vec<usize> = (0..steps).filter(|&k| theta[k].norm() > 0.0).collect();
-    order.sort_by(|&x, &y| theta[y].norm().total_cmp(&theta[x].norm()));
-    let mut pairs = Vec::new();
-    for k in order {
-        let ynorm = (0..steps).map(|i| u[(i, k)].norm_sqr()).sum::<f64>().sqrt();
-        if !(beta_last * u[(steps - 1, k)].norm() <= tol * theta[k].norm() * ynorm) {
-            break;
-        }
-        let lambda = s + c64::new(1.0, 0.0) / theta[k];
-        let mut x = vec![c64::new(0.0, 0.0); n];
-        for (i, vi) in v.iter().take(steps).enumerate() {
-            let c = u[(i, k)];
-            for (xk, vk) in x.iter_mut().zip(vi) {
-                *xk += c * *vk;
+            let beta = w.norm_l2();
+            if !beta.is_finite() {
+                return Err(NumericsError::Decomposition(
+                    "shift-invert: A - sigma I is singular",
+                ));
+            }
+            self.h[(j + 1, j)] = c64::new(beta, 0.0);
+            self.steps = j + 1;
+            if beta <= 1e-14 * self.h[(0, 0)].norm().max(f64::MIN_POSITIVE) {
+                self.invariant = true;
+                break;
+            }
+            let inv = c64::new(1.0 / beta, 0.0);
+            for i in 0..w.nrows() {
+                self.v[(i, j + 1)] = w[(i, 0)] * inv;
             }
         }
-        let xn = norm(&x);
-        if !(xn > 0.0) {
-            break;
-        }
-        for z in &mut x {
-            *z /= xn;
-        }
-        let ax = matvec(a, &x);
-        let r: f64 = ax
-            .iter()
-            .zip(&x)
-            .map(|(p, q)| (*p - lambda * *q).norm_sqr())
-            .sum::<f64>()
-            .sqrt()
-            / anorm;
-        pairs.push(EigPair {
-            lambda,
-            vector: x,
-            residual: r,
-        });
+        Ok(())
     }
-    Ok(pairs)
+
+    /// The accepted Ritz pairs of the current factorisation, nearest σ first.
+    fn ritz(
+        &self,
+        a: SparseColMatRef<'_, usize, f64>,
+        anorm: f64,
+        s: c64,
+        tol: f64,
+    ) -> Result<Vec<EigPair>> {
+        let n = a.nrows();
+        let steps = self.steps;
+        if steps == 0 {
+            return Ok(Vec::new());
+        }
+        let beta_last = if self.invariant {
+            0.0
+        } else {
+            self.h[(steps, steps - 1)].norm()
+        };
+        let hm = Mat::<c64>::from_fn(steps, steps, |i, j| self.h[(i, j)]);
+        let e = hm
+            .eigen()
+            .map_err(|_| NumericsError::Decomposition("eigenvalues of the Arnoldi matrix"))?;
+        let (u, theta) = (e.U(), e.S().column_vector());
+        // Nearest σ first; accepted while they converge, so that every Ritz value nearer σ
+        // than an accepted one is accepted too.
+        let mut order: Vec<usize> = (0..steps).filter(|&k| theta[k].norm() > 0.0).collect();
+        order.sort_by(|&x, &y| theta[y].norm().total_cmp(&theta[x].norm()));
+        let basis = self.v.as_ref().subcols(0, steps);
+        let mut pairs = Vec::new();
+        for k in order {
+            let ynorm = (0..steps).map(|i| u[(i, k)].norm_sqr()).sum::<f64>().sqrt();
+            if !(beta_last * u[(steps - 1, k)].norm() <= tol * theta[k].norm() * ynorm) {
+                break;
+            }
+            let lambda = s + c64::new(1.0, 0.0) / theta[k];
+            let xm = basis * u.subcols(k, 1);
+            let xn = xm.norm_l2();
+            if !(xn > 0.0) {
+                break;
+            }
+            let x: Vec<c64> = (0..n).map(|i| xm[(i, 0)] / xn).collect();
+            let ax = matvec(a, &x);
+            let r: f64 = ax
+                .iter()
+                .zip(&x)
+                .map(|(p, q)| (*p - lambda * *q).norm_sqr())
+                .sum::<f64>()
+                .sqrt()
+                / anorm;
+            pairs.push(EigPair {
+                lambda,
+                vector: x,
+                residual: r,
+            });
+        }
+        Ok(pairs)
+    }
 }
 
 /// A left eigenvector w (wᵀA = λwᵀ, unit norm) for an eigenvalue λ of the sparse `a`: two
