@@ -103,6 +103,28 @@ pub fn sei_refs(sys: &System, t: f64) -> crate::Result<Vec<Option<SeiRef>>> {
     Ok(out)
 }
 
+/// Every SEI's references, solved once (one equilibrium per distinct arming time): a run
+/// or a sweep takes those in force at each of its times from here instead of solving the
+/// same equilibria again for each segment or stage.
+#[derive(Clone, Debug)]
+pub struct SeiRefs(Vec<Option<SeiRef>>);
+
+impl SeiRefs {
+    /// The references of every SEI of `sys` that arms by its `t_end`.
+    pub fn of(sys: &System) -> crate::Result<SeiRefs> {
+        Ok(SeiRefs(sei_refs(sys, sys.t_end)?))
+    }
+
+    /// Those in force at `t` (the SEIs armed by then): [`sei_refs`]`(sys, t)`.
+    pub fn at(&self, sys: &System, t: f64) -> Vec<Option<SeiRef>> {
+        self.0
+            .iter()
+            .zip(&sys.ibrs)
+            .map(|(r, ibr)| r.filter(|_| ibr.sei.as_ref().is_some_and(|z| z.armed_at <= t)))
+            .collect()
+    }
+}
+
 /// Linearises at the equilibrium of the topology in force at `t` and analyses the modes.
 pub fn analyse(sys: &System, t: f64) -> crate::Result<Analysis> {
     let a = analyse_unchecked(sys, t)?;

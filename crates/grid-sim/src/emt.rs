@@ -1145,10 +1145,11 @@ pub fn simulate(
     let mut rk = Rk4::new(n);
     let mut mean = CarrierMean::new(period, &model.currents(&x));
     let mut next_out = 0usize;
+    let sei = crate::analysis::SeiRefs::of(sys)?;
     for seg in crate::sim::boundaries(sys).windows(2) {
         let (ta, tb) = (seg[0], seg[1]);
         let topo = sys.topology_at(ta);
-        let refs = sei_refs(sys, ta)?;
+        let refs = sei.at(sys, ta);
         for i in model.zeroed(&topo) {
             x[i] = 0.0;
         }

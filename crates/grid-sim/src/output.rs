@@ -421,8 +421,9 @@ fn envelope(sys: &System, table: &Table, k: usize, ta: f64, tb: f64) -> Envelope
 
 /// States from which a run's stage verdicts come from the sparse eigenanalysis (the 20
 /// eigenvalues nearest each of [`crate::analysis::SPARSE_SHIFTS`]) instead of the dense
-/// one: the crossover of `docs/performance.md` ("Sparse eigenanalysis"), near 150
-/// inverters.
+/// one, about 130 inverters: above the crossover of `docs/performance.md` ("Sparse
+/// eigenanalysis", near 100), since the dense verdict is complete and the sparse one only
+/// inside its shifts' disks.
 pub const SPARSE_EIG_MIN: usize = 2000;
 
 /// The analysis of the topology at `t`: dense below [`SPARSE_EIG_MIN`] active states,

@@ -128,6 +128,7 @@ pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> cra
     let mut next = 0;
     let mut trace = Trace::default();
     let all: Vec<usize> = (0..n).collect();
+    let sei = crate::analysis::SeiRefs::of(sys)?;
     let wf: Frames<f64> = Frames::uniform(sys, sys.omega_0);
     let wfd: Frames<Dual> = Frames::uniform(sys, sys.omega_0);
     let bounds = boundaries(sys);
@@ -142,7 +143,7 @@ pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> cra
     for seg in bounds.windows(2) {
         let (ta, tb) = (seg[0], seg[1]);
         let topo = sys.topology_at(ta);
-        let refs = sei_refs(sys, ta)?;
+        let refs = sei.at(sys, ta);
         // Lines that open and IBRs that disconnect here drop their current to zero; those
         // that close or connect start from zero.
         for i in sys.zeroed_states(&topo) {

@@ -354,16 +354,11 @@ pub fn strip_seis(v: &mut Value) {
 /// The verdict of every stage of a system: (stage start time, verdict). The SEI
 /// references are solved once (at each SEI's arming time) for all stages.
 pub fn stage_verdicts(sys: &crate::model::System) -> crate::Result<Vec<(f64, Verdict)>> {
-    let all = crate::analysis::sei_refs(sys, f64::INFINITY)?;
+    let refs = crate::analysis::SeiRefs::of(sys)?;
     sys.stage_times()
         .into_iter()
         .map(|t| {
-            let refs: Vec<_> = all
-                .iter()
-                .zip(&sys.ibrs)
-                .map(|(r, ibr)| r.filter(|_| ibr.sei.as_ref().is_some_and(|z| z.armed_at <= t)))
-                .collect();
-            crate::analysis::verdict_with(sys, t, &refs)
+            crate::analysis::verdict_with(sys, t, &refs.at(sys, t))
                 .map(|v| (t, v))
                 .map_err(|e| e.context(format!("stage at t = {t} s")))
         })
