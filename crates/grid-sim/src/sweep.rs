@@ -636,6 +636,12 @@ pub fn run(
 /// Parses a sweep report strictly.
 pub fn parse_report(text: &str) -> Result<Report, sei_io::json::JsonError> {
     let r: Report = sei_io::json::parse_object(text)?;
+    if r.members > MAX_MEMBERS {
+        return Err(sei_io::json::JsonError::field(
+            "members",
+            format!("{} is above the limit of {MAX_MEMBERS} members", r.members),
+        ));
+    }
     if r.format != FORMAT {
         return Err(sei_io::json::JsonError::field(
             "format",

@@ -152,6 +152,11 @@ fn shards_merge_to_the_whole_sweep() {
     let mut other = shards.clone();
     other[2].seed = 8;
     assert!(merge(&other, &names).is_err());
+    // A crafted size is refused when the report is read, before anything is sized by it.
+    let mut huge = serde_json::to_value(&shards[0]).unwrap();
+    huge["members"] = serde_json::json!(u64::MAX);
+    let e = grid_sim::sweep::parse_report(&huge.to_string()).unwrap_err();
+    assert!(e.to_string().contains("members"), "{e}");
     // With the one SEI at IBR 5 every member is stable; without it none is (the base
     // ten-IBR system is unstable after its ties: docs/reproduction.md).
     let w = whole.summary.with_seis.as_ref().unwrap();
