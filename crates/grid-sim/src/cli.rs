@@ -497,6 +497,11 @@ fn simulate_into(
     dq: &mut DqRun,
 ) -> crate::Result<Exit> {
     let (emt, limits, json) = (&run.emt, &run.limits, run.json);
+    if emt.mode == Mode::Emt && run.jacobian != Jacobian::Auto {
+        return Err(crate::Error::Usage(
+            "--jacobian: chooses the d-q BDF's linear algebra; the EMT mode is explicit RK4".into(),
+        ));
+    }
     positive("--output-step", Some(opts.output_step))?;
     positive("--step", emt.step)?;
     let budget = limits.budget()?;
@@ -582,6 +587,21 @@ fn eig(
             sys.t_end
         )));
     }
+    // A spinner with the elapsed time on a terminal: the analysis has no steps to count.
+    let spinner = {
+        use std::io::IsTerminal;
+        (std::io::stderr().is_terminal() && sys.nstates() >= 1000).then(|| {
+            let pb = indicatif::ProgressBar::new_spinner();
+            if let Ok(style) = indicatif::ProgressStyle::with_template(
+                "{spinner} eigenanalysis of {msg}  {elapsed}",
+            ) {
+                pb.set_style(style);
+            }
+            pb.set_message(format!("{} states", sys.nstates()));
+            pb.enable_steady_tick(std::time::Duration::from_millis(200));
+            pb
+        })
+    };
     let (a, info) = match sparse {
         None => (crate::analysis::analyse(&sys, at), None),
         Some(count) => match crate::analysis::analyse_sparse(&sys, at, count) {
@@ -589,6 +609,9 @@ fn eig(
             Err(e) => (Err(e), None),
         },
     };
+    if let Some(pb) = &spinner {
+        pb.finish_and_clear();
+    }
     let a = a.map_err(|e| e.context(safe_path(scenario)))?;
     if json {
         let mut v = serde_json::to_value(&a)
@@ -821,6 +844,12 @@ fn merge_sweeps(
         })
         .collect::<crate::Result<Vec<_>>>()?;
     let r = crate::sweep::merge(&parsed, names)?;
+    if !json && parsed.iter().any(|p| p.time_domain.is_some()) {
+        sei_io::say!(
+            o,
+            "note: the shards' --simulate-worst checks are of each shard's worst member and are not merged; simulate the merged worst with `sweep --member I` and `grid-sim run`"
+        );
+    }
     publish_sweep(o, r, None, staged, json, false)
 }
 
@@ -1163,7 +1192,11 @@ fn sweep_family(scenario: &Path, max_states: usize) -> crate::Result<crate::swee
     Ok(family)
 }
 
-/// `grid-sim sweep --member I --out DIR`: member I's scenario and its files.
+/// The file of a `sweep --member` directory that lists what it holds.
+const MEMBER_MANIFEST: &str = "member.json";
+
+/// `grid-sim sweep --member I --out DIR`: member I's scenario and its files, in a new
+/// directory (or, with --force, a previous `--member` directory).
 fn sweep_member(o: &mut dyn Write, scenario: &Path, a: &SweepRun, i: usize) -> crate::Result<Exit> {
     let out = a
         .out
@@ -1174,27 +1207,28 @@ fn sweep_member(o: &mut dyn Write, scenario: &Path, a: &SweepRun, i: usize) -> c
             a.members
         )));
     }
+    if a.part.is_some() {
+        return Err(crate::Error::Usage(
+            "--member: writes one member; drop --partition".into(),
+        ));
+    }
+    let inputs = crate::scenario::inputs(scenario);
+    let input_refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    let st = StagedDir::new(out, a.force, MEMBER_MANIFEST, &sweep_owned, &input_refs)
+        .map_err(crate::Error::Output)?;
     let family = sweep_family(scenario, a.max_states)?;
     let files = family.member_files(a.seed, i)?;
-    let made = !out.exists();
-    std::fs::create_dir_all(out).map_err(|source| {
-        crate::Error::Output(sei_io::output::OutputError::Io {
-            path: out.to_path_buf(),
-            source,
-        })
-    })?;
-    let plan = files
-        .iter()
-        .fold(Plan::new(a.force).input(scenario), |p, (n, _)| {
-            p.output(&out.join(n), Kind::Public)
-        });
-    let bodies: Vec<&[u8]> = files.iter().map(|(_, b)| b.as_slice()).collect();
-    if let Err(e) = plan.check().and_then(|()| plan.publish(&bodies)) {
-        if made {
-            let _ = std::fs::remove_dir(out);
-        }
-        return Err(crate::Error::Output(e));
+    let listed: Vec<String> = files.iter().map(|f| f.0.clone()).collect();
+    let manifest = serde_json::json!({ "member": i, "seed": a.seed, "files": listed });
+    for (name, bytes) in &files {
+        crate::run::write_file(st.path(), name, bytes)?;
     }
+    crate::run::write_file(
+        st.path(),
+        MEMBER_MANIFEST,
+        (sei_io::text::json(&manifest) + "\n").as_bytes(),
+    )?;
+    st.publish().map_err(crate::Error::Output)?;
     let main = out.join(&files[0].0);
     if a.json {
         let v = serde_json::json!({
@@ -1216,10 +1250,15 @@ fn sweep_member(o: &mut dyn Write, scenario: &Path, a: &SweepRun, i: usize) -> c
 
 /// `grid-sim sweep`: exit 0, or 1 with --require-stable when a member is not stable.
 fn sweep(o: &mut dyn Write, scenario: &Path, a: &SweepRun) -> crate::Result<Exit> {
+    if a.members == 0 {
+        return Err(crate::Error::Usage("--members: at least 1".into()));
+    }
+    let inputs = crate::scenario::inputs(scenario);
+    let input_refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     let staged = a
         .out
         .map(|d| {
-            StagedDir::new(d, a.force, "sweep.json", &sweep_owned, &[scenario])
+            StagedDir::new(d, a.force, "sweep.json", &sweep_owned, &input_refs)
                 .map_err(crate::Error::Output)
         })
         .transpose()?;
@@ -1266,6 +1305,20 @@ fn sweep(o: &mut dyn Write, scenario: &Path, a: &SweepRun) -> crate::Result<Exit
         }
     }
     publish_sweep(o, r, Some(&family), staged, a.json, a.require_stable)
+}
+
+/// `s` as one POSIX shell word: as it is when it holds only safe characters, else in single
+/// quotes (a printed command must paste as the command it says, whatever a path holds).
+fn shell_word(s: &str) -> String {
+    let plain = !s.is_empty()
+        && s.chars().all(|c| {
+            c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.' | '/' | ',' | '+' | ':' | '=')
+        });
+    if plain {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', "'\\''"))
+    }
 }
 
 /// The files a sweep directory may hold.
@@ -1370,9 +1423,10 @@ fn publish_sweep(
         for i in &worst {
             sei_io::say!(
                 o,
-                "  member {i} as a scenario file: grid-sim sweep {} --seed {} --member {i} --out member-{i}",
-                safe(&r.base),
-                r.seed
+                "  member {i} as a scenario file: grid-sim sweep {} --seed {} --members {} --member {i} --out member-{i}",
+                safe(&shell_word(&r.base)),
+                r.seed,
+                r.members
             );
         }
     }

@@ -63,6 +63,8 @@ pub struct Family {
     has_seis: bool,
     /// States of the base system (all members have the same).
     pub states: usize,
+    /// Stages of every member.
+    pub stages: usize,
     /// SHA-256 of the base scenario's bytes (hex).
     pub sha256: String,
 }
@@ -144,6 +146,7 @@ impl Family {
             omega_0: sys.omega_0,
             has_seis: sys.ibrs.iter().any(|i| i.sei.is_some()),
             states: sys.nstates(),
+            stages: sys.stage_times().len(),
             sha256: sha256_hex(text.as_bytes()),
         })
     }
@@ -382,6 +385,45 @@ pub struct Outcome {
 }
 
 impl Outcome {
+    /// Whether a (read) outcome is one the sweep could have written: an analysed one's
+    /// verdict, worst real part and damping follow from its `stages` (`n_stages` of them),
+    /// a failed one has only its reason.
+    fn consistent(&self, n_stages: usize) -> Result<(), String> {
+        match (&self.error, self.stable) {
+            (Some(_), None) => {
+                if self.max_real_eig.is_some() || self.damping.is_some() || !self.stages.is_empty()
+                {
+                    return Err("a failed outcome carries a verdict".into());
+                }
+                Ok(())
+            }
+            (None, Some(stable)) => {
+                if self.stages.len() != n_stages {
+                    return Err(format!(
+                        "{} stages, the family's members have {n_stages}",
+                        self.stages.len()
+                    ));
+                }
+                let worst = self
+                    .stages
+                    .iter()
+                    .copied()
+                    .fold(f64::NEG_INFINITY, f64::max);
+                if self.max_real_eig != Some(worst) {
+                    return Err("max_real_eig is not the largest of its stages".into());
+                }
+                if stable != self.stages.iter().all(|&m| m < 0.0) {
+                    return Err("stable does not follow from its stages".into());
+                }
+                if !self.damping.is_some_and(|d| (-1.0..=1.0).contains(&d)) {
+                    return Err("damping must be a ratio in [-1, 1]".into());
+                }
+                Ok(())
+            }
+            _ => Err("an outcome is either stable/unstable or failed with its error".into()),
+        }
+    }
+
     fn of(stages: Vec<(f64, Verdict)>) -> Outcome {
         let worst = stages
             .iter()
@@ -509,6 +551,8 @@ pub struct Report {
     /// `K/N` for a shard's report.
     pub partition: Option<String>,
     pub states: usize,
+    /// Stages of every member (t = 0 and each distinct event time).
+    pub stages: usize,
     pub summary: Summary,
     pub results: Vec<Member>,
     /// The time-domain check of the worst member (`--simulate-worst`).
@@ -626,6 +670,7 @@ pub fn run(
         members,
         partition: part.map(|p| p.label()),
         states: family.states,
+        stages: family.stages,
         summary: Summary::of(&results),
         results,
         time_domain: None,
@@ -663,16 +708,28 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
         .ok_or_else(|| crate::Error::Usage("merge: give the shards' report files".into()))?;
     let n = reports.len();
     let mut seen = vec![false; n];
+    // With SEIs or not: the same for every member of every shard.
+    let want_with = reports
+        .iter()
+        .find_map(|r| r.results.first())
+        .map(|m| m.with_seis.is_some());
     for (i, r) in reports.iter().enumerate() {
-        if (&r.base_sha256, r.seed, r.members, r.states)
-            != (&first.base_sha256, first.seed, first.members, first.states)
+        if (&r.base_sha256, r.seed, r.members, r.states, r.stages)
+            != (
+                &first.base_sha256,
+                first.seed,
+                first.members,
+                first.states,
+                first.stages,
+            )
         {
             return Err(bad(
                 i,
                 format!(
-                    "a sweep of another base, seed or size than {} (seed {} of {}, {} members, against {} of {})",
-                    names[0], r.seed, sei_io::text::safe(&r.base), r.members, first.seed,
-                    sei_io::text::safe(&first.base)
+                    "a sweep of another base, seed or size than {}: base SHA-256 {}, seed {}, {} members, {} states, {} stages against {}, {}, {}, {}, {}",
+                    names[0], sei_io::text::safe(&r.base_sha256), r.seed, r.members, r.states,
+                    r.stages, sei_io::text::safe(&first.base_sha256), first.seed, first.members,
+                    first.states, first.stages
                 ),
             ));
         }
@@ -716,6 +773,30 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
         }
         if r.summary != Summary::of(&r.results) {
             return Err(bad(i, "summary: does not count its results".into()));
+        }
+        for m in &r.results {
+            if want_with.is_some_and(|w| w != m.with_seis.is_some()) {
+                return Err(bad(
+                    i,
+                    format!(
+                        "results: member {} has other variants than the rest",
+                        m.index
+                    ),
+                ));
+            }
+            let variants = [m.with_seis.as_ref(), Some(&m.without_seis)];
+            for o in variants.into_iter().flatten() {
+                o.consistent(r.stages)
+                    .map_err(|e| bad(i, format!("results: member {}: {e}", m.index)))?;
+            }
+        }
+        if let Some(t) = &r.time_domain {
+            if t.member >= r.members {
+                return Err(bad(
+                    i,
+                    format!("time_domain.member: {} is not a member", t.member),
+                ));
+            }
         }
     }
     let mut results: Vec<Member> = reports.iter().flat_map(|r| r.results.clone()).collect();

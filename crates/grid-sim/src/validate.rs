@@ -327,11 +327,6 @@ struct Checks<'n> {
 }
 
 impl Checks<'_> {
-    /// Whether the next check is this shard's (an expensive one not: [`Checks::skip`] it).
-    fn owns_next(&self) -> bool {
-        self.part.owns(self.next)
-    }
-
     /// Numbers the next check and keeps it if it is this shard's.
     fn push(&mut self, mut c: Check) {
         c.index = self.next;
@@ -437,6 +432,8 @@ fn probe_black_box(
 }
 
 /// 2. The black-box gain probes against their certificates' γ.
+///
+/// This shard's run on every core and are reported in order.
 fn probe_checks(
     m: &Manifest,
     base: &Path,
@@ -444,52 +441,87 @@ fn probe_checks(
     probe: &crate::probe::ProbeOptions,
     out: &mut Checks<'_>,
 ) {
-    let at = |p: &Path| base.join(p);
     let tol = m.probe_tolerance.unwrap_or(0.02);
-    for c in &m.certificates {
-        let Some(bb) = &c.black_box else { continue };
-        if !out.owns_next() {
+    let first = out.next;
+    let boxed: Vec<(&CertEntry, &PathBuf)> = m
+        .certificates
+        .iter()
+        .filter_map(|c| c.black_box.as_ref().map(|bb| (c, bb)))
+        .collect();
+    let owned: Vec<&(&CertEntry, &PathBuf)> = boxed
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| out.part.owns(first + i))
+        .map(|(_, e)| e)
+        .collect();
+    let mut results = parallel_map(&owned, &|&&(c, bb)| {
+        probe_entry(base, gammas, probe, tol, c, bb)
+    })
+    .into_iter();
+    for (i, (c, _)) in boxed.iter().enumerate() {
+        if !out.part.owns(first + i) {
             out.skip();
             continue;
         }
-        let t0 = std::time::Instant::now();
-        let (passed, detail) = match gamma_of(gammas, &c.name) {
-            None => (
-                false,
-                "not probed: its certificate was refused, so there is no γ to compare with".into(),
-            ),
-            Some((g, _)) => match probe_black_box(&at(bb), &c.black_box_overrides, probe)
-                .map_err(|e| e.to_string())
-            {
-                Err(e) => (false, format!("probe failed: {}: {e}", at(bb).display())),
-                Ok(r) => {
-                    let ok = r.gamma_max <= g * (1.0 + tol);
-                    (
-                        ok,
-                        format!(
-                            "probe gamma_max = {:.4} ohm at {:.1} rad/s vs certified {g} ohm: {} (tolerance {:.1}%, amplitude effect {:.1e})",
-                            r.gamma_max,
-                            r.peak_rad_s,
-                            if ok {
-                                "consistent".to_string()
-                            } else {
-                                format!("CONTRADICTED, {:.1}% above", 100.0 * (r.gamma_max / g - 1.0))
-                            },
-                            100.0 * tol,
-                            r.amplitude_effect
-                        ),
-                    )
-                }
-            },
-        };
-        out.push(Check {
+        let check = results.next().flatten().unwrap_or_else(|| Check {
             index: 0,
             kind: "gain-probe".into(),
             name: c.name.clone(),
-            passed,
-            detail,
-            seconds: t0.elapsed().as_secs_f64(),
+            passed: false,
+            detail: "internal error: the check's thread panicked (please report it)".into(),
+            seconds: 0.0,
         });
+        out.push(check);
+    }
+}
+
+/// One gain-probe check.
+fn probe_entry(
+    base: &Path,
+    gammas: &Gammas,
+    probe: &crate::probe::ProbeOptions,
+    tol: f64,
+    c: &CertEntry,
+    bb: &Path,
+) -> Check {
+    let at = base.join(bb);
+    let t0 = std::time::Instant::now();
+    let (passed, detail) = match gamma_of(gammas, &c.name) {
+        None => (
+            false,
+            "not probed: its certificate was refused, so there is no γ to compare with".into(),
+        ),
+        Some((g, _)) => {
+            match probe_black_box(&at, &c.black_box_overrides, probe).map_err(|e| e.to_string()) {
+                Err(e) => (false, format!("probe failed: {}: {e}", at.display())),
+                Ok(r) => {
+                    let ok = r.gamma_max <= g * (1.0 + tol);
+                    (
+                    ok,
+                    format!(
+                        "probe gamma_max = {:.4} ohm at {:.1} rad/s vs certified {g} ohm: {} (tolerance {:.1}%, amplitude effect {:.1e})",
+                        r.gamma_max,
+                        r.peak_rad_s,
+                        if ok {
+                            "consistent".to_string()
+                        } else {
+                            format!("CONTRADICTED, {:.1}% above", 100.0 * (r.gamma_max / g - 1.0))
+                        },
+                        100.0 * tol,
+                        r.amplitude_effect
+                    ),
+                )
+                }
+            }
+        }
+    };
+    Check {
+        index: 0,
+        kind: "gain-probe".into(),
+        name: c.name.clone(),
+        passed,
+        detail,
+        seconds: t0.elapsed().as_secs_f64(),
     }
 }
 

@@ -356,3 +356,145 @@ fn the_ten_ibr_family_figures_of_the_docs() {
         "{td:?}"
     );
 }
+
+/// What an adversarial review found, each refused now: forged results, inputs inside the
+/// output directory, `--member` writing into a foreign directory, vacuous and ignored flags,
+/// an unquoted path in a printed command.
+#[test]
+fn refusals_found_by_review() {
+    let f = Family::load(&common::scenario("ten-ibr-sei5")).unwrap();
+    let p = |k: usize| grid_sim::partition::Partition::parse(&format!("{k}/2")).unwrap();
+    let shards: Vec<_> = (1..=2)
+        .map(|k| run(&f, "b", 1, 4, Some(p(k)), &none).unwrap())
+        .collect();
+    let names = vec!["s1".to_string(), "s2".to_string()];
+    assert!(merge(&shards, &names).is_ok());
+    type Forge = fn(&mut grid_sim::sweep::Outcome);
+    let forgeries: [(Forge, &str); 4] = [
+        (|o| o.max_real_eig = Some(5.0), "largest of its stages"),
+        (|o| o.stable = Some(false), "stable does not follow"),
+        (|o| o.damping = Some(7.0), "damping"),
+        (|o| o.stages.push(-1.0), "stages"),
+    ];
+    for (forge, why) in forgeries {
+        let mut s = shards.clone();
+        forge(s[0].results[0].with_seis.as_mut().unwrap());
+        s[0].summary = grid_sim::sweep::Summary::of(&s[0].results);
+        let e = merge(&s, &names).unwrap_err().to_string();
+        assert!(e.contains(why), "{e}");
+    }
+
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let cli = |args: &[&std::ffi::OsStr]| common::cli(args).status.code();
+    let os = |s: &str| std::ffi::OsString::from(s);
+    // A base whose parameter file lies in the output directory: --force may not delete it.
+    let out = d.join("out");
+    std::fs::create_dir(&out).unwrap();
+    std::fs::write(out.join("sweep.json"), "{\"files\": [\"input-x.json\"]}").unwrap();
+    std::fs::copy(common::ibr("gfm-pogaku"), out.join("input-x.json")).unwrap();
+    let base = d.join("base.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(common::scenario("two-ibr")).unwrap())
+            .unwrap();
+    for ibr in v["ibrs"].as_array_mut().unwrap() {
+        ibr["params"] = serde_json::json!("out/input-x.json");
+    }
+    std::fs::write(&base, v.to_string()).unwrap();
+    let sweep = [os("sweep"), base.clone().into(), os("--members"), os("2")];
+    let with = |extra: &[std::ffi::OsString]| -> Vec<std::ffi::OsString> {
+        sweep.iter().cloned().chain(extra.iter().cloned()).collect()
+    };
+    let refs = |a: &[std::ffi::OsString]| cli(&a.iter().map(|x| x.as_os_str()).collect::<Vec<_>>());
+    assert_eq!(
+        refs(&with(&[os("--out"), out.clone().into(), os("--force")])),
+        Some(5)
+    );
+    assert!(out.join("input-x.json").is_file());
+    // --member: never into a directory of foreign files, nor '.'.
+    let foreign = d.join("foreign");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("other.txt"), "x").unwrap();
+    assert_eq!(
+        refs(&with(&[
+            os("--member"),
+            os("1"),
+            os("--out"),
+            foreign.clone().into()
+        ])),
+        Some(5)
+    );
+    assert_eq!(std::fs::read_dir(&foreign).unwrap().count(), 1);
+    assert_eq!(
+        refs(&with(&[os("--member"), os("1"), os("--out"), os(".")])),
+        Some(5)
+    );
+    let m = d.join("m");
+    assert_eq!(
+        refs(&with(&[
+            os("--member"),
+            os("1"),
+            os("--out"),
+            m.clone().into()
+        ])),
+        Some(0)
+    );
+    assert!(m.join("member.json").is_file() && m.join("member-1.json").is_file());
+    assert_eq!(
+        refs(&with(&[
+            os("--member"),
+            os("1"),
+            os("--out"),
+            m.clone().into(),
+            os("--force")
+        ])),
+        Some(0)
+    );
+    // Vacuous or contradictory requests.
+    let zero = [os("sweep"), base.clone().into(), os("--members"), os("0")];
+    assert_eq!(refs(&zero), Some(2));
+    assert_eq!(
+        refs(&with(&[
+            os("--member"),
+            os("1"),
+            os("--partition"),
+            os("1/2"),
+            os("--out"),
+            d.join("z").into()
+        ])),
+        Some(2)
+    );
+    let emt = [
+        os("run"),
+        common::scenario("two-ibr").into(),
+        os("--mode"),
+        os("emt"),
+        os("--jacobian"),
+        os("sparse"),
+        os("--out"),
+        d.join("emt").into(),
+    ];
+    assert_eq!(refs(&emt), Some(2));
+    assert!(!d.join("emt").exists());
+    // A printed command quotes a path that the shell would split.
+    let spaced = d.join("a b.json");
+    std::fs::copy(common::scenario("ten-ibr-sei5"), &spaced).unwrap();
+    for (from, to) in [
+        ("../ibr", common::specs().join("ibr")),
+        (
+            "ten-ibr-sei5/",
+            common::specs().join("scenarios/ten-ibr-sei5/"),
+        ),
+    ] {
+        let t = std::fs::read_to_string(&spaced)
+            .unwrap()
+            .replace(from, &to.display().to_string());
+        std::fs::write(&spaced, t).unwrap();
+    }
+    let o = common::cli(&[os("sweep"), spaced.clone().into(), os("--members"), os("2")]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains(&format!("grid-sim sweep '{}'", spaced.display())),
+        "{text}"
+    );
+}
