@@ -60,6 +60,38 @@ pub fn parse_report(text: &str) -> Result<Report, sei_io::json::JsonError> {
     sei_io::json::parse_object(text)
 }
 
+/// The shards of N reports from their `partition` labels: each one of N shards, each
+/// shard exactly once (`names[i]` names report i in errors).
+pub fn shards(labels: &[Option<&str>], names: &[String]) -> crate::Result<Vec<Partition>> {
+    let bad = |i: usize, m: String| crate::Error::Input(format!("{}: {m}", names[i]));
+    let n = labels.len();
+    let mut seen = vec![false; n];
+    let mut parts = Vec::with_capacity(n);
+    for (i, label) in labels.iter().enumerate() {
+        let p = label
+            .ok_or_else(|| bad(i, "partition: not a shard's report".into()))
+            .and_then(|s| Partition::parse(s).map_err(|e| bad(i, e.to_string())))?;
+        if p.count != n {
+            return Err(bad(
+                i,
+                format!(
+                    "partition: {} is one of {} shards, {n} given",
+                    p.label(),
+                    p.count
+                ),
+            ));
+        }
+        if std::mem::replace(&mut seen[p.index - 1], true) {
+            return Err(bad(
+                i,
+                format!("partition: shard {} given twice", p.label()),
+            ));
+        }
+        parts.push(p);
+    }
+    Ok(parts)
+}
+
 /// The report of the whole manifest from the reports of its N shards: they must name the
 /// same manifest and total, be shards 1/N … N/N exactly once, and hold every check number
 /// 0 … total − 1 exactly once. `names[i]` names report i in errors.
@@ -69,8 +101,6 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
         .first()
         .ok_or_else(|| crate::Error::Usage("merge: give the shards' report files".into()))?;
     let n = reports.len();
-    let mut seen_shard = vec![false; n];
-    let mut parts = Vec::with_capacity(n);
     for (i, r) in reports.iter().enumerate() {
         if r.manifest != first.manifest || r.total != first.total {
             return Err(bad(
@@ -85,29 +115,14 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
                 ),
             ));
         }
-        let p = r
-            .partition
-            .as_deref()
-            .ok_or_else(|| bad(i, "partition: not a shard's report".into()))
-            .and_then(|s| Partition::parse(s).map_err(|e| bad(i, e.to_string())))?;
-        if p.count != n {
-            return Err(bad(
-                i,
-                format!(
-                    "partition: {} is one of {} shards, {n} given",
-                    p.label(),
-                    p.count
-                ),
-            ));
-        }
-        if std::mem::replace(&mut seen_shard[p.index - 1], true) {
-            return Err(bad(
-                i,
-                format!("partition: shard {} given twice", p.label()),
-            ));
-        }
-        parts.push(p);
     }
+    let parts = shards(
+        &reports
+            .iter()
+            .map(|r| r.partition.as_deref())
+            .collect::<Vec<_>>(),
+        names,
+    )?;
     // Complete and disjoint shards hold exactly `total` checks between them: checked before
     // anything is sized by `total`, which a crafted report could make huge.
     let held: usize = reports.iter().map(|r| r.checks.len()).sum();

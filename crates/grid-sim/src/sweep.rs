@@ -707,13 +707,19 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
         .first()
         .ok_or_else(|| crate::Error::Usage("merge: give the shards' report files".into()))?;
     let n = reports.len();
-    let mut seen = vec![false; n];
+    let parts = crate::partition::shards(
+        &reports
+            .iter()
+            .map(|r| r.partition.as_deref())
+            .collect::<Vec<_>>(),
+        names,
+    )?;
     // With SEIs or not: the same for every member of every shard.
     let want_with = reports
         .iter()
         .find_map(|r| r.results.first())
         .map(|m| m.with_seis.is_some());
-    for (i, r) in reports.iter().enumerate() {
+    for (i, (r, &p)) in reports.iter().zip(&parts).enumerate() {
         if (&r.base_sha256, r.seed, r.members, r.states, r.stages)
             != (
                 &first.base_sha256,
@@ -731,27 +737,6 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
                     r.stages, sei_io::text::safe(&first.base_sha256), first.seed, first.members,
                     first.states, first.stages
                 ),
-            ));
-        }
-        let p = r
-            .partition
-            .as_deref()
-            .ok_or_else(|| bad(i, "partition: not a shard's report".into()))
-            .and_then(|s| Partition::parse(s).map_err(|e| bad(i, e.to_string())))?;
-        if p.count != n {
-            return Err(bad(
-                i,
-                format!(
-                    "partition: {} is one of {} shards, {n} given",
-                    p.label(),
-                    p.count
-                ),
-            ));
-        }
-        if std::mem::replace(&mut seen[p.index - 1], true) {
-            return Err(bad(
-                i,
-                format!("partition: shard {} given twice", p.label()),
             ));
         }
         let want = owned(r.members, Some(p));
