@@ -127,11 +127,12 @@ pub enum Cmd {
     /// the report of the whole manifest, exit 1 if a check failed; or the sweep.json files
     /// of `sweep --partition K/N` into the whole sweep's.
     Merge {
-        /// The shards' report.json files.
+        /// The shards' report.json (validate) or sweep.json (sweep) files.
         #[arg(required = true)]
         reports: Vec<PathBuf>,
-        /// Write DIR/report.json and DIR/junit.xml (a new directory, or with --force a
-        /// previous report's).
+        /// Write the whole report's directory: DIR/report.json and DIR/junit.xml, or for
+        /// sweeps DIR/sweep.json, members.csv and the histogram (a new directory, or with
+        /// --force a previous one of the same kind).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Replace a previous report directory at --out.

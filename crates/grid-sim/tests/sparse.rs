@@ -146,12 +146,12 @@ fn sparse_and_dense_newton_find_the_same_operating_point() {
 }
 
 /// The d-q run with the sparse BDF (faer's sparse LU, the declared pattern) against the
-/// dense BDF on the same generated network: every sampled state within 1e-6 of its range
+/// dense BDF on the same generated network: every sampled state within `tol` of its range
 /// over the run. The two share the integrator and the Jacobian's values; they differ in
 /// the LU's roundoff only, so their steps coincide and the trajectories agree far below
-/// the integration tolerance (1e-6): measured 5e-11 (20 inverters) and 4e-9 (50, a growing
-/// mode amplifies the roundoff).
-fn same_trajectories(spec: Spec, t_end: f64) {
+/// the integration tolerance (1e-6): measured 5.3e-11 (20 inverters) and 4.2e-9 (50, a
+/// growing mode amplifies the roundoff); `tol` is 20× those (docs/scenario.md quotes them).
+fn same_trajectories(spec: Spec, t_end: f64, tol: f64) {
     let dir = tempfile::tempdir().unwrap();
     let mut sys = load(&spec, dir.path());
     sys.t_end = t_end;
@@ -195,10 +195,11 @@ fn sparse_bdf_runs_the_dense_trajectories_twenty() {
             ..Spec::new(20, 2)
         },
         0.6,
+        1e-9,
     );
 }
 
 #[test]
 fn sparse_bdf_runs_the_dense_trajectories_fifty_unstable() {
-    same_trajectories(Spec::new(50, 2), 0.5);
+    same_trajectories(Spec::new(50, 2), 0.5, 1e-7);
 }
