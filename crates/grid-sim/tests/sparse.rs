@@ -182,7 +182,7 @@ fn same_trajectories(spec: Spec, t_end: f64, tol: f64) {
         }
     }
     assert!(
-        worst < 1e-6,
+        worst < tol,
         "largest difference {worst:e} of a state's range"
     );
 }
