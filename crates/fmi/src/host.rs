@@ -95,14 +95,14 @@ pub struct Fmu {
 }
 
 impl Fmu {
-    /// Open (unpack and parse) an FMU file.
-    pub fn open(path: &Path) -> Result<Fmu> {
+    /// Open (unpack and parse) an FMU file (shared: every [`Instance`] holds it).
+    pub fn open(path: &Path) -> Result<Arc<Fmu>> {
         let unpacked = unpack(path, ArchiveLimits::default())?;
         let description = parse(path, &unpacked.model_description)?;
-        Ok(Fmu {
+        Ok(Arc::new(Fmu {
             description,
             unpacked,
-        })
+        }))
     }
 
     /// The FMU file.
@@ -175,11 +175,11 @@ impl Fmu {
 
     /// Start a worker process and instantiate the FMU in it.
     pub fn instantiate(
-        &self,
+        self: &Arc<Self>,
         interface: Interface,
         worker: &Worker,
         options: Options,
-    ) -> Result<Instance<'_>> {
+    ) -> Result<Instance> {
         let library = self.library(interface)?;
         use std::os::unix::process::CommandExt;
         let mut child = Command::new(&worker.program)
@@ -246,7 +246,7 @@ impl Fmu {
             }
         });
         let mut inst = Instance {
-            fmu: self,
+            fmu: Arc::clone(self),
             child,
             stdin,
             replies,
@@ -283,8 +283,8 @@ pub struct Discrete {
 }
 
 /// One FMU instance, alive in its worker process.
-pub struct Instance<'f> {
-    fmu: &'f Fmu,
+pub struct Instance {
+    fmu: Arc<Fmu>,
     child: Child,
     stdin: ChildStdin,
     replies: Receiver<String>,
@@ -293,10 +293,10 @@ pub struct Instance<'f> {
     alive: bool,
 }
 
-impl Instance<'_> {
+impl Instance {
     /// The FMU this instance runs.
     pub fn fmu(&self) -> &Fmu {
-        self.fmu
+        &self.fmu
     }
 
     /// What the FMU (and its worker) wrote to standard error so far (last 32–64 KiB).
@@ -335,7 +335,8 @@ impl Instance<'_> {
     }
 
     fn call(&mut self, req: Request) -> Result<Reply> {
-        let call = req.call(self.fmu.description.version);
+        let version = self.fmu.description.version;
+        let mut call = req.call(version);
         if !self.alive {
             return Err(FmiError::Worker {
                 detail: format!("{call}: the FMU's process is no longer running"),
@@ -352,9 +353,19 @@ impl Instance<'_> {
         }
         match self.replies.recv_timeout(self.options.timeout) {
             Ok(line) => {
-                let reply: Reply = serde_json::from_str(&line).map_err(|e| FmiError::Worker {
-                    detail: format!("{call}: unreadable reply: {e}"),
-                })?;
+                let mut reply: Reply =
+                    serde_json::from_str(&line).map_err(|e| FmiError::Worker {
+                        detail: format!("{call}: unreadable reply: {e}"),
+                    })?;
+                // A batch's failure is the failure of the one call that made it.
+                if let (Reply::BatchFailed { index, reply: r }, Request::Batch(calls)) =
+                    (&reply, &req)
+                {
+                    if let Some(c) = calls.get(*index) {
+                        call = c.call(version);
+                        reply = (**r).clone();
+                    }
+                }
                 match reply {
                     Reply::Failed { status } => Err(FmiError::Call {
                         fmu: self.path(),
@@ -653,6 +664,11 @@ impl Instance<'_> {
             other => Err(self.out_of_protocol("CompletedIntegratorStep".into(), other)),
         }
     }
+    /// Several calls in one exchange with the worker ([`Request::Batch`]): the reals of
+    /// those that return some, concatenated (`n` in all). A failure names its call.
+    pub fn batch(&mut self, calls: Vec<Request>, n: usize) -> Result<Vec<f64>> {
+        self.reals(Request::Batch(calls), n)
+    }
     /// Directional derivative of `unknowns` with respect to `knowns` along `seed`.
     pub fn directional_derivative(
         &mut self,
@@ -688,7 +704,7 @@ impl Instance<'_> {
     }
 }
 
-impl Drop for Instance<'_> {
+impl Drop for Instance {
     fn drop(&mut self) {
         if self.alive {
             kill_group(&mut self.child);

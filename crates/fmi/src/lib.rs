@@ -10,6 +10,7 @@
 //! `fmi` crate: see `docs/fmi.md` for the comparison.
 
 pub mod archive;
+pub mod block;
 pub mod description;
 pub mod error;
 mod ffi;

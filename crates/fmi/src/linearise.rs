@@ -163,14 +163,14 @@ pub struct Linearisation {
     pub method: Method,
 }
 
-struct Port<'a, 'f> {
-    inst: &'a mut Instance<'f>,
+struct Port<'a> {
+    inst: &'a mut Instance,
     inputs: Inputs,
     outputs: Vec<Signal>,
     nx: usize,
 }
 
-impl Port<'_, '_> {
+impl Port<'_> {
     fn fmu(&self) -> std::path::PathBuf {
         self.inst.fmu().path().to_path_buf()
     }

@@ -295,40 +295,13 @@ pub fn linear_port(
         })?;
         u0[k] = *value;
     }
-    let mut inst = fmu.instantiate(Interface::ModelExchange, worker, options)?;
-    set.apply(&mut inst)?;
-    // Scalar port inputs take their operating-point values before initialisation, so that
-    // an FMU that initialises at its steady state does so at the operating point.
-    for (s, u) in in_sig.iter().zip(&u0) {
-        if s.size == 1 {
-            inst.set_variable(&s.variable, &[*u])?;
-        }
-    }
-    let start = d.default_experiment.start.unwrap_or(0.0);
-    inst.setup(start, None, None)?;
-    inst.enter_initialization()?;
-    inst.exit_initialization()?;
-    let mut settled = false;
-    for _ in 0..1000 {
-        let u = inst.update_discrete_states()?;
-        if u.terminate {
-            return Err(FmiError::Computation {
-                fmu: path.to_path_buf(),
-                detail: "the FMU asked to terminate at initialisation: no operating point".into(),
-            });
-        }
-        if !u.again {
-            settled = true;
-            break;
-        }
-    }
-    if !settled {
-        return Err(FmiError::Computation {
-            fmu: path.to_path_buf(),
-            detail: "the event iteration at initialisation did not settle in 1000 updates".into(),
-        });
-    }
-    inst.enter_continuous_time_mode()?;
+    let scalar_u: Vec<(&crate::description::Variable, f64)> = in_sig
+        .iter()
+        .zip(&u0)
+        .filter(|(s, _)| s.size == 1)
+        .map(|(s, u)| (&s.variable, *u))
+        .collect();
+    let mut inst = start_model_exchange(&fmu, &set, &scalar_u, worker, options)?;
     let lin = linearise(
         &mut inst,
         &in_sig,
@@ -361,7 +334,7 @@ pub fn linear_port(
 
 /// Names of the `n` continuous states: the variables the listed derivatives are of,
 /// array elements as `x[k]`; `x1`… where the description does not resolve to `n`.
-fn state_names(d: &Description, ext: &dyn Fn(u32) -> Option<u64>, n: usize) -> Vec<String> {
+pub fn state_names(d: &Description, ext: &dyn Fn(u32) -> Option<u64>, n: usize) -> Vec<String> {
     // The sizes first: names are made only if they add up to the FMU's own count.
     let total: usize = d
         .derivatives
@@ -393,4 +366,44 @@ fn state_names(d: &Description, ext: &dyn Fn(u32) -> Option<u64>, n: usize) -> V
     } else {
         (1..=n).map(|i| format!("x{i}")).collect()
     }
+}
+
+/// Instantiate `fmu` for model exchange in a worker, set `set` and the scalar `inputs`
+/// (before initialisation, so that an FMU that initialises at its steady state does so at
+/// them), initialise it, settle its event iteration and enter continuous-time mode.
+pub fn start_model_exchange(
+    fmu: &std::sync::Arc<Fmu>,
+    set: &Assignments,
+    inputs: &[(&crate::description::Variable, f64)],
+    worker: &Worker,
+    options: Options,
+) -> Result<crate::host::Instance> {
+    let path = fmu.path();
+    let d = &fmu.description;
+    let mut inst = fmu.instantiate(Interface::ModelExchange, worker, options)?;
+    set.apply(&mut inst)?;
+    for (v, u) in inputs {
+        inst.set_variable(v, &[*u])?;
+    }
+    let start = d.default_experiment.start.unwrap_or(0.0);
+    inst.setup(start, None, None)?;
+    inst.enter_initialization()?;
+    inst.exit_initialization()?;
+    for _ in 0..1000 {
+        let u = inst.update_discrete_states()?;
+        if u.terminate {
+            return Err(FmiError::Computation {
+                fmu: path.to_path_buf(),
+                detail: "the FMU asked to terminate at initialisation: no operating point".into(),
+            });
+        }
+        if !u.again {
+            inst.enter_continuous_time_mode()?;
+            return Ok(inst);
+        }
+    }
+    Err(FmiError::Computation {
+        fmu: path.to_path_buf(),
+        detail: "the event iteration at initialisation did not settle in 1000 updates".into(),
+    })
 }

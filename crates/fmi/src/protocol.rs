@@ -155,6 +155,11 @@ pub enum Request {
     EnterContinuousTimeMode,
     /// `fmiXCompletedIntegratorStep`.
     CompletedIntegratorStep,
+    /// Several calls in one exchange (no `Load` among them): the worker makes them in
+    /// order, stops at the first that fails ([`Reply::BatchFailed`]) and otherwise replies
+    /// with the reals of every call that returned some, concatenated. One pipe round trip
+    /// for what a simulator does at each evaluation (set the states, read the outputs).
+    Batch(Vec<Request>),
     /// `fmiXGetDirectionalDerivative`.
     DirectionalDerivative {
         /// Unknowns (derivatives or outputs).
@@ -248,6 +253,10 @@ impl Request {
             Request::EnterContinuousTimeMode => "EnterContinuousTimeMode",
             Request::CompletedIntegratorStep => "CompletedIntegratorStep",
             Request::DirectionalDerivative { .. } => "GetDirectionalDerivative",
+            Request::Batch(calls) => {
+                let names: Vec<String> = calls.iter().map(|c| c.call(version)).collect();
+                return names.join(" + ");
+            }
             Request::Terminate => "Terminate",
             Request::Free => "FreeInstance",
         };
@@ -299,6 +308,14 @@ pub enum Reply {
     Refused {
         /// Why.
         detail: String,
+    },
+    /// Call `index` of a [`Request::Batch`] failed with `reply` (`Failed` or `Refused`);
+    /// the calls after it were not made.
+    BatchFailed {
+        /// Which call.
+        index: usize,
+        /// Its reply.
+        reply: Box<Reply>,
     },
 }
 

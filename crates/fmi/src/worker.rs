@@ -178,12 +178,42 @@ fn handle(fmu: &mut Option<Loaded>, req: Request) -> Reply {
             f.directional_derivative(&unknowns, &knowns, &from_bits(&seed)),
             reals,
         ),
+        Request::Batch(calls) => batch(fmu, calls),
         Request::Terminate => reply_of(f.terminate(), done),
         Request::Free => {
             f.free();
             Reply::Done
         }
     }
+}
+
+/// A [`Request::Batch`]: its calls in order, their reals concatenated.
+fn batch(fmu: &mut Option<Loaded>, calls: Vec<Request>) -> Reply {
+    let mut reals = Vec::new();
+    for (index, call) in calls.into_iter().enumerate() {
+        if matches!(
+            call,
+            Request::Load { .. } | Request::Batch(_) | Request::Free
+        ) {
+            return Reply::BatchFailed {
+                index,
+                reply: Box::new(Reply::Refused {
+                    detail: "not allowed in a batch".into(),
+                }),
+            };
+        }
+        match handle(fmu, call) {
+            Reply::Done => {}
+            Reply::Reals(v) => reals.extend(v),
+            other => {
+                return Reply::BatchFailed {
+                    index,
+                    reply: Box::new(other),
+                }
+            }
+        }
+    }
+    Reply::Reals(reals)
 }
 
 /// The steps of a [`Request::Run`].

@@ -4,7 +4,8 @@
 //! (every bus has a path to the neutral, every island a grid-forming IBR).
 
 use crate::model::{
-    Action, Bus, CplFilter, Event, Ibr, IbrModel, Line, Load, Noise, Sei, System, DEFAULT_V_DC,
+    Action, Bus, CplFilter, Event, Ibr, IbrModel, Inverter, Line, Load, Noise, Sei, System,
+    DEFAULT_V_DC,
 };
 use crate::scenario::{resolve, Fidelity, LoadSpec, Scenario};
 use std::path::Path;
@@ -178,7 +179,7 @@ impl System {
         let mut n_ibr_states = 0;
         for ibr in &ibrs {
             offsets.push(n_ibr_states);
-            n_ibr_states += crate::model::state_names(&ibr.model, fidelity).len();
+            n_ibr_states += ibr.model.n_states(fidelity);
         }
         if let Some(n) = &sc.name {
             if sei_io::text::safe(n) != n.as_str() || n.chars().count() > 200 {
@@ -233,7 +234,10 @@ fn ibr_file(
 ) -> crate::Result<IbrModel> {
     let spec = crate::scenario::IbrSpec {
         name: String::new(),
-        params: path.to_path_buf(),
+        params: Some(path.to_path_buf()),
+        fmu: None,
+        set: Default::default(),
+        coupling: None,
         overrides: overrides.clone(),
         bus: String::new(),
         connected: true,
@@ -246,13 +250,87 @@ fn ibr_file(
     })
 }
 
+/// The inverter `ibrs[i]`: its parameter file, or its FMU started in a worker.
+fn inverter(
+    s: &crate::scenario::IbrSpec,
+    i: usize,
+    base: &Path,
+    fidelity: Fidelity,
+    read: &dyn Fn(&Path) -> std::io::Result<String>,
+) -> crate::Result<Inverter> {
+    let Some(fmu) = &s.fmu else {
+        if !s.set.is_empty() {
+            return Err(bad(format!("ibrs[{i}].set"), "only an FMU inverter (\"fmu\") takes \"set\"; a parameter file takes \"overrides\""));
+        }
+        if s.coupling.is_some() {
+            return Err(bad(
+                format!("ibrs[{i}].coupling"),
+                "a parameter-file inverter's coupling inductor is its file's rc and lc",
+            ));
+        }
+        return ibr_model(s, i, base, read).map(Inverter::Params);
+    };
+    if s.params.is_some() {
+        return Err(bad(
+            format!("ibrs[{i}]"),
+            "give \"params\" or \"fmu\", not both",
+        ));
+    }
+    if !s.overrides.is_empty() {
+        return Err(bad(
+            format!("ibrs[{i}].overrides"),
+            "an FMU inverter takes \"set\" (its variables), not overrides",
+        ));
+    }
+    if fidelity != Fidelity::Detailed {
+        return Err(bad(
+            format!("ibrs[{i}].fmu"),
+            "an FMU inverter runs in the detailed model only (its states are the FMU's)",
+        ));
+    }
+    let Some(c) = s.coupling else {
+        return Err(bad(format!("ibrs[{i}].coupling"), "an FMU inverter needs its coupling inductor, {\"r\": Ω, \"l\": H}: the network's element, not the black box's"));
+    };
+    pos(format!("ibrs[{i}].coupling.r"), c.r)?;
+    pos(format!("ibrs[{i}].coupling.l"), c.l)?;
+    let mut set = Vec::new();
+    for (name, v) in &s.set {
+        let field = format!("ibrs[{i}].set.{}", sei_io::text::line(name));
+        let num = |v: &serde_json::Value| match v {
+            serde_json::Value::Bool(b) => Some(f64::from(u8::from(*b))),
+            other => other.as_f64().filter(|x| x.is_finite()),
+        };
+        let values = match v {
+            serde_json::Value::Array(a) => a.iter().map(num).collect::<Option<Vec<f64>>>(),
+            other => num(other).map(|x| vec![x]),
+        }
+        .ok_or_else(|| bad(field, "a finite number, a boolean or an array of numbers"))?;
+        set.push((name.clone(), values));
+    }
+    let path = resolve(base, fmu);
+    let f = crate::fmu_ibr::FmuIbr::open(&path, &set, (c.r, c.l)).map_err(|e| {
+        let m = format!("ibrs[{i}].fmu: {e}");
+        match e.exit() {
+            sei_io::Exit::Input => crate::Error::Input(m),
+            _ => crate::Error::Computation(m),
+        }
+    })?;
+    Ok(Inverter::Fmu(std::sync::Arc::new(f)))
+}
+
 fn ibr_model(
     s: &crate::scenario::IbrSpec,
     i: usize,
     base: &Path,
     read: &dyn Fn(&Path) -> std::io::Result<String>,
 ) -> crate::Result<IbrModel> {
-    let path = resolve(base, &s.params);
+    let Some(params) = &s.params else {
+        return Err(bad(
+            format!("ibrs[{i}]"),
+            "give the inverter's parameter file as \"params\" (or its FMU as \"fmu\")",
+        ));
+    };
+    let path = resolve(base, params);
     let text = read(&path).map_err(|e| {
         bad(
             format!("ibrs[{i}].params"),
@@ -448,14 +526,14 @@ fn ibrs_of(
             "IBR",
             &s.name,
         )?;
-        let model = ibr_model(s, i, base, read)?;
-        if let (IbrModel::Gfl(_), Fidelity::Droop) = (&model, fidelity) {
+        let inv = inverter(s, i, base, fidelity, read)?;
+        if let (Inverter::Params(IbrModel::Gfl(_)), Fidelity::Droop) = (&inv, fidelity) {
             return Err(bad(
                 format!("ibrs[{i}].params"),
                 "the droop-only model (simulation.model = \"droop\") covers grid-forming IBRs only",
             ));
         }
-        if let (IbrModel::Gfm(g), Fidelity::Droop) = (&model, fidelity) {
+        if let (Inverter::Params(IbrModel::Gfm(g)), Fidelity::Droop) = (&inv, fidelity) {
             if g.power_control == sei_ibr::params::PowerControl::Angle {
                 return Err(bad(
                     format!("ibrs[{i}].params"),
@@ -463,7 +541,7 @@ fn ibrs_of(
                 ));
             }
         }
-        if let (IbrModel::Gfl(_), false) = (&model, s.connected) {
+        if let (Inverter::Params(IbrModel::Gfl(_)), false) = (&inv, s.connected) {
             return Err(bad(
                 format!("ibrs[{i}].connected"),
                 "a grid-following IBR cannot run without a grid to follow; start it connected",
@@ -487,7 +565,7 @@ fn ibrs_of(
         };
         ibrs.push(Ibr {
             name: s.name.clone(),
-            model,
+            model: inv,
             bus: bus_of(buses, format!("ibrs[{i}].bus"), &s.bus)?,
             connected0: s.connected,
             sei,
@@ -661,9 +739,10 @@ fn check_stages(sys: &System) -> crate::Result<()> {
             }
         }
         for isl in sys.islands(topo) {
-            let formed = sys.ibrs.iter().enumerate().any(|(j, x)| {
-                topo.connected[j] && isl.contains(&x.bus) && matches!(x.model, IbrModel::Gfm(_))
-            });
+            let formed =
+                sys.ibrs.iter().enumerate().any(|(j, x)| {
+                    topo.connected[j] && isl.contains(&x.bus) && x.model.may_form_grid()
+                });
             if !formed {
                 let names: Vec<&str> = isl.iter().map(|&b| sys.buses[b].name.as_str()).collect();
                 return Err(bad(
@@ -717,7 +796,7 @@ fn action_of(
         }
     } else if let Some(n) = &e.disconnect {
         let k = ibr_of("disconnect", n)?;
-        if matches!(ibrs[k].model, IbrModel::Gfl(_)) {
+        if matches!(ibrs[k].model, Inverter::Params(IbrModel::Gfl(_))) {
             return Err(bad(
                 format!("{field}.disconnect"),
                 format!("\"{n}\" is grid-following: it cannot run without a grid to follow"),

@@ -24,6 +24,11 @@ pub trait Scalar:
     fn sin(self) -> Self;
     fn cos(self) -> Self;
     fn sqrt(self) -> Self;
+    /// The tangent part (0 for `f64`).
+    fn tangent(self) -> f64;
+    /// A number with value `v` and tangent `d` (`f64` drops the tangent): how a block
+    /// evaluated outside the AD (an FMU, [`crate::fmu_ibr`]) returns its derivatives.
+    fn with_tangent(v: f64, d: f64) -> Self;
 }
 
 impl Scalar for f64 {
@@ -41,6 +46,12 @@ impl Scalar for f64 {
     }
     fn sqrt(self) -> Self {
         f64::sqrt(self)
+    }
+    fn tangent(self) -> f64 {
+        0.0
+    }
+    fn with_tangent(v: f64, _d: f64) -> Self {
+        v
     }
 }
 
@@ -158,6 +169,12 @@ impl Scalar for Dual {
             v: r,
             d: if r > 0.0 { self.d / (2.0 * r) } else { 0.0 },
         }
+    }
+    fn tangent(self) -> f64 {
+        self.d
+    }
+    fn with_tangent(v: f64, d: f64) -> Self {
+        Dual { v, d }
     }
 }
 

@@ -29,8 +29,9 @@
 //! the neutral with its own current (detailed model) or the admittance 1/(r + jω₀L) (droop).
 
 use crate::dual::Scalar;
+use crate::fmu_ibr::FmuIbr;
 use crate::layout::{branch, droop, filter, gfl, gfm, ANGLE};
-use crate::model::{IbrModel, Sei, SeiRef, System, Topology};
+use crate::model::{IbrModel, Inverter, Sei, SeiRef, System, Topology};
 use crate::scenario::Fidelity;
 use sei_ibr::params::{GflParams, GfmParams, PowerControl};
 
@@ -184,8 +185,8 @@ impl System {
     fn droop_source<S: Scalar>(&self, k: usize, x: &[S]) -> [S; 2] {
         let o = self.ibr_offset(k);
         match &self.ibrs[k].model {
-            IbrModel::Gfm(p) => [-(x[o + droop::Q] * p.nq) + p.v0, S::c(0.0)],
-            IbrModel::Gfl(_) => [S::c(0.0); 2], // refused at build
+            Inverter::Params(IbrModel::Gfm(p)) => [-(x[o + droop::Q] * p.nq) + p.v0, S::c(0.0)],
+            _ => [S::c(0.0); 2], // refused at build
         }
     }
 
@@ -348,9 +349,13 @@ impl System {
         let o = self.ibr_offset(k);
         let (c, s) = (x[o + ANGLE].cos(), x[o + ANGLE].sin());
         let i_g = to_own(c, s, net.i_g[k]);
-        let v = match self.vo_index(k) {
-            Some(i) => [x[i + branch::D], x[i + branch::Q]],
-            None => self.droop_source(k, x),
+        let v = match (self.vo_index(k), &self.ibrs[k].model) {
+            (Some(i), _) => [x[i + branch::D], x[i + branch::Q]],
+            (None, Inverter::Fmu(f)) => {
+                let y = f.outputs(&x[o + 1..o + 1 + f.n()]);
+                [y[0], y[1]]
+            }
+            (None, Inverter::Params(_)) => self.droop_source(k, x),
         };
         terminal(self.sei_of(k, sei), v, i_g)
     }
@@ -381,9 +386,10 @@ impl System {
             let d = &mut dx[o..o + n];
             let xs = &x[o..o + n];
             match (&ibr.model, self.fidelity) {
-                (m, Fidelity::Detailed) => detailed(m, self.v_dc, xs, &t, wf, d),
-                (IbrModel::Gfm(p), Fidelity::Droop) => droop(p, xs, &t, wf, d),
-                (IbrModel::Gfl(_), Fidelity::Droop) => {} // refused at build
+                (Inverter::Params(m), Fidelity::Detailed) => detailed(m, self.v_dc, xs, &t, wf, d),
+                (Inverter::Params(IbrModel::Gfm(p)), Fidelity::Droop) => droop(p, xs, &t, wf, d),
+                (Inverter::Fmu(f), Fidelity::Detailed) => fmu_block(f, xs, &t, wf, d),
+                _ => {} // refused at build: a GFL or an FMU in the droop-only model
             }
             // Coupling inductor, common frame: L di/dt = v' − v_bus − r i + ω_f L J i.
             if let (true, Some(g)) = (topo.connected[k], self.ig_index(k)) {
@@ -424,10 +430,11 @@ impl System {
     pub fn omega_of<S: Scalar>(&self, k: usize, x: &[S]) -> S {
         let o = self.ibr_offset(k);
         match &self.ibrs[k].model {
-            IbrModel::Gfm(p) => -(x[o + gfm::P] * p.mp) + p.omega_0,
-            IbrModel::Gfl(p) => {
+            Inverter::Params(IbrModel::Gfm(p)) => -(x[o + gfm::P] * p.mp) + p.omega_0,
+            Inverter::Params(IbrModel::Gfl(p)) => {
                 x[o + gfl::ETA] + x[o + gfl::FILTER + filter::V_OQ] * p.kpp + p.omega_0
             }
+            Inverter::Fmu(f) => f.outputs(&x[o + 1..o + 1 + f.n()])[2],
         }
     }
 }
@@ -694,6 +701,17 @@ pub fn slow_states(model: &IbrModel) -> usize {
         IbrModel::Gfm(_) => gfm::SLOW,
         IbrModel::Gfl(_) => gfl::SLOW,
     }
+}
+
+/// An FMU inverter's block ([`crate::fmu_ibr`]): δ̇ = ω − ω_f, ẋ = f(x, −i_out) from the FMU;
+/// `d` and `x` span δ and the FMU's states (the coupling inductor is the network's).
+fn fmu_block<S: Scalar>(f: &FmuIbr, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S]) {
+    let n = f.n();
+    let omega = f.outputs(&x[1..1 + n])[2];
+    d[ANGLE] = omega - wf;
+    // The port's input is the current into the inverter.
+    let u = [-t.i_out[0], -t.i_out[1]];
+    f.derivatives(&x[1..1 + n], u, &mut d[1..1 + n]);
 }
 
 /// Droop-only grid-forming inverter: δ, P, Q with every faster state at steady state.

@@ -208,6 +208,8 @@ enum Poles<'p> {
 /// The EMT model of a system: its state layout and equations.
 pub struct EmtModel<'a> {
     pub sys: &'a System,
+    /// Each IBR's parameter-file model (the EMT mode runs no FMU inverter yet).
+    params: Vec<&'a IbrModel>,
     /// First state of each IBR block: controller states, then i_l, v_o, i_g (abc each).
     ibr_off: Vec<usize>,
     line_off: usize,
@@ -238,11 +240,19 @@ impl<'a> EmtModel<'a> {
                     .into(),
             ));
         }
+        let mut params = Vec::new();
+        for (k, ibr) in sys.ibrs.iter().enumerate() {
+            params.push(ibr.model.params().ok_or_else(|| {
+                crate::Error::Input(format!(
+                    "ibrs[{k}].fmu: the EMT mode does not co-simulate FMU inverters yet; run the d-q mode (docs/fmi.md)"
+                ))
+            })?);
+        }
         let mut ibr_off = Vec::new();
         let mut n = 0;
-        for ibr in &sys.ibrs {
+        for m in &params {
             ibr_off.push(n);
-            n += n_control(&ibr.model) + 9;
+            n += n_control(m) + 9;
         }
         let line_off = n;
         n += 3 * sys.lines.len();
@@ -253,6 +263,7 @@ impl<'a> EmtModel<'a> {
         n += sys.cpl_buses().len();
         Ok(EmtModel {
             sys,
+            params,
             ibr_off,
             line_off,
             rl_off,
@@ -300,9 +311,9 @@ impl<'a> EmtModel<'a> {
         let sys = self.sys;
         let mut e = vec![0.0; self.n];
         let abc = |dq: [f64; 2]| inv_park(0.0, dq);
-        for (k, ibr) in sys.ibrs.iter().enumerate() {
+        for k in 0..sys.ibrs.len() {
             let o = sys.ibr_offset(k);
-            let nc = n_control(&ibr.model);
+            let nc = n_control(self.params[k]);
             let eo = self.ibr_off[k];
             e[eo..eo + nc].copy_from_slice(&x[o..o + nc]);
             let (c, s) = (x[o + gfm::DELTA].cos(), x[o + gfm::DELTA].sin());
@@ -344,9 +355,9 @@ impl<'a> EmtModel<'a> {
                 v.extend(self.line_off + 3 * j..self.line_off + 3 * j + 3);
             }
         }
-        for (k, ibr) in self.sys.ibrs.iter().enumerate() {
+        for k in 0..self.sys.ibrs.len() {
             if !topo.connected[k] {
-                let g = self.ibr_off[k] + n_control(&ibr.model) + abc::I_G;
+                let g = self.ibr_off[k] + n_control(self.params[k]) + abc::I_G;
                 v.extend(g..g + 3);
             }
         }
@@ -366,7 +377,7 @@ impl<'a> EmtModel<'a> {
         }
         for (k, ibr) in sys.ibrs.iter().enumerate() {
             if topo.connected[k] {
-                let g = self.ibr_off[k] + n_control(&ibr.model) + abc::I_G;
+                let g = self.ibr_off[k] + n_control(self.params[k]) + abc::I_G;
                 for p in 0..3 {
                     sc.inj[ibr.bus][p] += x[g + p];
                 }
@@ -434,7 +445,7 @@ impl<'a> EmtModel<'a> {
         let half = sys.v_dc / 2.0;
         for (k, ibr) in sys.ibrs.iter().enumerate() {
             let eo = self.ibr_off[k];
-            let nc = n_control(&ibr.model);
+            let nc = n_control(self.params[k]);
             let ang = Angle::new(w0 * t + x[eo]);
             let a = eo + nc;
             let il_abc = &x[a + abc::I_L..a + abc::I_L + 3];
@@ -449,7 +460,7 @@ impl<'a> EmtModel<'a> {
             };
             let term = terminal(sei, vo, ig);
             let cmd = control(
-                &ibr.model,
+                self.params[k],
                 &x[eo..eo + nc],
                 il,
                 vo,
@@ -467,7 +478,7 @@ impl<'a> EmtModel<'a> {
             };
             let cm = (v[0] + v[1] + v[2]) / 3.0;
             let pole = v.map(|z| z - cm);
-            let (lf, rf, cf) = filter(&ibr.model);
+            let (lf, rf, cf) = filter(self.params[k]);
             let (rc, lc) = ibr.model.coupling();
             let i_out = ang.inv_park(term.i_out);
             let v_grid = ang.inv_park(term.v_grid);
@@ -510,7 +521,7 @@ impl<'a> EmtModel<'a> {
         let mut pw = Vec::new();
         for (k, ibr) in sys.ibrs.iter().enumerate() {
             let eo = self.ibr_off[k];
-            let nc = n_control(&ibr.model);
+            let nc = n_control(self.params[k]);
             let theta = w0 * t + x[eo];
             let a = eo + nc;
             let vo_abc = &x[a + abc::V_O..a + abc::V_O + 3];
@@ -528,7 +539,7 @@ impl<'a> EmtModel<'a> {
                 -ig_abc[0], -ig_abc[1], -ig_abc[2], vo_abc[0], vo_abc[1], vo_abc[2], p_inst,
                 mean[k],
             ]);
-            let (p, q, omega) = match &ibr.model {
+            let (p, q, omega) = match self.params[k] {
                 IbrModel::Gfm(g) => (
                     x[eo + gfm::P],
                     x[eo + gfm::Q],
@@ -560,8 +571,8 @@ impl<'a> EmtModel<'a> {
     /// The three-phase terminal currents into every IBR (3 per IBR).
     fn currents(&self, x: &[f64]) -> Vec<f64> {
         let mut v = Vec::with_capacity(3 * self.sys.ibrs.len());
-        for (k, ibr) in self.sys.ibrs.iter().enumerate() {
-            let g = self.ibr_off[k] + n_control(&ibr.model) + abc::I_G;
+        for k in 0..self.sys.ibrs.len() {
+            let g = self.ibr_off[k] + n_control(self.params[k]) + abc::I_G;
             v.extend(x[g..g + 3].iter().map(|i| -i));
         }
         v
@@ -656,7 +667,7 @@ pub fn stability_bound(sys: &System) -> crate::Result<StabilityBound> {
 pub fn carrier(sys: &System) -> crate::Result<f64> {
     let mut fs = None;
     for ibr in &sys.ibrs {
-        if let IbrModel::Gfm(p) = &ibr.model {
+        if let Some(IbrModel::Gfm(p)) = ibr.model.params() {
             if let Some(f) = p.fs {
                 match fs {
                     Some(g) if g != f => {

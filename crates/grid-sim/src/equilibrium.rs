@@ -11,7 +11,7 @@
 use crate::dual::{newton, newton_with, Dual, NewtonResult, Scalar};
 use crate::dynamics::Frames;
 use crate::layout::{droop, filter, gfl, gfm};
-use crate::model::{IbrModel, SeiRef, System, Topology};
+use crate::model::{IbrModel, Inverter, SeiRef, System, Topology};
 use crate::scenario::Fidelity;
 use sei_ibr::params::PowerControl;
 
@@ -42,9 +42,7 @@ fn initial_guess(sys: &System, topo: &Topology) -> Vec<f64> {
             .ibrs
             .iter()
             .enumerate()
-            .filter(|(j, y)| {
-                y.bus == b && topo.connected[*j] && matches!(y.model, IbrModel::Gfm(_))
-            })
+            .filter(|(j, y)| y.bus == b && topo.connected[*j] && y.model.is_gfm())
             .count()
             .max(1) as f64;
         let g_rl = topo.rl[b].map_or(0.0, |(r, l)| {
@@ -54,10 +52,23 @@ fn initial_guess(sys: &System, topo: &Topology) -> Vec<f64> {
         let g = topo.g[b] + g_rl + topo.p[b] / (1.5 * v0 * v0);
         let i_d = match (&ibr.model, topo.connected[k]) {
             (_, false) => 0.0,
-            (IbrModel::Gfm(_), true) => v0 * g / formers,
-            (IbrModel::Gfl(p), true) => 2.0 / 3.0 * p.p_ref / v0,
+            (Inverter::Params(IbrModel::Gfl(p)), true) => 2.0 / 3.0 * p.p_ref / v0,
+            (_, true) => v0 * g / formers,
         };
-        match (&ibr.model, sys.fidelity) {
+        let m = match &ibr.model {
+            Inverter::Params(m) => m,
+            Inverter::Fmu(f) => {
+                // Its own steady state at its share of the load (δ = 0: its frame is
+                // the common one), else its initial states; Newton takes it on.
+                let xs = f.steady_state([-i_d, 0.0]).unwrap_or_else(|| f.x0.clone());
+                x[o + 1..o + 1 + f.n()].copy_from_slice(&xs);
+                if let (true, Some(g)) = (topo.connected[k], sys.ig_index(k)) {
+                    x[g] = i_d;
+                }
+                continue;
+            }
+        };
+        match (m, sys.fidelity) {
             (IbrModel::Gfm(_), Fidelity::Droop) => x[o + droop::P] = 1.5 * v0 * i_d,
             (IbrModel::Gfm(p), Fidelity::Detailed) => {
                 let ilq = p.omega_0 * p.cf * v0;
@@ -115,8 +126,14 @@ fn groups(sys: &System, topo: &Topology) -> crate::Result<Groups> {
             .ibrs
             .iter()
             .enumerate()
-            .position(|(k, ibr)| {
-                topo.connected[k] && isl.contains(&ibr.bus) && matches!(ibr.model, IbrModel::Gfm(_))
+            .position(|(k, ibr)| topo.connected[k] && isl.contains(&ibr.bus) && ibr.model.is_gfm())
+            // A black box may form the grid: without a parameter-file GFM, the island's
+            // first FMU inverter is the reference (Newton fails if it does not set the
+            // frequency).
+            .or_else(|| {
+                sys.ibrs.iter().enumerate().position(|(k, ibr)| {
+                    topo.connected[k] && isl.contains(&ibr.bus) && ibr.model.fmu().is_some()
+                })
             })
             .ok_or_else(|| {
                 crate::Error::Computation(format!(
@@ -170,7 +187,7 @@ pub fn solve_with(
                 .iter()
                 .enumerate()
                 .find_map(|(k, ibr)| match &ibr.model {
-                    IbrModel::Gfm(p)
+                    Inverter::Params(IbrModel::Gfm(p))
                         if gr.of_ibr[k] == g && p.power_control == PowerControl::Angle =>
                     {
                         Some(p.omega_0)
@@ -231,6 +248,8 @@ pub fn solve_with(
         .map(|&i| x[i])
         .chain(w0.iter().copied())
         .collect();
+    // A failed FMU call is why Newton failed (its NaN), and what the user needs to read.
+    let fmu_first = |e| sys.fmu_failure().map_or(e, crate::Error::Computation);
     let pattern = (u0.len() >= sparse_min)
         .then(|| crate::sparsity::pattern(sys, topo, &active, &unknown, free.len(), false))
         .flatten();
@@ -240,7 +259,7 @@ pub fn solve_with(
         iterations,
         residual: res,
     } = match &pattern {
-        None => newton(u0, &eval, 60, "steady-state solve")?,
+        None => newton(u0, &eval, 60, "steady-state solve").map_err(fmu_first)?,
         Some(p) => {
             let sparse_step = |u: &[f64], r: &[f64]| -> crate::Result<Vec<f64>> {
                 use faer::linalg::solvers::Solve;
@@ -252,9 +271,12 @@ pub fn solve_with(
                 let s = lu.solve(&rhs);
                 Ok((0..u.len()).map(|a| s[(a, 0)]).collect())
             };
-            newton_with(u0, &eval, 60, "steady-state solve", &sparse_step)?
+            newton_with(u0, &eval, 60, "steady-state solve", &sparse_step).map_err(fmu_first)?
         }
     };
+    if let Some(why) = sys.fmu_failure() {
+        return Err(crate::Error::Computation(why));
+    }
     let tol = 1e-6;
     if !(res <= tol) {
         let (k, v) =

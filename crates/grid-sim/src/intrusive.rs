@@ -97,7 +97,7 @@ pub fn angle_droop_condition(sys: &System, t: f64) -> crate::Result<Vec<AngleDro
     };
     let mut out = Vec::new();
     for (i, &k) in terminals.iter().enumerate() {
-        let IbrModel::Gfm(p) = &sys.ibrs[k].model else {
+        let Some(IbrModel::Gfm(p)) = sys.ibrs[k].model.params() else {
             continue;
         };
         let (PowerControl::Angle, Some(m_delta)) = (p.power_control, p.m_delta) else {

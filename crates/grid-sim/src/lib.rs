@@ -28,6 +28,7 @@
 //! | [`intrusive`] | the angle-droop condition of the seed's intrusive comparison |
 //! | [`step_response`] | overshoot, undershoot and settling times as `stepinfo` defines them |
 //! | [`probe_fmu`] | the gain probe of an inverter FMU |
+//! | [`fmu_ibr`] | an inverter FMU as a block of a scenario's d-q model |
 
 pub mod analysis;
 pub mod budget;
@@ -38,6 +39,7 @@ pub mod dynamics;
 pub mod emt;
 pub mod equilibrium;
 pub mod error;
+pub mod fmu_ibr;
 pub mod generate;
 pub mod intrusive;
 pub mod layout;

@@ -18,7 +18,9 @@
 //! disconnected IBR keeps zero current and is left out of the equilibrium and the
 //! linearisation; a line or an IBR connects with zero current.
 
+use crate::fmu_ibr::FmuIbr;
 use crate::scenario::Fidelity;
+use std::sync::Arc;
 
 /// Default DC-link voltage (V): the benchmark inverters' bridge voltage peaks near 330 V, so
 /// the modulation index is about 0.8 and sine-triangle PWM stays linear through 20% transients.
@@ -63,11 +65,95 @@ pub fn state_names(model: &IbrModel, fidelity: Fidelity) -> &'static [&'static s
     }
 }
 
+/// What an inverter is: the model of a parameter file, or a black box (an FMU on the d-q
+/// port, [`crate::fmu_ibr`]; detailed model only).
+#[derive(Clone, Debug)]
+pub enum Inverter {
+    Params(IbrModel),
+    Fmu(Arc<FmuIbr>),
+}
+
+impl Inverter {
+    /// The parameter file's model (`None`: an FMU).
+    pub fn params(&self) -> Option<&IbrModel> {
+        match self {
+            Inverter::Params(m) => Some(m),
+            Inverter::Fmu(_) => None,
+        }
+    }
+
+    /// The FMU (`None`: a parameter file).
+    pub fn fmu(&self) -> Option<&FmuIbr> {
+        match self {
+            Inverter::Params(_) => None,
+            Inverter::Fmu(f) => Some(f),
+        }
+    }
+
+    /// A grid-forming parameter-file inverter.
+    pub fn is_gfm(&self) -> bool {
+        matches!(self, Inverter::Params(IbrModel::Gfm(_)))
+    }
+
+    /// May set an island's voltage and frequency: a GFM, or a black box (whose control the
+    /// tool cannot see; if it does not form the grid, the steady-state solve says so).
+    pub fn may_form_grid(&self) -> bool {
+        matches!(self, Inverter::Params(IbrModel::Gfm(_)) | Inverter::Fmu(_))
+    }
+
+    /// Coupling inductor (r_c Ω, L_c H).
+    pub fn coupling(&self) -> (f64, f64) {
+        match self {
+            Inverter::Params(m) => m.coupling(),
+            Inverter::Fmu(f) => f.coupling,
+        }
+    }
+
+    /// Rated terminal voltage (V, peak phase): an FMU's no-load |v_o|.
+    pub fn v0(&self) -> f64 {
+        match self {
+            Inverter::Params(m) => m.v0(),
+            Inverter::Fmu(f) => f.y0[0].hypot(f.y0[1]),
+        }
+    }
+
+    /// Nominal frequency (rad/s): an FMU's no-load ω.
+    pub fn omega_0(&self) -> f64 {
+        match self {
+            Inverter::Params(m) => m.omega_0(),
+            Inverter::Fmu(f) => f.y0[2],
+        }
+    }
+
+    /// Number of states of the block under `fidelity`.
+    pub fn n_states(&self, fidelity: Fidelity) -> usize {
+        match self {
+            Inverter::Params(m) => state_names(m, fidelity).len(),
+            Inverter::Fmu(f) => f.n() + 3,
+        }
+    }
+
+    /// Names of the block's states under `fidelity` (an FMU's: `delta`, its own, `i_gD`,
+    /// `i_gQ`).
+    pub fn state_names(&self, fidelity: Fidelity) -> Vec<String> {
+        match self {
+            Inverter::Params(m) => state_names(m, fidelity)
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            Inverter::Fmu(f) => std::iter::once("delta".to_string())
+                .chain(f.states.iter().cloned())
+                .chain(["i_gD".to_string(), "i_gQ".to_string()])
+                .collect(),
+        }
+    }
+}
+
 /// An inverter on a bus.
 #[derive(Clone, Debug)]
 pub struct Ibr {
     pub name: String,
-    pub model: IbrModel,
+    pub model: Inverter,
     pub bus: usize,
     /// Connected to its bus at t = 0.
     pub connected0: bool,
@@ -233,25 +319,25 @@ impl System {
 
     /// Number of states of IBR `k`'s block.
     pub fn ibr_len(&self, k: usize) -> usize {
-        state_names(&self.ibrs[k].model, self.fidelity).len()
+        self.ibrs[k].model.n_states(self.fidelity)
     }
 
     /// Index of IBR `k`'s `v_od` (detailed model).
+    /// (`None` for an FMU, whose v_o is an output, not a state.)
     pub fn vo_index(&self, k: usize) -> Option<usize> {
-        (self.fidelity == Fidelity::Detailed).then(|| {
-            self.offsets[k]
-                + crate::dynamics::n_control(&self.ibrs[k].model)
-                + crate::layout::filter::V_OD
-        })
+        let m = self.ibrs[k].model.params()?;
+        (self.fidelity == Fidelity::Detailed)
+            .then(|| self.offsets[k] + crate::dynamics::n_control(m) + crate::layout::filter::V_OD)
     }
 
     /// Index of IBR `k`'s `i_gD` (detailed model).
     pub fn ig_index(&self, k: usize) -> Option<usize> {
         (self.fidelity == Fidelity::Detailed).then(|| {
             self.offsets[k]
-                + match self.ibrs[k].model {
-                    IbrModel::Gfm(_) => crate::layout::gfm::I_GD,
-                    IbrModel::Gfl(_) => crate::layout::gfl::I_GD,
+                + match &self.ibrs[k].model {
+                    Inverter::Params(IbrModel::Gfm(_)) => crate::layout::gfm::I_GD,
+                    Inverter::Params(IbrModel::Gfl(_)) => crate::layout::gfl::I_GD,
+                    Inverter::Fmu(f) => 1 + f.n(),
                 }
         })
     }
@@ -275,7 +361,7 @@ impl System {
     pub fn state_names(&self) -> Vec<String> {
         let mut v = Vec::new();
         for ibr in &self.ibrs {
-            for s in state_names(&ibr.model, self.fidelity) {
+            for s in ibr.model.state_names(self.fidelity) {
                 v.push(format!("{}.{s}", ibr.name));
             }
         }
@@ -293,6 +379,13 @@ impl System {
             v.push(format!("bus {}.V_f", self.buses[*b].name));
         }
         v
+    }
+
+    /// The first failed call of an FMU inverter, if any: why the equations gave NaN.
+    pub fn fmu_failure(&self) -> Option<String> {
+        self.ibrs
+            .iter()
+            .find_map(|i| i.model.fmu().and_then(|f| f.failure()))
     }
 
     /// The topology in force at time t (events at exactly t have happened).

@@ -1,7 +1,7 @@
 //! What a run writes: named time series (CSV) and a per-stage summary (JSON).
 
 use crate::analysis::{analyse, sei_refs};
-use crate::model::{IbrModel, SeiRef, System, Topology};
+use crate::model::{IbrModel, Inverter, SeiRef, System, Topology};
 use crate::sim::{boundaries, Trace};
 use serde::Serialize;
 
@@ -18,8 +18,10 @@ pub fn signals_in(sys: &System, topo: &Topology, x: &[f64]) -> Vec<f64> {
         let o = sys.ibr_offset(k);
         let term = sys.terminal_at(k, x, &net, &none);
         let (p, q) = match &ibr.model {
-            IbrModel::Gfm(_) => (x[o + crate::layout::gfm::P], x[o + crate::layout::gfm::Q]),
-            IbrModel::Gfl(_) => (
+            Inverter::Params(IbrModel::Gfm(_)) => {
+                (x[o + crate::layout::gfm::P], x[o + crate::layout::gfm::Q])
+            }
+            _ => (
                 1.5 * (term.v[0] * term.i_g[0] + term.v[1] * term.i_g[1]),
                 1.5 * (term.v[1] * term.i_g[0] - term.v[0] * term.i_g[1]),
             ),

@@ -43,7 +43,7 @@ pub fn is_fmu(path: &Path) -> bool {
 }
 
 struct Bench<'f> {
-    fmu: &'f Fmu,
+    fmu: &'f std::sync::Arc<Fmu>,
     worker: Worker,
     options: Options,
     set: sei_fmi::port::Assignments,
@@ -61,7 +61,7 @@ fn fmi(e: sei_fmi::FmiError) -> crate::Error {
 
 impl Bench<'_> {
     /// A fresh instance at its steady state; returns it and the outputs there.
-    fn start(&self) -> crate::Result<(sei_fmi::Instance<'_>, Vec<f64>)> {
+    fn start(&self) -> crate::Result<(sei_fmi::Instance, Vec<f64>)> {
         let mut inst = self
             .fmu
             .instantiate(Interface::CoSimulation, &self.worker, self.options)

@@ -92,8 +92,18 @@ fn default_rate() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct IbrSpec {
     pub name: String,
-    /// IBR parameter file (`specs/formats/ibr.md`).
-    pub params: PathBuf,
+    /// IBR parameter file (`specs/formats/ibr.md`); or, in its place, `fmu`.
+    #[serde(default)]
+    pub params: Option<PathBuf>,
+    /// The inverter as an FMU on the d-q port (`specs/formats/fmu-port.md`, d-q model only).
+    #[serde(default)]
+    pub fmu: Option<PathBuf>,
+    /// The FMU's variables to set before initialisation, e.g. `{"emt_time_scale": 0}`.
+    #[serde(default)]
+    pub set: serde_json::Map<String, serde_json::Value>,
+    /// An FMU inverter's coupling inductor (its parameter file's `rc`, `lc` otherwise).
+    #[serde(default)]
+    pub coupling: Option<CouplingSpec>,
     /// Per-field overrides of the parameter file, e.g. `{"kiv": 78}`.
     #[serde(default)]
     pub overrides: serde_json::Map<String, serde_json::Value>,
@@ -104,6 +114,14 @@ pub struct IbrSpec {
     pub connected: bool,
     #[serde(default)]
     pub sei: Option<SeiSpec>,
+}
+
+/// A coupling inductor: r (Ω) and l (H).
+#[derive(Clone, Copy, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CouplingSpec {
+    pub r: f64,
+    pub l: f64,
 }
 
 /// An RL line.
@@ -213,25 +231,7 @@ pub struct Scenario {
 
 /// Reads a scenario file's text (schema only; [`crate::model::System::build`] validates).
 pub fn parse(text: &str) -> crate::Result<Scenario> {
-    refuse_fmu_inverters(text)?;
     sei_io::json::parse(text).map_err(|e| crate::Error::Input(e.to_string()))
-}
-
-/// An inverter given as an FMU (`"fmu"` in place of `"params"`) is refused with the reason,
-/// not as an unknown field: scenarios do not run FMU inverters yet (docs/fmi.md).
-fn refuse_fmu_inverters(text: &str) -> crate::Result<()> {
-    let Ok(v) = serde_json::from_str::<serde_json::Value>(text) else {
-        return Ok(());
-    };
-    let Some(ibrs) = v.get("ibrs").and_then(|i| i.as_array()) else {
-        return Ok(());
-    };
-    match ibrs.iter().position(|i| i.get("fmu").is_some()) {
-        None => Ok(()),
-        Some(k) => Err(crate::Error::Input(format!(
-            "ibrs[{k}].fmu: a scenario does not run FMU inverters yet (an FMU is probed and validated through its port: `grid-sim probe-gain F.fmu`, a manifest's black_box; docs/fmi.md); give the inverter's parameter file as \"params\""
-        ))),
-    }
 }
 
 /// Resolves a path given in a scenario against the scenario's directory.
@@ -256,7 +256,7 @@ pub fn inputs(path: &Path) -> Vec<PathBuf> {
     };
     let base = path.parent().unwrap_or(Path::new("."));
     for ibr in &sc.ibrs {
-        v.push(resolve(base, &ibr.params));
+        v.extend(ibr.params.iter().chain(&ibr.fmu).map(|p| resolve(base, p)));
         if let Some(d) = ibr.sei.as_ref().and_then(|z| z.design.as_ref()) {
             v.push(resolve(base, d));
         }

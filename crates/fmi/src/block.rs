@@ -1,0 +1,285 @@
+//! An inverter FMU as a block of a simulator's d-q model: the d-q port
+//! (`specs/formats/fmu-port.md`) of a model-exchange instance kept alive in its worker,
+//! evaluated where the simulator asks:
+//!
+//! $$\dot x = f(x, u),\quad y = (v_{od}, v_{oq}, \omega) = g(x),\quad u = i_{odq}$$
+//!
+//! The outputs may not depend on the inputs directly (the seed's Δv_odq = CΔx: no
+//! feedthrough), which is checked at the start by a directional derivative or a
+//! difference. Tangents (for a simulator's forward-mode Jacobians) come from the FMU's
+//! directional derivatives when it provides them, otherwise from forward differences with
+//! step $\sqrt{\varepsilon}\max(1, \lVert z\rVert_\infty)/\lVert \dot z\rVert_\infty$ along
+//! the direction (relative accuracy about 1e-8).
+//!
+//! Every evaluation is one exchange with the worker ([`crate::protocol::Request::Batch`]).
+
+use crate::description::{Type, Variable};
+use crate::host::{Fmu, Instance, Options, Worker};
+use crate::port::{check_dq_port, start_model_exchange, state_names, Assignments};
+use crate::protocol::{to_bits, Request};
+use crate::{FmiError, Result};
+use std::path::Path;
+
+/// The block's outputs, in this order.
+pub const BLOCK_OUTPUTS: [&str; 3] = ["v_od", "v_oq", "omega"];
+
+/// A live d-q port block.
+pub struct DqBlock {
+    inst: Instance,
+    /// Names of the FMU's continuous states.
+    pub states: Vec<String>,
+    /// Its states after initialisation at zero input current.
+    pub x0: Vec<f64>,
+    /// Whether tangents come from the FMU's directional derivatives.
+    pub directional: bool,
+    state_vrs: Vec<u32>,
+    derivative_vrs: Vec<u32>,
+    input_vrs: [u32; 2],
+    output_vrs: [u32; 3],
+}
+
+impl DqBlock {
+    /// Open the FMU at `path`, set `set`, initialise it at zero input current.
+    pub fn open(
+        path: &Path,
+        set: &[(String, Vec<f64>)],
+        worker: &Worker,
+        options: Options,
+    ) -> Result<DqBlock> {
+        let fmu = Fmu::open(path)?;
+        let d = &fmu.description;
+        let set = Assignments::check(path, d, set)?;
+        let inputs: Vec<String> = crate::port::DQ_INPUTS.map(String::from).to_vec();
+        let outputs: Vec<String> = BLOCK_OUTPUTS.map(String::from).to_vec();
+        let mut lacks = check_dq_port(d, &inputs, &outputs, &set.extents);
+        let scalar = |name: &str| -> Option<&Variable> {
+            d.variable(name)
+                .filter(|v| v.dimensions.is_empty() && v.ty == Type::Real)
+        };
+        for n in inputs.iter().chain(&outputs) {
+            if d.variable(n).is_some() && scalar(n).is_none() {
+                lacks.push(format!("{n:?} is not a scalar real"));
+            }
+        }
+        let states: Vec<u32> = d
+            .derivatives
+            .iter()
+            .filter_map(|vr| d.derivative(*vr).and_then(|v| v.derivative_of))
+            .collect();
+        if states.len() != d.derivatives.len()
+            || d.derivatives
+                .iter()
+                .any(|vr| d.derivative(*vr).is_none_or(|v| !v.dimensions.is_empty()))
+        {
+            lacks.push("its continuous states are not all scalar reals with a declared derivative (a block needs them one to one)".into());
+        }
+        if !lacks.is_empty() {
+            return Err(FmiError::Port {
+                fmu: path.to_path_buf(),
+                port: "d-q block (i_od, i_oq in; v_od, v_oq, omega out)".into(),
+                lacks,
+            });
+        }
+        let vr = |n: &str| scalar(n).map_or(0, |v| v.vr);
+        let input_vars: Vec<(&Variable, f64)> = inputs
+            .iter()
+            .filter_map(|n| scalar(n))
+            .map(|v| (v, 0.0))
+            .collect();
+        let inst = start_model_exchange(&fmu, &set, &input_vars, worker, options)?;
+        let directional = d
+            .model_exchange
+            .as_ref()
+            .is_some_and(|m| m.provides_directional_derivatives);
+        let n = d.derivatives.len();
+        let mut block = DqBlock {
+            inst,
+            states: state_names(d, &|vr| set.extents.get(&vr).copied(), n),
+            x0: Vec::new(),
+            directional,
+            state_vrs: states,
+            derivative_vrs: d.derivatives.clone(),
+            input_vrs: [vr("i_od"), vr("i_oq")],
+            output_vrs: [vr("v_od"), vr("v_oq"), vr("omega")],
+        };
+        block.x0 = block.inst.get_states(n)?;
+        block.check_no_feedthrough()?;
+        Ok(block)
+    }
+
+    /// The FMU file.
+    pub fn path(&self) -> &Path {
+        self.inst.fmu().path()
+    }
+
+    /// SHA-256 of the FMU's bytes.
+    pub fn sha256(&self) -> String {
+        self.inst.fmu().sha256().to_string()
+    }
+
+    /// Number of continuous states.
+    pub fn n(&self) -> usize {
+        self.state_vrs.len()
+    }
+
+    fn set_point(&self, x: &[f64], u: Option<[f64; 2]>) -> Vec<Request> {
+        let mut calls = Vec::new();
+        if !x.is_empty() {
+            calls.push(Request::SetStates { x: to_bits(x) });
+        }
+        if let Some(u) = u {
+            calls.push(Request::SetReal {
+                vrs: self.input_vrs.to_vec(),
+                values: to_bits(&u),
+            });
+        }
+        calls
+    }
+
+    fn finite(&self, what: &str, v: &[f64]) -> Result<()> {
+        match v.iter().position(|y| !y.is_finite()) {
+            None => Ok(()),
+            Some(i) => Err(FmiError::Computation {
+                fmu: self.path().to_path_buf(),
+                detail: format!("{what} {i} is not finite"),
+            }),
+        }
+    }
+
+    /// y = g(x): v_od, v_oq, ω.
+    pub fn outputs(&mut self, x: &[f64]) -> Result<[f64; 3]> {
+        self.finite("state", x)?;
+        let mut calls = self.set_point(x, None);
+        calls.push(Request::GetReal {
+            vrs: self.output_vrs.to_vec(),
+            count: 3,
+        });
+        let y = self.inst.batch(calls, 3)?;
+        self.finite("output", &y)?;
+        Ok([y[0], y[1], y[2]])
+    }
+
+    /// ẋ = f(x, u).
+    pub fn derivatives(&mut self, x: &[f64], u: [f64; 2]) -> Result<Vec<f64>> {
+        self.finite("state", x)?;
+        self.finite("input", &u)?;
+        let n = self.n();
+        let mut calls = self.set_point(x, Some(u));
+        if n > 0 {
+            calls.push(Request::GetDerivatives { n });
+        }
+        let f = self.inst.batch(calls, n)?;
+        self.finite("derivative", &f)?;
+        Ok(f)
+    }
+
+    /// The directional derivative of `unknowns` at (x, u) along (dx, du).
+    fn tangent(
+        &mut self,
+        unknowns: &[u32],
+        x: &[f64],
+        u: [f64; 2],
+        dx: &[f64],
+        du: [f64; 2],
+    ) -> Result<Vec<f64>> {
+        let mut calls = self.set_point(x, Some(u));
+        let knowns: Vec<u32> = self
+            .state_vrs
+            .iter()
+            .chain(&self.input_vrs)
+            .copied()
+            .collect();
+        let seed: Vec<f64> = dx.iter().chain(&du).copied().collect();
+        calls.push(Request::DirectionalDerivative {
+            unknowns: unknowns.to_vec(),
+            knowns,
+            seed: to_bits(&seed),
+        });
+        let t = self.inst.batch(calls, unknowns.len())?;
+        self.finite("directional derivative", &t)?;
+        Ok(t)
+    }
+
+    /// Forward-difference step along (dx, du) at (x, u).
+    fn step(x: &[f64], u: [f64; 2], dx: &[f64], du: [f64; 2]) -> f64 {
+        let scale = x.iter().chain(&u).fold(1.0f64, |m, v| m.max(v.abs()));
+        let dir = dx.iter().chain(&du).fold(0.0f64, |m, v| m.max(v.abs()));
+        f64::EPSILON.sqrt() * scale / dir.max(f64::MIN_POSITIVE)
+    }
+
+    /// dy = (∂g/∂x) dx.
+    pub fn outputs_tangent(&mut self, x: &[f64], dx: &[f64]) -> Result<[f64; 3]> {
+        let t = if self.directional {
+            let outs = self.output_vrs;
+            self.tangent(&outs, x, [0.0; 2], dx, [0.0; 2])?
+        } else {
+            let h = Self::step(x, [0.0; 2], dx, [0.0; 2]);
+            let xp: Vec<f64> = x.iter().zip(dx).map(|(a, b)| a + h * b).collect();
+            let (yp, y) = (self.outputs(&xp)?, self.outputs(x)?);
+            (0..3).map(|i| (yp[i] - y[i]) / h).collect()
+        };
+        Ok([t[0], t[1], t[2]])
+    }
+
+    /// df = (∂f/∂x) dx + (∂f/∂u) du.
+    pub fn derivatives_tangent(
+        &mut self,
+        x: &[f64],
+        u: [f64; 2],
+        dx: &[f64],
+        du: [f64; 2],
+    ) -> Result<Vec<f64>> {
+        if self.n() == 0 {
+            return Ok(Vec::new());
+        }
+        if self.directional {
+            let ders = self.derivative_vrs.clone();
+            self.tangent(&ders, x, u, dx, du)
+        } else {
+            let h = Self::step(x, u, dx, du);
+            let xp: Vec<f64> = x.iter().zip(dx).map(|(a, b)| a + h * b).collect();
+            let up = [u[0] + h * du[0], u[1] + h * du[1]];
+            let fp = self.derivatives(&xp, up)?;
+            let f = self.derivatives(x, u)?;
+            Ok(fp.iter().zip(&f).map(|(a, b)| (a - b) / h).collect())
+        }
+    }
+
+    /// The outputs must not move with the inputs (no feedthrough): checked at x0 along
+    /// each input, to 1e-9 of the outputs' scale per ampere.
+    fn check_no_feedthrough(&mut self) -> Result<()> {
+        let x = self.x0.clone();
+        let y = self.outputs(&x)?;
+        let scale = y.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        for k in 0..2 {
+            let mut du = [0.0; 2];
+            du[k] = 1.0;
+            let dy = if self.directional {
+                let outs = self.output_vrs;
+                self.tangent(&outs, &x, [0.0; 2], &vec![0.0; x.len()], du)?
+            } else {
+                let h = 1e-3;
+                let mut calls = self.set_point(&x, Some([h * du[0], h * du[1]]));
+                calls.push(Request::GetReal {
+                    vrs: self.output_vrs.to_vec(),
+                    count: 3,
+                });
+                let yp = self.inst.batch(calls, 3)?;
+                (0..3).map(|i| (yp[i] - y[i]) / h).collect()
+            };
+            if let Some(i) = dy.iter().position(|v| !(v.abs() <= 1e-9 * scale)) {
+                return Err(FmiError::Port {
+                    fmu: self.path().to_path_buf(),
+                    port: "d-q block".into(),
+                    lacks: vec![format!(
+                        "{} moves with {} directly (∂ = {:.3e}): the port's voltage must be a state's, v_odq = C x, with no feedthrough",
+                        BLOCK_OUTPUTS[i],
+                        crate::port::DQ_INPUTS[k],
+                        dy[i]
+                    )],
+                });
+            }
+        }
+        Ok(())
+    }
+}

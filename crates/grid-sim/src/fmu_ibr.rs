@@ -1,0 +1,246 @@
+//! An inverter given as an FMU in a scenario (`"fmu"` in place of `"params"`): a
+//! model-exchange FMU on the d-q port (`specs/formats/fmu-port.md`), alive in its worker
+//! process ([`sei_fmi::block::DqBlock`]), as a block of the d-q model.
+//!
+//! ## Block
+//! States: δ (the host's: the FMU runs in its own frame and reports ω), the FMU's
+//! continuous states x, then the coupling inductor's current i_g in the common frame, as
+//! for a parameter-file inverter. With u = i_odq the terminal current into the inverter in
+//! its frame (after the SEI, eq. `source_control_law`) and (v_od, v_oq, ω) = g(x):
+//!
+//! $$\dot\delta = \omega - \omega_f,\qquad \dot x = f(x, u)$$
+//!
+//! and the coupling inductor L_c di_g/dt = v' − v_bus − r_c i_g + ω_f L_c J i_g, with
+//! (r_c, L_c) from the scenario (`coupling`): the network's element, not the black box's.
+//!
+//! ## Derivatives
+//! Evaluated on [`Dual`](crate::dual::Dual) numbers, the block returns the FMU's
+//! directional derivatives along the tangents (or forward differences), so the Newton
+//! steps, the BDF's Jacobians and the stage eigenanalyses see the FMU as they see the
+//! hand-written blocks. The last value evaluation is cached (bit-exact key), so a
+//! Jacobian's columns cost the FMU one value call and one tangent call per column that
+//! moves its block.
+//!
+//! ## Failures
+//! The model equations cannot fail, an FMU call can: a failed call returns NaN (which
+//! stops Newton and the integrator) and keeps the FMU's error, which the command then
+//! reports ([`crate::model::System::fmu_failure`]).
+
+use crate::dual::{newton, Dual, Scalar};
+use sei_fmi::block::DqBlock;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+/// Per-call timeout of an FMU inverter's worker (s).
+pub const FMU_CALL_TIMEOUT: u64 = 30;
+
+/// An FMU inverter of a scenario.
+pub struct FmuIbr {
+    /// The FMU file.
+    pub path: PathBuf,
+    /// SHA-256 of its bytes.
+    pub sha256: String,
+    /// Names of its continuous states.
+    pub states: Vec<String>,
+    /// Coupling inductor (r_c Ω, L_c H).
+    pub coupling: (f64, f64),
+    /// States after initialisation at zero current, and the outputs (v_od, v_oq, ω) there.
+    pub x0: Vec<f64>,
+    pub y0: [f64; 3],
+    /// Tangents from the FMU's directional derivatives (else differences).
+    pub directional: bool,
+    live: Mutex<Live>,
+}
+
+struct Live {
+    block: DqBlock,
+    outputs: Option<(Vec<u64>, [f64; 3])>,
+    derivatives: Option<(Vec<u64>, Vec<f64>)>,
+    failure: Option<String>,
+}
+
+impl std::fmt::Debug for FmuIbr {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("FmuIbr")
+            .field("path", &self.path)
+            .field("states", &self.states.len())
+            .finish()
+    }
+}
+
+fn key(x: &[f64]) -> Vec<u64> {
+    x.iter().map(|v| v.to_bits()).collect()
+}
+
+impl FmuIbr {
+    /// Start the FMU at `path` with `set` applied.
+    pub fn open(
+        path: &Path,
+        set: &[(String, Vec<f64>)],
+        coupling: (f64, f64),
+    ) -> sei_fmi::Result<FmuIbr> {
+        let worker = sei_fmi::Worker::this_program()?;
+        let options = sei_fmi::Options {
+            timeout: std::time::Duration::from_secs(FMU_CALL_TIMEOUT),
+            ..Default::default()
+        };
+        let mut block = DqBlock::open(path, set, &worker, options)?;
+        let x0 = block.x0.clone();
+        let y0 = block.outputs(&x0)?;
+        Ok(FmuIbr {
+            path: path.to_path_buf(),
+            sha256: block.sha256(),
+            states: block.states.clone(),
+            coupling,
+            x0,
+            y0,
+            directional: block.directional,
+            live: Mutex::new(Live {
+                block,
+                outputs: None,
+                derivatives: None,
+                failure: None,
+            }),
+        })
+    }
+
+    /// Number of the FMU's continuous states.
+    pub fn n(&self) -> usize {
+        self.x0.len()
+    }
+
+    /// The first failed FMU call of this inverter, if any.
+    pub fn failure(&self) -> Option<String> {
+        match self.live.lock() {
+            Ok(l) => l.failure.clone(),
+            Err(_) => Some(format!(
+                "{}: an evaluation panicked",
+                sei_io::text::path(&self.path)
+            )),
+        }
+    }
+
+    /// Run `f` on the live block; a failure is kept and gives `None`.
+    fn with<T>(&self, f: impl FnOnce(&mut Live) -> sei_fmi::Result<T>) -> Option<T> {
+        let mut l = self.live.lock().ok()?;
+        if l.failure.is_some() {
+            return None;
+        }
+        match f(&mut l) {
+            Ok(v) => Some(v),
+            Err(e) => {
+                l.failure = Some(e.to_string());
+                None
+            }
+        }
+    }
+
+    /// (v_od, v_oq, ω) = g(x), with tangents along x's.
+    pub fn outputs<S: Scalar>(&self, x: &[S]) -> [S; 3] {
+        let xv: Vec<f64> = x.iter().map(|s| s.v()).collect();
+        let dx: Vec<f64> = x.iter().map(|s| s.tangent()).collect();
+        let moving = dx.iter().any(|d| *d != 0.0);
+        let r = self.with(|l| {
+            let k = key(&xv);
+            let y = match &l.outputs {
+                Some((kk, y)) if *kk == k => *y,
+                _ => {
+                    let y = l.block.outputs(&xv)?;
+                    l.outputs = Some((k, y));
+                    y
+                }
+            };
+            let t = if moving {
+                l.block.outputs_tangent(&xv, &dx)?
+            } else {
+                [0.0; 3]
+            };
+            Ok((y, t))
+        });
+        match r {
+            Some((y, t)) => [0, 1, 2].map(|i| S::with_tangent(y[i], t[i])),
+            None => [S::c(f64::NAN); 3],
+        }
+    }
+
+    /// The FMU's own steady state at a constant input current `u` (into the inverter, its
+    /// frame), by pseudo-transient continuation: implicit Euler steps
+    /// y − x − h f(y, u) = 0 (each solved by Newton), h doubled after each success from
+    /// 10 µs and quartered after a failure, until f vanishes. Plain Newton on f = 0 is not
+    /// enough: from the no-load states a step overshoots into the bridge's saturation,
+    /// where the Jacobian loses rank; the time steps follow the inverter's own controls
+    /// there. The network's Newton starts its FMU inverters at this point, as it starts a
+    /// parameter-file inverter with its integrators consistent with its share of the load;
+    /// `None` if it is not reached in 400 steps.
+    pub fn steady_state(&self, u: [f64; 2]) -> Option<Vec<f64>> {
+        let n = self.n();
+        let ud = [Dual::c(u[0]), Dual::c(u[1])];
+        let rate = |x: &[f64]| -> f64 {
+            let mut d = vec![0.0; n];
+            self.derivatives(x, u, &mut d);
+            d.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+        };
+        let mut x = self.x0.clone();
+        let mut h = 1e-5;
+        for _ in 0..400 {
+            let scale = x.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            let r = rate(&x);
+            if !r.is_finite() {
+                return None;
+            }
+            if r <= 1e-9 * scale {
+                return Some(x);
+            }
+            let prev = x.clone();
+            let g = |y: &[Dual]| -> Vec<Dual> {
+                let mut d = vec![Dual::c(0.0); n];
+                self.derivatives(y, ud, &mut d);
+                (0..n).map(|i| y[i] - prev[i] - d[i] * h).collect()
+            };
+            match newton(prev.clone(), &g, 12, "FMU steady state") {
+                Ok(s) if s.residual <= 1e-9 * scale => {
+                    x = s.u;
+                    h = (2.0 * h).min(1e3);
+                }
+                _ => h /= 4.0,
+            }
+            if h < 1e-12 {
+                return None;
+            }
+        }
+        None
+    }
+
+    /// Writes ẋ = f(x, u) into `d`, with tangents along x's and u's.
+    pub fn derivatives<S: Scalar>(&self, x: &[S], u: [S; 2], d: &mut [S]) {
+        let xv: Vec<f64> = x.iter().map(|s| s.v()).collect();
+        let dx: Vec<f64> = x.iter().map(|s| s.tangent()).collect();
+        let (uv, du) = (u.map(|s| s.v()), u.map(|s| s.tangent()));
+        let moving = dx.iter().chain(&du).any(|d| *d != 0.0);
+        let r = self.with(|l| {
+            let k = key(&[xv.as_slice(), &uv].concat());
+            let f = match &l.derivatives {
+                Some((kk, f)) if *kk == k => f.clone(),
+                _ => {
+                    let f = l.block.derivatives(&xv, uv)?;
+                    l.derivatives = Some((k, f.clone()));
+                    f
+                }
+            };
+            let t = if moving {
+                l.block.derivatives_tangent(&xv, uv, &dx, du)?
+            } else {
+                vec![0.0; f.len()]
+            };
+            Ok((f, t))
+        });
+        match r {
+            Some((f, t)) => {
+                for (di, (fv, tv)) in d.iter_mut().zip(f.iter().zip(&t)) {
+                    *di = S::with_tangent(*fv, *tv);
+                }
+            }
+            None => d.iter_mut().for_each(|di| *di = S::c(f64::NAN)),
+        }
+    }
+}
