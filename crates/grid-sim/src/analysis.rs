@@ -127,7 +127,9 @@ impl SeiRefs {
 
 /// Linearises at the equilibrium of the topology in force at `t` and analyses the modes.
 pub fn analyse(sys: &System, t: f64) -> crate::Result<Analysis> {
-    let a = analyse_unchecked(sys, t)?;
+    let a = analyse_unchecked(sys, t);
+    fmu_calls_ok(sys)?;
+    let a = a?;
     let finite = a.max_real_eig.is_finite()
         && a.eigenvalues.iter().all(|m| {
             m.re.is_finite()
@@ -166,6 +168,20 @@ pub fn verdict(sys: &System, t: f64) -> crate::Result<Verdict> {
 /// [`verdict`] with the SEI references in force at `t` given ([`sei_refs`]): a sweep
 /// solves them once for all stages.
 pub fn verdict_with(sys: &System, t: f64, refs: &[Option<SeiRef>]) -> crate::Result<Verdict> {
+    let v = verdict_unchecked(sys, t, refs);
+    fmu_calls_ok(sys)?;
+    v
+}
+
+/// A failed FMU call turns the Jacobian to NaN: its error is what to report.
+fn fmu_calls_ok(sys: &System) -> crate::Result<()> {
+    match sys.fmu_failure() {
+        Some(why) => Err(crate::Error::Computation(why)),
+        None => Ok(()),
+    }
+}
+
+fn verdict_unchecked(sys: &System, t: f64, refs: &[Option<SeiRef>]) -> crate::Result<Verdict> {
     let l = linearise_with(sys, t, refs.to_vec())?;
     let n = l.active.len();
     let f = rhs_active(sys, &l);
@@ -398,6 +414,16 @@ fn analyse_unchecked(sys: &System, t: f64) -> crate::Result<Analysis> {
 /// shift's disk ([`SparseInfo::shifts`]); the verdict is over the eigenvalues found. The
 /// droop-only model is refused (its Jacobian is dense).
 pub fn analyse_sparse(sys: &System, t: f64, count: usize) -> crate::Result<(Analysis, SparseInfo)> {
+    let a = analyse_sparse_unchecked(sys, t, count);
+    fmu_calls_ok(sys)?;
+    a
+}
+
+fn analyse_sparse_unchecked(
+    sys: &System,
+    t: f64,
+    count: usize,
+) -> crate::Result<(Analysis, SparseInfo)> {
     if count == 0 {
         return Err(crate::Error::Usage("--count: at least 1".into()));
     }

@@ -112,6 +112,22 @@ pub fn interrupted_at(t: f64) -> String {
 
 /// Runs the scenario from its t = 0 equilibrium to `t_end`.
 pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> crate::Result<Trace> {
+    let mut trace = simulate_stages(sys, opts, progress)?;
+    // A failed FMU call stops the run with NaN: its error is the reason to report.
+    if let Some(why) = sys.fmu_failure() {
+        trace.failure = Some(match trace.failure {
+            Some(f) => format!("{f}; an FMU call failed: {why}"),
+            None => why,
+        });
+    }
+    Ok(trace)
+}
+
+fn simulate_stages(
+    sys: &System,
+    opts: &SimOptions,
+    progress: &mut Progress,
+) -> crate::Result<Trace> {
     if !(opts.output_step > 0.0 && opts.rtol > 0.0 && opts.atol > 0.0) {
         return Err(crate::Error::Computation(
             "simulation: rtol, atol and output_step must be positive".into(),

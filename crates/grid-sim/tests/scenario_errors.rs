@@ -30,9 +30,33 @@ const IBRS: &str = r#""ibrs": [{"name": "A", "params": "IBR_FILE", "bus": "1"}, 
 #[test]
 fn refusals() {
     let sim = r#""simulation": {"t_end": 1.0}"#;
+    // An FMU inverter: its coupling inductor is the scenario's, the file must exist, and
+    // it is one of params and fmu.
     refuse(
         &format!(r#"{{{BUSES}, "ibrs": [{{"name": "A", "fmu": "a.fmu", "bus": "1"}}], {sim}}}"#),
-        "ibrs[0].fmu: a scenario does not run FMU inverters yet",
+        "ibrs[0].coupling: an FMU inverter needs its coupling inductor",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, "ibrs": [{{"name": "A", "fmu": "a.fmu", "coupling": {{"r": 0.03, "l": 3.5e-4}}, "bus": "1"}}], {sim}}}"#
+        ),
+        "ibrs[0].fmu: ",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, "ibrs": [{{"name": "A", "fmu": "a.fmu", "params": "IBR_FILE", "bus": "1"}}], {sim}}}"#
+        ),
+        "ibrs[0]: give \"params\" or \"fmu\", not both",
+    );
+    refuse(
+        &format!(r#"{{{BUSES}, "ibrs": [{{"name": "A", "bus": "1"}}], {sim}}}"#),
+        "ibrs[0]: give the inverter's parameter file as \"params\" (or its FMU as \"fmu\")",
+    );
+    refuse(
+        &format!(
+            r#"{{{BUSES}, "ibrs": [{{"name": "A", "params": "IBR_FILE", "set": {{"k": 1}}, "bus": "1"}}], {sim}}}"#
+        ),
+        "ibrs[0].set: only an FMU inverter",
     );
     let line = r#""lines": [{"name": "tie", "from": "1", "to": "2", "r": 0.23, "l": 3e-4, "closed": false}]"#;
     refuse(
