@@ -711,6 +711,7 @@ impl Scenario {
                         converter,
                         step,
                         output_step: opts.output_step,
+                        fmu_step: None,
                     };
                     let mut tr = grid_sim::emt::simulate(sys, &o, &mut tick).map_err(py_err)?;
                     grid_sim::emt::summarise(sys, &mut tr).map_err(py_err)?

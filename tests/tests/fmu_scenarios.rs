@@ -67,6 +67,10 @@ struct Run {
 
 fn run_dq(scenario: &Path, out: &Path) -> Run {
     ok("grid-sim", &["run", s(scenario), "--out", s(out)]);
+    read_run(out)
+}
+
+fn read_run(out: &Path) -> Run {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert!(summary["failure"].is_null(), "{}", summary["failure"]);
@@ -154,8 +158,91 @@ fn ten_ibr_sei5_with_fmu_inverters_matches_the_parameter_files() {
     compare("ten-ibr-sei5", 1e-8);
 }
 
+/// The largest difference of the d-q terminal currents of two runs, over all samples and
+/// over the samples before `t`.
+fn current_difference(a: &Run, b: &Run, before: f64) -> (f64, f64) {
+    assert_eq!(a.header, b.header);
+    let (mut all, mut early): (f64, f64) = (0.0, 0.0);
+    for (j, col) in a.header.iter().enumerate() {
+        if col.ends_with(".i_od") || col.ends_with(".i_oq") {
+            for (x, y) in a.rows.iter().zip(&b.rows) {
+                let d = (x[j] - y[j]).abs();
+                all = all.max(d);
+                if x[0] < before {
+                    early = early.max(d);
+                }
+            }
+        }
+    }
+    (all, early)
+}
+
+/// EMT mode: each FMU co-simulated with the network at communication step H (Jacobi
+/// coupling, outputs held in the inverter's rotating frame: `crate::emt::CoSim`), against
+/// the parameter files' EMT run with the averaged converter (the FMU's own converter is
+/// averaged). `two-ibr-sei` cut at 0.6 s: the tie closes at 0.4 s.
+///
+/// Measured (2-core Xeon): before the tie the runs agree to 3e-8 (10 µs) and 6.5e-8 A (20 µs) (the FMUs' hidden states
+/// after the warm-up, against the d-q equilibrium); through the tie's transient the error is
+/// first order in H: 0.050 A at 20 µs, 0.024 A at 10 µs (the default), of a 15.7 A peak.
+/// Asserted: the verdicts equal, 1e-6 A before the tie, the error at 10 µs under 0.03 A, and
+/// halving H divides it by 1.7 to 2.3.
 #[test]
-fn the_emt_mode_refuses_fmu_inverters_with_the_reason() {
+fn the_emt_mode_co_simulates_fmu_inverters_first_order_in_the_communication_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let cut = |p: &Path| {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        v["simulation"] = serde_json::json!({"t_end": 0.6});
+        let out = p.with_file_name(format!(
+            "{}-cut.json",
+            p.file_stem().unwrap().to_str().unwrap()
+        ));
+        std::fs::write(&out, v.to_string()).unwrap();
+        out
+    };
+    let fmus = cut(&with_fmus("two-ibr-sei", dir.path()));
+    let params = dir.path().join("params.json");
+    std::fs::copy(spec("scenarios/two-ibr-sei.json"), &params).unwrap();
+    // The copy's relative parameter paths resolve against specs/scenarios: rewrite them.
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&params).unwrap()).unwrap();
+    for ibr in v["ibrs"].as_array_mut().unwrap() {
+        let p = spec("scenarios").join(ibr["params"].as_str().unwrap());
+        ibr["params"] = p.to_str().unwrap().into();
+    }
+    std::fs::write(&params, v.to_string()).unwrap();
+    let params = cut(&params);
+    let emt = |sc: &Path, out: &str, extra: &[&str]| {
+        let o = dir.path().join(out);
+        let mut args = vec!["run", s(sc), "--mode", "emt", "--converter", "average"];
+        args.extend(extra);
+        args.extend(["--out", s(&o)]);
+        ok("grid-sim", &args);
+        read_run(&o)
+    };
+    let reference = emt(&params, "p", &[]);
+    let h10 = emt(&fmus, "f10", &[]);
+    let h20 = emt(&fmus, "f20", &["--fmu-step", "20e-6"]);
+    for r in [&h10, &h20] {
+        assert_eq!(
+            r.stages.iter().map(|s| s.0).collect::<Vec<_>>(),
+            reference.stages.iter().map(|s| s.0).collect::<Vec<_>>()
+        );
+    }
+    let (e10, early10) = current_difference(&h10, &reference, 0.4);
+    let (e20, early20) = current_difference(&h20, &reference, 0.4);
+    println!(
+        "EMT co-simulation: before the tie {early10:.2e} / {early20:.2e} A; through it {e20:.4} A at 20 µs, {e10:.4} A at 10 µs (ratio {:.2})",
+        e20 / e10
+    );
+    assert!(early10 < 1e-6 && early20 < 1e-6);
+    assert!(e10 < 0.03, "{e10}");
+    assert!((1.7..2.3).contains(&(e20 / e10)), "{e20} / {e10}");
+}
+
+#[test]
+fn the_emt_mode_refuses_a_bad_communication_step() {
     let dir = tempfile::tempdir().unwrap();
     let sc = with_fmus("two-ibr-sei", dir.path());
     let (code, _, err) = run(
@@ -165,11 +252,13 @@ fn the_emt_mode_refuses_fmu_inverters_with_the_reason() {
             s(&sc),
             "--mode",
             "emt",
+            "--fmu-step",
+            "0.5",
             "--out",
             s(&dir.path().join("o")),
         ],
     );
-    assert_eq!(code, 3, "{err}");
-    assert!(err.contains("ibrs[0].fmu: the EMT mode"), "{err}");
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--fmu-step"), "{err}");
     assert!(!dir.path().join("o").exists());
 }

@@ -12,6 +12,10 @@
 //! the direction (relative accuracy about 1e-8).
 //!
 //! Every evaluation is one exchange with the worker ([`crate::protocol::Request::Batch`]).
+//!
+//! [`CoSimBlock`] is the same port stepped by co-simulation, for a simulator that couples
+//! the FMU at communication points (the EMT mode): inputs held over a step, outputs read at
+//! its end, one exchange per step.
 
 use crate::description::{Type, Variable};
 use crate::host::{Fmu, Instance, Options, Worker};
@@ -281,5 +285,107 @@ impl DqBlock {
             }
         }
         Ok(())
+    }
+}
+
+/// The d-q port of an FMU in co-simulation: `step` holds the input current over
+/// [t, t + h] and returns (v_od, v_oq, ω) at its end.
+pub struct CoSimBlock {
+    inst: Instance,
+    input_vrs: [u32; 2],
+    output_vrs: [u32; 3],
+}
+
+impl CoSimBlock {
+    /// Open the FMU at `path` for co-simulation, set `set`, initialise it at t = `start`
+    /// with the input current `u`.
+    pub fn open(
+        path: &Path,
+        set: &[(String, Vec<f64>)],
+        u: [f64; 2],
+        start: f64,
+        worker: &Worker,
+        options: Options,
+    ) -> Result<CoSimBlock> {
+        let fmu = Fmu::open(path)?;
+        let d = &fmu.description;
+        let set = Assignments::check(path, d, set)?;
+        let scalar = |name: &str| -> Option<&Variable> {
+            d.variable(name)
+                .filter(|v| v.dimensions.is_empty() && v.ty == Type::Real)
+        };
+        let mut lacks = Vec::new();
+        if d.co_simulation.is_none() {
+            lacks.push("no <CoSimulation> interface: the EMT mode steps the FMU".to_string());
+        }
+        for n in crate::port::DQ_INPUTS.iter().chain(&BLOCK_OUTPUTS) {
+            if scalar(n).is_none() {
+                lacks.push(format!("no scalar real {n:?}"));
+            }
+        }
+        if !lacks.is_empty() {
+            return Err(FmiError::Port {
+                fmu: path.to_path_buf(),
+                port: "d-q block, co-simulation".into(),
+                lacks,
+            });
+        }
+        let vr = |n: &str| scalar(n).map_or(0, |v| v.vr);
+        let mut inst = fmu.instantiate(crate::Interface::CoSimulation, worker, options)?;
+        set.apply(&mut inst)?;
+        let input_vrs = [vr("i_od"), vr("i_oq")];
+        inst.set_real(&input_vrs, &u)?;
+        inst.setup(start, None, None)?;
+        inst.enter_initialization()?;
+        inst.exit_initialization()?;
+        Ok(CoSimBlock {
+            inst,
+            input_vrs,
+            output_vrs: [vr("v_od"), vr("v_oq"), vr("omega")],
+        })
+    }
+
+    /// The FMU file.
+    pub fn path(&self) -> &Path {
+        self.inst.fmu().path()
+    }
+
+    /// The outputs now.
+    pub fn outputs(&mut self) -> Result<[f64; 3]> {
+        let y = self.inst.get_real(&self.output_vrs, 3)?;
+        Ok([y[0], y[1], y[2]])
+    }
+
+    /// One communication step from t to t + h with the input current `u` held; the
+    /// outputs at t + h.
+    pub fn step(&mut self, t: f64, h: f64, u: [f64; 2]) -> Result<[f64; 3]> {
+        if let Some(i) = u.iter().position(|v| !v.is_finite()) {
+            return Err(FmiError::Computation {
+                fmu: self.path().to_path_buf(),
+                detail: format!(
+                    "input {} is not finite at t = {t}",
+                    crate::port::DQ_INPUTS[i]
+                ),
+            });
+        }
+        let calls = vec![
+            Request::SetReal {
+                vrs: self.input_vrs.to_vec(),
+                values: to_bits(&u),
+            },
+            Request::DoStep { t, h },
+            Request::GetReal {
+                vrs: self.output_vrs.to_vec(),
+                count: 3,
+            },
+        ];
+        let y = self.inst.batch(calls, 3)?;
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            return Err(FmiError::Computation {
+                fmu: self.path().to_path_buf(),
+                detail: format!("output {} is not finite at t = {}", BLOCK_OUTPUTS[i], t + h),
+            });
+        }
+        Ok([y[0], y[1], y[2]])
     }
 }

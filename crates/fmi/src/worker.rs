@@ -203,8 +203,16 @@ fn batch(fmu: &mut Option<Loaded>, calls: Vec<Request>) -> Reply {
             };
         }
         match handle(fmu, call) {
-            Reply::Done => {}
+            Reply::Done | Reply::Step { terminate: false } => {}
             Reply::Reals(v) => reals.extend(v),
+            Reply::Step { terminate: true } => {
+                return Reply::BatchFailed {
+                    index,
+                    reply: Box::new(Reply::Refused {
+                        detail: "the FMU asked to terminate the simulation".into(),
+                    }),
+                }
+            }
             other => {
                 return Reply::BatchFailed {
                     index,

@@ -314,6 +314,10 @@ pub struct EmtArgs {
     /// stability bound for the network needs it (a larger step is refused).
     #[arg(long)]
     pub step: Option<f64>,
+    /// EMT: communication step of the co-simulated FMU inverters (s); default 10 µs
+    /// (docs/fmi.md shows the convergence in it).
+    #[arg(long)]
+    pub fmu_step: Option<f64>,
 }
 
 #[derive(clap::Args)]
@@ -379,6 +383,7 @@ impl EmtArgs {
             },
             step: self.step,
             output_step,
+            fmu_step: self.fmu_step,
         }
     }
 }
@@ -505,6 +510,7 @@ fn simulate_into(
     }
     positive("--output-step", Some(opts.output_step))?;
     positive("--step", emt.step)?;
+    positive("--fmu-step", emt.fmu_step)?;
     let budget = limits.budget()?;
     // The size first: the EMT step below already solves every stage's eigenvalues.
     budget

@@ -64,7 +64,17 @@ pub struct EmtOptions {
     pub step: Option<f64>,
     /// Output sampling step (s).
     pub output_step: f64,
+    /// Communication step of the FMU inverters (s); `None`: [`DEFAULT_FMU_STEP`].
+    pub fmu_step: Option<f64>,
 }
+
+/// Default communication step of a co-simulated FMU inverter (s).
+pub const DEFAULT_FMU_STEP: f64 = 10e-6;
+
+/// How long an FMU inverter is stepped at its operating-point current before t = 0, so that
+/// its hidden states reach the d-q equilibrium it starts from (s): 30 time constants of the
+/// seed's slowest inverter-internal mode at a fixed current, the power filter's 1/ω_c.
+pub const FMU_WARM_UP: f64 = 1.0;
 
 impl Default for EmtOptions {
     fn default() -> Self {
@@ -72,6 +82,7 @@ impl Default for EmtOptions {
             converter: Converter::Switching,
             step: None,
             output_step: 1e-4,
+            fmu_step: None,
         }
     }
 }
@@ -110,6 +121,9 @@ pub struct EmtTrace {
     pub catch_ups: usize,
     /// Evaluations of the right-hand side.
     pub evaluations: usize,
+    /// FMU inverters: the communication step used (s) and the exchanges made.
+    pub fmu_step: Option<f64>,
+    pub exchanges: usize,
     /// Why the run stopped early, if it did.
     pub failure: Option<String>,
 }
@@ -208,8 +222,10 @@ enum Poles<'p> {
 /// The EMT model of a system: its state layout and equations.
 pub struct EmtModel<'a> {
     pub sys: &'a System,
-    /// Each IBR's parameter-file model (the EMT mode runs no FMU inverter yet).
-    params: Vec<&'a IbrModel>,
+    /// Each IBR's parameter-file model (`None`: an FMU inverter, co-simulated: its block is
+    /// `delta` and `i_g` (abc), its terminal voltage and frequency held between
+    /// communication points, [`Scratch::fmu_y`]).
+    params: Vec<Option<&'a IbrModel>>,
     /// First state of each IBR block: controller states, then i_l, v_o, i_g (abc each).
     ibr_off: Vec<usize>,
     line_off: usize,
@@ -228,6 +244,9 @@ struct Scratch {
     m: Vec<[f64; 3]>,
     refs: Vec<Option<SeiRef>>,
     dctrl: Vec<f64>,
+    /// Per FMU inverter, its outputs (v_od, v_oq, ω) at the last communication point, held
+    /// until the next.
+    fmu_y: Vec<[f64; 3]>,
 }
 
 impl<'a> EmtModel<'a> {
@@ -240,19 +259,15 @@ impl<'a> EmtModel<'a> {
                     .into(),
             ));
         }
-        let mut params = Vec::new();
-        for (k, ibr) in sys.ibrs.iter().enumerate() {
-            params.push(ibr.model.params().ok_or_else(|| {
-                crate::Error::Input(format!(
-                    "ibrs[{k}].fmu: the EMT mode does not co-simulate FMU inverters yet; run the d-q mode (docs/fmi.md)"
-                ))
-            })?);
-        }
+        let params: Vec<Option<&IbrModel>> = sys.ibrs.iter().map(|i| i.model.params()).collect();
         let mut ibr_off = Vec::new();
         let mut n = 0;
         for m in &params {
             ibr_off.push(n);
-            n += n_control(m) + 9;
+            n += match m {
+                Some(m) => n_control(m) + abc::LEN,
+                None => 1 + 3,
+            };
         }
         let line_off = n;
         n += 3 * sys.lines.len();
@@ -276,6 +291,15 @@ impl<'a> EmtModel<'a> {
     /// Number of EMT states.
     pub fn nstates(&self) -> usize {
         self.n
+    }
+
+    /// First abc state of IBR k's coupling-inductor current i_g.
+    fn ig(&self, k: usize) -> usize {
+        self.ibr_off[k]
+            + match self.params[k] {
+                Some(m) => n_control(m) + abc::I_G,
+                None => 1,
+            }
     }
 
     /// The carrier frequency ([`carrier`]).
@@ -303,6 +327,7 @@ impl<'a> EmtModel<'a> {
             m: vec![[0.0; 3]; ni],
             refs: vec![None; ni],
             dctrl: vec![0.0; 8],
+            fmu_y: vec![[0.0; 3]; ni],
         }
     }
 
@@ -313,8 +338,16 @@ impl<'a> EmtModel<'a> {
         let abc = |dq: [f64; 2]| inv_park(0.0, dq);
         for k in 0..sys.ibrs.len() {
             let o = sys.ibr_offset(k);
-            let nc = n_control(self.params[k]);
             let eo = self.ibr_off[k];
+            let Some(m) = self.params[k] else {
+                e[eo] = x[o + crate::layout::ANGLE];
+                if let Some(g) = sys.ig_index(k) {
+                    let ig = abc([x[g + branch::D], x[g + branch::Q]]);
+                    e[eo + 1..eo + 4].copy_from_slice(&ig);
+                }
+                continue;
+            };
+            let nc = n_control(m);
             e[eo..eo + nc].copy_from_slice(&x[o..o + nc]);
             let (c, s) = (x[o + gfm::DELTA].cos(), x[o + gfm::DELTA].sin());
             let rot = |a: f64, b: f64| [c * a - s * b, s * a + c * b];
@@ -357,7 +390,7 @@ impl<'a> EmtModel<'a> {
         }
         for k in 0..self.sys.ibrs.len() {
             if !topo.connected[k] {
-                let g = self.ibr_off[k] + n_control(self.params[k]) + abc::I_G;
+                let g = self.ig(k);
                 v.extend(g..g + 3);
             }
         }
@@ -377,7 +410,7 @@ impl<'a> EmtModel<'a> {
         }
         for (k, ibr) in sys.ibrs.iter().enumerate() {
             if topo.connected[k] {
-                let g = self.ibr_off[k] + n_control(self.params[k]) + abc::I_G;
+                let g = self.ig(k);
                 for p in 0..3 {
                     sc.inj[ibr.bus][p] += x[g + p];
                 }
@@ -445,8 +478,29 @@ impl<'a> EmtModel<'a> {
         let half = sys.v_dc / 2.0;
         for (k, ibr) in sys.ibrs.iter().enumerate() {
             let eo = self.ibr_off[k];
-            let nc = n_control(self.params[k]);
             let ang = Angle::new(w0 * t + x[eo]);
+            let sei = match (&ibr.sei, &sc.refs[k]) {
+                (Some(z), Some(r)) => Some((z, r)),
+                _ => None,
+            };
+            let (rc, lc) = ibr.model.coupling();
+            let vb = sc.v_bus[ibr.bus];
+            let Some(model) = self.params[k] else {
+                // FMU inverter: its voltage and frequency held; δ̇ = ω − ω₀.
+                let y = sc.fmu_y[k];
+                let ig_abc = &x[eo + 1..eo + 4];
+                let term = terminal(sei, [y[0], y[1]], ang.park(ig_abc));
+                dx[eo] = y[2] - w0;
+                sc.m[k] = [0.0; 3];
+                let v_grid = ang.inv_park(term.v_grid);
+                if topo.connected[k] {
+                    for p in 0..3 {
+                        dx[eo + 1 + p] = (v_grid[p] - vb[p] - rc * ig_abc[p]) / lc;
+                    }
+                }
+                continue;
+            };
+            let nc = n_control(model);
             let a = eo + nc;
             let il_abc = &x[a + abc::I_L..a + abc::I_L + 3];
             let vo_abc = &x[a + abc::V_O..a + abc::V_O + 3];
@@ -454,13 +508,9 @@ impl<'a> EmtModel<'a> {
             let il = ang.park(il_abc);
             let vo = ang.park(vo_abc);
             let ig = ang.park(ig_abc);
-            let sei = match (&ibr.sei, &sc.refs[k]) {
-                (Some(z), Some(r)) => Some((z, r)),
-                _ => None,
-            };
             let term = terminal(sei, vo, ig);
             let cmd = control(
-                self.params[k],
+                model,
                 &x[eo..eo + nc],
                 il,
                 vo,
@@ -478,11 +528,9 @@ impl<'a> EmtModel<'a> {
             };
             let cm = (v[0] + v[1] + v[2]) / 3.0;
             let pole = v.map(|z| z - cm);
-            let (lf, rf, cf) = filter(self.params[k]);
-            let (rc, lc) = ibr.model.coupling();
+            let (lf, rf, cf) = filter(model);
             let i_out = ang.inv_park(term.i_out);
             let v_grid = ang.inv_park(term.v_grid);
-            let vb = sc.v_bus[ibr.bus];
             for p in 0..3 {
                 dx[eo + nc + p] = (pole[p] - vo_abc[p] - rf * il_abc[p]) / lf;
                 dx[a + abc::V_O + p] = (il_abc[p] - i_out[p]) / cf;
@@ -521,12 +569,18 @@ impl<'a> EmtModel<'a> {
         let mut pw = Vec::new();
         for (k, ibr) in sys.ibrs.iter().enumerate() {
             let eo = self.ibr_off[k];
-            let nc = n_control(self.params[k]);
             let theta = w0 * t + x[eo];
-            let a = eo + nc;
-            let vo_abc = &x[a + abc::V_O..a + abc::V_O + 3];
-            let ig_abc = &x[a + abc::I_G..a + abc::I_G + 3];
-            let vo = park(theta, vo_abc);
+            let g = self.ig(k);
+            let ig_abc = &x[g..g + 3];
+            let held = sc.fmu_y[k];
+            let vo_abc = match self.params[k] {
+                Some(m) => {
+                    let a = eo + n_control(m) + abc::V_O;
+                    [x[a], x[a + 1], x[a + 2]]
+                }
+                None => inv_park(theta, [held[0], held[1]]),
+            };
+            let vo = park(theta, &vo_abc);
             let ig = park(theta, ig_abc);
             let sei = match (&ibr.sei, &sc.refs[k]) {
                 (Some(z), Some(r)) => Some((z, r)),
@@ -539,17 +593,22 @@ impl<'a> EmtModel<'a> {
                 -ig_abc[0], -ig_abc[1], -ig_abc[2], vo_abc[0], vo_abc[1], vo_abc[2], p_inst,
                 mean[k],
             ]);
+            let instantaneous = (
+                1.5 * (vo[0] * ig[0] + vo[1] * ig[1]),
+                1.5 * (vo[1] * ig[0] - vo[0] * ig[1]),
+            );
             let (p, q, omega) = match self.params[k] {
-                IbrModel::Gfm(g) => (
+                Some(IbrModel::Gfm(g)) => (
                     x[eo + gfm::P],
                     x[eo + gfm::Q],
                     g.omega_0 - g.mp * x[eo + gfm::P],
                 ),
-                IbrModel::Gfl(g) => (
-                    1.5 * (vo[0] * ig[0] + vo[1] * ig[1]),
-                    1.5 * (vo[1] * ig[0] - vo[0] * ig[1]),
+                Some(IbrModel::Gfl(g)) => (
+                    instantaneous.0,
+                    instantaneous.1,
                     x[eo + gfl::ETA] + g.kpp * vo[1] + g.omega_0,
                 ),
+                None => (instantaneous.0, instantaneous.1, held[2]),
             };
             dq.extend([-ig[0], -ig[1], vo[0], vo[1], p, q, omega]);
             let dot = |a: [f64; 2], b: [f64; 2]| 1.5 * (a[0] * b[0] + a[1] * b[1]);
@@ -572,7 +631,7 @@ impl<'a> EmtModel<'a> {
     fn currents(&self, x: &[f64]) -> Vec<f64> {
         let mut v = Vec::with_capacity(3 * self.sys.ibrs.len());
         for k in 0..self.sys.ibrs.len() {
-            let g = self.ibr_off[k] + n_control(self.params[k]) + abc::I_G;
+            let g = self.ig(k);
             v.extend(x[g..g + 3].iter().map(|i| -i));
         }
         v
@@ -830,6 +889,8 @@ struct Crossing {
 /// steps, the carrier's exact) and refined by the secant method on the integrated state to
 /// |g| ≤ [`Pwm::TOL`].
 struct Pwm {
+    /// Which IBRs have a converter here (an FMU inverter's is inside its black box).
+    converters: Vec<bool>,
     up: Vec<[bool; 3]>,
     /// g = m − c per pole at the current step's start.
     g: Vec<[f64; 3]>,
@@ -846,8 +907,10 @@ impl Pwm {
     /// of 1e-9·T_s/4.
     const TOL: f64 = 1e-9;
 
-    fn new(n_ibr: usize) -> Self {
+    fn new(converters: Vec<bool>) -> Self {
+        let n_ibr = converters.len();
         Self {
+            converters,
             up: vec![[true; 3]; n_ibr],
             g: vec![[0.0; 3]; n_ibr],
             m_dot: vec![[0.0; 3]; n_ibr],
@@ -884,7 +947,7 @@ impl Pwm {
     /// at most once per piece, as a comparator with a latched output does, and a reference
     /// steeper than the carrier cannot make it chatter.
     fn may_switch(&self, k: usize, p: usize, rising: bool) -> bool {
-        self.up[k][p] == rising
+        self.converters[k] && self.up[k][p] == rising
     }
 
     /// How far a switchable pole is from its switching instant: g for an up pole, −g for a
@@ -1106,6 +1169,166 @@ impl Stage<'_, '_> {
     }
 }
 
+/// The co-simulated FMU inverters of a run and their communication grid.
+///
+/// ## Coupling
+/// Jacobi (parallel) coupling at communication points t_n = nH (and every event): at t_n
+/// each FMU gets its input current u_n = −i_out (into the inverter, in its frame θ = ω₀t +
+/// δ, after the SEI law) from the host's state and steps to t_{n+1} with u_n held, while the
+/// host integrates the network over the same interval with the FMU's outputs y_n = (v_od,
+/// v_oq, ω) at t_n held **in the inverter's rotating frame**: v_o^abc(t) is the inverse Park
+/// transform of the held v_odq at θ(t), and δ̇ = ω_n − ω₀, so a steady state is exact for
+/// any H and the coupling error is first order in H in transients only. At t_{n+1} the
+/// FMU's new outputs take over. The FMUs step in parallel (each in its own worker).
+///
+/// ## Start
+/// Each FMU is initialised with its operating-point current from the d-q equilibrium and
+/// stepped [`FMU_WARM_UP`] seconds with it held (1 ms communication steps), so that the
+/// states it hides settle where the d-q model's copy of it is (the host cannot set them);
+/// its outputs must then match the d-q equilibrium's to 1e-6 relative, or the run is
+/// refused. The FMU's clock is the host's plus [`FMU_WARM_UP`].
+struct CoSim {
+    blocks: Vec<(usize, sei_fmi::block::CoSimBlock)>,
+    step: f64,
+    /// The next communication point (s, host time).
+    next: f64,
+    /// The outputs at `next`, from the step in flight.
+    pending: Option<Vec<[f64; 3]>>,
+}
+
+impl CoSim {
+    /// `None` without FMU inverters.
+    fn start(
+        sys: &System,
+        model: &EmtModel,
+        x_dq: &[f64],
+        refs: &[Option<SeiRef>],
+        step: Option<f64>,
+        sc: &mut Scratch,
+    ) -> crate::Result<Option<CoSim>> {
+        let fmus: Vec<(usize, &crate::fmu_ibr::FmuIbr)> = sys
+            .ibrs
+            .iter()
+            .enumerate()
+            .filter_map(|(k, i)| i.model.fmu().map(|f| (k, f)))
+            .collect();
+        if fmus.is_empty() {
+            return Ok(None);
+        }
+        let step = step.unwrap_or(DEFAULT_FMU_STEP);
+        if !(1e-7..=1e-2).contains(&step) {
+            return Err(crate::Error::Usage(format!(
+                "--fmu-step: {step} s is outside [1e-7, 1e-2] s"
+            )));
+        }
+        let _ = model;
+        let net = sys.network(&sys.topology_at(0.0), x_dq);
+        let mut blocks = Vec::new();
+        for (k, f) in fmus {
+            let name = sei_io::text::line(&sys.ibrs[k].name).into_owned();
+            let fail = |e: sei_fmi::FmiError| {
+                crate::Error::Computation(format!("IBR {name} (ibrs[{k}].fmu): {e}"))
+            };
+            let o = sys.ibr_offset(k);
+            let y_eq = f.outputs(&x_dq[o + 1..o + 1 + f.n()]);
+            let term = sys.terminal_at(k, x_dq, &net, refs);
+            let u = [-term.i_out[0], -term.i_out[1]];
+            let mut b = f.cosim(u).map_err(fail)?;
+            let dt = 1e-3;
+            let mut y = b.outputs().map_err(fail)?;
+            let steps = (FMU_WARM_UP / dt).round() as usize;
+            for i in 0..steps {
+                y = b.step(i as f64 * dt, dt, u).map_err(fail)?;
+            }
+            let dv = (y[0] - y_eq[0]).hypot(y[1] - y_eq[1]);
+            let dw = (y[2] - y_eq[2]).abs();
+            if !(dv <= 1e-6 * y_eq[0].hypot(y_eq[1]) && dw <= 1e-6 * y_eq[2].abs()) {
+                return Err(crate::Error::Computation(format!(
+                    "IBR {name} (ibrs[{k}].fmu): co-simulated {FMU_WARM_UP} s at its operating-point current, the FMU does not reach the d-q equilibrium: v_odq off by {dv:.3e} V, ω by {dw:.3e} rad/s (its co-simulation and model-exchange interfaces disagree, or its steady state is not unique)"
+                )));
+            }
+            sc.fmu_y[k] = y;
+            blocks.push((k, b));
+        }
+        Ok(Some(CoSim {
+            blocks,
+            step,
+            next: 0.0,
+            pending: None,
+        }))
+    }
+
+    /// At t: whether t is a communication point; if it is, the outputs of the step that ends
+    /// here are held from now on.
+    fn arrive(&mut self, t: f64, sc: &mut Scratch) -> bool {
+        if t < self.next - 1e-12 {
+            return false;
+        }
+        if let Some(ys) = self.pending.take() {
+            for ((k, _), y) in self.blocks.iter().zip(ys) {
+                sc.fmu_y[*k] = y;
+            }
+        }
+        true
+    }
+
+    /// At communication point t (before the segment end tb): every FMU steps to the next
+    /// point with its current input, in parallel. `h`: the integration step.
+    #[allow(clippy::too_many_arguments)]
+    fn depart(
+        &mut self,
+        model: &EmtModel,
+        t: f64,
+        tb: f64,
+        h: f64,
+        x: &[f64],
+        sc: &mut Scratch,
+    ) -> Result<(), String> {
+        use rayon::prelude::*;
+        let sys = model.sys;
+        let mut end = ((t / self.step).floor() + 1.0) * self.step;
+        if end - t < 1e-3 * h {
+            end += self.step;
+        }
+        if end > tb - 1e-3 * h {
+            end = tb;
+        }
+        let inputs: Vec<[f64; 2]> = self
+            .blocks
+            .iter()
+            .map(|(k, _)| {
+                let eo = model.ibr_off[*k];
+                let theta = sys.omega_0 * t + x[eo];
+                let ig = park(theta, &x[eo + 1..eo + 4]);
+                let sei = match (&sys.ibrs[*k].sei, &sc.refs[*k]) {
+                    (Some(z), Some(r)) => Some((z, r)),
+                    _ => None,
+                };
+                let y = sc.fmu_y[*k];
+                let term = terminal(sei, [y[0], y[1]], ig);
+                [-term.i_out[0], -term.i_out[1]]
+            })
+            .collect();
+        let (t_fmu, hc) = (FMU_WARM_UP + t, end - t);
+        let ys: Vec<Result<[f64; 3], String>> = self
+            .blocks
+            .par_iter_mut()
+            .zip(inputs.par_iter())
+            .map(|((k, b), u)| {
+                b.step(t_fmu, hc, *u).map_err(|e| {
+                    format!(
+                        "IBR {} (ibrs[{k}].fmu) at t = {t:.6} s: {e}",
+                        sei_io::text::line(&sys.ibrs[*k].name)
+                    )
+                })
+            })
+            .collect();
+        self.pending = Some(ys.into_iter().collect::<Result<Vec<_>, _>>()?);
+        self.next = end;
+        Ok(())
+    }
+}
+
 /// Runs the EMT model of `sys` from its t = 0 equilibrium to t_end.
 pub fn simulate(
     sys: &System,
@@ -1132,11 +1355,21 @@ pub fn simulate(
     let mut x = model.from_dq(&eq0.x);
     let n = model.nstates();
     let mut sc = model.scratch();
+    let sei = crate::analysis::SeiRefs::of(sys)?;
+    let mut cosim = CoSim::start(
+        sys,
+        &model,
+        &eq0.x,
+        &sei.at(sys, 0.0),
+        opts.fmu_step,
+        &mut sc,
+    )?;
     // Sensor noise as in the d-q model: a seeded, time-varying shift of the references.
     let noise = crate::noise::SensorNoise::of(sys)?;
     let mut tr = EmtTrace {
         step: h,
         f_s,
+        fmu_step: cosim.as_ref().map(|c| c.step),
         ..Default::default()
     };
     tr.zooms = zoom_windows(sys)
@@ -1152,11 +1385,10 @@ pub fn simulate(
     let out_t = |i: usize| (i as f64 * opts.output_step).min(sys.t_end);
     let carrier = Carrier { period };
     let switching = opts.converter == Converter::Switching;
-    let mut pwm = Pwm::new(sys.ibrs.len());
+    let mut pwm = Pwm::new(model.params.iter().map(|m| m.is_some()).collect());
     let mut rk = Rk4::new(n);
     let mut mean = CarrierMean::new(period, &model.currents(&x));
     let mut next_out = 0usize;
-    let sei = crate::analysis::SeiRefs::of(sys)?;
     for seg in crate::sim::boundaries(sys).windows(2) {
         let (ta, tb) = (seg[0], seg[1]);
         let topo = sys.topology_at(ta);
@@ -1179,6 +1411,11 @@ pub fn simulate(
         let mut k1_ready = false;
         let mut t = ta;
         loop {
+            // FMU inverters: their outputs from the step that ends here take over.
+            let at_exchange = cosim.as_mut().is_some_and(|c| c.arrive(t, &mut sc));
+            if at_exchange {
+                k1_ready = false;
+            }
             // Record the samples due at t.
             while next_out <= nout && out_t(next_out) <= t + 1e-12 {
                 set_refs(&mut sc, t);
@@ -1200,6 +1437,14 @@ pub fn simulate(
                 tr.evaluations += stage.evaluations.get();
                 break;
             }
+            if let (true, Some(c)) = (at_exchange, cosim.as_mut()) {
+                set_refs(&mut sc, t);
+                if let Err(why) = c.depart(&model, t, tb, h, &x, &mut sc) {
+                    tr.failure = Some(why);
+                    return Ok(tr);
+                }
+                tr.exchanges += 1;
+            }
             // The step: h, shortened to land on the segment end, the next output time and,
             // switching, the carrier's next vertex and the first switching instant.
             let mut t1 = (t + h).min(tb);
@@ -1207,6 +1452,11 @@ pub fn simulate(
                 let to = out_t(next_out);
                 if to > t + 1e-12 && to < t1 {
                     t1 = to;
+                }
+            }
+            if let Some(c) = &cosim {
+                if c.next > t + 1e-12 && c.next < t1 {
+                    t1 = c.next;
                 }
             }
             if t1 > tb - 1e-3 * h {

@@ -27,7 +27,7 @@
 //! reports ([`crate::model::System::fmu_failure`]).
 
 use crate::dual::{newton, Dual, Scalar};
-use sei_fmi::block::DqBlock;
+use sei_fmi::block::{CoSimBlock, DqBlock};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -49,6 +49,9 @@ pub struct FmuIbr {
     pub y0: [f64; 3],
     /// Tangents from the FMU's directional derivatives (else differences).
     pub directional: bool,
+    /// The variables set before initialisation (the co-simulated instance of the EMT mode
+    /// gets them too).
+    pub set: Vec<(String, Vec<f64>)>,
     live: Mutex<Live>,
 }
 
@@ -68,6 +71,13 @@ impl std::fmt::Debug for FmuIbr {
     }
 }
 
+fn options() -> sei_fmi::Options {
+    sei_fmi::Options {
+        timeout: std::time::Duration::from_secs(FMU_CALL_TIMEOUT),
+        ..Default::default()
+    }
+}
+
 fn key(x: &[f64]) -> Vec<u64> {
     x.iter().map(|v| v.to_bits()).collect()
 }
@@ -79,12 +89,7 @@ impl FmuIbr {
         set: &[(String, Vec<f64>)],
         coupling: (f64, f64),
     ) -> sei_fmi::Result<FmuIbr> {
-        let worker = sei_fmi::Worker::this_program()?;
-        let options = sei_fmi::Options {
-            timeout: std::time::Duration::from_secs(FMU_CALL_TIMEOUT),
-            ..Default::default()
-        };
-        let mut block = DqBlock::open(path, set, &worker, options)?;
+        let mut block = DqBlock::open(path, set, &sei_fmi::Worker::this_program()?, options())?;
         let x0 = block.x0.clone();
         let y0 = block.outputs(&x0)?;
         Ok(FmuIbr {
@@ -95,6 +100,7 @@ impl FmuIbr {
             x0,
             y0,
             directional: block.directional,
+            set: set.to_vec(),
             live: Mutex::new(Live {
                 block,
                 outputs: None,
@@ -102,6 +108,19 @@ impl FmuIbr {
                 failure: None,
             }),
         })
+    }
+
+    /// A co-simulation instance of the same FMU with the same variables set, initialised
+    /// with the input current `u` (the EMT mode, [`crate::emt`]).
+    pub fn cosim(&self, u: [f64; 2]) -> sei_fmi::Result<CoSimBlock> {
+        CoSimBlock::open(
+            &self.path,
+            &self.set,
+            u,
+            0.0,
+            &sei_fmi::Worker::this_program()?,
+            options(),
+        )
     }
 
     /// Number of the FMU's continuous states.

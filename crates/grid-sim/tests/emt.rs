@@ -129,6 +129,7 @@ fn mg2_current_spectrum(converter: Converter, step: f64, f_lo: f64) -> Vec<(f64,
             converter,
             step: Some(step),
             output_step: H,
+            fmu_step: None,
         },
         &mut grid_sim::sim::quiet,
     )
