@@ -120,6 +120,23 @@ pub fn faulty_dq_fmu(dir: &Path) -> PathBuf {
     faulty_with("faulty-dq.xml", "faulty-dq.fmu", dir)
 }
 
+/// The toolkit's minimal inverter FMU on the d-q block port (`c/block.c`, FMI 2.0 model
+/// exchange and co-simulation, a fault after `fault_after` evaluations), for scenarios.
+pub fn block_fmu(dir: &Path) -> PathBuf {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR")).join("c");
+    let lib = dir.join("block.so");
+    compile(&lib, &[here.join("block.c").as_os_str(), "-lm".as_ref()]);
+    let fmu = dir.join("block.fmu");
+    pack(
+        &fmu,
+        &[
+            ("modelDescription.xml".into(), here.join("block.xml")),
+            ("binaries/linux64/block.so".into(), lib),
+        ],
+    );
+    fmu
+}
+
 fn faulty_with(description: &str, name: &str, dir: &Path) -> PathBuf {
     let here = Path::new(env!("CARGO_MANIFEST_DIR")).join("c");
     let lib = dir.join(format!("{name}.so"));

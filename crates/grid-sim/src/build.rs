@@ -238,6 +238,7 @@ fn ibr_file(
         fmu: None,
         set: Default::default(),
         coupling: None,
+        fmu_timeout: None,
         overrides: overrides.clone(),
         bus: String::new(),
         connected: true,
@@ -261,6 +262,12 @@ fn inverter(
     let Some(fmu) = &s.fmu else {
         if !s.set.is_empty() {
             return Err(bad(format!("ibrs[{i}].set"), "only an FMU inverter (\"fmu\") takes \"set\"; a parameter file takes \"overrides\""));
+        }
+        if s.fmu_timeout.is_some() {
+            return Err(bad(
+                format!("ibrs[{i}].fmu_timeout"),
+                "only an FMU inverter (\"fmu\") has calls to time out",
+            ));
         }
         if s.coupling.is_some() {
             return Err(bad(
@@ -307,8 +314,15 @@ fn inverter(
         .ok_or_else(|| bad(field, "a finite number, a boolean or an array of numbers"))?;
         set.push((name.clone(), values));
     }
+    let timeout = s.fmu_timeout.unwrap_or(crate::fmu_ibr::FMU_CALL_TIMEOUT);
+    if !(timeout > 0.0 && timeout <= 3600.0) {
+        return Err(bad(
+            format!("ibrs[{i}].fmu_timeout"),
+            "seconds in (0, 3600]",
+        ));
+    }
     let path = resolve(base, fmu);
-    let f = crate::fmu_ibr::FmuIbr::open(&path, &set, (c.r, c.l)).map_err(|e| {
+    let f = crate::fmu_ibr::FmuIbr::open(&path, &set, (c.r, c.l), timeout).map_err(|e| {
         let m = format!("ibrs[{i}].fmu: {e}");
         match e.exit() {
             sei_io::Exit::Input => crate::Error::Input(m),

@@ -31,8 +31,9 @@ use sei_fmi::block::{CoSimBlock, DqBlock};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-/// Per-call timeout of an FMU inverter's worker (s).
-pub const FMU_CALL_TIMEOUT: u64 = 30;
+/// Default per-call timeout of an FMU inverter's worker (s; a scenario's
+/// `ibrs[].fmu_timeout`).
+pub const FMU_CALL_TIMEOUT: f64 = 30.0;
 
 /// An FMU inverter of a scenario.
 pub struct FmuIbr {
@@ -52,6 +53,8 @@ pub struct FmuIbr {
     /// The variables set before initialisation (the co-simulated instance of the EMT mode
     /// gets them too).
     pub set: Vec<(String, Vec<f64>)>,
+    /// Per-call timeout (s).
+    pub timeout: f64,
     live: Mutex<Live>,
 }
 
@@ -71,9 +74,9 @@ impl std::fmt::Debug for FmuIbr {
     }
 }
 
-fn options() -> sei_fmi::Options {
+fn options(timeout: f64) -> sei_fmi::Options {
     sei_fmi::Options {
-        timeout: std::time::Duration::from_secs(FMU_CALL_TIMEOUT),
+        timeout: std::time::Duration::from_secs_f64(timeout),
         ..Default::default()
     }
 }
@@ -88,8 +91,10 @@ impl FmuIbr {
         path: &Path,
         set: &[(String, Vec<f64>)],
         coupling: (f64, f64),
+        timeout: f64,
     ) -> sei_fmi::Result<FmuIbr> {
-        let mut block = DqBlock::open(path, set, &sei_fmi::Worker::this_program()?, options())?;
+        let worker = sei_fmi::Worker::this_program()?;
+        let mut block = DqBlock::open(path, set, &worker, options(timeout))?;
         let x0 = block.x0.clone();
         let y0 = block.outputs(&x0)?;
         Ok(FmuIbr {
@@ -101,6 +106,7 @@ impl FmuIbr {
             y0,
             directional: block.directional,
             set: set.to_vec(),
+            timeout,
             live: Mutex::new(Live {
                 block,
                 outputs: None,
@@ -119,7 +125,7 @@ impl FmuIbr {
             u,
             0.0,
             &sei_fmi::Worker::this_program()?,
-            options(),
+            options(self.timeout),
         )
     }
 

@@ -104,6 +104,11 @@ pub struct IbrSpec {
     /// An FMU inverter's coupling inductor (its parameter file's `rc`, `lc` otherwise).
     #[serde(default)]
     pub coupling: Option<CouplingSpec>,
+    /// The longest an FMU inverter's call may take (s, default
+    /// [`crate::fmu_ibr::FMU_CALL_TIMEOUT`]): past it the FMU's process is killed and the
+    /// run fails.
+    #[serde(default)]
+    pub fmu_timeout: Option<f64>,
     /// Per-field overrides of the parameter file, e.g. `{"kiv": 78}`.
     #[serde(default)]
     pub overrides: serde_json::Map<String, serde_json::Value>,
