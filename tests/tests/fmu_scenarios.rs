@@ -177,6 +177,51 @@ fn current_difference(a: &Run, b: &Run, before: f64) -> (f64, f64) {
     (all, early)
 }
 
+/// The scenario `name` cut at `t_end` (the events after it dropped), as it is (its paths
+/// made absolute) and with FMUs.
+fn cut_pair(name: &str, t_end: f64, dir: &Path) -> (PathBuf, PathBuf) {
+    let cut = |p: &Path, out: &Path, absolute: bool| {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        v["simulation"] = serde_json::json!({ "t_end": t_end });
+        if let Some(ev) = v.get_mut("events").and_then(|e| e.as_array_mut()) {
+            ev.retain(|e| e["t"].as_f64().unwrap() <= t_end);
+        }
+        if absolute {
+            for ibr in v["ibrs"].as_array_mut().unwrap() {
+                let q = spec("scenarios").join(ibr["params"].as_str().unwrap());
+                ibr["params"] = q.to_str().unwrap().into();
+                if let Some(d) = ibr.get("sei").and_then(|z| z.get("design")).cloned() {
+                    let q = spec("scenarios").join(d.as_str().unwrap());
+                    ibr["sei"]["design"] = q.to_str().unwrap().into();
+                }
+            }
+        }
+        std::fs::write(out, v.to_string()).unwrap();
+        out.to_path_buf()
+    };
+    let params = cut(
+        &spec(&format!("scenarios/{name}.json")),
+        &dir.join(format!("{name}-cut.json")),
+        true,
+    );
+    let fmus = cut(
+        &with_fmus(name, dir),
+        &dir.join(format!("{name}-fmu-cut.json")),
+        false,
+    );
+    (params, fmus)
+}
+
+/// An EMT run with the averaged converter, read back.
+fn emt(sc: &Path, out: &Path, extra: &[&str]) -> Run {
+    let mut args = vec!["run", s(sc), "--mode", "emt", "--converter", "average"];
+    args.extend(extra);
+    args.extend(["--out", s(out)]);
+    ok("grid-sim", &args);
+    read_run(out)
+}
+
 /// EMT mode: each FMU co-simulated with the network at communication step H (Jacobi
 /// coupling, outputs held in the inverter's rotating frame: `crate::emt::CoSim`), against
 /// the parameter files' EMT run with the averaged converter (the FMU's own converter is
@@ -190,40 +235,10 @@ fn current_difference(a: &Run, b: &Run, before: f64) -> (f64, f64) {
 #[test]
 fn the_emt_mode_co_simulates_fmu_inverters_first_order_in_the_communication_step() {
     let dir = tempfile::tempdir().unwrap();
-    let cut = |p: &Path| {
-        let mut v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-        v["simulation"] = serde_json::json!({"t_end": 0.6});
-        let out = p.with_file_name(format!(
-            "{}-cut.json",
-            p.file_stem().unwrap().to_str().unwrap()
-        ));
-        std::fs::write(&out, v.to_string()).unwrap();
-        out
-    };
-    let fmus = cut(&with_fmus("two-ibr-sei", dir.path()));
-    let params = dir.path().join("params.json");
-    std::fs::copy(spec("scenarios/two-ibr-sei.json"), &params).unwrap();
-    // The copy's relative parameter paths resolve against specs/scenarios: rewrite them.
-    let mut v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&params).unwrap()).unwrap();
-    for ibr in v["ibrs"].as_array_mut().unwrap() {
-        let p = spec("scenarios").join(ibr["params"].as_str().unwrap());
-        ibr["params"] = p.to_str().unwrap().into();
-    }
-    std::fs::write(&params, v.to_string()).unwrap();
-    let params = cut(&params);
-    let emt = |sc: &Path, out: &str, extra: &[&str]| {
-        let o = dir.path().join(out);
-        let mut args = vec!["run", s(sc), "--mode", "emt", "--converter", "average"];
-        args.extend(extra);
-        args.extend(["--out", s(&o)]);
-        ok("grid-sim", &args);
-        read_run(&o)
-    };
-    let reference = emt(&params, "p", &[]);
-    let h10 = emt(&fmus, "f10", &[]);
-    let h20 = emt(&fmus, "f20", &["--fmu-step", "20e-6"]);
+    let (params, fmus) = cut_pair("two-ibr-sei", 0.6, dir.path());
+    let reference = emt(&params, &dir.path().join("p"), &[]);
+    let h10 = emt(&fmus, &dir.path().join("f10"), &[]);
+    let h20 = emt(&fmus, &dir.path().join("f20"), &["--fmu-step", "20e-6"]);
     for r in [&h10, &h20] {
         assert_eq!(
             r.stages.iter().map(|s| s.0).collect::<Vec<_>>(),
@@ -239,6 +254,26 @@ fn the_emt_mode_co_simulates_fmu_inverters_first_order_in_the_communication_step
     assert!(early10 < 1e-6 && early20 < 1e-6);
     assert!(e10 < 0.03, "{e10}");
     assert!((1.7..2.3).contains(&(e20 / e10)), "{e20} / {e10}");
+}
+
+/// `ten-ibr-sei5` cut at 1.2 s (its first two ties), every inverter an FMU, EMT at H = 20
+/// µs against the parameter files' EMT run. Measured over the whole 3 s run: the same
+/// verdicts, 1.2e-7 A apart before the first tie, 0.043 A through the ties (first order in
+/// H, as the two-inverter case shows).
+#[test]
+fn ten_ibr_sei5_with_fmu_inverters_in_the_emt_mode() {
+    let dir = tempfile::tempdir().unwrap();
+    let (params, fmus) = cut_pair("ten-ibr-sei5", 1.2, dir.path());
+    let reference = emt(&params, &dir.path().join("p"), &[]);
+    let co = emt(&fmus, &dir.path().join("f"), &["--fmu-step", "20e-6"]);
+    assert_eq!(
+        co.stages.iter().map(|s| s.0).collect::<Vec<_>>(),
+        reference.stages.iter().map(|s| s.0).collect::<Vec<_>>()
+    );
+    let (all, early) = current_difference(&co, &reference, 0.4);
+    println!("ten-ibr-sei5 EMT, FMUs at 20 µs: {early:.2e} A before the first tie, {all:.4} A through the ties");
+    assert!(early < 1e-6, "{early}");
+    assert!(all < 0.1, "{all}");
 }
 
 #[test]

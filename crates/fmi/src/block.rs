@@ -359,6 +359,13 @@ impl CoSimBlock {
     /// One communication step from t to t + h with the input current `u` held; the
     /// outputs at t + h.
     pub fn step(&mut self, t: f64, h: f64, u: [f64; 2]) -> Result<[f64; 3]> {
+        let sent = self.step_send(t, h, u)?;
+        self.step_receive(sent, t + h)
+    }
+
+    /// [`CoSimBlock::step`]'s request, written: the FMU steps while the caller goes on
+    /// (to other FMUs' requests), and [`CoSimBlock::step_receive`] reads the outputs.
+    pub fn step_send(&mut self, t: f64, h: f64, u: [f64; 2]) -> Result<crate::host::Sent> {
         if let Some(i) = u.iter().position(|v| !v.is_finite()) {
             return Err(FmiError::Computation {
                 fmu: self.path().to_path_buf(),
@@ -379,11 +386,16 @@ impl CoSimBlock {
                 count: 3,
             },
         ];
-        let y = self.inst.batch(calls, 3)?;
+        self.inst.batch_send(calls, 3)
+    }
+
+    /// The outputs at `t_end` of the step `sent` requested.
+    pub fn step_receive(&mut self, sent: crate::host::Sent, t_end: f64) -> Result<[f64; 3]> {
+        let y = self.inst.batch_receive(sent)?;
         if let Some(i) = y.iter().position(|v| !v.is_finite()) {
             return Err(FmiError::Computation {
                 fmu: self.path().to_path_buf(),
-                detail: format!("output {} is not finite at t = {}", BLOCK_OUTPUTS[i], t + h),
+                detail: format!("output {} is not finite at t = {t_end}", BLOCK_OUTPUTS[i]),
             });
         }
         Ok([y[0], y[1], y[2]])

@@ -11,8 +11,7 @@ use crate::worker::WORKER_FLAG;
 use std::ffi::OsString;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, Command, Stdio};
-use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -201,28 +200,6 @@ impl Fmu {
                 detail: "the worker's pipes could not be opened".into(),
             });
         };
-        let (tx, replies) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            let mut r = BufReader::new(stdout);
-            loop {
-                // A reply line is bounded (MAX_REPLY): the worker's memory limit does not
-                // hold in this process.
-                let mut buf = Vec::new();
-                match (&mut r).take(MAX_REPLY).read_until(b'\n', &mut buf) {
-                    Ok(0) | Err(_) => break,
-                    Ok(_) => {}
-                }
-                if !buf.ends_with(b"\n") {
-                    break; // longer than MAX_REPLY, or cut off: the worker is killed
-                }
-                let Ok(line) = String::from_utf8(buf) else {
-                    break;
-                };
-                if tx.send(line).is_err() {
-                    break;
-                }
-            }
-        });
         let log = Arc::new(Mutex::new(String::new()));
         let log_w = Arc::clone(&log);
         std::thread::spawn(move || {
@@ -249,7 +226,7 @@ impl Fmu {
             fmu: Arc::clone(self),
             child,
             stdin,
-            replies,
+            stdout: BufReader::new(stdout),
             log,
             options,
             alive: true,
@@ -282,12 +259,27 @@ pub struct Discrete {
     pub next_time: Option<f64>,
 }
 
+/// A request written to a worker, its reply not yet read.
+pub struct Sent {
+    req: Request,
+    call: String,
+    /// Reals the reply must hold (a batch).
+    reals: usize,
+}
+
+/// Why no reply line came.
+enum ReplyError {
+    Timeout,
+    Closed,
+}
+
 /// One FMU instance, alive in its worker process.
 pub struct Instance {
     fmu: Arc<Fmu>,
     child: Child,
     stdin: ChildStdin,
-    replies: Receiver<String>,
+    /// The worker's replies, read here with a deadline (`poll(2)`), no relay thread.
+    stdout: BufReader<ChildStdout>,
     log: Arc<Mutex<String>>,
     options: Options,
     alive: bool,
@@ -335,23 +327,44 @@ impl Instance {
     }
 
     fn call(&mut self, req: Request) -> Result<Reply> {
-        let version = self.fmu.description.version;
-        let mut call = req.call(version);
+        let sent = self.send(req)?;
+        self.receive(sent)
+    }
+
+    /// Writes a request to the worker (one line, one write); [`Instance::receive`] waits
+    /// for its reply. Between the two the worker runs: requests to several instances sent
+    /// first and received after run in parallel.
+    fn send(&mut self, req: Request) -> Result<Sent> {
+        let call = req.call(self.fmu.description.version);
         if !self.alive {
             return Err(FmiError::Worker {
                 detail: format!("{call}: the FMU's process is no longer running"),
             });
         }
-        let text = serde_json::to_string(&req).map_err(|e| FmiError::Worker {
+        let mut text = serde_json::to_string(&req).map_err(|e| FmiError::Worker {
             detail: format!("{call}: {e}"),
         })?;
-        if writeln!(self.stdin, "{text}")
+        text.push('\n');
+        if self
+            .stdin
+            .write_all(text.as_bytes())
             .and_then(|_| self.stdin.flush())
             .is_err()
         {
             return Err(self.died(call));
         }
-        match self.replies.recv_timeout(self.options.timeout) {
+        Ok(Sent {
+            req,
+            call,
+            reals: 0,
+        })
+    }
+
+    /// The reply to a request [`Instance::send`] wrote, within the call's deadline.
+    fn receive(&mut self, sent: Sent) -> Result<Reply> {
+        let Sent { req, mut call, .. } = sent;
+        let version = self.fmu.description.version;
+        match self.read_reply() {
             Ok(line) => {
                 let mut reply: Reply =
                     serde_json::from_str(&line).map_err(|e| FmiError::Worker {
@@ -383,7 +396,7 @@ impl Instance {
                     other => Ok(other),
                 }
             }
-            Err(RecvTimeoutError::Timeout) => {
+            Err(ReplyError::Timeout) => {
                 kill_group(&mut self.child);
                 self.alive = false;
                 Err(FmiError::Timeout {
@@ -392,7 +405,73 @@ impl Instance {
                     seconds: self.options.timeout.as_secs_f64(),
                 })
             }
-            Err(RecvTimeoutError::Disconnected) => Err(self.died(call)),
+            Err(ReplyError::Closed) => Err(self.died(call)),
+        }
+    }
+
+    /// [`Instance::batch`] in two halves: the calls are written now, and
+    /// [`Instance::batch_receive`] reads their reals (`n`), so that several instances
+    /// work at once.
+    pub fn batch_send(&mut self, calls: Vec<Request>, n: usize) -> Result<Sent> {
+        let mut sent = self.send(Request::Batch(calls))?;
+        sent.reals = n;
+        Ok(sent)
+    }
+
+    /// The reals of a batch [`Instance::batch_send`] wrote.
+    pub fn batch_receive(&mut self, sent: Sent) -> Result<Vec<f64>> {
+        let (call, n) = (sent.call.clone(), sent.reals);
+        match self.receive(sent)? {
+            Reply::Reals(v) if v.len() == n => Ok(from_bits(&v)),
+            other => Err(self.out_of_protocol(call, other)),
+        }
+    }
+
+    /// One reply line, within the call's deadline. A line is bounded ([`MAX_REPLY`]: the
+    /// worker's memory limit does not hold in this process); a longer one, invalid UTF-8
+    /// or the end of the stream is `Closed` (the worker is then killed).
+    fn read_reply(&mut self) -> std::result::Result<String, ReplyError> {
+        use std::os::fd::AsRawFd;
+        let deadline = std::time::Instant::now() + self.options.timeout;
+        let mut line = Vec::new();
+        loop {
+            let avail = self.stdout.buffer();
+            if let Some(i) = avail.iter().position(|&b| b == b'\n') {
+                line.extend_from_slice(&avail[..=i]);
+                self.stdout.consume(i + 1);
+                return String::from_utf8(line).map_err(|_| ReplyError::Closed);
+            }
+            line.extend_from_slice(avail);
+            let n = avail.len();
+            self.stdout.consume(n);
+            if line.len() as u64 > MAX_REPLY {
+                return Err(ReplyError::Closed);
+            }
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Err(ReplyError::Timeout);
+            }
+            let mut fd = libc::pollfd {
+                fd: self.stdout.get_ref().as_raw_fd(),
+                events: libc::POLLIN,
+                revents: 0,
+            };
+            let ms = left.as_millis().clamp(1, i32::MAX as u128) as i32;
+            // SAFETY: one valid pollfd for the duration of the call.
+            let r = unsafe { libc::poll(&mut fd, 1, ms) };
+            if r < 0 {
+                if std::io::Error::last_os_error().kind() == std::io::ErrorKind::Interrupted {
+                    continue;
+                }
+                return Err(ReplyError::Closed);
+            }
+            if r == 0 {
+                continue; // the deadline is checked above
+            }
+            match self.stdout.fill_buf() {
+                Ok([]) | Err(_) => return Err(ReplyError::Closed),
+                Ok(_) => {}
+            }
         }
     }
 

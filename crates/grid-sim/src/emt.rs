@@ -1179,7 +1179,8 @@ impl Stage<'_, '_> {
 /// v_oq, ω) at t_n held **in the inverter's rotating frame**: v_o^abc(t) is the inverse Park
 /// transform of the held v_odq at θ(t), and δ̇ = ω_n − ω₀, so a steady state is exact for
 /// any H and the coupling error is first order in H in transients only. At t_{n+1} the
-/// FMU's new outputs take over. The FMUs step in parallel (each in its own worker).
+/// FMU's new outputs take over. The FMUs step in parallel: every request is written
+/// before any reply is read, and each FMU runs in its own worker process.
 ///
 /// ## Start
 /// Each FMU is initialised with its operating-point current from the d-q equilibrium and
@@ -1284,7 +1285,6 @@ impl CoSim {
         x: &[f64],
         sc: &mut Scratch,
     ) -> Result<(), String> {
-        use rayon::prelude::*;
         let sys = model.sys;
         let mut end = ((t / self.step).floor() + 1.0) * self.step;
         if end - t < 1e-3 * h {
@@ -1310,18 +1310,22 @@ impl CoSim {
             })
             .collect();
         let (t_fmu, hc) = (FMU_WARM_UP + t, end - t);
+        let name = |k: usize, e: sei_fmi::FmiError| {
+            format!(
+                "IBR {} (ibrs[{k}].fmu) at t = {t:.6} s: {e}",
+                sei_io::text::line(&sys.ibrs[k].name)
+            )
+        };
+        // Every request first, then every reply: the FMUs step at once, each in its worker.
+        let mut sent = Vec::with_capacity(self.blocks.len());
+        for ((k, b), u) in self.blocks.iter_mut().zip(&inputs) {
+            sent.push(b.step_send(t_fmu, hc, *u).map_err(|e| name(*k, e))?);
+        }
         let ys: Vec<Result<[f64; 3], String>> = self
             .blocks
-            .par_iter_mut()
-            .zip(inputs.par_iter())
-            .map(|((k, b), u)| {
-                b.step(t_fmu, hc, *u).map_err(|e| {
-                    format!(
-                        "IBR {} (ibrs[{k}].fmu) at t = {t:.6} s: {e}",
-                        sei_io::text::line(&sys.ibrs[*k].name)
-                    )
-                })
-            })
+            .iter_mut()
+            .zip(sent)
+            .map(|((k, b), s)| b.step_receive(s, t_fmu + hc).map_err(|e| name(*k, e)))
             .collect();
         self.pending = Some(ys.into_iter().collect::<Result<Vec<_>, _>>()?);
         self.next = end;
