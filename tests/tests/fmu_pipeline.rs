@@ -2,8 +2,8 @@
 //! inverter as an FMU (`gain-cert export-fmu`), linearises the FMU in the EMT time scale and
 //! certifies it (`model --fmu`, `certify`); the operator designs the SEI from the certificate
 //! (`sei-design design`) and `grid-sim validate` passes on a manifest that holds only the
-//! FMU, the certificate, the design and the manufacturer's public key: no parameter file on
-//! the operator's side. An FMU exported after K_iv changed 390 → 462 fails the gain check
+//! FMU, the certificate, the design, the manufacturer's public key and a microgrid scenario
+//! whose inverters are that FMU (d-q and EMT): no parameter file on the operator's side. An FMU exported after K_iv changed 390 → 462 fails the gain check
 //! against the certificate of the 390 inverter.
 
 use sei_e2e::{ok, run, s};
@@ -103,12 +103,30 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
             s(&op.join("ibr.design.json")),
         ],
     );
+    // A microgrid of two of them, each behind an SEI from the design: the FMU is the
+    // inverter (its coupling inductor is the operator's network), no parameter file.
+    let ibr = |name: &str, bus: &str| {
+        serde_json::json!({"name": name, "fmu": "ibr.fmu", "coupling": {"r": 0.03, "l": 3.5e-4},
+                           "bus": bus, "sei": {"design": "ibr.design.json"}})
+    };
+    write_json(
+        &op.join("microgrid.json"),
+        &serde_json::json!({
+            "name": "two-fmus",
+            "buses": [{"name": "1", "load": {"r": 25.0}}, {"name": "2", "load": {"r": 20.0}}],
+            "ibrs": [ibr("IBR1", "1"), ibr("IBR2", "2")],
+            "lines": [{"name": "tie", "from": "1", "to": "2", "r": 0.23, "l": 3.183e-4, "closed": false}],
+            "events": [{"t": 0.4, "close": "tie"}],
+            "simulation": {"t_end": 2.0},
+        }),
+    );
     let manifest = |black_box: &str| {
         serde_json::json!({
             "name": "fmu-only",
             "trusted_keys": ["acme.pub"],
             "certificates": [{"name": "IBR1", "file": "ibr.cert.json", "black_box": black_box}],
             "designs": [{"file": "ibr.design.json", "certificate": "IBR1"}],
+            "scenarios": [{"file": "microgrid.json"}, {"file": "microgrid.json", "mode": "emt"}],
         })
     };
     write_json(&op.join("good.json"), &manifest("ibr.fmu"));
@@ -125,6 +143,11 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
     assert_eq!(probe["passed"], true, "{out}");
     assert!(checks.iter().all(|c| c["passed"] == true), "{out}");
     assert!(checks.iter().any(|c| c["kind"] == "design"), "{out}");
+    assert_eq!(
+        checks.iter().filter(|c| c["kind"] == "scenario").count(),
+        2,
+        "{out}"
+    );
     eprintln!("validate, the certified FMU: {}", probe["detail"]);
     // The figures docs/ci.md and docs/fmi.md quote (README: 4.424856).
     assert!(
