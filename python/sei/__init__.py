@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json as _json
 import os as _os
-import shutil as _shutil
 import tempfile as _tempfile
 from dataclasses import dataclass, field
 from pathlib import Path as _Path
@@ -506,20 +505,6 @@ class Scenario:
         return result
 
 
-def _worker_for(path: str) -> None:
-    """An FMU runs in a worker process: the toolkit's ``sei-fmu-worker`` program, named by
-    ``SEI_FMU_WORKER`` or found on ``PATH`` (the Python interpreter cannot serve as one)."""
-    if not path.lower().endswith(".fmu") or _os.environ.get("SEI_FMU_WORKER"):
-        return
-    w = _shutil.which("sei-fmu-worker")
-    if w is None:
-        raise UsageError(
-            "an FMU runs isolated in the worker program sei-fmu-worker: build it "
-            "(cargo build --release -p sei-fmi) and put it on PATH or name it in SEI_FMU_WORKER"
-        )
-    _os.environ["SEI_FMU_WORKER"] = w
-
-
 def probe_gain(
     ibr: PathLike,
     *,
@@ -533,7 +518,6 @@ def probe_gain(
     parameter file (``set``: ``"NAME=VALUE"`` overrides) or an FMU. ``gamma_max`` is an
     empirical lower bound on γ, to hold against a certificate."""
     p = _os.fspath(ibr)
-    _worker_for(p)
     return _json.loads(
         _sei.probe_gain(p, list(set), band, amplitude, p_op, float(fmu_timeout))
     )

@@ -791,6 +791,13 @@ fn _sei(m: &Bound<'_, PyModule>) -> PyResult<()> {
     // faer's dense kernels on the calling thread, as the CLI tools run them (measured
     // faster at the sizes this toolkit works with, `docs/performance.md`).
     sei_numerics::prefer_sequential();
+    // FMU inverters run in a worker process, which the interpreter cannot be: the toolkit's
+    // worker from PATH (`SEI_FMU_WORKER` still overrides), else the bare name, so that a
+    // scenario with an FMU fails with "cannot start sei-fmu-worker" (docs/python.md).
+    sei_fmi::Worker::set_default(
+        sei_fmi::Worker::on_path()
+            .unwrap_or_else(|| sei_fmi::Worker::program("sei-fmu-worker".into())),
+    );
     let py = m.py();
     for (name, ty) in [
         ("SeiError", py.get_type::<SeiError>()),

@@ -178,3 +178,37 @@ def test_segments_give_a_peer_integrator_the_same_model(root):
         s.segment(0.0).rhs([1.0, 2.0])
     with pytest.raises(sei.UsageError, match="outside"):
         s.segment(-1.0)
+
+
+def test_a_scenario_with_fmu_inverters(root, cli, tmp_path):
+    # The FMUs run in worker processes: the extension finds the toolkit's worker on PATH
+    # (here grid-sim, served with its worker flag). In a child interpreter, so that PATH is
+    # the one the module sees at import.
+    fmus = {}
+    for f in ["gfm-pogaku", "gfm-kiv78"]:
+        fmus[f] = tmp_path / f"{f}.fmu"
+        r = cli("gain-cert", "export-fmu", "--ibr", root / f"specs/ibr/{f}.json", "--out", fmus[f])
+        assert r.returncode == 0, r.stderr
+    sc = json.loads((root / "specs/scenarios/two-ibr-sei-fmu.json").read_text())
+    for ibr, f in zip(sc["ibrs"], ["gfm-pogaku", "gfm-kiv78"]):
+        ibr["fmu"] = str(fmus[f])
+    path = tmp_path / "fmu.json"
+    path.write_text(json.dumps(sc))
+    bin_dir = os.environ.get("SEI_BIN_DIR", str(root / "target" / "debug"))
+    code = (
+        "import sys, sei, numpy as np\n"
+        "f = sei.Scenario.load(sys.argv[1]).run()\n"
+        "p = sei.Scenario.load(sys.argv[2]).run()\n"
+        "print(max(float(np.max(np.abs(f[c] - p[c]))) for c in ['IBR1.i_od', 'IBR2.i_oq']))\n"
+        "print([s['stable'] for s in f.summary['stages']] == [s['stable'] for s in p.summary['stages']])\n"
+    )
+    env = dict(os.environ, PATH=bin_dir + os.pathsep + os.environ.get("PATH", ""))
+    env.pop("SEI_FMU_WORKER", None)
+    r = subprocess.run(
+        [sys.executable, "-c", code, str(path), str(root / "specs/scenarios/two-ibr-sei.json")],
+        capture_output=True, text=True, env=env, timeout=600,
+    )
+    assert r.returncode == 0, r.stderr
+    diff, same = r.stdout.split()
+    # The same equations through the port (tests/tests/fmu_scenarios.rs: 2.6e-11 A).
+    assert float(diff) < 1e-8 and same == "True"

@@ -32,6 +32,8 @@ fn kill_group(child: &mut Child) {
     let _ = child.wait();
 }
 
+static DEFAULT_WORKER: std::sync::OnceLock<Worker> = std::sync::OnceLock::new();
+
 /// How to start a worker process.
 #[derive(Clone, Debug)]
 pub struct Worker {
@@ -46,6 +48,9 @@ impl Worker {
     pub fn this_program() -> Result<Worker> {
         if let Some(p) = std::env::var_os("SEI_FMU_WORKER") {
             return Ok(Worker::program(PathBuf::from(p)));
+        }
+        if let Some(w) = DEFAULT_WORKER.get() {
+            return Ok(w.clone());
         }
         let exe = std::env::current_exe().map_err(|e| FmiError::Worker {
             detail: format!("cannot locate this program to start a worker: {e}"),
@@ -62,6 +67,44 @@ impl Worker {
             program: path,
             args: Vec::new(),
         }
+    }
+
+    /// One of the toolkit's tools (`grid-sim`, `gain-cert`), started with [`WORKER_FLAG`].
+    pub fn tool(path: PathBuf) -> Worker {
+        Worker {
+            program: path,
+            args: vec![WORKER_FLAG.into()],
+        }
+    }
+
+    /// The worker [`Worker::this_program`] gives (after `SEI_FMU_WORKER`) in a process that
+    /// is not one of the toolkit's tools and cannot serve [`WORKER_FLAG`] itself: the
+    /// Python extension, whose program is the interpreter. The first call wins.
+    pub fn set_default(w: Worker) {
+        let _ = DEFAULT_WORKER.set(w);
+    }
+
+    /// A worker program on `PATH`: `sei-fmu-worker`, else `grid-sim`, else `gain-cert`
+    /// (`None`: none there).
+    pub fn on_path() -> Option<Worker> {
+        let path = std::env::var_os("PATH")?;
+        for (name, dedicated) in [
+            ("sei-fmu-worker", true),
+            ("grid-sim", false),
+            ("gain-cert", false),
+        ] {
+            for dir in std::env::split_paths(&path) {
+                let p = dir.join(name);
+                if p.is_file() {
+                    return Some(if dedicated {
+                        Worker::program(p)
+                    } else {
+                        Worker::tool(p)
+                    });
+                }
+            }
+        }
+        None
     }
 }
 
@@ -190,7 +233,15 @@ impl Fmu {
             .stderr(Stdio::piped())
             .spawn()
             .map_err(|e| FmiError::Worker {
-                detail: format!("cannot start {}: {e}", sei_io::text::path(&worker.program)),
+                detail: format!(
+                    "cannot start {}: {e}{}",
+                    sei_io::text::path(&worker.program),
+                    if e.kind() == std::io::ErrorKind::NotFound {
+                        " (an FMU runs isolated in the toolkit's worker: put sei-fmu-worker or grid-sim on PATH, or name sei-fmu-worker in SEI_FMU_WORKER)"
+                    } else {
+                        ""
+                    }
+                ),
             })?;
         let (Some(stdin), Some(stdout), Some(stderr)) =
             (child.stdin.take(), child.stdout.take(), child.stderr.take())
