@@ -6,7 +6,7 @@
 //! same equations: at the same state the two Jacobians are bit for bit equal, the
 //! equilibria of every stage agree to 1e-12 relative (Newton from different starts: the
 //! FMU's states are unknown to the host until its own steady state is solved), and the
-//! currents to 1e-9 A (tolerance 1e-8 A). The largest real part of the eigenvalues moves
+//! currents to 1e-9 A (tolerance 1e-8 of the peak). The largest real part of the eigenvalues moves
 //! more: it is an eigenvalue of a non-normal Jacobian with entries up to 1.2e7/s, so
 //! 1e-12 in the equilibrium moves it by up to 2e-5 relative (measured: 2e-6 on
 //! `ten-ibr-sei5`, 2e-5 on `two-ibr`); the tolerance is 1e-4 relative.
@@ -140,7 +140,7 @@ fn compare(name: &str, current_tol: f64) {
 
 #[test]
 fn two_ibr_sei_with_fmu_inverters_matches_the_parameter_files() {
-    // Measured 2.6e-11 A of a 15 A peak.
+    // Measured 3.5e-11 A of a 15.5 A peak.
     compare("two-ibr-sei", 1e-8);
 }
 
@@ -148,13 +148,13 @@ fn two_ibr_sei_with_fmu_inverters_matches_the_parameter_files() {
 fn two_ibr_without_seis_is_unstable_with_fmu_inverters_too() {
     // The tie makes the pair unstable (Re λ = 0.82/s): the BDF's error controller takes
     // other steps in the two runs once they differ in the last bits, and the unstable mode
-    // grows what the steps leave: 1.7e-5 of the 170 A peak at t = 2 s. Tolerance 1e-4.
+    // grows what the steps leave: 2.0e-5 of the 170 A peak at t = 2 s. Tolerance 1e-4.
     compare("two-ibr", 1e-4);
 }
 
 #[test]
 fn ten_ibr_sei5_with_fmu_inverters_matches_the_parameter_files() {
-    // Measured 4e-10 A.
+    // Measured 1.0e-9 A of a 16.9 A peak.
     compare("ten-ibr-sei5", 1e-8);
 }
 

@@ -5,11 +5,10 @@
 //! $$\dot x = f(x, u),\quad y = (v_{od}, v_{oq}, \omega) = g(x),\quad u = i_{odq}$$
 //!
 //! The outputs may not depend on the inputs directly (the seed's Δv_odq = CΔx: no
-//! feedthrough), which is checked at the start by a directional derivative or a
-//! difference. Tangents (for a simulator's forward-mode Jacobians) come from the FMU's
-//! directional derivatives when it provides them, otherwise from forward differences with
-//! step $\sqrt{\varepsilon}\max(1, \lVert z\rVert_\infty)/\lVert \dot z\rVert_\infty$ along
-//! the direction (relative accuracy about 1e-8).
+//! feedthrough), which is checked at the start. Tangents (for a simulator's forward-mode
+//! Jacobians) come from the block's [`LocalJacobian`] at the point, fetched in one
+//! exchange: the FMU's directional derivatives when it provides them, otherwise central
+//! differences (relative accuracy about ε^{2/3} ≈ 4e-11).
 //!
 //! Every evaluation is one exchange with the worker ([`crate::protocol::Request::Batch`]).
 //!
@@ -163,6 +162,28 @@ impl DqBlock {
         Ok([y[0], y[1], y[2]])
     }
 
+    /// [`DqBlock::outputs`] at many states in one exchange: the request, written (the
+    /// FMU works while the caller goes on), and [`DqBlock::outputs_receive`] its outputs.
+    pub fn outputs_send(&mut self, xs: &[&[f64]]) -> Result<crate::host::Sent> {
+        let mut calls = Vec::with_capacity(2 * xs.len());
+        for x in xs {
+            self.finite("state", x)?;
+            calls.extend(self.set_point(x, None));
+            calls.push(Request::GetReal {
+                vrs: self.output_vrs.to_vec(),
+                count: 3,
+            });
+        }
+        self.inst.batch_send(calls, 3 * xs.len())
+    }
+
+    /// The outputs of an [`DqBlock::outputs_send`], in its order.
+    pub fn outputs_receive(&mut self, sent: crate::host::Sent) -> Result<Vec<[f64; 3]>> {
+        let y = self.inst.batch_receive(sent)?;
+        self.finite("output", &y)?;
+        Ok(y.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+    }
+
     /// ẋ = f(x, u).
     pub fn derivatives(&mut self, x: &[f64], u: [f64; 2]) -> Result<Vec<f64>> {
         self.finite("state", x)?;
@@ -177,114 +198,135 @@ impl DqBlock {
         Ok(f)
     }
 
-    /// The directional derivative of `unknowns` at (x, u) along (dx, du).
-    fn tangent(
-        &mut self,
-        unknowns: &[u32],
-        x: &[f64],
-        u: [f64; 2],
-        dx: &[f64],
-        du: [f64; 2],
-    ) -> Result<Vec<f64>> {
-        let mut calls = self.set_point(x, Some(u));
-        let knowns: Vec<u32> = self
-            .state_vrs
-            .iter()
-            .chain(&self.input_vrs)
-            .copied()
-            .collect();
-        let seed: Vec<f64> = dx.iter().chain(&du).copied().collect();
-        calls.push(Request::DirectionalDerivative {
-            unknowns: unknowns.to_vec(),
-            knowns,
-            seed: to_bits(&seed),
-        });
-        let t = self.inst.batch(calls, unknowns.len())?;
-        self.finite("directional derivative", &t)?;
-        Ok(t)
-    }
-
-    /// Forward-difference step along (dx, du) at (x, u).
-    fn step(x: &[f64], u: [f64; 2], dx: &[f64], du: [f64; 2]) -> f64 {
-        let scale = x.iter().chain(&u).fold(1.0f64, |m, v| m.max(v.abs()));
-        let dir = dx.iter().chain(&du).fold(0.0f64, |m, v| m.max(v.abs()));
-        f64::EPSILON.sqrt() * scale / dir.max(f64::MIN_POSITIVE)
-    }
-
-    /// dy = (∂g/∂x) dx.
-    pub fn outputs_tangent(&mut self, x: &[f64], dx: &[f64]) -> Result<[f64; 3]> {
-        let t = if self.directional {
-            let outs = self.output_vrs;
-            self.tangent(&outs, x, [0.0; 2], dx, [0.0; 2])?
-        } else {
-            let h = Self::step(x, [0.0; 2], dx, [0.0; 2]);
-            let xp: Vec<f64> = x.iter().zip(dx).map(|(a, b)| a + h * b).collect();
-            let (yp, y) = (self.outputs(&xp)?, self.outputs(x)?);
-            (0..3).map(|i| (yp[i] - y[i]) / h).collect()
-        };
-        Ok([t[0], t[1], t[2]])
-    }
-
-    /// df = (∂f/∂x) dx + (∂f/∂u) du.
-    pub fn derivatives_tangent(
-        &mut self,
-        x: &[f64],
-        u: [f64; 2],
-        dx: &[f64],
-        du: [f64; 2],
-    ) -> Result<Vec<f64>> {
-        if self.n() == 0 {
-            return Ok(Vec::new());
-        }
+    /// The port's Jacobian at (x, u) in one exchange: the FMU's directional derivatives
+    /// along each state and input (one call each, batched), or central differences with
+    /// steps h_j = ε^{1/3} max(1, |z_j|) (every perturbed evaluation batched).
+    pub fn jacobian(&mut self, x: &[f64], u: [f64; 2]) -> Result<LocalJacobian> {
+        self.finite("state", x)?;
+        self.finite("input", &u)?;
+        let n = self.n();
+        let (rows, cols) = (n + 3, n + 2);
+        let mut j = vec![0.0; rows * cols];
         if self.directional {
-            let ders = self.derivative_vrs.clone();
-            self.tangent(&ders, x, u, dx, du)
+            let unknowns: Vec<u32> = self
+                .derivative_vrs
+                .iter()
+                .chain(&self.output_vrs)
+                .copied()
+                .collect();
+            let knowns: Vec<u32> = self
+                .state_vrs
+                .iter()
+                .chain(&self.input_vrs)
+                .copied()
+                .collect();
+            let mut calls = self.set_point(x, Some(u));
+            for k in &knowns {
+                calls.push(Request::DirectionalDerivative {
+                    unknowns: unknowns.clone(),
+                    knowns: vec![*k],
+                    seed: to_bits(&[1.0]),
+                });
+            }
+            let t = self.inst.batch(calls, rows * cols)?;
+            self.finite("directional derivative", &t)?;
+            for c in 0..cols {
+                for r in 0..rows {
+                    j[r * cols + c] = t[c * rows + r];
+                }
+            }
         } else {
-            let h = Self::step(x, u, dx, du);
-            let xp: Vec<f64> = x.iter().zip(dx).map(|(a, b)| a + h * b).collect();
-            let up = [u[0] + h * du[0], u[1] + h * du[1]];
-            let fp = self.derivatives(&xp, up)?;
-            let f = self.derivatives(x, u)?;
-            Ok(fp.iter().zip(&f).map(|(a, b)| (a - b) / h).collect())
+            let z: Vec<f64> = x.iter().chain(&u).copied().collect();
+            let hs: Vec<f64> = z
+                .iter()
+                .map(|v| f64::EPSILON.cbrt() * v.abs().max(1.0))
+                .collect();
+            let mut calls = Vec::new();
+            for c in 0..cols {
+                for sign in [1.0, -1.0] {
+                    let mut zp = z.clone();
+                    zp[c] += sign * hs[c];
+                    calls.extend(self.set_point(&zp[..n], Some([zp[n], zp[n + 1]])));
+                    if n > 0 {
+                        calls.push(Request::GetDerivatives { n });
+                    }
+                    calls.push(Request::GetReal {
+                        vrs: self.output_vrs.to_vec(),
+                        count: 3,
+                    });
+                }
+            }
+            let v = self.inst.batch(calls, 2 * cols * rows)?;
+            self.finite("derivative or output", &v)?;
+            for c in 0..cols {
+                let (plus, minus) = (&v[2 * c * rows..], &v[(2 * c + 1) * rows..]);
+                for r in 0..rows {
+                    j[r * cols + c] = (plus[r] - minus[r]) / (2.0 * hs[c]);
+                }
+            }
         }
+        Ok(LocalJacobian { n, j })
     }
 
-    /// The outputs must not move with the inputs (no feedthrough): checked at x0 along
-    /// each input, to 1e-9 of the outputs' scale per ampere.
+    /// The outputs must not move with the inputs (no feedthrough): ∂g/∂u at x0 below 1e-9
+    /// of the outputs' scale per ampere.
     fn check_no_feedthrough(&mut self) -> Result<()> {
         let x = self.x0.clone();
         let y = self.outputs(&x)?;
         let scale = y.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+        let jac = self.jacobian(&x, [0.0; 2])?;
         for k in 0..2 {
-            let mut du = [0.0; 2];
-            du[k] = 1.0;
-            let dy = if self.directional {
-                let outs = self.output_vrs;
-                self.tangent(&outs, &x, [0.0; 2], &vec![0.0; x.len()], du)?
-            } else {
-                let h = 1e-3;
-                let mut calls = self.set_point(&x, Some([h * du[0], h * du[1]]));
-                calls.push(Request::GetReal {
-                    vrs: self.output_vrs.to_vec(),
-                    count: 3,
-                });
-                let yp = self.inst.batch(calls, 3)?;
-                (0..3).map(|i| (yp[i] - y[i]) / h).collect()
-            };
-            if let Some(i) = dy.iter().position(|v| !(v.abs() <= 1e-9 * scale)) {
-                return Err(FmiError::Port {
-                    fmu: self.path().to_path_buf(),
-                    port: "d-q block".into(),
-                    lacks: vec![format!(
-                        "{} moves with {} directly (∂ = {:.3e}): the port's voltage must be a state's, v_odq = C x, with no feedthrough",
-                        BLOCK_OUTPUTS[i],
-                        crate::port::DQ_INPUTS[k],
-                        dy[i]
-                    )],
-                });
+            for (i, name) in BLOCK_OUTPUTS.iter().enumerate() {
+                let d = jac.output_by_input(i, k);
+                if !(d.abs() <= 1e-9 * scale) {
+                    return Err(FmiError::Port {
+                        fmu: self.path().to_path_buf(),
+                        port: "d-q block".into(),
+                        lacks: vec![format!(
+                            "{name} moves with {} directly (∂ = {d:.3e}): the port's voltage must be a state's, v_odq = C x, with no feedthrough",
+                            crate::port::DQ_INPUTS[k],
+                        )],
+                    });
+                }
             }
         }
         Ok(())
+    }
+}
+
+/// The Jacobian of a d-q block at a point: rows ẋ (n) then the outputs (3), columns the
+/// states (n) then the inputs (2), row-major. The default is that of a block without
+/// states.
+#[derive(Clone, Debug, Default)]
+pub struct LocalJacobian {
+    n: usize,
+    j: Vec<f64>,
+}
+
+impl LocalJacobian {
+    fn at(&self, r: usize, c: usize) -> f64 {
+        self.j[r * (self.n + 2) + c]
+    }
+
+    /// ∂g_i/∂u_k.
+    fn output_by_input(&self, i: usize, k: usize) -> f64 {
+        self.at(self.n + i, self.n + k)
+    }
+
+    /// dy = (∂g/∂x) dx (the outputs do not depend on the inputs).
+    pub fn outputs_tangent(&self, dx: &[f64]) -> [f64; 3] {
+        [0, 1, 2].map(|i| (0..self.n).map(|c| self.at(self.n + i, c) * dx[c]).sum())
+    }
+
+    /// df = (∂f/∂x) dx + (∂f/∂u) du.
+    pub fn derivatives_tangent(&self, dx: &[f64], du: [f64; 2]) -> Vec<f64> {
+        (0..self.n)
+            .map(|r| {
+                (0..self.n).map(|c| self.at(r, c) * dx[c]).sum::<f64>()
+                    + self.at(r, self.n) * du[0]
+                    + self.at(r, self.n + 1) * du[1]
+            })
+            .collect()
     }
 }
 

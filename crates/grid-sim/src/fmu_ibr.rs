@@ -17,9 +17,9 @@
 //! Evaluated on [`Dual`](crate::dual::Dual) numbers, the block returns the FMU's
 //! directional derivatives along the tangents (or forward differences), so the Newton
 //! steps, the BDF's Jacobians and the stage eigenanalyses see the FMU as they see the
-//! hand-written blocks. The last value evaluation is cached (bit-exact key), so a
-//! Jacobian's columns cost the FMU one value call and one tangent call per column that
-//! moves its block.
+//! hand-written blocks. The last value evaluation and the block's Jacobian at the last
+//! point are cached (bit-exact keys), so a whole Jacobian of the network costs each FMU one
+//! value exchange and one Jacobian exchange ([`sei_fmi::block::DqBlock::jacobian`]).
 //!
 //! ## Failures
 //! The model equations cannot fail, an FMU call can: a failed call returns NaN (which
@@ -27,7 +27,7 @@
 //! reports ([`crate::model::System::fmu_failure`]).
 
 use crate::dual::{newton, Dual, Scalar};
-use sei_fmi::block::{CoSimBlock, DqBlock};
+use sei_fmi::block::{CoSimBlock, DqBlock, LocalJacobian};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -62,7 +62,29 @@ struct Live {
     block: DqBlock,
     outputs: Option<(Vec<u64>, [f64; 3])>,
     derivatives: Option<(Vec<u64>, Vec<f64>)>,
+    /// The block's Jacobian at (x, u) (keys: their bits).
+    jacobian: Option<(Vec<u64>, Vec<u64>, LocalJacobian)>,
+    /// Outputs fetched ahead for many states ([`prefetch_outputs`]).
+    ahead: std::collections::HashMap<Vec<u64>, [f64; 3]>,
     failure: Option<String>,
+}
+
+impl Live {
+    /// The block's Jacobian at x and, if `u` is given, at exactly u (the outputs' rows do
+    /// not depend on u: any cached at x serves them).
+    fn jacobian_at(&mut self, x: &[f64], u: Option<[f64; 2]>) -> sei_fmi::Result<&LocalJacobian> {
+        let (kx, ku) = (key(x), u.map(|u| key(&u)));
+        let hit = matches!(&self.jacobian, Some((jx, ju, _)) if *jx == kx && ku.as_ref().is_none_or(|k| k == ju));
+        if !hit {
+            let u = u.unwrap_or([0.0; 2]);
+            let j = self.block.jacobian(x, u)?;
+            self.jacobian = Some((kx, key(&u), j));
+        }
+        let (_, _, j) = self
+            .jacobian
+            .get_or_insert_with(|| (Vec::new(), Vec::new(), LocalJacobian::default()));
+        Ok(j)
+    }
 }
 
 impl std::fmt::Debug for FmuIbr {
@@ -111,6 +133,8 @@ impl FmuIbr {
                 block,
                 outputs: None,
                 derivatives: None,
+                jacobian: None,
+                ahead: Default::default(),
                 failure: None,
             }),
         })
@@ -167,8 +191,9 @@ impl FmuIbr {
         let moving = dx.iter().any(|d| *d != 0.0);
         let r = self.with(|l| {
             let k = key(&xv);
-            let y = match &l.outputs {
-                Some((kk, y)) if *kk == k => *y,
+            let y = match (&l.outputs, l.ahead.get(&k)) {
+                (_, Some(y)) => *y,
+                (Some((kk, y)), _) if *kk == k => *y,
                 _ => {
                     let y = l.block.outputs(&xv)?;
                     l.outputs = Some((k, y));
@@ -176,7 +201,7 @@ impl FmuIbr {
                 }
             };
             let t = if moving {
-                l.block.outputs_tangent(&xv, &dx)?
+                l.jacobian_at(&xv, None)?.outputs_tangent(&dx)
             } else {
                 [0.0; 3]
             };
@@ -253,7 +278,7 @@ impl FmuIbr {
                 }
             };
             let t = if moving {
-                l.block.derivatives_tangent(&xv, uv, &dx, du)?
+                l.jacobian_at(&xv, Some(uv))?.derivatives_tangent(&dx, du)
             } else {
                 vec![0.0; f.len()]
             };
@@ -266,6 +291,33 @@ impl FmuIbr {
                 }
             }
             None => d.iter_mut().for_each(|di| *di = S::c(f64::NAN)),
+        }
+    }
+}
+
+/// Fetches the outputs of each FMU `fmus[i].0` at the states `fmus[i].1` ahead (every FMU's
+/// request written before any reply is read), for [`FmuIbr::outputs`] to find: the output
+/// table of a run evaluates them at every sample. A failure is kept as in an evaluation.
+pub fn prefetch_outputs(fmus: &[(&FmuIbr, Vec<&[f64]>)]) {
+    let mut sent = Vec::with_capacity(fmus.len());
+    for (f, xs) in fmus {
+        sent.push(f.with(|l| l.block.outputs_send(xs)));
+    }
+    for ((f, xs), s) in fmus.iter().zip(sent) {
+        let Some(s) = s else { continue };
+        if let Some(ys) = f.with(|l| l.block.outputs_receive(s)) {
+            if let Ok(mut l) = f.live.lock() {
+                l.ahead.extend(xs.iter().map(|x| key(x)).zip(ys));
+            }
+        }
+    }
+}
+
+/// Forgets the outputs [`prefetch_outputs`] fetched.
+pub fn forget_prefetched(fmus: &[&FmuIbr]) {
+    for f in fmus {
+        if let Ok(mut l) = f.live.lock() {
+            l.ahead.clear();
         }
     }
 }

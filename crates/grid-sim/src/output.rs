@@ -112,7 +112,28 @@ pub fn table(sys: &System, trace: &Trace) -> crate::Result<Table> {
     let timeline = RefTimeline::new(sys)?;
     let stages = sys.stages();
     let mut rows = Vec::with_capacity(trace.t.len());
-    for (t, x) in trace.t.iter().zip(&trace.x) {
+    // FMU inverters: their outputs at a chunk of samples in one exchange each.
+    let fmus: Vec<(usize, &crate::fmu_ibr::FmuIbr)> = (sys.ibrs.iter().enumerate())
+        .filter_map(|(k, i)| i.model.fmu().map(|f| (k, f)))
+        .collect();
+    const CHUNK: usize = 2048;
+    for (c, (t, x)) in trace.t.iter().zip(&trace.x).enumerate() {
+        if !fmus.is_empty() && c % CHUNK == 0 {
+            let end = (c + CHUNK).min(trace.x.len());
+            let ahead: Vec<(&crate::fmu_ibr::FmuIbr, Vec<&[f64]>)> = fmus
+                .iter()
+                .map(|(k, f)| {
+                    let o = sys.ibr_offset(*k) + 1;
+                    (
+                        *f,
+                        trace.x[c..end].iter().map(|x| &x[o..o + f.n()]).collect(),
+                    )
+                })
+                .collect();
+            let all: Vec<&crate::fmu_ibr::FmuIbr> = fmus.iter().map(|(_, f)| *f).collect();
+            crate::fmu_ibr::forget_prefetched(&all);
+            crate::fmu_ibr::prefetch_outputs(&ahead);
+        }
         let topo = stages
             .iter()
             .rev()
@@ -129,6 +150,11 @@ pub fn table(sys: &System, trace: &Trace) -> crate::Result<Table> {
             }
         }
         rows.push(row);
+    }
+    let all: Vec<&crate::fmu_ibr::FmuIbr> = fmus.iter().map(|(_, f)| *f).collect();
+    crate::fmu_ibr::forget_prefetched(&all);
+    if let Some(why) = sys.fmu_failure() {
+        return Err(crate::Error::Computation(why));
     }
     Ok(Table {
         columns: all_columns(sys),
