@@ -26,6 +26,12 @@ use std::path::Path;
 /// The block's outputs, in this order.
 pub const BLOCK_OUTPUTS: [&str; 3] = ["v_od", "v_oq", "omega"];
 
+/// The scalar real variable `name` of `d`, if it has one.
+fn scalar_real<'d>(d: &'d crate::Description, name: &str) -> Option<&'d Variable> {
+    d.variable(name)
+        .filter(|v| v.dimensions.is_empty() && v.ty == Type::Real)
+}
+
 /// A live d-q port block.
 pub struct DqBlock {
     inst: Instance,
@@ -55,10 +61,7 @@ impl DqBlock {
         let inputs: Vec<String> = crate::port::DQ_INPUTS.map(String::from).to_vec();
         let outputs: Vec<String> = BLOCK_OUTPUTS.map(String::from).to_vec();
         let mut lacks = check_dq_port(d, &inputs, &outputs, &set.extents);
-        let scalar = |name: &str| -> Option<&Variable> {
-            d.variable(name)
-                .filter(|v| v.dimensions.is_empty() && v.ty == Type::Real)
-        };
+        let scalar = |name: &str| scalar_real(d, name);
         for n in inputs.iter().chain(&outputs) {
             if d.variable(n).is_some() && scalar(n).is_none() {
                 lacks.push(format!("{n:?} is not a scalar real"));
@@ -352,10 +355,7 @@ impl CoSimBlock {
         let fmu = Fmu::open(path)?;
         let d = &fmu.description;
         let set = Assignments::check(path, d, set)?;
-        let scalar = |name: &str| -> Option<&Variable> {
-            d.variable(name)
-                .filter(|v| v.dimensions.is_empty() && v.ty == Type::Real)
-        };
+        let scalar = |name: &str| scalar_real(d, name);
         let mut lacks = Vec::new();
         if d.co_simulation.is_none() {
             lacks.push("no <CoSimulation> interface: the EMT mode steps the FMU".to_string());

@@ -24,6 +24,10 @@ fn scenario(dir: &Path, fmu: &Path, set: &str, extra: &str) -> PathBuf {
     p
 }
 
+fn summary(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
 fn grid_sim(args: &[&str]) -> (i32, String) {
     let o = Command::new(env!("CARGO_BIN_EXE_grid-sim"))
         .args(args)
@@ -51,9 +55,7 @@ fn a_well_behaved_block_fmu_runs_in_both_modes() {
             out.to_str().unwrap(),
         ]);
         assert_eq!(code, 0, "{mode}: {err}");
-        let summary: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
-                .unwrap();
+        let summary = summary(&out);
         assert!(
             summary["failure"].is_null(),
             "{mode}: {}",
@@ -105,9 +107,7 @@ fn failing(mode: &str, fault: i32, after: i32, timeout: Option<f64>) -> String {
     assert!(err.contains("block.fmu"), "{err}");
     if out.exists() {
         // Stopped in the middle: the failure is in the summary too.
-        let summary: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
-                .unwrap();
+        let summary = summary(&out);
         let f = summary["failure"].as_str().unwrap_or_default().to_string();
         assert!(f.contains("block.fmu"), "{mode}: failure {f}");
         return format!("{err}\n{f}");
