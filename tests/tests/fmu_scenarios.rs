@@ -297,3 +297,43 @@ fn the_emt_mode_refuses_a_bad_communication_step() {
     assert!(err.contains("--fmu-step"), "{err}");
     assert!(!dir.path().join("o").exists());
 }
+
+/// `grid-sim sweep` on a base scenario with FMU inverters: the members are evaluated (each
+/// starts its own workers), and a member written as a scenario carries its FMUs beside it,
+/// so that it runs from anywhere.
+#[test]
+fn a_sweep_of_fmu_inverters_writes_members_that_run_anywhere() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = with_fmus("two-ibr-sei", dir.path());
+    let sweep = dir.path().join("sweep");
+    ok(
+        "grid-sim",
+        &["sweep", s(&base), "--members", "2", "--out", s(&sweep)],
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sweep.join("sweep.json")).unwrap()).unwrap();
+    assert_eq!(report["summary"]["with_seis"]["stable"], 2, "{report}");
+    let member = dir.path().join("elsewhere/deeper");
+    ok(
+        "grid-sim",
+        &[
+            "sweep",
+            s(&base),
+            "--members",
+            "2",
+            "--member",
+            "1",
+            "--out",
+            s(&member),
+        ],
+    );
+    // The base and its FMUs gone: the member's copies are what it runs.
+    for f in std::fs::read_dir(dir.path()).unwrap() {
+        let p = f.unwrap().path();
+        if p.extension().is_some_and(|e| e == "fmu") {
+            std::fs::remove_file(p).unwrap();
+        }
+    }
+    let r = run_dq(&member.join("member-1.json"), &dir.path().join("m1"));
+    assert!(r.stages.iter().all(|st| st.0), "{:?}", r.stages);
+}

@@ -254,8 +254,20 @@ impl Request {
             Request::CompletedIntegratorStep => "CompletedIntegratorStep",
             Request::DirectionalDerivative { .. } => "GetDirectionalDerivative",
             Request::Batch(calls) => {
-                let names: Vec<String> = calls.iter().map(|c| c.call(version)).collect();
-                return names.join(" + ");
+                // Each distinct call once, in order, with its count when repeated.
+                let mut names: Vec<(String, usize)> = Vec::new();
+                for c in calls {
+                    let n = c.call(version);
+                    match names.iter_mut().find(|(m, _)| *m == n) {
+                        Some((_, k)) => *k += 1,
+                        None => names.push((n, 1)),
+                    }
+                }
+                let parts: Vec<String> = names
+                    .into_iter()
+                    .map(|(n, k)| if k > 1 { format!("{n} ×{k}") } else { n })
+                    .collect();
+                return parts.join(" + ");
             }
             Request::Terminate => "Terminate",
             Request::Free => "FreeInstance",

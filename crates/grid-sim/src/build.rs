@@ -303,6 +303,9 @@ fn inverter(
     let mut set = Vec::new();
     for (name, v) in &s.set {
         let field = format!("ibrs[{i}].set.{}", sei_io::text::line(name));
+        if sei_fmi::port::DQ_INPUTS.contains(&name.as_str()) {
+            return Err(bad(field, "the port's input: the network drives it"));
+        }
         let num = |v: &serde_json::Value| match v {
             serde_json::Value::Bool(b) => Some(f64::from(u8::from(*b))),
             other => other.as_f64().filter(|x| x.is_finite()),

@@ -1228,7 +1228,11 @@ impl CoSim {
         for (k, f) in fmus {
             let name = sei_io::text::line(&sys.ibrs[k].name).into_owned();
             let fail = |e: sei_fmi::FmiError| {
-                crate::Error::Computation(format!("IBR {name} (ibrs[{k}].fmu): {e}"))
+                let m = format!("IBR {name} (ibrs[{k}].fmu): {e}");
+                match e.exit() {
+                    sei_io::Exit::Input => crate::Error::Input(m),
+                    _ => crate::Error::Computation(m),
+                }
             };
             let o = sys.ibr_offset(k);
             let y_eq = f.outputs(&x_dq[o + 1..o + 1 + f.n()]);

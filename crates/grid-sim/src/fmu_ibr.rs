@@ -66,8 +66,14 @@ struct Live {
     jacobian: Option<(Vec<u64>, Vec<u64>, LocalJacobian)>,
     /// Outputs fetched ahead for many states ([`prefetch_outputs`]).
     ahead: std::collections::HashMap<Vec<u64>, [f64; 3]>,
-    failure: Option<String>,
+    /// The first failed call: its order among every FMU's failures, and the error.
+    failure: Option<(u64, String)>,
 }
+
+/// The order in which FMU calls failed, across every FMU inverter of the process: a crash
+/// in one FMU turns the state to NaN, and the other FMUs then fail on it; the first in time
+/// is the cause.
+static FAILURES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 impl Live {
     /// The block's Jacobian at x and, if `u` is given, at exactly u (the outputs' rows do
@@ -158,13 +164,14 @@ impl FmuIbr {
         self.x0.len()
     }
 
-    /// The first failed FMU call of this inverter, if any.
-    pub fn failure(&self) -> Option<String> {
+    /// The first failed FMU call of this inverter, if any, with its order among every
+    /// FMU's failures ([`crate::model::System::fmu_failure`] reports the earliest).
+    pub fn failure(&self) -> Option<(u64, String)> {
         match self.live.lock() {
             Ok(l) => l.failure.clone(),
-            Err(_) => Some(format!(
-                "{}: an evaluation panicked",
-                sei_io::text::path(&self.path)
+            Err(_) => Some((
+                0,
+                format!("{}: an evaluation panicked", sei_io::text::path(&self.path)),
             )),
         }
     }
@@ -178,7 +185,8 @@ impl FmuIbr {
         match f(&mut l) {
             Ok(v) => Some(v),
             Err(e) => {
-                l.failure = Some(e.to_string());
+                let order = FAILURES.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                l.failure = Some((order, e.to_string()));
                 None
             }
         }

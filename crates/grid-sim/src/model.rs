@@ -381,11 +381,23 @@ impl System {
         v
     }
 
-    /// The first failed call of an FMU inverter, if any: why the equations gave NaN.
+    /// The first failed call of an FMU inverter (first in time: the others may have failed
+    /// on its NaN), if any: why the equations gave NaN, with the inverter named.
     pub fn fmu_failure(&self) -> Option<String> {
         self.ibrs
             .iter()
-            .find_map(|i| i.model.fmu().and_then(|f| f.failure()))
+            .enumerate()
+            .filter_map(|(k, i)| {
+                let (order, why) = i.model.fmu()?.failure()?;
+                Some((order, k, why))
+            })
+            .min_by_key(|(order, _, _)| *order)
+            .map(|(_, k, why)| {
+                format!(
+                    "IBR {} (ibrs[{k}].fmu): {why}",
+                    sei_io::text::line(&self.ibrs[k].name)
+                )
+            })
     }
 
     /// The topology in force at time t (events at exactly t have happened).

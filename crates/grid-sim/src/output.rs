@@ -154,7 +154,13 @@ pub fn table(sys: &System, trace: &Trace) -> crate::Result<Table> {
     let all: Vec<&crate::fmu_ibr::FmuIbr> = fmus.iter().map(|(_, f)| *f).collect();
     crate::fmu_ibr::forget_prefetched(&all);
     if let Some(why) = sys.fmu_failure() {
-        return Err(crate::Error::Computation(why));
+        // The table needs the FMU's outputs at every sample, which a failed FMU cannot give.
+        return Err(crate::Error::Computation(match &trace.failure {
+            Some(f) => format!(
+                "the run stopped early: {f}; nothing is written (the d-q table needs every FMU's outputs at every sample, which a failed FMU cannot give)"
+            ),
+            None => why,
+        }));
     }
     Ok(Table {
         columns: all_columns(sys),

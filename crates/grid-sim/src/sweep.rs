@@ -306,12 +306,41 @@ impl Family {
             *p = Value::from(name);
             Ok(())
         };
+        let mut fmus: BTreeMap<PathBuf, String> = BTreeMap::new();
+        let mut copies = Vec::new();
         for ibr in v["ibrs"].as_array_mut().into_iter().flatten() {
             relink(&mut ibr["params"])?;
             if let Some(d) = ibr.get_mut("sei").and_then(|s| s.get_mut("design")) {
                 relink(d)?;
             }
+            // An FMU is copied beside the member as it is.
+            if let Some(abs) = ibr.get("fmu").and_then(|f| f.as_str()).map(PathBuf::from) {
+                let name = match fmus.get(&abs) {
+                    Some(n) => n.clone(),
+                    None => {
+                        let at = sei_io::text::path(&abs);
+                        let len = std::fs::metadata(&abs)
+                            .map_err(|e| input(format!("{at}: {e}")))?
+                            .len();
+                        if len > MAX_FMU_COPY {
+                            return Err(input(format!(
+                                "{at}: {len} bytes, more than the {MAX_FMU_COPY} a member's files copy"
+                            )));
+                        }
+                        let bytes = std::fs::read(&abs).map_err(|e| input(format!("{at}: {e}")))?;
+                        let stem = abs
+                            .file_name()
+                            .map_or("inverter.fmu".into(), |n| n.to_string_lossy().into_owned());
+                        let n = format!("input-{}-{stem}", &sha256_hex(&bytes)[..8]);
+                        copies.push((n.clone(), bytes));
+                        fmus.insert(abs, n.clone());
+                        n
+                    }
+                };
+                ibr["fmu"] = Value::from(name);
+            }
         }
+        out.extend(copies);
         let text = sei_io::text::json(&v) + "\n";
         out.insert(0, (format!("member-{index}.json"), text.into_bytes()));
         Ok(out)
@@ -341,9 +370,18 @@ fn absolutise(
         if let Some(d) = ibr.get_mut("sei").and_then(|s| s.get_mut("design")) {
             fix(d)?;
         }
+        // An FMU is opened by path (each member starts its own workers): made absolute only.
+        if let Some(s) = ibr.get("fmu").and_then(|f| f.as_str()).map(String::from) {
+            let abs = std::path::absolute(crate::scenario::resolve(dir, Path::new(&s)))
+                .map_err(|e| input(format!("{s}: {e}")))?;
+            ibr["fmu"] = Value::from(abs.to_string_lossy().into_owned());
+        }
     }
     Ok(())
 }
+
+/// Largest FMU a member's files copy (bytes).
+const MAX_FMU_COPY: u64 = 1 << 30;
 
 /// Removes every SEI of a scenario value.
 pub fn strip_seis(v: &mut Value) {

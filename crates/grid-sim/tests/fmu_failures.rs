@@ -1,8 +1,8 @@
 //! A scenario's FMU inverter runs in a worker process: its crash, its hang or its error
-//! status is a reported failure naming the FMU and the call, with exit 4, never a crash of
-//! the tool. Before the run starts (the equilibrium) nothing is written; in the middle of a
-//! run what was computed is written with the failure in `summary.json` (docs/cli.md, exit
-//! 4). An evaluation is one exchange of several FMI calls (set the states and inputs, get
+//! status is a reported failure naming the FMU, its inverter and the call, with exit 4, never
+//! a crash of the tool. In the middle of an EMT run what was computed is written with the
+//! failure in `summary.json` (docs/cli.md, exit 4); a d-q run writes nothing (its table
+//! needs the FMU's outputs at every sample). An evaluation is one exchange of several FMI calls (set the states and inputs, get
 //! the derivatives), which a crash does not tell apart: the error names the sequence. The subject is the testkit's
 //! minimal block FMU (`crates/fmu-testkit/c/block.c`: a stiff 311 V source on the d-q port,
 //! no directional derivatives, a fault from its `fault_after`-th evaluation on).
@@ -104,7 +104,10 @@ fn failing(mode: &str, fault: i32, after: i32, timeout: Option<f64>) -> String {
     );
     assert_eq!(code, 4, "{mode} fault {fault}: {err}");
     assert!(!err.contains("panicked"), "{err}");
-    assert!(err.contains("block.fmu"), "{err}");
+    assert!(
+        err.contains("block.fmu") && err.contains("IBR B (ibrs[0].fmu)"),
+        "{err}"
+    );
     if out.exists() {
         // Stopped in the middle: the failure is in the summary too.
         let summary = summary(&out);

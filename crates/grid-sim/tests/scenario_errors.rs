@@ -49,6 +49,12 @@ fn refusals() {
         "ibrs[0]: give \"params\" or \"fmu\", not both",
     );
     refuse(
+        &format!(
+            r#"{{{BUSES}, "ibrs": [{{"name": "A", "fmu": "a.fmu", "coupling": {{"r": 0.03, "l": 3.5e-4}}, "set": {{"i_od": 1}}, "bus": "1"}}], {sim}}}"#
+        ),
+        "ibrs[0].set.i_od: the port's input: the network drives it",
+    );
+    refuse(
         &format!(r#"{{{BUSES}, "ibrs": [{{"name": "A", "bus": "1"}}], {sim}}}"#),
         "ibrs[0]: give the inverter's parameter file as \"params\" (or its FMU as \"fmu\")",
     );
