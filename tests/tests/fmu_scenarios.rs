@@ -337,3 +337,21 @@ fn a_sweep_of_fmu_inverters_writes_members_that_run_anywhere() {
     let r = run_dq(&member.join("member-1.json"), &dir.path().join("m1"));
     assert!(r.stages.iter().all(|st| st.0), "{:?}", r.stages);
 }
+
+/// An FMU with its slow controls held (the certified EMT-time-scale model) is refused in a
+/// scenario, with the held states named: a run integrates the whole dynamics.
+#[test]
+fn an_fmu_with_held_states_is_refused_with_the_states_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let sc = with_fmus("two-ibr-sei", dir.path());
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&sc).unwrap()).unwrap();
+    v["ibrs"][1]["set"] = serde_json::json!({"emt_time_scale": 1});
+    std::fs::write(&sc, v.to_string()).unwrap();
+    let (code, _, err) = run("grid-sim", &["eig", s(&sc), "--at", "0.5"]);
+    assert_eq!(code, 3, "{err}");
+    assert!(
+        err.contains("ibrs[1].fmu") && err.contains("x.P, x.Q are held"),
+        "{err}"
+    );
+}

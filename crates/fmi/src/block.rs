@@ -272,7 +272,9 @@ impl DqBlock {
     }
 
     /// The outputs must not move with the inputs (no feedthrough): ∂g/∂u at x0 below 1e-9
-    /// of the outputs' scale per ampere.
+    /// of the outputs' scale per ampere. And no state may be held (its derivative's row of
+    /// the Jacobian zero: an FMU in its EMT-time-scale mode): a simulator integrates the
+    /// whole dynamics, and a held state makes its steady state singular.
     fn check_no_feedthrough(&mut self) -> Result<()> {
         let x = self.x0.clone();
         let y = self.outputs(&x)?;
@@ -292,6 +294,23 @@ impl DqBlock {
                     });
                 }
             }
+        }
+        let n = self.n();
+        let held: Vec<String> = (0..n)
+            .filter(|&r| (0..n + 2).all(|c| jac.at(r, c) == 0.0))
+            .map(|r| {
+                sei_io::text::line(self.states.get(r).map_or("?", |s| s.as_str())).into_owned()
+            })
+            .collect();
+        if !held.is_empty() {
+            return Err(FmiError::Port {
+                fmu: self.path().to_path_buf(),
+                port: "d-q block".into(),
+                lacks: vec![format!(
+                    "its states {} are held (their derivatives move with no state and no input): a scenario integrates the inverter's whole dynamics; release the hold (the exported FMUs: emt_time_scale = 0)",
+                    held.join(", ")
+                )],
+            });
         }
         Ok(())
     }

@@ -28,9 +28,13 @@ fn summary(out: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
 
-fn grid_sim(args: &[&str]) -> (i32, String) {
+/// `grid-sim run SCENARIO --mode MODE --out OUT`: its exit code and stderr.
+fn run(sc: &Path, mode: &str, out: &Path) -> (i32, String) {
     let o = Command::new(env!("CARGO_BIN_EXE_grid-sim"))
-        .args(args)
+        .arg("run")
+        .arg(sc)
+        .args(["--mode", mode, "--out"])
+        .arg(out)
         .output()
         .unwrap();
     (
@@ -46,14 +50,7 @@ fn a_well_behaved_block_fmu_runs_in_both_modes() {
     let sc = scenario(dir.path(), &fmu, "", "");
     for mode in ["dq", "emt"] {
         let out = dir.path().join(mode);
-        let (code, err) = grid_sim(&[
-            "run",
-            sc.to_str().unwrap(),
-            "--mode",
-            mode,
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let (code, err) = run(&sc, mode, &out);
         assert_eq!(code, 0, "{mode}: {err}");
         let summary = summary(&out);
         assert!(
@@ -89,14 +86,7 @@ fn failing(mode: &str, fault: i32, after: i32, timeout: Option<f64>) -> String {
     );
     let out = dir.path().join("out");
     let t0 = std::time::Instant::now();
-    let (code, err) = grid_sim(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--mode",
-        mode,
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let (code, err) = run(&sc, mode, &out);
     assert!(
         t0.elapsed().as_secs() < 60,
         "{mode}: took {:?}",
