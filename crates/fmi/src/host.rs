@@ -353,9 +353,20 @@ impl Instance {
 
     /// The log after a failed call: the FMU writes its messages to standard error before
     /// the worker replies, but the thread that reads them may not have them yet.
+    /// (At least 20 ms, then until it stops growing for 10 ms, at most 250 ms.)
     fn settled_log(&self) -> String {
         std::thread::sleep(Duration::from_millis(20));
-        self.log()
+        let t0 = std::time::Instant::now();
+        let mut log = self.log();
+        while t0.elapsed() < Duration::from_millis(230) {
+            std::thread::sleep(Duration::from_millis(10));
+            let now = self.log();
+            if now.len() == log.len() {
+                return now;
+            }
+            log = now;
+        }
+        log
     }
 
     fn died(&mut self, call: String) -> FmiError {

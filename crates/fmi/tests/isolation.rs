@@ -27,7 +27,14 @@ fn step_with(fault: f64, options: Options) -> (Result<f64, FmiError>, String) {
         inst.do_step(0.0, 0.1)?;
         Ok(inst.get_real(&[x.vr], 1)?[0])
     })();
-    let log = inst.log();
+    // The FMU's writes reach the log through a pipe and a reader thread, independently of
+    // the replies: give them up to 2 s to arrive.
+    let t0 = Instant::now();
+    let mut log = inst.log();
+    while !log.contains("faulty: step") && t0.elapsed() < Duration::from_secs(2) {
+        std::thread::sleep(Duration::from_millis(10));
+        log = inst.log();
+    }
     (r, log)
 }
 
