@@ -6,10 +6,10 @@
 //! same equations: at the same state the two Jacobians are bit for bit equal, the
 //! equilibria of every stage agree to 1e-12 relative (Newton from different starts: the
 //! FMU's states are unknown to the host until its own steady state is solved), and the
-//! currents to 1e-9 A (tolerance 1e-8 of the peak). The largest real part of the eigenvalues moves
+//! currents to 1e-9 A (tolerance 5e-10 of the peak). The largest real part of the eigenvalues moves
 //! more: it is an eigenvalue of a non-normal Jacobian with entries up to 1.2e7/s, so
-//! 1e-12 in the equilibrium moves it by up to 2e-5 relative (measured: 2e-6 on
-//! `ten-ibr-sei5`, 2e-5 on `two-ibr`); the tolerance is 1e-4 relative.
+//! 1e-12 in the equilibrium moves it by up to 6e-5 relative (measured: 2.4e-6 on
+//! `ten-ibr-sei5`, 1.4e-6 on `two-ibr-sei`, 5.6e-5 on `two-ibr`); the tolerance is 1e-4.
 
 use sei_e2e::{ok, run, s};
 use std::path::{Path, PathBuf};
@@ -116,6 +116,10 @@ fn compare(name: &str, current_tol: f64) {
             p.0, p.1, f.1
         );
         assert!(rel < 1e-4, "{name}: stage {k}: max Re λ {} vs {}", p.1, f.1);
+        // docs/fmi.md quotes the FMU run's last stage of two-ibr-sei: −1.9328802.
+        if name == "two-ibr-sei" && k == 1 {
+            assert!((f.1 + 1.9328802).abs() < 2e-7, "{}", f.1);
+        }
     }
     assert_eq!(a.header, b.header);
     assert_eq!(a.rows.len(), b.rows.len());
@@ -141,7 +145,7 @@ fn compare(name: &str, current_tol: f64) {
 #[test]
 fn two_ibr_sei_with_fmu_inverters_matches_the_parameter_files() {
     // Measured 3.5e-11 A of a 15.5 A peak.
-    compare("two-ibr-sei", 1e-8);
+    compare("two-ibr-sei", 5e-10);
 }
 
 #[test]
@@ -155,7 +159,7 @@ fn two_ibr_without_seis_is_unstable_with_fmu_inverters_too() {
 #[test]
 fn ten_ibr_sei5_with_fmu_inverters_matches_the_parameter_files() {
     // Measured 1.0e-9 A of a 16.9 A peak.
-    compare("ten-ibr-sei5", 1e-8);
+    compare("ten-ibr-sei5", 5e-10);
 }
 
 /// The largest difference of the d-q terminal currents of two runs, over all samples and
@@ -230,8 +234,8 @@ fn emt(sc: &Path, out: &Path, extra: &[&str]) -> Run {
 /// Measured (2-core Xeon): before the tie the runs agree to 3e-8 (10 µs) and 6.5e-8 A (20 µs) (the FMUs' hidden states
 /// after the warm-up, against the d-q equilibrium); through the tie's transient the error is
 /// first order in H: 0.050 A at 20 µs, 0.024 A at 10 µs (the default), of a 15.7 A peak.
-/// Asserted: the verdicts equal, 1e-6 A before the tie, the error at 10 µs under 0.03 A, and
-/// halving H divides it by 1.7 to 2.3.
+/// Asserted: the verdicts equal, 2e-7 A before the tie, the two errors to 2 % of those figures,
+/// and halving H divides the error by 1.7 to 2.3.
 #[test]
 fn the_emt_mode_co_simulates_fmu_inverters_first_order_in_the_communication_step() {
     let dir = tempfile::tempdir().unwrap();
@@ -251,8 +255,10 @@ fn the_emt_mode_co_simulates_fmu_inverters_first_order_in_the_communication_step
         "EMT co-simulation: before the tie {early10:.2e} / {early20:.2e} A; through it {e20:.4} A at 20 µs, {e10:.4} A at 10 µs (ratio {:.2})",
         e20 / e10
     );
-    assert!(early10 < 1e-6 && early20 < 1e-6);
-    assert!(e10 < 0.03, "{e10}");
+    assert!(early10 < 2e-7 && early20 < 2e-7, "{early10} {early20}");
+    // The figures docs/fmi.md quotes, to 2 %: the run is deterministic.
+    assert!((e10 / 0.0242 - 1.0).abs() < 0.02, "{e10}");
+    assert!((e20 / 0.0501 - 1.0).abs() < 0.02, "{e20}");
     assert!((1.7..2.3).contains(&(e20 / e10)), "{e20} / {e10}");
 }
 
@@ -272,8 +278,9 @@ fn ten_ibr_sei5_with_fmu_inverters_in_the_emt_mode() {
     );
     let (all, early) = current_difference(&co, &reference, 0.4);
     println!("ten-ibr-sei5 EMT, FMUs at 20 µs: {early:.2e} A before the first tie, {all:.4} A through the ties");
-    assert!(early < 1e-6, "{early}");
-    assert!(all < 0.1, "{all}");
+    assert!(early < 5e-7, "{early}");
+    // docs/fmi.md's 0.043 A, to 3 %.
+    assert!((all / 0.0425 - 1.0).abs() < 0.03, "{all}");
 }
 
 #[test]
