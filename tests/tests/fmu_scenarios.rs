@@ -23,6 +23,11 @@ fn spec(f: &str) -> PathBuf {
 /// The scenario `name` with each inverter's parameter file replaced by its exported FMU
 /// (one per distinct parameter file), written into `dir`.
 fn with_fmus(name: &str, dir: &Path) -> PathBuf {
+    with_port_fmus(name, dir, "dq")
+}
+
+/// [`with_fmus`] with the FMUs on `port` (`dq` or `abc`).
+fn with_port_fmus(name: &str, dir: &Path, port: &str) -> PathBuf {
     let src = spec(&format!("scenarios/{name}.json"));
     let mut sc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&src).unwrap()).unwrap();
@@ -32,11 +37,19 @@ fn with_fmus(name: &str, dir: &Path) -> PathBuf {
         let file: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&params).unwrap()).unwrap();
         let stem = params.file_stem().unwrap().to_str().unwrap().to_string();
-        let fmu = dir.join(format!("{stem}.fmu"));
+        let fmu = dir.join(format!("{stem}-{port}.fmu"));
         if !fmu.exists() {
             ok(
                 "gain-cert",
-                &["export-fmu", "--ibr", s(&params), "--out", s(&fmu)],
+                &[
+                    "export-fmu",
+                    "--ibr",
+                    s(&params),
+                    "--port",
+                    port,
+                    "--out",
+                    s(&fmu),
+                ],
             );
         }
         let obj = ibr.as_object_mut().unwrap();
@@ -54,7 +67,7 @@ fn with_fmus(name: &str, dir: &Path) -> PathBuf {
             obj["sei"]["design"] = scen_dir.join(d).to_str().unwrap().into();
         }
     }
-    let out = dir.join(format!("{name}-fmu.json"));
+    let out = dir.join(format!("{name}-fmu-{port}.json"));
     std::fs::write(&out, serde_json::to_string_pretty(&sc).unwrap()).unwrap();
     out
 }
@@ -81,7 +94,8 @@ fn read_run(out: &Path) -> Run {
         .map(|st| {
             (
                 st["stable"].as_bool().unwrap(),
-                st["max_real_eig"].as_f64().unwrap(),
+                // null for a verdict from the waveforms (a flat start).
+                st["max_real_eig"].as_f64().unwrap_or(f64::NAN),
             )
         })
         .collect();
@@ -184,10 +198,20 @@ fn current_difference(a: &Run, b: &Run, before: f64) -> (f64, f64) {
 /// The scenario `name` cut at `t_end` (the events after it dropped), as it is (its paths
 /// made absolute) and with FMUs.
 fn cut_pair(name: &str, t_end: f64, dir: &Path) -> (PathBuf, PathBuf) {
+    cut_pair_as(name, t_end, dir, "dq", "equilibrium")
+}
+
+/// [`cut_pair`] with the FMUs on `port`, both scenarios' EMT runs starting at `start`.
+fn cut_pair_as(name: &str, t_end: f64, dir: &Path, port: &str, start: &str) -> (PathBuf, PathBuf) {
     let cut = |p: &Path, out: &Path, absolute: bool| {
         let mut v: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-        v["simulation"] = serde_json::json!({ "t_end": t_end });
+        // The parameter files' run starts as asked; the FMUs' as their port makes it (a
+        // three-phase FMU's run starts flat by itself).
+        v["simulation"] = match absolute {
+            true => serde_json::json!({ "t_end": t_end, "start": start }),
+            false => serde_json::json!({ "t_end": t_end }),
+        };
         if let Some(ev) = v.get_mut("events").and_then(|e| e.as_array_mut()) {
             ev.retain(|e| e["t"].as_f64().unwrap() <= t_end);
         }
@@ -206,12 +230,12 @@ fn cut_pair(name: &str, t_end: f64, dir: &Path) -> (PathBuf, PathBuf) {
     };
     let params = cut(
         &spec(&format!("scenarios/{name}.json")),
-        &dir.join(format!("{name}-cut.json")),
+        &dir.join(format!("{name}-cut-{start}.json")),
         true,
     );
     let fmus = cut(
-        &with_fmus(name, dir),
-        &dir.join(format!("{name}-fmu-cut.json")),
+        &with_port_fmus(name, dir, port),
+        &dir.join(format!("{name}-fmu-{port}-cut.json")),
         false,
     );
     (params, fmus)
@@ -361,4 +385,51 @@ fn an_fmu_with_held_states_is_refused_with_the_states_named() {
         err.contains("ibrs[1].fmu") && err.contains("x.P, x.Q are held"),
         "{err}"
     );
+}
+
+/// The three-phase port (`gain-cert export-fmu --port abc`: i_abc in, v_abc and ω out,
+/// co-simulation only) in the EMT mode, which starts such a scenario flat
+/// (`crate::emt::simulate`: every inverter at no load at t = −1 s, warmed up, checked
+/// settled), against the parameter files' EMT run from the same flat start
+/// (`simulation.start: "flat"`). `two-ibr-sei` cut at 0.6 s.
+///
+/// Measured (2-core Xeon, d-q currents): before the tie 7.4e-4 A (10 µs) and 1.5e-3 A (20
+/// µs) apart, through the tie 0.080 A at 10 µs and 0.165 A at 20 µs, of a 21.6 A peak (the
+/// FMU holds i_abc in the stationary frame over a step: an error first order in H, three
+/// times the d-q port's).
+/// Asserted: the waveform verdicts are the eigenvalue verdicts of the equilibrium run
+/// (stable, stable), the errors within 2 % of those figures, the ratio 1.7 to 2.3, and
+/// the d-q mode refuses the scenario (exit 2).
+#[test]
+fn three_phase_fmus_are_co_simulated_from_the_flat_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let (params, abc) = cut_pair_as("two-ibr-sei", 0.6, dir.path(), "abc", "flat");
+    let (at_equilibrium, _) = cut_pair("two-ibr-sei", 0.6, dir.path());
+    let eigen = emt(&at_equilibrium, &dir.path().join("e"), &[]);
+    let reference = emt(&params, &dir.path().join("p"), &[]);
+    let h10 = emt(&abc, &dir.path().join("a10"), &[]);
+    let h20 = emt(&abc, &dir.path().join("a20"), &["--fmu-step", "20e-6"]);
+    let verdicts = |r: &Run| r.stages.iter().map(|s| s.0).collect::<Vec<_>>();
+    assert_eq!(verdicts(&eigen), vec![true, true]);
+    for r in [&reference, &h10, &h20] {
+        assert_eq!(verdicts(r), verdicts(&eigen));
+    }
+    let (e10, early10) = current_difference(&h10, &reference, 0.4);
+    let (e20, early20) = current_difference(&h20, &reference, 0.4);
+    println!(
+        "three-phase port: before the tie {early10:.3e} / {early20:.3e} A; through it {e20:.4} A at 20 µs, {e10:.4} A at 10 µs (ratio {:.2})",
+        e20 / e10
+    );
+    let (code, _, err) = run(
+        "grid-sim",
+        &["run", s(&abc), "--out", s(&dir.path().join("dq"))],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("three-phase port"), "{err}");
+    assert!(!dir.path().join("dq").exists());
+    assert!(early10 < 1e-3 && early20 < 2e-3, "{early10} {early20}");
+    // The figures docs/fmi.md quotes, to 2 %: the run is deterministic.
+    assert!((e10 / 0.0798 - 1.0).abs() < 0.02, "{e10}");
+    assert!((e20 / 0.1652 - 1.0).abs() < 0.02, "{e20}");
+    assert!((1.7..2.3).contains(&(e20 / e10)), "{e20} / {e10}");
 }

@@ -18,7 +18,7 @@
 
 use crate::description::{Type, Variable};
 use crate::host::{Fmu, Instance, Options, Worker};
-use crate::port::{check_dq_port, start_model_exchange, state_names, Assignments};
+use crate::port::{check_dq_port, start_model_exchange, state_names, Assignments, Port};
 use crate::protocol::{to_bits, Request};
 use crate::{FmiError, Result};
 use std::path::Path;
@@ -352,57 +352,84 @@ impl LocalJacobian {
     }
 }
 
-/// The d-q port of an FMU in co-simulation: `step` holds the input current over
-/// [t, t + h] and returns (v_od, v_oq, ω) at its end.
+/// An inverter FMU's port in co-simulation ([`Port::Dq`] or [`Port::Abc`]): `step` holds
+/// the inputs over [t, t + h] and returns the outputs at its end: (v_od, v_oq, ω) on the
+/// d-q port, (v_a, v_b, v_c) and ω if the FMU declares it on the three-phase port.
 pub struct CoSimBlock {
     inst: Instance,
-    input_vrs: [u32; 2],
-    output_vrs: [u32; 3],
+    /// The port.
+    pub port: Port,
+    /// Whether `omega` is among the outputs (always on the d-q port).
+    pub has_omega: bool,
+    input_vrs: Vec<u32>,
+    output_vrs: Vec<u32>,
+    output_names: Vec<&'static str>,
 }
 
 impl CoSimBlock {
-    /// Open the FMU at `path` for co-simulation, set `set`, initialise it at t = `start`
-    /// with the input current `u`.
+    /// Open the FMU at `path` for co-simulation on its port ([`Port::of`]), set `set`,
+    /// initialise it at t = `start` with the inputs `u` (the port's inputs, in order).
     pub fn open(
         path: &Path,
         set: &[(String, Vec<f64>)],
-        u: [f64; 2],
+        u: &[f64],
         start: f64,
         worker: &Worker,
         options: Options,
     ) -> Result<CoSimBlock> {
         let fmu = Fmu::open(path)?;
         let d = &fmu.description;
+        let port = Port::of(d);
         let set = Assignments::check(path, d, set)?;
         let scalar = |name: &str| scalar_real(d, name);
         let mut lacks = Vec::new();
         if d.co_simulation.is_none() {
             lacks.push("no <CoSimulation> interface: the EMT mode steps the FMU".to_string());
         }
-        for n in crate::port::DQ_INPUTS.iter().chain(&BLOCK_OUTPUTS) {
+        let has_omega = scalar("omega").is_some();
+        let required = port
+            .inputs()
+            .iter()
+            .chain(port.outputs())
+            .chain((port == Port::Dq).then_some(&"omega"));
+        for n in required {
             if scalar(n).is_none() {
                 lacks.push(format!("no scalar real {n:?}"));
             }
         }
+        if u.len() != port.inputs().len() {
+            lacks.push(format!(
+                "{} input values for {} inputs",
+                u.len(),
+                port.inputs().len()
+            ));
+        }
         if !lacks.is_empty() {
             return Err(FmiError::Port {
                 fmu: path.to_path_buf(),
-                port: "d-q block, co-simulation".into(),
+                port: format!("{} port, co-simulation", port.name()),
                 lacks,
             });
         }
         let vr = |n: &str| scalar(n).map_or(0, |v| v.vr);
         let mut inst = fmu.instantiate(crate::Interface::CoSimulation, worker, options)?;
         set.apply(&mut inst)?;
-        let input_vrs = [vr("i_od"), vr("i_oq")];
-        inst.set_real(&input_vrs, &u)?;
+        let input_vrs: Vec<u32> = port.inputs().iter().map(|n| vr(n)).collect();
+        inst.set_real(&input_vrs, u)?;
         inst.setup(start, None, None)?;
         inst.enter_initialization()?;
         inst.exit_initialization()?;
+        let mut output_names: Vec<&'static str> = port.outputs().to_vec();
+        if has_omega {
+            output_names.push("omega");
+        }
         Ok(CoSimBlock {
             inst,
+            port,
+            has_omega,
             input_vrs,
-            output_vrs: [vr("v_od"), vr("v_oq"), vr("omega")],
+            output_vrs: output_names.iter().map(|n| vr(n)).collect(),
+            output_names,
         })
     }
 
@@ -412,53 +439,56 @@ impl CoSimBlock {
     }
 
     /// The outputs now.
-    pub fn outputs(&mut self) -> Result<[f64; 3]> {
-        let y = self.inst.get_real(&self.output_vrs, 3)?;
-        Ok([y[0], y[1], y[2]])
+    pub fn outputs(&mut self) -> Result<Vec<f64>> {
+        self.inst.get_real(&self.output_vrs, self.output_vrs.len())
     }
 
-    /// One communication step from t to t + h with the input current `u` held; the
-    /// outputs at t + h.
-    pub fn step(&mut self, t: f64, h: f64, u: [f64; 2]) -> Result<[f64; 3]> {
+    /// One communication step from t to t + h with the inputs `u` held; the outputs at
+    /// t + h.
+    pub fn step(&mut self, t: f64, h: f64, u: &[f64]) -> Result<Vec<f64>> {
         let sent = self.step_send(t, h, u)?;
         self.step_receive(sent, t + h)
     }
 
     /// [`CoSimBlock::step`]'s request, written: the FMU steps while the caller goes on
     /// (to other FMUs' requests), and [`CoSimBlock::step_receive`] reads the outputs.
-    pub fn step_send(&mut self, t: f64, h: f64, u: [f64; 2]) -> Result<crate::host::Sent> {
+    pub fn step_send(&mut self, t: f64, h: f64, u: &[f64]) -> Result<crate::host::Sent> {
         if let Some(i) = u.iter().position(|v| !v.is_finite()) {
             return Err(FmiError::Computation {
                 fmu: self.path().to_path_buf(),
                 detail: format!(
                     "input {} is not finite at t = {t}",
-                    crate::port::DQ_INPUTS[i]
+                    self.port.inputs().get(i).unwrap_or(&"?")
                 ),
             });
         }
         let calls = vec![
             Request::SetReal {
-                vrs: self.input_vrs.to_vec(),
-                values: to_bits(&u),
+                vrs: self.input_vrs.clone(),
+                values: to_bits(u),
             },
             Request::DoStep { t, h },
             Request::GetReal {
-                vrs: self.output_vrs.to_vec(),
-                count: 3,
+                vrs: self.output_vrs.clone(),
+                count: self.output_vrs.len(),
             },
         ];
-        self.inst.batch_send(calls, 3)
+        let n = self.output_vrs.len();
+        self.inst.batch_send(calls, n)
     }
 
     /// The outputs at `t_end` of the step `sent` requested.
-    pub fn step_receive(&mut self, sent: crate::host::Sent, t_end: f64) -> Result<[f64; 3]> {
+    pub fn step_receive(&mut self, sent: crate::host::Sent, t_end: f64) -> Result<Vec<f64>> {
         let y = self.inst.batch_receive(sent)?;
         if let Some(i) = y.iter().position(|v| !v.is_finite()) {
             return Err(FmiError::Computation {
                 fmu: self.path().to_path_buf(),
-                detail: format!("output {} is not finite at t = {t_end}", BLOCK_OUTPUTS[i]),
+                detail: format!(
+                    "output {} is not finite at t = {t_end}",
+                    self.output_names.get(i).unwrap_or(&"?")
+                ),
             });
         }
-        Ok([y[0], y[1], y[2]])
+        Ok(y)
     }
 }

@@ -17,6 +17,52 @@ pub const DQ_INPUTS: [&str; 2] = ["i_od", "i_oq"];
 /// The default d-q port outputs.
 pub const DQ_OUTPUTS: [&str; 2] = ["v_od", "v_oq"];
 
+/// The three-phase port's inputs: the terminal currents into the inverter (A).
+pub const ABC_INPUTS: [&str; 3] = ["i_a", "i_b", "i_c"];
+/// The three-phase port's outputs: the terminal voltages (V).
+pub const ABC_OUTPUTS: [&str; 3] = ["v_a", "v_b", "v_c"];
+
+/// The port an inverter FMU offers to a simulator (`specs/formats/fmu-port.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Port {
+    /// [`DQ_INPUTS`] in, [`DQ_OUTPUTS`] and `omega` out.
+    Dq,
+    /// [`ABC_INPUTS`] in, [`ABC_OUTPUTS`] out (and `omega`, if declared).
+    Abc,
+}
+
+impl Port {
+    /// The port `d` declares: three-phase if it has an `i_a` and no `i_od`.
+    pub fn of(d: &Description) -> Port {
+        if d.variable("i_a").is_some() && d.variable("i_od").is_none() {
+            Port::Abc
+        } else {
+            Port::Dq
+        }
+    }
+    /// The input names.
+    pub fn inputs(self) -> &'static [&'static str] {
+        match self {
+            Port::Dq => &DQ_INPUTS,
+            Port::Abc => &ABC_INPUTS,
+        }
+    }
+    /// The output names, `omega` aside.
+    pub fn outputs(self) -> &'static [&'static str] {
+        match self {
+            Port::Dq => &DQ_OUTPUTS,
+            Port::Abc => &ABC_OUTPUTS,
+        }
+    }
+    /// How messages name it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Port::Dq => "d-q",
+            Port::Abc => "three-phase",
+        }
+    }
+}
+
 /// A command-line assignment `name=value` that does not parse.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum AssignmentError {

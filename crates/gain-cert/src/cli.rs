@@ -115,9 +115,20 @@ pub struct ExportFmuArgs {
     /// manufacturer wants to ship).
     #[arg(long)]
     pub name: Option<String>,
+    /// The port (specs/formats/fmu-port.md): `dq` (i_odq in, v_odq and omega out; model
+    /// exchange and co-simulation) or `abc` (i_abc in, v_abc and omega out; co-simulation).
+    #[arg(long, value_enum, default_value_t = PortArg::Dq)]
+    pub port: PortArg,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--port` of `export-fmu`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PortArg {
+    Dq,
+    Abc,
 }
 
 /// The arguments of `gain-cert gain`.
@@ -507,8 +518,16 @@ pub fn export_fmu(a: ExportFmuArgs, o: &mut dyn std::fmt::Write) -> Result<()> {
         .output(&a.out, Kind::Public);
     plan.check()?;
     let text = io::read_text(&a.ibr)?;
-    let bytes = crate::export::export(&a.ibr, &text, &library, a.name.as_deref())?;
+    let port = match a.port {
+        PortArg::Dq => sei_ibr::fmu::Port::Dq,
+        PortArg::Abc => sei_ibr::fmu::Port::Abc,
+    };
+    let bytes = crate::export::export(&a.ibr, &text, &library, a.name.as_deref(), port)?;
     plan.publish(&[&bytes])?;
+    let what = match port {
+        sei_ibr::fmu::Port::Dq => "d-q port, model exchange and co-simulation",
+        sei_ibr::fmu::Port::Abc => "three-phase port, co-simulation",
+    };
     if a.json {
         push_json(
             o,
@@ -517,7 +536,7 @@ pub fn export_fmu(a: ExportFmuArgs, o: &mut dyn std::fmt::Write) -> Result<()> {
     } else {
         sei_io::say!(
             o,
-            "wrote {} (FMI 2.0, model exchange and co-simulation; the parameters are inside its binary)",
+            "wrote {} (FMI 2.0, {what}; the parameters are inside its binary)",
             safe_path(&a.out)
         );
     }

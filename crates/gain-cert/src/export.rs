@@ -1,6 +1,7 @@
-//! `gain-cert export-fmu`: the inverter of a parameter file as an FMI 2.0 FMU (model
-//! exchange and co-simulation) whose parameters are inside its shared library, not in its
-//! model description.
+//! `gain-cert export-fmu`: the inverter of a parameter file as an FMI 2.0 FMU whose
+//! parameters are inside its shared library, not in its model description: on the d-q port
+//! (model exchange and co-simulation) or the three-phase port (co-simulation,
+//! `--port abc`).
 //!
 //! The library is the template `libsei_ibr_fmu.so` (crate `sei-ibr-fmu`, built with the
 //! workspace); the export writes the parameter file into the template's parameter slot
@@ -45,9 +46,15 @@ pub fn locate_library(explicit: Option<&Path>) -> Result<PathBuf> {
     })
 }
 
-/// The bytes of the `.fmu` for the parameter file `ibr` (its text `text`), named
+/// The bytes of the `.fmu` for the parameter file `ibr` (its text `text`) on `port`, named
 /// `model_name` (default: the file's `name`).
-pub fn export(ibr: &Path, text: &str, library: &Path, model_name: Option<&str>) -> Result<Vec<u8>> {
+pub fn export(
+    ibr: &Path,
+    text: &str,
+    library: &Path,
+    model_name: Option<&str>,
+    port: sei_ibr::fmu::Port,
+) -> Result<Vec<u8>> {
     let input = |detail: String| Error::Input {
         path: ibr.to_path_buf(),
         detail,
@@ -70,7 +77,7 @@ pub fn export(ibr: &Path, text: &str, library: &Path, model_name: Option<&str>) 
     }
     // The payload: the parameter file, minified (its meaning, not its layout).
     let value: serde_json::Value = serde_json::from_str(text).map_err(|e| input(e.to_string()))?;
-    let payload = value.to_string().into_bytes();
+    let payload = sei_ibr::fmu::payload(port, value.to_string().as_bytes());
     let mut lib = std::fs::read(library).map_err(|e| Error::Read {
         path: library.to_path_buf(),
         detail: e.to_string(),
@@ -99,7 +106,7 @@ pub fn export(ibr: &Path, text: &str, library: &Path, model_name: Option<&str>) 
         sei_ibr::IbrParams::Gfm(_) => "GFM inverter",
         sei_ibr::IbrParams::Gfl(_) => "GFL inverter",
     });
-    let md = sei_ibr::fmu::model_description(&p, name, &embed::token(&payload));
+    let md = sei_ibr::fmu::model_description(&p, name, &embed::token(&payload), port);
     let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     let opts = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated);

@@ -74,6 +74,9 @@ pub struct IslandInfo {
 /// SEI references in force at time t: the operating point of the topology at each SEI's
 /// arming time (without SEIs acting); `None` for SEIs not armed yet.
 pub fn sei_refs(sys: &System, t: f64) -> crate::Result<Vec<Option<SeiRef>>> {
+    if let Some(e) = sys.dq_refusal() {
+        return Err(e);
+    }
     let none = vec![None; sys.ibrs.len()];
     let mut cache: Vec<(f64, Equilibrium)> = Vec::new();
     let mut out = none.clone();

@@ -204,6 +204,20 @@ impl System {
             output_step: opt_pos("simulation.output_step", sim.output_step)?,
             record: None,
             zoom: None,
+            warm_up: crate::emt::DEFAULT_WARM_UP,
+            start_flat: match sim.start.as_deref() {
+                None | Some("equilibrium") => false,
+                Some("flat") => true,
+                Some(other) => {
+                    return Err(bad(
+                        "simulation.start".into(),
+                        format!(
+                            "{:?}: \"equilibrium\" or \"flat\"",
+                            sei_io::text::line(other)
+                        ),
+                    ))
+                }
+            },
             v_dc: opt_pos("simulation.v_dc", sim.v_dc)?.unwrap_or(DEFAULT_V_DC),
             offsets,
             n_ibr_states,
@@ -303,7 +317,11 @@ fn inverter(
     let mut set = Vec::new();
     for (name, v) in &s.set {
         let field = format!("ibrs[{i}].set.{}", sei_io::text::line(name));
-        if sei_fmi::port::DQ_INPUTS.contains(&name.as_str()) {
+        if sei_fmi::port::DQ_INPUTS
+            .iter()
+            .chain(&sei_fmi::port::ABC_INPUTS)
+            .any(|n| n == name)
+        {
             return Err(bad(field, "the port's input: the network drives it"));
         }
         let num = |v: &serde_json::Value| match v {
@@ -721,6 +739,15 @@ fn simulation_settings(sys: &mut System, sim: &crate::scenario::SimSpec) -> crat
             }
         }
         sys.zoom = Some(z.clone());
+    }
+    if let Some(w) = sim.warm_up {
+        if !(w.is_finite() && (0.01..=60.0).contains(&w)) {
+            return Err(bad(
+                "simulation.warm_up".into(),
+                format!("{w} s is outside [0.01, 60] s"),
+            ));
+        }
+        sys.warm_up = w;
     }
     if let Some(rec) = &sim.record {
         let mut cols = crate::output::all_columns(sys);

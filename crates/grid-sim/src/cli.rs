@@ -460,11 +460,11 @@ fn report(
                 .collect();
             sei_io::say!(
                 o,
-                "stage [{:.3}, {:.3}] s: {} (max Re λ {:+.4}); envelope growth {}",
+                "stage [{:.3}, {:.3}] s: {} ({}); envelope growth {}",
                 st.t_start,
                 st.t_end,
                 if st.stable { "stable" } else { "UNSTABLE" },
-                st.max_real_eig,
+                st.basis(),
                 g.join(", ")
             );
         }

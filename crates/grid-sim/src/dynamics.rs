@@ -722,3 +722,46 @@ fn droop<S: Scalar>(p: &GfmParams, x: &[S], t: &Terminal<S>, wf: S, d: &mut [S])
     d[P] = (p_inst - x[P]) * p.omega_c;
     d[Q] = (q_inst - x[Q]) * p.omega_c;
 }
+
+/// The nominal starting point of a parameter-file inverter's block (δ first, 0): v_o =
+/// (V₀, 0), a GFL's filter current at its power references, the rest 0.
+pub fn nominal_block(model: &IbrModel) -> Vec<f64> {
+    let nc = n_control(model);
+    let mut x = vec![0.0; nc + filter::LEN];
+    let v0 = model.v0();
+    x[nc + filter::V_OD] = v0;
+    if let IbrModel::Gfl(p) = model {
+        x[nc + filter::I_LD] = 2.0 / 3.0 * p.p_ref / v0;
+        x[nc + filter::I_LQ] = -2.0 / 3.0 * p.q_ref / v0;
+    }
+    x
+}
+
+/// The steady state of a parameter-file inverter's block in its own frame (δ first, held
+/// at 0) at the constant terminal current `i_out` (out of the inverter): Newton's method
+/// from [`nominal_block`] on [`detailed`] with the frame frequency 0 (so that δ's own
+/// derivative is ω_n, which is not asked to vanish); `None` if it does not converge to
+/// 1e-8. The exported FMUs initialise with this; the EMT mode's flat start with i_out = 0.
+pub fn block_steady_state(model: &IbrModel, v_dc: f64, i_out: [f64; 2]) -> Option<Vec<f64>> {
+    use crate::dual::Dual;
+    let nc = n_control(model);
+    let f = |z: &[Dual]| -> Vec<Dual> {
+        let mut x = vec![Dual::c(0.0)];
+        x.extend_from_slice(z);
+        let vo = [x[nc + filter::V_OD], x[nc + filter::V_OQ]];
+        let i = [Dual::c(i_out[0]), Dual::c(i_out[1])];
+        let t = terminal(None, vo, i);
+        let mut d = vec![Dual::c(0.0); x.len()];
+        detailed(model, v_dc, &x, &t, Dual::c(0.0), &mut d);
+        d[1..].to_vec()
+    };
+    let x0 = nominal_block(model);
+    match crate::dual::newton(x0[1..].to_vec(), &f, 50, "the inverter's steady state") {
+        Ok(sol) if sol.residual < 1e-8 => {
+            let mut x = vec![0.0];
+            x.extend(sol.u);
+            Some(x)
+        }
+        _ => None,
+    }
+}

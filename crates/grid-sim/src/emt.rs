@@ -379,6 +379,58 @@ impl<'a> EmtModel<'a> {
         e
     }
 
+    /// The flat start at host time `t0` ([`simulate`]): every parameter-file inverter at its
+    /// own no-load steady state ([`crate::dynamics::block_steady_state`], else its nominal
+    /// point), every frame at angle 0 at `t0` (δ = −ω₀t₀ mod 2π), every network current 0,
+    /// the constant-power loads' filtered |v|² at the first inverter's V₀².
+    fn flat_state(&self, t0: f64) -> Vec<f64> {
+        let sys = self.sys;
+        let mut e = vec![0.0; self.n];
+        let delta = (-sys.omega_0 * t0).rem_euclid(std::f64::consts::TAU);
+        for k in 0..sys.ibrs.len() {
+            let eo = self.ibr_off[k];
+            let Some(m) = self.params[k] else {
+                e[eo] = delta;
+                continue;
+            };
+            let xb = crate::dynamics::block_steady_state(m, sys.v_dc, [0.0; 2])
+                .unwrap_or_else(|| crate::dynamics::nominal_block(m));
+            let nc = n_control(m);
+            e[eo..eo + nc].copy_from_slice(&xb[..nc]);
+            e[eo] = delta;
+            let abc = |dq: [f64; 2]| inv_park(0.0, dq);
+            let il = abc([xb[nc + filter::I_LD], xb[nc + filter::I_LQ]]);
+            let vo = abc([xb[nc + filter::V_OD], xb[nc + filter::V_OQ]]);
+            let a = eo + nc;
+            e[a + abc::I_L..a + abc::I_L + 3].copy_from_slice(&il);
+            e[a + abc::V_O..a + abc::V_O + 3].copy_from_slice(&vo);
+        }
+        let v0 = sys.ibrs.first().map_or(1.0, |i| i.model.v0());
+        for c in 0..sys.cpl_buses().len() {
+            e[self.cpl_off + c] = v0 * v0;
+        }
+        e
+    }
+
+    /// Inverter k's terminal voltage and current into it in its own frame at t, without
+    /// the SEI acting: the SEI references measured there (the flat start's, [`simulate`]).
+    fn measured_ref(&self, k: usize, t: f64, x: &[f64], sc: &Scratch) -> SeiRef {
+        let theta = self.sys.omega_0 * t + x[self.ibr_off[k]];
+        let g = self.ig(k);
+        let vo = match self.params[k] {
+            Some(m) => {
+                let a = self.ibr_off[k] + n_control(m) + abc::V_O;
+                park(theta, &x[a..a + 3])
+            }
+            None => [sc.fmu_y[k][0], sc.fmu_y[k][1]],
+        };
+        let t = terminal(None, vo, park(theta, &x[g..g + 3]));
+        SeiRef {
+            v_hat: t.v,
+            i_hat: [-t.i_out[0], -t.i_out[1]],
+        }
+    }
+
     /// The EMT states a topology resets to zero (currents of open lines, disconnected IBRs,
     /// removed R + L loads).
     fn zeroed(&self, topo: &Topology) -> Vec<usize> {
@@ -744,8 +796,12 @@ pub fn carrier(sys: &System) -> crate::Result<f64> {
 }
 
 /// The integration step of an EMT run: `requested`, refused above RK4's stability bound for
-/// the network; by default T_s/20, or the largest T_s/(20k) within the bound.
+/// the network; by default T_s/20, or the largest T_s/(20k) within the bound (a flat-start
+/// run: [`flat_step`]).
 pub fn step(sys: &System, requested: Option<f64>) -> crate::Result<f64> {
+    if sys.flat_start() {
+        return flat_step(sys, requested);
+    }
     let period = 1.0 / carrier(sys)?;
     let bound = stability_bound(sys)?;
     match requested {
@@ -1182,68 +1238,104 @@ impl Stage<'_, '_> {
 /// FMU's new outputs take over. The FMUs step in parallel: every request is written
 /// before any reply is read, and each FMU runs in its own worker process.
 ///
+/// ## The three-phase port
+/// The FMU gets u_n as i_abc = Park⁻¹(θ(t_n), u_n), which it holds in the stationary frame
+/// over the step (the host cannot tell it otherwise: an error of order ω₀H in the phase of
+/// its input, first order in H like the rest); its v_abc at t_{n+1} is taken into the
+/// host's frame there, (v_d, v_q) = Park(θ(t_{n+1}), v_abc), and held as on the d-q port.
+/// With an `omega` output the host's frame follows the FMU's (δ̇ = ω − ω₀, both at angle 0
+/// when the FMU starts); without one it is the nominal frame (δ̇ = 0).
+///
 /// ## Start
-/// Each FMU is initialised with its operating-point current from the d-q equilibrium and
+/// From the d-q equilibrium: each FMU is initialised with its operating-point current and
 /// stepped [`FMU_WARM_UP`] seconds with it held (1 ms communication steps), so that the
 /// states it hides settle where the d-q model's copy of it is (the host cannot set them);
 /// its outputs must then match the d-q equilibrium's to 1e-6 relative, or the run is
-/// refused. The FMU's clock is the host's plus [`FMU_WARM_UP`].
+/// refused. The FMU's clock is the host's plus [`FMU_WARM_UP`]. From the flat start
+/// ([`simulate`]): each FMU is initialised at zero current when the warm-up begins, its
+/// clock the host's plus the warm-up.
 struct CoSim {
     blocks: Vec<(usize, sei_fmi::block::CoSimBlock)>,
     step: f64,
+    /// The FMU's time minus the host's (s).
+    clock: f64,
     /// The next communication point (s, host time).
     next: f64,
-    /// The outputs at `next`, from the step in flight.
-    pending: Option<Vec<[f64; 3]>>,
+    /// The outputs at `next` (the FMU's own: its port's), from the step in flight.
+    pending: Option<Vec<Vec<f64>>>,
+}
+
+/// The FMU outputs `y` of inverter k's port as held by the host, (v_d, v_q, ω) in the
+/// host's frame at angle `theta` (see [`CoSim`]).
+fn held_outputs(sys: &System, b: &sei_fmi::block::CoSimBlock, theta: f64, y: &[f64]) -> [f64; 3] {
+    match b.port {
+        sei_fmi::port::Port::Dq => [y[0], y[1], y[2]],
+        sei_fmi::port::Port::Abc => {
+            let v = park(theta, &y[..3]);
+            let w = if b.has_omega { y[3] } else { sys.omega_0 };
+            [v[0], v[1], w]
+        }
+    }
+}
+
+/// The communication step of a run's FMU inverters: `step`, else [`DEFAULT_FMU_STEP`].
+fn fmu_step(step: Option<f64>) -> crate::Result<f64> {
+    let step = step.unwrap_or(DEFAULT_FMU_STEP);
+    if !(1e-7..=1e-2).contains(&step) {
+        return Err(crate::Error::Usage(format!(
+            "--fmu-step: {step} s is outside [1e-7, 1e-2] s"
+        )));
+    }
+    Ok(step)
+}
+
+/// An FMU error of inverter k, with its exit class kept.
+fn fmu_start_error(sys: &System, k: usize, e: sei_fmi::FmiError) -> crate::Error {
+    let name = sei_io::text::line(&sys.ibrs[k].name).into_owned();
+    let m = format!("IBR {name} (ibrs[{k}].fmu): {e}");
+    match e.exit() {
+        sei_io::Exit::Input => crate::Error::Input(m),
+        _ => crate::Error::Computation(m),
+    }
 }
 
 impl CoSim {
-    /// `None` without FMU inverters.
+    fn fmus(sys: &System) -> Vec<(usize, &crate::fmu_ibr::FmuIbr)> {
+        sys.ibrs
+            .iter()
+            .enumerate()
+            .filter_map(|(k, i)| i.model.fmu().map(|f| (k, f)))
+            .collect()
+    }
+
+    /// From the d-q equilibrium `x_dq` (d-q FMUs only); `None` without FMU inverters.
     fn start(
         sys: &System,
-        model: &EmtModel,
         x_dq: &[f64],
         refs: &[Option<SeiRef>],
         step: Option<f64>,
         sc: &mut Scratch,
     ) -> crate::Result<Option<CoSim>> {
-        let fmus: Vec<(usize, &crate::fmu_ibr::FmuIbr)> = sys
-            .ibrs
-            .iter()
-            .enumerate()
-            .filter_map(|(k, i)| i.model.fmu().map(|f| (k, f)))
-            .collect();
+        let fmus = Self::fmus(sys);
         if fmus.is_empty() {
             return Ok(None);
         }
-        let step = step.unwrap_or(DEFAULT_FMU_STEP);
-        if !(1e-7..=1e-2).contains(&step) {
-            return Err(crate::Error::Usage(format!(
-                "--fmu-step: {step} s is outside [1e-7, 1e-2] s"
-            )));
-        }
-        let _ = model;
+        let step = fmu_step(step)?;
         let net = sys.network(&sys.topology_at(0.0), x_dq);
         let mut blocks = Vec::new();
         for (k, f) in fmus {
+            let fail = |e| fmu_start_error(sys, k, e);
             let name = sei_io::text::line(&sys.ibrs[k].name).into_owned();
-            let fail = |e: sei_fmi::FmiError| {
-                let m = format!("IBR {name} (ibrs[{k}].fmu): {e}");
-                match e.exit() {
-                    sei_io::Exit::Input => crate::Error::Input(m),
-                    _ => crate::Error::Computation(m),
-                }
-            };
             let o = sys.ibr_offset(k);
             let y_eq = f.outputs(&x_dq[o + 1..o + 1 + f.n()]);
             let term = sys.terminal_at(k, x_dq, &net, refs);
             let u = [-term.i_out[0], -term.i_out[1]];
-            let mut b = f.cosim(u).map_err(fail)?;
+            let mut b = f.cosim(&u).map_err(fail)?;
             let dt = 1e-3;
             let mut y = b.outputs().map_err(fail)?;
             let steps = (FMU_WARM_UP / dt).round() as usize;
             for i in 0..steps {
-                y = b.step(i as f64 * dt, dt, u).map_err(fail)?;
+                y = b.step(i as f64 * dt, dt, &u).map_err(fail)?;
             }
             let dv = (y[0] - y_eq[0]).hypot(y[1] - y_eq[1]);
             let dw = (y[2] - y_eq[2]).abs();
@@ -1252,26 +1344,59 @@ impl CoSim {
                     "IBR {name} (ibrs[{k}].fmu): co-simulated {FMU_WARM_UP} s at its operating-point current, the FMU does not reach the d-q equilibrium: v_odq off by {dv:.3e} V, ω by {dw:.3e} rad/s (its co-simulation and model-exchange interfaces disagree, or its steady state is not unique)"
                 )));
             }
-            sc.fmu_y[k] = y;
+            sc.fmu_y[k] = [y[0], y[1], y[2]];
             blocks.push((k, b));
         }
         Ok(Some(CoSim {
             blocks,
             step,
+            clock: FMU_WARM_UP,
             next: 0.0,
             pending: None,
         }))
     }
 
+    /// From the flat start at host time `t0` < 0: every FMU initialised at zero current,
+    /// its frame at angle 0 (`None` without FMU inverters).
+    fn start_flat(
+        sys: &System,
+        t0: f64,
+        step: Option<f64>,
+        sc: &mut Scratch,
+    ) -> crate::Result<Option<CoSim>> {
+        let fmus = Self::fmus(sys);
+        if fmus.is_empty() {
+            return Ok(None);
+        }
+        let step = fmu_step(step)?;
+        let mut blocks = Vec::new();
+        for (k, f) in fmus {
+            let fail = |e| fmu_start_error(sys, k, e);
+            let zero = vec![0.0; f.port_inputs()];
+            let mut b = f.cosim(&zero).map_err(fail)?;
+            let y = b.outputs().map_err(fail)?;
+            sc.fmu_y[k] = held_outputs(sys, &b, 0.0, &y);
+            blocks.push((k, b));
+        }
+        Ok(Some(CoSim {
+            blocks,
+            step,
+            clock: -t0,
+            next: t0,
+            pending: None,
+        }))
+    }
+
     /// At t: whether t is a communication point; if it is, the outputs of the step that ends
-    /// here are held from now on.
-    fn arrive(&mut self, t: f64, sc: &mut Scratch) -> bool {
+    /// here are held from now on (in each inverter's frame at t, from the state `x`).
+    fn arrive(&mut self, model: &EmtModel, t: f64, x: &[f64], sc: &mut Scratch) -> bool {
         if t < self.next - 1e-12 {
             return false;
         }
         if let Some(ys) = self.pending.take() {
-            for ((k, _), y) in self.blocks.iter().zip(ys) {
-                sc.fmu_y[*k] = y;
+            for ((k, b), y) in self.blocks.iter().zip(ys) {
+                let theta = model.sys.omega_0 * t + x[model.ibr_off[*k]];
+                sc.fmu_y[*k] = held_outputs(model.sys, b, theta, &y);
             }
         }
         true
@@ -1297,10 +1422,10 @@ impl CoSim {
         if end > tb - 1e-3 * h {
             end = tb;
         }
-        let inputs: Vec<[f64; 2]> = self
+        let inputs: Vec<Vec<f64>> = self
             .blocks
             .iter()
-            .map(|(k, _)| {
+            .map(|(k, b)| {
                 let eo = model.ibr_off[*k];
                 let theta = sys.omega_0 * t + x[eo];
                 let ig = park(theta, &x[eo + 1..eo + 4]);
@@ -1310,10 +1435,14 @@ impl CoSim {
                 };
                 let y = sc.fmu_y[*k];
                 let term = terminal(sei, [y[0], y[1]], ig);
-                [-term.i_out[0], -term.i_out[1]]
+                let u = [-term.i_out[0], -term.i_out[1]];
+                match b.port {
+                    sei_fmi::port::Port::Dq => u.to_vec(),
+                    sei_fmi::port::Port::Abc => inv_park(theta, u).to_vec(),
+                }
             })
             .collect();
-        let (t_fmu, hc) = (FMU_WARM_UP + t, end - t);
+        let (t_fmu, hc) = (self.clock + t, end - t);
         let name = |k: usize, e: sei_fmi::FmiError| {
             format!(
                 "IBR {} (ibrs[{k}].fmu) at t = {t:.6} s: {e}",
@@ -1323,9 +1452,9 @@ impl CoSim {
         // Every request first, then every reply: the FMUs step at once, each in its worker.
         let mut sent = Vec::with_capacity(self.blocks.len());
         for ((k, b), u) in self.blocks.iter_mut().zip(&inputs) {
-            sent.push(b.step_send(t_fmu, hc, *u).map_err(|e| name(*k, e))?);
+            sent.push(b.step_send(t_fmu, hc, u).map_err(|e| name(*k, e))?);
         }
-        let ys: Vec<Result<[f64; 3], String>> = self
+        let ys: Vec<Result<Vec<f64>, String>> = self
             .blocks
             .iter_mut()
             .zip(sent)
@@ -1337,7 +1466,77 @@ impl CoSim {
     }
 }
 
-/// Runs the EMT model of `sys` from its t = 0 equilibrium to t_end.
+/// The span before the warm-up's end over which the flat start must have settled (s): a
+/// whole number of 50 Hz, 60 Hz and 8 kHz periods, so that a steady periodic waveform
+/// (switching ripple included) repeats exactly over it.
+pub const SETTLE_SPAN: f64 = 0.1;
+
+/// How settled the flat start must be: every inverter's d-q quantities change over
+/// [`SETTLE_SPAN`] by at most this, relative to the largest of their kind (V, A, W and var
+/// together, rad/s to ω₀).
+pub const SETTLE_TOL: f64 = 1e-6;
+
+/// Default warm-up of the flat start (s; a scenario's `simulation.warm_up`).
+pub const DEFAULT_WARM_UP: f64 = 1.0;
+
+/// The integration step of a flat-start run: `requested`, else T_s/20. RK4's stability bound
+/// ([`step`]) needs every stage's d-q eigenvalues, which a three-phase FMU does not have; a
+/// step beyond it shows as a state that stops being finite, which stops the run.
+fn flat_step(sys: &System, requested: Option<f64>) -> crate::Result<f64> {
+    Ok(requested.unwrap_or(1.0 / (20.0 * carrier(sys)?)))
+}
+
+/// The flat start's settling check: the d-q columns of `before` and `after` (rows at the
+/// two ends of [`SETTLE_SPAN`]) within [`SETTLE_TOL`]; else why not, naming the worst.
+fn settled(sys: &System, before: &[f64], after: &[f64]) -> Result<(), String> {
+    let n = sys.ibrs.len();
+    let off = 8 * n;
+    const KINDS: [(&str, usize); 7] = [
+        ("i_od", 0),
+        ("i_oq", 0),
+        ("v_od", 1),
+        ("v_oq", 1),
+        ("p", 2),
+        ("q", 2),
+        ("omega", 3),
+    ];
+    let mut scale = [1e-9f64, 1e-9, 1e-9, sys.omega_0];
+    for k in 0..n {
+        for (j, (_, kind)) in KINDS.iter().enumerate() {
+            if *kind < 3 {
+                scale[*kind] = scale[*kind].max(after[off + 7 * k + j].abs());
+            }
+        }
+    }
+    let mut worst = (0.0f64, 0usize, 0usize);
+    for k in 0..n {
+        for (j, (_, kind)) in KINDS.iter().enumerate() {
+            let i = off + 7 * k + j;
+            let r = (after[i] - before[i]).abs() / scale[*kind];
+            if !(r <= worst.0) {
+                worst = (r, k, j);
+            }
+        }
+    }
+    if worst.0 <= SETTLE_TOL {
+        return Ok(());
+    }
+    Err(format!(
+        "the flat start has not settled by t = 0: over the last {SETTLE_SPAN} s of the {} s warm-up, {}.{} changed by {:.2e} of its kind's largest value (at most {SETTLE_TOL:e}); raise simulation.warm_up",
+        sys.warm_up,
+        sei_io::text::line(&sys.ibrs[worst.1].name),
+        KINDS[worst.2].0,
+        worst.0
+    ))
+}
+
+/// Runs the EMT model of `sys` to t_end: from its t = 0 equilibrium, or, when an inverter
+/// is a three-phase FMU (which has no d-q model), from the **flat start**: every inverter at
+/// its own no-load steady state with its frame at angle 0 and every network current zero
+/// at t = −`simulation.warm_up`, integrated in the t = 0 topology with the SEIs not acting,
+/// then checked settled ([`SETTLE_TOL`] over [`SETTLE_SPAN`]) or refused. Each SEI of a
+/// flat-start run takes as references the terminal voltage and current it measures when it
+/// arms (the d-q equilibrium's, once settled).
 pub fn simulate(
     sys: &System,
     opts: &EmtOptions,
@@ -1346,6 +1545,7 @@ pub fn simulate(
     let model = EmtModel::new(sys)?;
     let f_s = model.carrier()?;
     let period = 1.0 / f_s;
+    let flat = sys.flat_start();
     let h = step(sys, opts.step)?;
     if !(h > 0.0 && h.is_finite() && opts.output_step > 0.0) {
         return Err(crate::Error::Computation(
@@ -1358,20 +1558,27 @@ pub fn simulate(
             opts.output_step
         )));
     }
-    let eq0 = solve(sys, &sys.topology_at(0.0), &sei_refs(sys, 0.0)?)
-        .map_err(|e| e.context("initial equilibrium"))?;
-    let mut x = model.from_dq(&eq0.x);
     let n = model.nstates();
     let mut sc = model.scratch();
-    let sei = crate::analysis::SeiRefs::of(sys)?;
-    let mut cosim = CoSim::start(
-        sys,
-        &model,
-        &eq0.x,
-        &sei.at(sys, 0.0),
-        opts.fmu_step,
-        &mut sc,
-    )?;
+    let t0 = if flat { -sys.warm_up } else { 0.0 };
+    let (mut x, sei, mut cosim) = if flat {
+        let c = CoSim::start_flat(sys, t0, opts.fmu_step, &mut sc)?;
+        (model.flat_state(t0), None, c)
+    } else {
+        let eq0 = solve(sys, &sys.topology_at(0.0), &sei_refs(sys, 0.0)?)
+            .map_err(|e| e.context("initial equilibrium"))?;
+        let sei = crate::analysis::SeiRefs::of(sys)?;
+        let c = CoSim::start(sys, &eq0.x, &sei.at(sys, 0.0), opts.fmu_step, &mut sc)?;
+        (model.from_dq(&eq0.x), Some(sei), c)
+    };
+    // The flat start's SEI references, measured as each SEI arms.
+    let mut measured: Vec<Option<SeiRef>> = vec![None; sys.ibrs.len()];
+    let settle_at = -SETTLE_SPAN.min(sys.warm_up / 2.0);
+    let mut before: Option<Vec<f64>> = None;
+    let mut bounds = crate::sim::boundaries(sys);
+    if flat {
+        bounds.insert(0, t0);
+    }
     // Sensor noise as in the d-q model: a seeded, time-varying shift of the references.
     let noise = crate::noise::SensorNoise::of(sys)?;
     let mut tr = EmtTrace {
@@ -1397,10 +1604,24 @@ pub fn simulate(
     let mut rk = Rk4::new(n);
     let mut mean = CarrierMean::new(period, &model.currents(&x));
     let mut next_out = 0usize;
-    for seg in crate::sim::boundaries(sys).windows(2) {
+    for seg in bounds.windows(2) {
         let (ta, tb) = (seg[0], seg[1]);
-        let topo = sys.topology_at(ta);
-        let refs = sei.at(sys, ta);
+        let warm = ta < 0.0;
+        let topo = sys.topology_at(ta.max(0.0));
+        let refs = match (&sei, warm) {
+            (_, true) => vec![None; sys.ibrs.len()],
+            (Some(s), false) => s.at(sys, ta),
+            (None, false) => {
+                for (k, ibr) in sys.ibrs.iter().enumerate() {
+                    if ibr.sei.as_ref().is_some_and(|z| z.armed_at <= ta + 1e-12)
+                        && measured[k].is_none()
+                    {
+                        measured[k] = Some(model.measured_ref(k, ta, &x, &sc));
+                    }
+                }
+                measured.clone()
+            }
+        };
         for i in model.zeroed(&topo) {
             x[i] = 0.0;
         }
@@ -1420,7 +1641,18 @@ pub fn simulate(
         let mut t = ta;
         loop {
             // FMU inverters: their outputs from the step that ends here take over.
-            let at_exchange = cosim.as_mut().is_some_and(|c| c.arrive(t, &mut sc));
+            let at_exchange = cosim
+                .as_mut()
+                .is_some_and(|c| c.arrive(&model, t, &x, &mut sc));
+            // The flat start's settling check: a row at both ends of its last span.
+            if warm && (before.is_none() && t >= settle_at - 1e-12 || t >= tb - 1e-12) {
+                set_refs(&mut sc, t);
+                let row = model.row(t, &topo, &x, &mut sc, &mean.means());
+                match before.take() {
+                    None => before = Some(row),
+                    Some(b) => settled(sys, &b, &row).map_err(crate::Error::Computation)?,
+                }
+            }
             if at_exchange {
                 k1_ready = false;
             }
@@ -1448,6 +1680,9 @@ pub fn simulate(
             if let (true, Some(c)) = (at_exchange, cosim.as_mut()) {
                 set_refs(&mut sc, t);
                 if let Err(why) = c.depart(&model, t, tb, h, &x, &mut sc) {
+                    if warm {
+                        return Err(crate::Error::Computation(format!("in the warm-up: {why}")));
+                    }
                     tr.failure = Some(why);
                     return Ok(tr);
                 }
@@ -1466,6 +1701,9 @@ pub fn simulate(
                 if c.next > t + 1e-12 && c.next < t1 {
                     t1 = c.next;
                 }
+            }
+            if warm && before.is_none() && settle_at > t + 1e-12 && settle_at < t1 {
+                t1 = settle_at;
             }
             if t1 > tb - 1e-3 * h {
                 t1 = tb;
@@ -1490,7 +1728,13 @@ pub fn simulate(
             t = t1;
             mean.advance(t, &model.currents(&x));
             if x.iter().any(|v| !v.is_finite()) {
-                tr.failure = Some(format!("non-finite state at t = {t:.6} s"));
+                let why = format!("non-finite state at t = {t:.6} s");
+                if warm {
+                    return Err(crate::Error::Computation(format!(
+                        "in the warm-up: {why} (a step beyond RK4's stability bound? give a smaller --step)"
+                    )));
+                }
+                tr.failure = Some(why);
                 return Ok(tr);
             }
             if tr.steps % 2000 == 0 && progress(t).is_break() {

@@ -177,6 +177,9 @@ pub fn solve_with(
     sei: &[Option<SeiRef>],
     sparse_min: usize,
 ) -> crate::Result<Equilibrium> {
+    if let Some(e) = sys.dq_refusal() {
+        return Err(e);
+    }
     let gr = groups(sys, topo)?;
     // A group with an angle-droop inverter runs at that inverter's ω₀ (its angle is held
     // against the common reference), so its frequency is known and no angle is fixed; in

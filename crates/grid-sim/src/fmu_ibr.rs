@@ -28,6 +28,7 @@
 
 use crate::dual::{newton, Dual, Scalar};
 use sei_fmi::block::{CoSimBlock, DqBlock, LocalJacobian};
+use sei_fmi::port::Port;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -55,11 +56,15 @@ pub struct FmuIbr {
     pub set: Vec<(String, Vec<f64>)>,
     /// Per-call timeout (s).
     pub timeout: f64,
+    /// The port: d-q (model exchange for the d-q model, co-simulation for the EMT mode) or
+    /// three-phase (co-simulation only: no states are seen, `states` is empty).
+    pub port: Port,
     live: Mutex<Live>,
 }
 
 struct Live {
-    block: DqBlock,
+    /// The model-exchange block (`None`: a three-phase FMU, co-simulated only).
+    block: Option<DqBlock>,
     outputs: Option<(Vec<u64>, [f64; 3])>,
     derivatives: Option<(Vec<u64>, Vec<f64>)>,
     /// The block's Jacobian at (x, u) (keys: their bits).
@@ -68,6 +73,7 @@ struct Live {
     ahead: std::collections::HashMap<Vec<u64>, [f64; 3]>,
     /// The first failed call: its order among every FMU's failures, and the error.
     failure: Option<(u64, String)>,
+    path: PathBuf,
 }
 
 /// The order in which FMU calls failed, across every FMU inverter of the process: a crash
@@ -76,6 +82,16 @@ struct Live {
 static FAILURES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 impl Live {
+    /// The model-exchange block; a three-phase FMU has none.
+    fn block(&mut self) -> sei_fmi::Result<&mut DqBlock> {
+        let path = self.path.clone();
+        self.block.as_mut().ok_or(sei_fmi::FmiError::Computation {
+            fmu: path,
+            detail: "a three-phase FMU has no d-q model (it is co-simulated in the EMT mode only)"
+                .into(),
+        })
+    }
+
     /// The block's Jacobian at x and, if `u` is given, at exactly u (the outputs' rows do
     /// not depend on u: any cached at x serves them).
     fn jacobian_at(&mut self, x: &[f64], u: Option<[f64; 2]>) -> sei_fmi::Result<&LocalJacobian> {
@@ -83,7 +99,7 @@ impl Live {
         let hit = matches!(&self.jacobian, Some((jx, ju, _)) if *jx == kx && ku.as_ref().is_none_or(|k| k == ju));
         if !hit {
             let u = u.unwrap_or([0.0; 2]);
-            let j = self.block.jacobian(x, u)?;
+            let j = self.block()?.jacobian(x, u)?;
             self.jacobian = Some((kx, key(&u), j));
         }
         let (_, _, j) = self
@@ -122,6 +138,9 @@ impl FmuIbr {
         timeout: f64,
     ) -> sei_fmi::Result<FmuIbr> {
         let worker = sei_fmi::Worker::this_program()?;
+        if Port::of(&sei_fmi::Fmu::open(path)?.description) == Port::Abc {
+            return Self::open_abc(path, set, coupling, timeout, &worker);
+        }
         let mut block = DqBlock::open(path, set, &worker, options(timeout))?;
         let x0 = block.x0.clone();
         let y0 = block.outputs(&x0)?;
@@ -135,8 +154,57 @@ impl FmuIbr {
             directional: block.directional,
             set: set.to_vec(),
             timeout,
+            port: Port::Dq,
             live: Mutex::new(Live {
-                block,
+                path: path.to_path_buf(),
+                block: Some(block),
+                outputs: None,
+                derivatives: None,
+                jacobian: None,
+                ahead: Default::default(),
+                failure: None,
+            }),
+        })
+    }
+
+    /// A three-phase FMU: its no-load outputs from a co-simulation instance initialised at
+    /// zero current, (v_d, v_q) = Park(0, v_abc) (its frame at angle 0 when it starts) and
+    /// ω its `omega` output or, if it has none, the phase advance of v_abc over 2 ms.
+    fn open_abc(
+        path: &Path,
+        set: &[(String, Vec<f64>)],
+        coupling: (f64, f64),
+        timeout: f64,
+        worker: &sei_fmi::Worker,
+    ) -> sei_fmi::Result<FmuIbr> {
+        let mut b = CoSimBlock::open(path, set, &[0.0; 3], 0.0, worker, options(timeout))?;
+        let y = b.outputs()?;
+        let v = crate::emt::park(0.0, &y[..3]);
+        let omega = match b.has_omega {
+            true => y[3],
+            false => {
+                let h = 2e-3;
+                let y1 = b.step(0.0, h, &[0.0; 3])?;
+                let v1 = crate::emt::park(0.0, &y1[..3]);
+                let turn = (v[0] * v1[1] - v[1] * v1[0]).atan2(v[0] * v1[0] + v[1] * v1[1]);
+                turn / h
+            }
+        };
+        let sha256 = sei_fmi::Fmu::open(path)?.sha256().to_string();
+        Ok(FmuIbr {
+            path: path.to_path_buf(),
+            sha256,
+            states: Vec::new(),
+            coupling,
+            x0: Vec::new(),
+            y0: [v[0], v[1], omega],
+            directional: false,
+            set: set.to_vec(),
+            timeout,
+            port: Port::Abc,
+            live: Mutex::new(Live {
+                path: path.to_path_buf(),
+                block: None,
                 outputs: None,
                 derivatives: None,
                 jacobian: None,
@@ -147,8 +215,9 @@ impl FmuIbr {
     }
 
     /// A co-simulation instance of the same FMU with the same variables set, initialised
-    /// with the input current `u` (the EMT mode, [`crate::emt`]).
-    pub fn cosim(&self, u: [f64; 2]) -> sei_fmi::Result<CoSimBlock> {
+    /// with the inputs `u` (its port's: i_odq or i_abc) at FMU time 0 (the EMT mode,
+    /// [`crate::emt`]).
+    pub fn cosim(&self, u: &[f64]) -> sei_fmi::Result<CoSimBlock> {
         CoSimBlock::open(
             &self.path,
             &self.set,
@@ -157,6 +226,11 @@ impl FmuIbr {
             &sei_fmi::Worker::this_program()?,
             options(self.timeout),
         )
+    }
+
+    /// Number of its port's inputs (2 on the d-q port, 3 on the three-phase one).
+    pub fn port_inputs(&self) -> usize {
+        self.port.inputs().len()
     }
 
     /// Number of the FMU's continuous states.
@@ -203,7 +277,7 @@ impl FmuIbr {
                 (_, Some(y)) => *y,
                 (Some((kk, y)), _) if *kk == k => *y,
                 _ => {
-                    let y = l.block.outputs(&xv)?;
+                    let y = l.block()?.outputs(&xv)?;
                     l.outputs = Some((k, y));
                     y
                 }
@@ -280,7 +354,7 @@ impl FmuIbr {
             let f = match &l.derivatives {
                 Some((kk, f)) if *kk == k => f.clone(),
                 _ => {
-                    let f = l.block.derivatives(&xv, uv)?;
+                    let f = l.block()?.derivatives(&xv, uv)?;
                     l.derivatives = Some((k, f.clone()));
                     f
                 }
@@ -309,11 +383,11 @@ impl FmuIbr {
 pub fn prefetch_outputs(fmus: &[(&FmuIbr, Vec<&[f64]>)]) {
     let mut sent = Vec::with_capacity(fmus.len());
     for (f, xs) in fmus {
-        sent.push(f.with(|l| l.block.outputs_send(xs)));
+        sent.push(f.with(|l| l.block()?.outputs_send(xs)));
     }
     for ((f, xs), s) in fmus.iter().zip(sent) {
         let Some(s) = s else { continue };
-        if let Some(ys) = f.with(|l| l.block.outputs_receive(s)) {
+        if let Some(ys) = f.with(|l| l.block()?.outputs_receive(s)) {
             if let Ok(mut l) = f.live.lock() {
                 l.ahead.extend(xs.iter().map(|x| key(x)).zip(ys));
             }

@@ -90,6 +90,12 @@ impl Inverter {
         }
     }
 
+    /// An FMU on the three-phase port (co-simulated only).
+    pub fn is_three_phase(&self) -> bool {
+        self.fmu()
+            .is_some_and(|f| f.port == sei_fmi::port::Port::Abc)
+    }
+
     /// A grid-forming parameter-file inverter.
     pub fn is_gfm(&self) -> bool {
         matches!(self, Inverter::Params(IbrModel::Gfm(_)))
@@ -252,6 +258,11 @@ pub struct System {
     pub record: Option<Vec<String>>,
     /// Centres of the EMT zoom windows (`None`: the events and the end).
     pub zoom: Option<Vec<f64>>,
+    /// The EMT mode's warm-up from the flat start (s).
+    pub warm_up: f64,
+    /// `simulation.start` is `"flat"`: the EMT mode starts flat even without three-phase
+    /// FMU inverters (to compare a parameter file's run with theirs).
+    pub start_flat: bool,
     /// DC-link voltage of the converters (V).
     pub v_dc: f64,
     /// First state of each IBR's block.
@@ -285,6 +296,28 @@ pub struct SeiRef {
 }
 
 impl System {
+    /// Why the d-q model cannot run `self`: an FMU inverter on the three-phase port
+    /// (co-simulated only; `None`: it can). Every d-q computation starts with an
+    /// equilibrium ([`crate::equilibrium::solve`]), which asks this first.
+    pub fn dq_refusal(&self) -> Option<crate::Error> {
+        let (k, ibr) = self
+            .ibrs
+            .iter()
+            .enumerate()
+            .find(|(_, i)| i.model.is_three_phase())?;
+        Some(crate::Error::Usage(format!(
+            "IBR {} (ibrs[{k}].fmu): its FMU has the three-phase port, which has no d-q model: run the scenario with --mode emt (its verdicts then come from the waveforms)",
+            sei_io::text::line(&ibr.name)
+        )))
+    }
+
+    /// Whether an EMT run starts from a flat start and a warm-up ([`crate::emt`]) instead
+    /// of the d-q equilibrium: `simulation.start` says so, or some inverter is a
+    /// three-phase FMU.
+    pub fn flat_start(&self) -> bool {
+        self.start_flat || self.ibrs.iter().any(|i| i.model.is_three_phase())
+    }
+
     /// Number of states.
     pub fn nstates(&self) -> usize {
         self.n_ibr_states + self.n_line_states() + self.n_rl_states() + self.cpl_buses().len()

@@ -68,6 +68,13 @@ pub struct SensorNoise(Vec<Option<NoiseTable>>);
 
 impl SensorNoise {
     pub fn of(sys: &System) -> crate::Result<Self> {
+        if !sys
+            .ibrs
+            .iter()
+            .any(|i| i.sei.as_ref().is_some_and(|z| z.noise.is_some()))
+        {
+            return Ok(Self(vec![None; sys.ibrs.len()]));
+        }
         let refs_end = crate::analysis::sei_refs(sys, sys.t_end)?;
         Ok(Self(
             sys.ibrs

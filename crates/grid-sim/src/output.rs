@@ -341,14 +341,29 @@ pub fn energies(sys: &System, table: &Table, windows: &[[f64; 2]]) -> Vec<Energy
 pub struct Stage {
     pub t_start: f64,
     pub t_end: f64,
-    /// Small-signal verdict at the stage's equilibrium (angle references excluded).
+    /// The verdict: small-signal at the stage's equilibrium (angle references excluded), or,
+    /// in a flat-start EMT run (three-phase FMU inverters: no d-q model), from the
+    /// waveforms ([`waveform_verdict`]).
     pub stable: bool,
-    pub max_real_eig: f64,
+    /// Where the verdict comes from: `"eigenvalues"` or `"waveforms"`.
+    pub verdict_from: &'static str,
+    /// The rightmost eigenvalue's real part (`null` for a verdict from the waveforms).
+    pub max_real_eig: Option<f64>,
     /// The stage's islands and their steady-state frequencies.
     pub islands: Vec<crate::analysis::IslandInfo>,
     /// The stage's equilibrium (the operating point its eigenvalues are taken at), by state.
     pub equilibrium: Vec<(String, f64)>,
     pub envelopes: Vec<Envelope>,
+}
+
+impl Stage {
+    /// What the verdict rests on, for messages: `max Re λ = …/s`, or the waveforms.
+    pub fn basis(&self) -> String {
+        match self.max_real_eig {
+            Some(m) => format!("max Re λ = {m:+.4}/s"),
+            None => "from the waveforms".into(),
+        }
+    }
 }
 
 /// The run summary.
@@ -453,6 +468,39 @@ fn envelope(sys: &System, table: &Table, k: usize, ta: f64, tb: f64) -> Envelope
     }
 }
 
+/// How far a stage's oscillation must have decayed for a verdict from the waveforms: its
+/// last window's peak-to-peak |i_o| at most this fraction of its first window's.
+pub const WAVEFORM_DECAY: f64 = 0.1;
+
+/// A stage's verdict from the waveforms (a flat-start EMT run, whose three-phase FMU
+/// inverters have no d-q model): stable if, for every inverter, the peak-to-peak of |i_o|
+/// in the stage's last 50 ms window is at most [`WAVEFORM_DECAY`] of the first window's
+/// (the transient decays) or at most 1e-4 of the largest |i_o| in the stage (it is
+/// constant); a stage shorter than two windows is not judged stable. What a simulation
+/// shows, not a proof: a mode slower than the stage, or not excited, escapes it.
+pub fn waveform_verdict(
+    sys: &System,
+    table: &Table,
+    ta: f64,
+    tb: f64,
+    envelopes: &[Envelope],
+) -> bool {
+    if tb - ta < 2.0 * WINDOW {
+        return false;
+    }
+    (0..sys.ibrs.len()).zip(envelopes).all(|(k, e)| {
+        let level = table
+            .t
+            .iter()
+            .zip(current_magnitude(sys, table, k))
+            .filter(|(t, _)| **t >= ta && **t <= tb)
+            .map(|(_, m)| m)
+            .fold(0.0f64, f64::max);
+        e.last_window_p2p <= WAVEFORM_DECAY * e.first_window_p2p
+            || e.last_window_p2p <= 1e-4 * level
+    })
+}
+
 /// States from which a run's stage verdicts come from the sparse eigenanalysis (the 20
 /// eigenvalues nearest each of [`crate::analysis::SPARSE_SHIFTS`]) instead of the dense
 /// one, about 130 inverters: above the crossover of `docs/performance.md` ("Sparse
@@ -493,18 +541,34 @@ pub fn summary_of(
         if tb <= ta {
             continue;
         }
-        let a = stage_analysis(sys, ta)?;
-        stages.push(Stage {
-            t_start: ta,
-            t_end: tb,
-            stable: a.stable,
-            max_real_eig: a.max_real_eig,
-            islands: a.islands,
-            equilibrium: a.equilibrium,
-            envelopes: (0..sys.ibrs.len())
-                .map(|k| envelope(sys, table, k, ta, tb))
-                .collect(),
-        });
+        let envelopes: Vec<Envelope> = (0..sys.ibrs.len())
+            .map(|k| envelope(sys, table, k, ta, tb))
+            .collect();
+        let stage = if sys.flat_start() {
+            Stage {
+                t_start: ta,
+                t_end: tb,
+                stable: waveform_verdict(sys, table, ta, tb, &envelopes),
+                verdict_from: "waveforms",
+                max_real_eig: None,
+                islands: Vec::new(),
+                equilibrium: Vec::new(),
+                envelopes,
+            }
+        } else {
+            let a = stage_analysis(sys, ta)?;
+            Stage {
+                t_start: ta,
+                t_end: tb,
+                stable: a.stable,
+                verdict_from: "eigenvalues",
+                max_real_eig: Some(a.max_real_eig),
+                islands: a.islands,
+                equilibrium: a.equilibrium,
+                envelopes,
+            }
+        };
+        stages.push(stage);
     }
     let windows: Vec<[f64; 2]> = if sys.energy_windows.is_empty() {
         stages.iter().map(|s| [s.t_start, s.t_end]).collect()

@@ -208,6 +208,12 @@ pub struct SimSpec {
     /// every event time and the end.
     #[serde(default)]
     pub zoom: Option<Vec<f64>>,
+    /// EMT runs from the flat start: the warm-up before t = 0 (s; default
+    /// [`crate::emt::DEFAULT_WARM_UP`]).
+    pub warm_up: Option<f64>,
+    /// How an EMT run starts: `"equilibrium"` (default; the d-q model's) or `"flat"` (every
+    /// inverter at no load, warmed up: what a three-phase FMU inverter always takes).
+    pub start: Option<String>,
     /// Time-series columns to write: names from `docs/scenario.md`, or prefixes ending in
     /// `*` (e.g. `"IBR1.*"`). Default: every column.
     #[serde(default)]

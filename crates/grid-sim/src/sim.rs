@@ -112,6 +112,11 @@ pub fn interrupted_at(t: f64) -> String {
 
 /// Runs the scenario from its t = 0 equilibrium to `t_end`.
 pub fn simulate(sys: &System, opts: &SimOptions, progress: &mut Progress) -> crate::Result<Trace> {
+    if sys.start_flat {
+        return Err(crate::Error::Usage(
+            "simulation.start: \"flat\" is the EMT mode's start; the d-q mode starts at its equilibrium (run with --mode emt)".into(),
+        ));
+    }
     let mut trace = simulate_stages(sys, opts, progress)?;
     // A failed FMU call stops the run with NaN: its error is the reason to report.
     if let Some(why) = sys.fmu_failure() {

@@ -756,8 +756,10 @@ fn scenario_check(
     for st in &s.stages {
         if !st.stable {
             bad.push(format!(
-                "stage [{}, {}] s small-signal unstable (max Re λ = {:+.4}/s)",
-                st.t_start, st.t_end, st.max_real_eig
+                "stage [{}, {}] s unstable ({})",
+                st.t_start,
+                st.t_end,
+                st.basis()
             ));
         }
         for e in &st.envelopes {
@@ -774,13 +776,17 @@ fn scenario_check(
     let worst = s
         .stages
         .iter()
-        .map(|st| st.max_real_eig)
+        .filter_map(|st| st.max_real_eig)
         .fold(f64::NEG_INFINITY, f64::max);
+    let basis = match worst.is_finite() {
+        true => format!("max Re λ = {worst:+.4}/s"),
+        false => "verdicts from the waveforms".into(),
+    };
     Ok(if bad.is_empty() {
         (
             true,
             format!(
-                "stable at all {} stages (max Re λ = {worst:+.4}/s, no envelope growth above {max_growth}/s)",
+                "stable at all {} stages ({basis}, no envelope growth above {max_growth}/s)",
                 s.stages.len()
             ),
         )

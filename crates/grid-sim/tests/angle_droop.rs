@@ -38,15 +38,18 @@ fn with_m_delta(m_delta: f64) -> grid_sim::model::System {
 fn the_angle_droop_stabilises_the_tie() {
     let s = run("two-ibr-angle-droop");
     for st in &s.stages {
-        assert!(st.stable && st.max_real_eig < 0.0, "{st:?}");
+        assert!(
+            st.stable && st.max_real_eig.is_some_and(|m| m < 0.0),
+            "{st:?}"
+        );
         for isl in &st.islands {
             assert!((isl.freq_hz - 50.0).abs() < 1e-9, "{isl:?}");
         }
     }
     let after = &s.stages[1];
     assert!(
-        (after.max_real_eig + 11.70).abs() < 0.01,
-        "{}",
+        (after.max_real_eig.unwrap_or(f64::NAN) + 11.70).abs() < 0.01,
+        "{:?}",
         after.max_real_eig
     );
     for e in &after.envelopes {

@@ -78,10 +78,10 @@ fn seis_make_the_oscillation_decay_at_the_predicted_rate() {
                 ts > 0.0 && ts < st.t_end - st.t_start - 0.05,
                 "{name}: settling {ts}"
             );
+            let m = st.max_real_eig.expect("a verdict from the eigenvalues");
             assert!(
-                (g - st.max_real_eig).abs() <= 0.25 * st.max_real_eig.abs(),
-                "{name}: envelope {g} vs eigenvalue {}",
-                st.max_real_eig
+                (g - m).abs() <= 0.25 * m.abs(),
+                "{name}: envelope {g} vs eigenvalue {m}"
             );
         }
     }

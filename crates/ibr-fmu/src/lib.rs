@@ -20,17 +20,29 @@
 //! states are set to the steady state for the inputs' values (Newton's method on the block).
 //! Directional derivatives are exact (forward-mode AD of the same block).
 //!
+//! ## The three-phase port (`gain-cert export-fmu --port abc`)
+//! Co-simulation only. Inputs `i_a`, `i_b`, `i_c` (the terminal currents into the
+//! inverter, A), outputs `v_a`, `v_b`, `v_c` (V) and `omega`. The frame angle θ is then a
+//! state (δ's slot, θ̇ = ω_n, θ = 0 at initialisation): the block sees i_odq = Park(θ, i_abc)
+//! (amplitude-invariant, as `grid_sim::emt::park`) and shows v_abc = Park⁻¹(θ, v_odq). The
+//! states stay hidden, as an EMT tool's export hides them.
+//!
 //! ## Co-simulation
-//! `fmi2DoStep` integrates with the classical RK4 method, inputs held over the step, at
-//! internal steps of at most [`MAX_INTERNAL_STEP`].
+//! `fmi2DoStep` integrates with the classical RK4 method, inputs held over the step (on the
+//! three-phase port: i_abc held, in the stationary frame), at internal steps of at most
+//! [`MAX_INTERNAL_STEP`].
 
 #![allow(unsafe_code)]
 
 use grid_sim::dual::{Dual, Scalar};
-use grid_sim::dynamics::{detailed, fast_block, n_control, terminal};
+use grid_sim::dynamics::{
+    block_steady_state, detailed, fast_block, n_control, nominal_block, terminal,
+};
+use grid_sim::emt::{inv_park, park};
 use grid_sim::layout::filter;
 use grid_sim::model::{IbrModel, DEFAULT_V_DC};
 use sei_ibr::embed::{decode_body, empty_slot, token, MARKER, SLOT_LEN};
+use sei_ibr::fmu::Port;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 
 /// Largest internal RK4 step of `fmi2DoStep` (s): 5 µs, under a tenth of the fastest time
@@ -45,8 +57,8 @@ pub static SEI_IBR_PARAMS: [u8; SLOT_LEN] = empty_slot();
 /// Value references (declared in `sei_ibr::fmu`, which writes the model description).
 pub mod vr {
     pub use sei_ibr::fmu::{
-        VR_DER as DER, VR_EMT as EMT, VR_I_OD as I_OD, VR_I_OQ as I_OQ, VR_OMEGA as OMEGA,
-        VR_STATE as STATE, VR_V_OD as V_OD, VR_V_OQ as V_OQ,
+        VR_DER as DER, VR_EMT as EMT, VR_I_ABC as I_ABC, VR_I_OD as I_OD, VR_I_OQ as I_OQ,
+        VR_OMEGA as OMEGA, VR_STATE as STATE, VR_V_ABC as V_ABC, VR_V_OD as V_OD, VR_V_OQ as V_OQ,
     };
 }
 
@@ -91,6 +103,9 @@ struct Callbacks {
 
 struct Instance {
     model: IbrModel,
+    port: Port,
+    /// The three-phase port's inputs i_abc (A).
+    i_abc: [f64; 3],
     emt: bool,
     frozen: Option<f64>,
     /// Block states, δ first (held at 0).
@@ -131,33 +146,36 @@ impl Instance {
         n_states(&self.model)
     }
     fn eval(&self) -> (Vec<f64>, f64) {
-        rhs(&self.model, self.frozen, &self.x, self.u)
+        eval(
+            &self.model,
+            self.port,
+            self.frozen,
+            &self.x,
+            self.u,
+            self.i_abc,
+        )
     }
-    /// The initial guess: v_o = (V₀, 0), a GFL's filter current at its reference.
-    fn guess(&mut self) {
-        let nc = n_control(&self.model);
-        self.x = vec![0.0; nc + filter::LEN];
-        let v0 = self.model.v0();
-        self.x[nc + filter::V_OD] = v0;
-        if let IbrModel::Gfl(p) = &self.model {
-            self.x[nc + filter::I_LD] = 2.0 / 3.0 * p.p_ref / v0;
-            self.x[nc + filter::I_LQ] = -2.0 / 3.0 * p.q_ref / v0;
+    /// The d-q inputs at the state's angle (the three-phase port's Park transform).
+    fn u_dq(&self) -> [f64; 2] {
+        match self.port {
+            Port::Dq => self.u,
+            Port::Abc => park(self.x[0], &self.i_abc),
         }
     }
-    /// The steady state for the current inputs (Newton on the full block), then the slow
-    /// states frozen if `emt_time_scale`.
+    /// The initial guess ([`grid_sim::dynamics::nominal_block`]).
+    fn guess(&mut self) {
+        self.x = nominal_block(&self.model);
+    }
+    /// The steady state for the current inputs
+    /// ([`grid_sim::dynamics::block_steady_state`]), then the slow states frozen if
+    /// `emt_time_scale`.
     fn initialise(&mut self) -> c_int {
-        let (model, u) = (self.model.clone(), self.u);
-        let f = |z: &[Dual]| -> Vec<Dual> {
-            let mut x = vec![Dual::c(0.0)];
-            x.extend_from_slice(z);
-            let (d, _) = rhs(&model, None, &x, [Dual::c(u[0]), Dual::c(u[1])]);
-            d[1..].to_vec()
-        };
+        self.x[0] = 0.0;
+        let u = self.u_dq();
         let mut status = OK;
-        match grid_sim::dual::newton(self.x[1..].to_vec(), &f, 50, "the FMU's steady state") {
-            Ok(sol) if sol.residual < 1e-8 => self.x[1..].copy_from_slice(&sol.u),
-            _ => {
+        match block_steady_state(&self.model, DEFAULT_V_DC, [-u[0], -u[1]]) {
+            Some(x) => self.x = x,
+            None => {
                 self.log(WARNING, "no steady state found for the inputs at initialisation; starting from the nominal guess");
                 status = WARNING;
             }
@@ -175,7 +193,7 @@ impl Instance {
         let dt = h / n as f64;
         for _ in 0..n {
             let x0 = self.x.clone();
-            let f = |x: &[f64]| rhs(&self.model, self.frozen, x, self.u).0;
+            let f = |x: &[f64]| eval(&self.model, self.port, self.frozen, x, self.u, self.i_abc).0;
             let add = |k: &[f64], c: f64| -> Vec<f64> {
                 x0.iter().zip(k).map(|(a, b)| a + c * b).collect()
             };
@@ -187,9 +205,28 @@ impl Instance {
                 self.x[i] = x0[i] + dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
             }
         }
+        if self.port == Port::Abc {
+            // θ kept in [0, 2π): its rounding stays that of one turn, however long the run.
+            self.x[0] = self.x[0].rem_euclid(std::f64::consts::TAU);
+        }
         self.t += h;
     }
     fn get(&self, r: u32) -> Option<f64> {
+        let nc = n_control(&self.model);
+        let vo = [self.x[nc + filter::V_OD], self.x[nc + filter::V_OQ]];
+        match (self.port, r) {
+            (_, vr::OMEGA) => Some(self.eval().1),
+            (Port::Abc, k) if (vr::I_ABC..vr::I_ABC + 3).contains(&k) => {
+                Some(self.i_abc[(k - vr::I_ABC) as usize])
+            }
+            (Port::Abc, k) if (vr::V_ABC..vr::V_ABC + 3).contains(&k) => {
+                Some(inv_park(self.x[0], vo)[(k - vr::V_ABC) as usize])
+            }
+            (Port::Abc, _) => None,
+            (Port::Dq, r) => self.get_dq(r),
+        }
+    }
+    fn get_dq(&self, r: u32) -> Option<f64> {
         let nc = n_control(&self.model);
         let nx = self.nx() as u32;
         match r {
@@ -197,7 +234,6 @@ impl Instance {
             vr::I_OQ => Some(self.u[1]),
             vr::V_OD => Some(self.x[nc + filter::V_OD]),
             vr::V_OQ => Some(self.x[nc + filter::V_OQ]),
-            vr::OMEGA => Some(self.eval().1),
             k if (vr::STATE..vr::STATE + nx).contains(&k) => {
                 Some(self.x[1 + (k - vr::STATE) as usize])
             }
@@ -209,20 +245,42 @@ impl Instance {
     }
 }
 
-fn params() -> Result<(IbrModel, Vec<u8>), String> {
+/// d/dt of the block and ω_n on `port`: on the d-q port [`rhs`] (δ held); on the
+/// three-phase port the inputs i_abc at the state's angle θ = x[0], and θ̇ = ω_n.
+fn eval(
+    model: &IbrModel,
+    port: Port,
+    frozen: Option<f64>,
+    x: &[f64],
+    u: [f64; 2],
+    i_abc: [f64; 3],
+) -> (Vec<f64>, f64) {
+    match port {
+        Port::Dq => rhs(model, frozen, x, u),
+        Port::Abc => {
+            let (mut d, w) = rhs(model, frozen, x, park(x[0], &i_abc));
+            d[0] = w;
+            (d, w)
+        }
+    }
+}
+
+/// The embedded inverter, its port and the payload (the instantiation token's input).
+fn params() -> Result<(IbrModel, Port, Vec<u8>), String> {
     // SAFETY: a plain read of this library's own static; volatile, so the compiler does not
     // fold the bytes it was built with into the code (the export rewrites them).
     let slot: [u8; SLOT_LEN] = unsafe { std::ptr::read_volatile(&SEI_IBR_PARAMS) };
     let payload = decode_body(&slot[MARKER.len()..])
         .ok_or("this library holds no parameters: it is the template, not an exported FMU")?;
-    let text = std::str::from_utf8(&payload)
+    let (port, json) = sei_ibr::fmu::split_payload(&payload);
+    let text = std::str::from_utf8(json)
         .map_err(|_| "the embedded parameters are not UTF-8".to_string())?;
     let p = sei_ibr::parse_ibr(text).map_err(|e| format!("the embedded parameters: {e}"))?;
     let model = match p {
         sei_ibr::IbrParams::Gfm(g) => IbrModel::Gfm(g),
         sei_ibr::IbrParams::Gfl(g) => IbrModel::Gfl(g),
     };
-    Ok((model, payload))
+    Ok((model, port, payload))
 }
 
 unsafe fn inst<'a>(c: *mut c_void) -> Option<&'a mut Instance> {
@@ -265,7 +323,7 @@ pub extern "C" fn fmi2GetVersion() -> *const c_char {
 #[no_mangle]
 pub unsafe extern "C" fn fmi2Instantiate(
     name: *const c_char,
-    _kind: c_int,
+    kind: c_int,
     guid: *const c_char,
     _resources: *const c_char,
     functions: *const c_void,
@@ -297,10 +355,14 @@ pub unsafe extern "C" fn fmi2Instantiate(
         }
         std::ptr::null_mut()
     };
-    let (model, payload) = match params() {
+    let (model, port, payload) = match params() {
         Err(e) => return refuse(&e),
         Ok(p) => p,
     };
+    // fmi2ModelExchange = 0: the three-phase export declares co-simulation only.
+    if port == Port::Abc && kind == 0 {
+        return refuse("this FMU's three-phase port is for co-simulation only");
+    }
     let want = token(&payload);
     // SAFETY: NUL-terminated, from the importer.
     let got = (!guid.is_null()).then(|| {
@@ -315,6 +377,8 @@ pub unsafe extern "C" fn fmi2Instantiate(
     }
     let mut i = Instance {
         model,
+        port,
+        i_abc: [0.0; 3],
         emt: false,
         frozen: None,
         x: Vec::new(),
@@ -426,6 +490,7 @@ pub unsafe extern "C" fn fmi2Reset(c: *mut c_void) -> c_int {
         i.emt = false;
         i.frozen = None;
         i.u = [0.0, 0.0];
+        i.i_abc = [0.0; 3];
         i.t = 0.0;
         i.initialised = false;
         i.guess();
@@ -487,10 +552,15 @@ pub unsafe extern "C" fn fmi2SetReal(
                     "fmi2SetReal: value reference {r}: {v} is not finite"
                 ));
             }
-            match *r {
-                vr::I_OD => i.u[0] = *v,
-                vr::I_OQ => i.u[1] = *v,
-                r => return i.error(&format!("fmi2SetReal: value reference {r} is not an input")),
+            match (i.port, *r) {
+                (Port::Dq, vr::I_OD) => i.u[0] = *v,
+                (Port::Dq, vr::I_OQ) => i.u[1] = *v,
+                (Port::Abc, k) if (vr::I_ABC..vr::I_ABC + 3).contains(&k) => {
+                    i.i_abc[(k - vr::I_ABC) as usize] = *v
+                }
+                (_, r) => {
+                    return i.error(&format!("fmi2SetReal: value reference {r} is not an input"))
+                }
             }
         }
         OK

@@ -16,10 +16,47 @@ pub const VR_V_OQ: u32 = 4;
 pub const VR_OMEGA: u32 = 5;
 /// Boolean parameter `emt_time_scale`: hold the slow states (the seed's certified model).
 pub const VR_EMT: u32 = 6;
+/// Three-phase port inputs i_a, i_b, i_c: the terminal currents into the inverter (A),
+/// value references `VR_I_ABC..VR_I_ABC + 3`.
+pub const VR_I_ABC: u32 = 11;
+/// Three-phase port outputs v_a, v_b, v_c: the terminal (filter capacitor) voltages (V).
+pub const VR_V_ABC: u32 = 14;
 /// State k has value reference `VR_STATE + k`.
 pub const VR_STATE: u32 = 100;
 /// The derivative of state k has value reference `VR_DER + k`.
 pub const VR_DER: u32 = 200;
+
+/// The port an exported FMU offers (`specs/formats/fmu-port.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Port {
+    /// `i_od`, `i_oq` in; `v_od`, `v_oq`, `omega` out; model exchange and co-simulation.
+    Dq,
+    /// `i_a`, `i_b`, `i_c` in; `v_a`, `v_b`, `v_c`, `omega` out; co-simulation only (an EMT
+    /// model as a PSCAD- or Simulink-style tool exports it): the frame angle is a state.
+    Abc,
+}
+
+/// How the payload of a three-phase export begins (then the parameter file); a d-q export's
+/// payload is the parameter file alone.
+pub const ABC_PAYLOAD_PREFIX: &[u8] = b"port=abc\n";
+
+/// The payload of an export: the port's prefix, then the parameter file's JSON.
+pub fn payload(port: Port, params_json: &[u8]) -> Vec<u8> {
+    let mut p = match port {
+        Port::Dq => Vec::new(),
+        Port::Abc => ABC_PAYLOAD_PREFIX.to_vec(),
+    };
+    p.extend_from_slice(params_json);
+    p
+}
+
+/// The port and the parameter file's JSON of a payload ([`payload`]'s inverse).
+pub fn split_payload(payload: &[u8]) -> (Port, &[u8]) {
+    match payload.strip_prefix(ABC_PAYLOAD_PREFIX) {
+        Some(rest) => (Port::Abc, rest),
+        None => (Port::Dq, payload),
+    }
+}
 
 /// The model identifier (the shared library's base name).
 pub const MODEL_IDENTIFIER: &str = "sei_inverter";
@@ -35,9 +72,52 @@ pub fn state_names(p: &IbrParams) -> &'static [&'static str] {
     }
 }
 
-/// The FMI 2.0 `modelDescription.xml` of an exported inverter. `token` is the
+/// The FMI 2.0 `modelDescription.xml` of an exported inverter on `port`. `token` is the
 /// instantiation token the library checks (`crate::embed::token`).
-pub fn model_description(p: &IbrParams, model_name: &str, token: &str) -> String {
+pub fn model_description(p: &IbrParams, model_name: &str, token: &str, port: Port) -> String {
+    let (variables, structure, interfaces) = match port {
+        Port::Dq => dq_variables(p),
+        Port::Abc => abc_variables(),
+    };
+    format!(
+        r#"<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{token}" generationTool="sei-toolkit gain-cert export-fmu" numberOfEventIndicators="0" variableNamingConvention="flat">
+{interfaces}  <UnitDefinitions>
+    <Unit name="A"><BaseUnit A="1"/></Unit>
+    <Unit name="V"><BaseUnit kg="1" m="2" s="-3" A="-1"/></Unit>
+    <Unit name="rad/s"><BaseUnit s="-1" rad="1"/></Unit>
+  </UnitDefinitions>
+  <DefaultExperiment startTime="0" stopTime="0.1" stepSize="1e-4"/>
+  <ModelVariables>
+{variables}  </ModelVariables>
+  <ModelStructure>
+{structure}  </ModelStructure>
+</fmiModelDescription>
+"#,
+        name = sei_io::text::xml(model_name),
+        token = sei_io::text::xml(token),
+    )
+}
+
+fn emt_variable() -> String {
+    format!(
+        r#"    <ScalarVariable name="emt_time_scale" valueReference="{VR_EMT}" causality="parameter" variability="fixed" initial="exact" description="hold the slow states (power filters, PLL integrator): the EMT-time-scale model the seed certifies"><Boolean start="false"/></ScalarVariable>
+"#
+    )
+}
+
+fn unknowns(tag: &str, indices: impl Iterator<Item = usize>) -> String {
+    let mut s = format!("    <{tag}>\n");
+    for i in indices {
+        s.push_str(&format!("      <Unknown index=\"{i}\"/>\n"));
+    }
+    s.push_str(&format!("    </{tag}>\n"));
+    s
+}
+
+/// The d-q port's variables (the states and their derivatives too), model structure and
+/// interfaces.
+fn dq_variables(p: &IbrParams) -> (String, String, String) {
     let esc = sei_io::text::xml;
     let states = state_names(p);
     let mut v = String::new();
@@ -48,9 +128,9 @@ pub fn model_description(p: &IbrParams, model_name: &str, token: &str) -> String
     <ScalarVariable name="v_od" valueReference="{VR_V_OD}" causality="output" variability="continuous" initial="calculated" description="terminal voltage, own d-q frame"><Real unit="V"/></ScalarVariable>
     <ScalarVariable name="v_oq" valueReference="{VR_V_OQ}" causality="output" variability="continuous" initial="calculated"><Real unit="V"/></ScalarVariable>
     <ScalarVariable name="omega" valueReference="{VR_OMEGA}" causality="output" variability="continuous" initial="calculated" description="frequency of the inverter's frame"><Real unit="rad/s"/></ScalarVariable>
-    <ScalarVariable name="emt_time_scale" valueReference="{VR_EMT}" causality="parameter" variability="fixed" initial="exact" description="hold the slow states (power filters, PLL integrator): the EMT-time-scale model the seed certifies"><Boolean start="false"/></ScalarVariable>
 "#
     ));
+    push(emt_variable());
     for (k, s) in states.iter().enumerate() {
         push(format!(
             "    <ScalarVariable name=\"x.{}\" valueReference=\"{}\" causality=\"local\" variability=\"continuous\" initial=\"calculated\"><Real/></ScalarVariable>\n",
@@ -68,40 +148,44 @@ pub fn model_description(p: &IbrParams, model_name: &str, token: &str) -> String
         ));
     }
     let n = states.len();
-    let outputs: String = (3..=5)
-        .map(|i| format!("      <Unknown index=\"{i}\"/>\n"))
-        .collect();
-    let ders: String = (0..n)
-        .map(|k| format!("      <Unknown index=\"{}\"/>\n", first_state + n + k))
-        .collect();
-    let initial: String = (3..=5)
-        .chain(first_state..first_state + 2 * n)
-        .map(|i| format!("      <Unknown index=\"{i}\"/>\n"))
-        .collect();
-    format!(
-        r#"<?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{token}" generationTool="sei-toolkit gain-cert export-fmu" numberOfEventIndicators="0" variableNamingConvention="flat">
-  <ModelExchange modelIdentifier="{MODEL_IDENTIFIER}" providesDirectionalDerivative="true" completedIntegratorStepNotNeeded="true"/>
+    let structure = unknowns("Outputs", 3..=5)
+        + &unknowns("Derivatives", first_state + n..first_state + 2 * n)
+        + &unknowns(
+            "InitialUnknowns",
+            (3..=5).chain(first_state..first_state + 2 * n),
+        );
+    let interfaces = format!(
+        r#"  <ModelExchange modelIdentifier="{MODEL_IDENTIFIER}" providesDirectionalDerivative="true" completedIntegratorStepNotNeeded="true"/>
   <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" providesDirectionalDerivative="true"/>
-  <UnitDefinitions>
-    <Unit name="A"><BaseUnit A="1"/></Unit>
-    <Unit name="V"><BaseUnit kg="1" m="2" s="-3" A="-1"/></Unit>
-    <Unit name="rad/s"><BaseUnit s="-1" rad="1"/></Unit>
-  </UnitDefinitions>
-  <DefaultExperiment startTime="0" stopTime="0.1" stepSize="1e-4"/>
-  <ModelVariables>
-{v}  </ModelVariables>
-  <ModelStructure>
-    <Outputs>
-{outputs}    </Outputs>
-    <Derivatives>
-{ders}    </Derivatives>
-    <InitialUnknowns>
-{initial}    </InitialUnknowns>
-  </ModelStructure>
-</fmiModelDescription>
-"#,
-        name = esc(model_name),
-        token = esc(token),
-    )
+"#
+    );
+    (v, structure, interfaces)
+}
+
+/// The three-phase port's variables (inputs, outputs, `emt_time_scale`; the states stay
+/// hidden, as an EMT tool's export hides them), model structure and interface.
+fn abc_variables() -> (String, String, String) {
+    let mut v = String::new();
+    for (k, ph) in ["a", "b", "c"].iter().enumerate() {
+        v.push_str(&format!(
+            "    <ScalarVariable name=\"i_{ph}\" valueReference=\"{}\" causality=\"input\" variability=\"continuous\" description=\"terminal current into the inverter, phase {ph}\"><Real unit=\"A\" start=\"0\"/></ScalarVariable>\n",
+            VR_I_ABC + k as u32
+        ));
+    }
+    for (k, ph) in ["a", "b", "c"].iter().enumerate() {
+        v.push_str(&format!(
+            "    <ScalarVariable name=\"v_{ph}\" valueReference=\"{}\" causality=\"output\" variability=\"continuous\" initial=\"calculated\" description=\"terminal voltage, phase {ph}\"><Real unit=\"V\"/></ScalarVariable>\n",
+            VR_V_ABC + k as u32
+        ));
+    }
+    v.push_str(&format!(
+        r#"    <ScalarVariable name="omega" valueReference="{VR_OMEGA}" causality="output" variability="continuous" initial="calculated" description="frequency of the inverter's control frame"><Real unit="rad/s"/></ScalarVariable>
+"#
+    ));
+    v.push_str(&emt_variable());
+    let structure = unknowns("Outputs", 4..=7) + &unknowns("InitialUnknowns", 4..=7);
+    let interfaces = format!(
+        "  <CoSimulation modelIdentifier=\"{MODEL_IDENTIFIER}\" canHandleVariableCommunicationStepSize=\"true\"/>\n"
+    );
+    (v, structure, interfaces)
 }
