@@ -391,20 +391,21 @@ fn an_fmu_with_held_states_is_refused_with_the_states_named() {
 /// co-simulation only) in the EMT mode, which starts such a scenario flat
 /// (`crate::emt::simulate`: every inverter at no load at t = −1 s, warmed up, checked
 /// settled), against the parameter files' EMT run from the same flat start
-/// (`simulation.start: "flat"`). `two-ibr-sei` cut at 0.6 s.
+/// (`simulation.start: "flat"`). `two-ibr-sei` cut at 1.0 s (a stage of 0.6 s after the
+/// tie: long enough for its slowest mode, −1.9/s, to show its decay in the waveforms).
 ///
 /// Measured (2-core Xeon, d-q currents): before the tie 7.4e-4 A (10 µs) and 1.5e-3 A (20
 /// µs) apart, through the tie 0.080 A at 10 µs and 0.165 A at 20 µs, of a 21.6 A peak (the
 /// FMU holds i_abc in the stationary frame over a step: an error first order in H, three
 /// times the d-q port's).
 /// Asserted: the waveform verdicts are the eigenvalue verdicts of the equilibrium run
-/// (stable, stable), the errors within 2 % of those figures, the ratio 1.7 to 2.3, and
-/// the d-q mode refuses the scenario (exit 2).
+/// (stable, stable; and on `two-ibr`, stable, unstable), the errors within 2 % of those
+/// figures, the ratio 1.7 to 2.3, and the d-q mode refuses the scenario (exit 2).
 #[test]
 fn three_phase_fmus_are_co_simulated_from_the_flat_start() {
     let dir = tempfile::tempdir().unwrap();
-    let (params, abc) = cut_pair_as("two-ibr-sei", 0.6, dir.path(), "abc", "flat");
-    let (at_equilibrium, _) = cut_pair("two-ibr-sei", 0.6, dir.path());
+    let (params, abc) = cut_pair_as("two-ibr-sei", 1.0, dir.path(), "abc", "flat");
+    let (at_equilibrium, _) = cut_pair("two-ibr-sei", 1.0, dir.path());
     let eigen = emt(&at_equilibrium, &dir.path().join("e"), &[]);
     let reference = emt(&params, &dir.path().join("p"), &[]);
     let h10 = emt(&abc, &dir.path().join("a10"), &[]);
@@ -428,6 +429,18 @@ fn three_phase_fmus_are_co_simulated_from_the_flat_start() {
     assert!(err.contains("three-phase port"), "{err}");
     assert!(!dir.path().join("dq").exists());
     assert!(early10 < 1e-3 && early20 < 2e-3, "{early10} {early20}");
+    // `two-ibr` (no SEIs: the tie makes it unstable, +0.82/s, into a limit cycle) cut at
+    // 1.2 s: the waveforms say unstable as the eigenvalues do.
+    let (params, abc) = cut_pair_as("two-ibr", 1.2, dir.path(), "abc", "flat");
+    let (at_equilibrium, _) = cut_pair("two-ibr", 1.2, dir.path());
+    let eigen = emt(&at_equilibrium, &dir.path().join("ue"), &[]);
+    assert_eq!(verdicts(&eigen), vec![true, false]);
+    let abc_run = emt(&abc, &dir.path().join("ua"), &[]);
+    assert_eq!(verdicts(&abc_run), verdicts(&eigen));
+    assert_eq!(
+        verdicts(&emt(&params, &dir.path().join("up"), &[])),
+        verdicts(&eigen)
+    );
     // The figures docs/fmi.md quotes, to 2 %: the run is deterministic.
     assert!((e10 / 0.0798 - 1.0).abs() < 0.02, "{e10}");
     assert!((e20 / 0.1652 - 1.0).abs() < 0.02, "{e20}");

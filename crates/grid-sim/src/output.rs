@@ -468,16 +468,25 @@ fn envelope(sys: &System, table: &Table, k: usize, ta: f64, tb: f64) -> Envelope
     }
 }
 
-/// How far a stage's oscillation must have decayed for a verdict from the waveforms: its
-/// last window's peak-to-peak |i_o| at most this fraction of its first window's.
-pub const WAVEFORM_DECAY: f64 = 0.1;
+/// A stage's oscillation counts as settled, for a verdict from the waveforms, when its
+/// last window's peak-to-peak |i_o| is at most this fraction of the largest |i_o| of the
+/// stage.
+pub const WAVEFORM_SETTLED: f64 = 0.01;
+
+/// The slowest decay a verdict from the waveforms accepts as stable when the oscillation
+/// has not settled (1/s): an envelope fitted to decay more slowly (a time constant above
+/// 5 s) is not shown to decay within a stage of a few seconds, and a limit cycle fits near 0.
+pub const WAVEFORM_MIN_DECAY: f64 = 0.2;
 
 /// A stage's verdict from the waveforms (a flat-start EMT run, whose three-phase FMU
-/// inverters have no d-q model): stable if, for every inverter, the peak-to-peak of |i_o|
-/// in the stage's last 50 ms window is at most [`WAVEFORM_DECAY`] of the first window's
-/// (the transient decays) or at most 1e-4 of the largest |i_o| in the stage (it is
-/// constant); a stage shorter than two windows is not judged stable. What a simulation
-/// shows, not a proof: a mode slower than the stage, or not excited, escapes it.
+/// inverters have no d-q model): stable if, for every inverter, the oscillation of |i_o|
+/// has settled by the stage's end (the peak-to-peak in its last 50 ms window at most
+/// [`WAVEFORM_SETTLED`] of the largest |i_o| in the stage) or visibly decays (the
+/// envelope's fitted growth rate, [`Envelope::growth_rate`], at most
+/// −[`WAVEFORM_MIN_DECAY`], and the last window's peak-to-peak at most half the first's). A
+/// sustained oscillation, a limit cycle, is neither. A stage shorter than two windows is
+/// not judged stable. What a simulation shows, not a proof: a mode slower than the stage,
+/// or not excited, escapes it.
 pub fn waveform_verdict(
     sys: &System,
     table: &Table,
@@ -496,8 +505,9 @@ pub fn waveform_verdict(
             .filter(|(t, _)| **t >= ta && **t <= tb)
             .map(|(_, m)| m)
             .fold(0.0f64, f64::max);
-        e.last_window_p2p <= WAVEFORM_DECAY * e.first_window_p2p
-            || e.last_window_p2p <= 1e-4 * level
+        e.last_window_p2p <= WAVEFORM_SETTLED * level
+            || e.growth_rate.is_some_and(|g| g <= -WAVEFORM_MIN_DECAY)
+                && e.last_window_p2p <= 0.5 * e.first_window_p2p
     })
 }
 
