@@ -157,6 +157,9 @@ pub fn check_dq_port(
     extents: &HashMap<u32, u64>,
 ) -> Vec<String> {
     let mut lacks = Vec::new();
+    if Port::of(d) == Port::Abc {
+        lacks.push("it has the three-phase port (i_a, i_b, i_c in; v_a, v_b, v_c out), which a scenario co-simulates in the EMT mode; the gain is defined on the d-q port, in the inverter's own frame, which a three-phase port does not expose".to_string());
+    }
     if d.model_exchange.is_none() {
         lacks.push("no <ModelExchange> interface: linearisation integrates nothing but needs the derivatives, which only model exchange exposes".to_string());
     }

@@ -165,3 +165,71 @@ fn fmpy_validates_the_exported_fmu_and_its_simulations_agree_with_the_simulators
         assert!(worst_w <= tol * model.omega_0(), "{kind}: {worst_w}");
     }
 }
+
+/// The three-phase export (`--port abc`) in FMPy: `validate_fmu` reports no problem, and its
+/// co-simulation at no load is the balanced set v_abc = Park⁻¹(ω₀t, v_odq) of the
+/// inverter's no-load steady state (`grid_sim::dynamics::block_steady_state`) with ω = ω₀:
+/// the angle integrated by the FMU's RK4 at a constant ω is exact, so the two agree to
+/// rounding (1e-9 of V₀ over 0.1 s).
+#[test]
+fn fmpy_validates_the_three_phase_export_and_sees_its_no_load_sinusoid() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../specs/ibr/gfm-pogaku.json");
+    let fmu = dir.path().join("gfm-abc.fmu");
+    let st = Command::new(env!("CARGO_BIN_EXE_gain-cert"))
+        .args(["export-fmu", "--port", "abc", "--ibr"])
+        .arg(&spec)
+        .arg("--out")
+        .arg(&fmu)
+        .status()
+        .expect("gain-cert");
+    assert!(st.success());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/fmpy_check.py");
+    let json = dir.path().join("fmpy.json");
+    let o = Command::new("python3")
+        .arg(&script)
+        .arg(&fmu)
+        .arg(&json)
+        .args(["--abc", "--stop", "0.1"])
+        .output()
+        .expect("python3 (with fmpy: pip install fmpy)");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("json");
+    assert_eq!(r["problems"], serde_json::json!([]), "{}", r["problems"]);
+    let params =
+        sei_ibr::parse_ibr(&std::fs::read_to_string(&spec).expect("spec")).expect("params");
+    let model = match params {
+        sei_ibr::IbrParams::Gfm(g) => IbrModel::Gfm(g),
+        sei_ibr::IbrParams::Gfl(g) => IbrModel::Gfl(g),
+    };
+    let x = grid_sim::dynamics::block_steady_state(&model, DEFAULT_V_DC, [0.0; 2]).expect("x");
+    let nc = n_control(&model);
+    let vo = [x[nc + filter::V_OD], x[nc + filter::V_OQ]];
+    let col = |n: &str| -> Vec<f64> {
+        r["CoSimulation"][n]
+            .as_array()
+            .expect("column")
+            .iter()
+            .filter_map(|v| v.as_f64())
+            .collect()
+    };
+    let t = col("time");
+    let v = [col("v_a"), col("v_b"), col("v_c")];
+    let w = col("omega");
+    let w0 = model.omega_0();
+    let mut worst: f64 = 0.0;
+    for (k, tk) in t.iter().enumerate() {
+        let want = grid_sim::emt::inv_park(w0 * tk, vo);
+        for p in 0..3 {
+            worst = worst.max((v[p][k] - want[p]).abs());
+        }
+        assert!((w[k] - w0).abs() <= 1e-9 * w0, "{}", w[k]);
+    }
+    eprintln!(
+        "FMPy three-phase export: largest |Δv_abc| {worst:.2e} V over {} samples",
+        t.len()
+    );
+    assert!(t.len() > 50);
+    assert!(worst <= 1e-9 * model.v0(), "{worst}");
+}

@@ -176,6 +176,33 @@ fn fmu_errors_name_the_fmu_and_exit_with_the_documented_codes() {
     assert!(err.contains("no <ModelExchange> interface"), "{err}");
 }
 
+/// A three-phase export (`--port abc`) is no d-q port: `model --fmu` refuses it with the
+/// reason (exit 3, nothing written).
+#[test]
+fn a_three_phase_fmu_is_refused_with_the_reason() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let fmu = dir.path().join("abc.fmu");
+    let (code, out, err) = run(&[
+        "export-fmu",
+        "--ibr",
+        &spec("gfm-pogaku.json"),
+        "--port",
+        "abc",
+        "--out",
+        s(&fmu),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("three-phase port, co-simulation"), "{out}");
+    let model = dir.path().join("model.json");
+    let (code, _, err) = run(&["model", "--fmu", s(&fmu), "--out", s(&model)]);
+    assert_eq!(code, 3, "{err}");
+    assert!(
+        err.contains("three-phase port") && err.contains("no <ModelExchange> interface"),
+        "{err}"
+    );
+    assert!(!model.exists());
+}
+
 fn spec(rel: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../specs/ibr")
