@@ -38,6 +38,21 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
             s(&p("ibr.fmu")),
         ],
     );
+    // The same inverter as an EMT tool would export it: the three-phase port.
+    ok(
+        "gain-cert",
+        &[
+            "export-fmu",
+            "--ibr",
+            &spec("gfm-pogaku.json"),
+            "--port",
+            "abc",
+            "--name",
+            "ACME GFM-20",
+            "--out",
+            s(&p("ibr-abc.fmu")),
+        ],
+    );
     ok(
         "gain-cert",
         &[
@@ -85,7 +100,7 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
     // The operator: the FMU, the certificate, the public key. Nothing else.
     let op = dir.path().join("operator");
     std::fs::create_dir(&op).unwrap();
-    for f in ["ibr.fmu", "ibr.cert.json", "retuned.fmu"] {
+    for f in ["ibr.fmu", "ibr-abc.fmu", "ibr.cert.json", "retuned.fmu"] {
         std::fs::copy(p(f), op.join(f)).unwrap();
     }
     std::fs::copy(p("keys/acme.pub"), op.join("acme.pub")).unwrap();
@@ -120,16 +135,32 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
             "simulation": {"t_end": 2.0},
         }),
     );
-    let manifest = |black_box: &str| {
+    // The same microgrid with the three-phase FMUs: EMT only, from the flat start, its
+    // verdicts from the waveforms.
+    let mut abc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(op.join("microgrid.json")).unwrap()).unwrap();
+    for i in abc["ibrs"].as_array_mut().unwrap() {
+        i["fmu"] = "ibr-abc.fmu".into();
+    }
+    abc["name"] = "two-fmus-abc".into();
+    write_json(&op.join("microgrid-abc.json"), &abc);
+    let manifest = |black_box: &str, three_phase: bool| {
+        let mut scenarios = serde_json::json!([{"file": "microgrid.json"}, {"file": "microgrid.json", "mode": "emt"}]);
+        if three_phase {
+            scenarios
+                .as_array_mut()
+                .unwrap()
+                .push(serde_json::json!({"file": "microgrid-abc.json", "mode": "emt"}));
+        }
         serde_json::json!({
             "name": "fmu-only",
             "trusted_keys": ["acme.pub"],
             "certificates": [{"name": "IBR1", "file": "ibr.cert.json", "black_box": black_box}],
             "designs": [{"file": "ibr.design.json", "certificate": "IBR1"}],
-            "scenarios": [{"file": "microgrid.json"}, {"file": "microgrid.json", "mode": "emt"}],
+            "scenarios": scenarios,
         })
     };
-    write_json(&op.join("good.json"), &manifest("ibr.fmu"));
+    write_json(&op.join("good.json"), &manifest("ibr.fmu", true));
     let out = ok(
         "grid-sim",
         &["validate", s(&op.join("good.json")), "--json"],
@@ -145,7 +176,7 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
     assert!(checks.iter().any(|c| c["kind"] == "design"), "{out}");
     assert_eq!(
         checks.iter().filter(|c| c["kind"] == "scenario").count(),
-        2,
+        3,
         "{out}"
     );
     eprintln!("validate, the certified FMU: {}", probe["detail"]);
@@ -158,7 +189,10 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
         "{out}"
     );
 
-    write_json(&op.join("retuned-manifest.json"), &manifest("retuned.fmu"));
+    write_json(
+        &op.join("retuned-manifest.json"),
+        &manifest("retuned.fmu", false),
+    );
     let (code, out, err) = run(
         "grid-sim",
         &["validate", s(&op.join("retuned-manifest.json")), "--json"],

@@ -756,9 +756,13 @@ fn scenario_check(
     for st in &s.stages {
         if !st.stable {
             bad.push(format!(
-                "stage [{}, {}] s unstable ({})",
+                "stage [{}, {}] s {} ({})",
                 st.t_start,
                 st.t_end,
+                match st.max_real_eig {
+                    Some(_) => "small-signal unstable",
+                    None => "unstable",
+                },
                 st.basis()
             ));
         }
