@@ -6,10 +6,11 @@
 //! same equations: at the same state the two Jacobians are bit for bit equal, the
 //! equilibria of every stage agree to 1e-12 relative (Newton from different starts: the
 //! FMU's states are unknown to the host until its own steady state is solved), and the
-//! currents to 1e-9 A (tolerance 5e-10 of the peak). The largest real part of the eigenvalues moves
-//! more: it is an eigenvalue of a non-normal Jacobian with entries up to 1.2e7/s, so
-//! 1e-12 in the equilibrium moves it by up to 6e-5 relative (measured: 2.4e-6 on
-//! `ten-ibr-sei5`, 1.4e-6 on `two-ibr-sei`, 5.6e-5 on `two-ibr`); the tolerance is 1e-4.
+//! currents to 1e-9 A (tolerance 5e-10 of the peak). The largest real part of the
+//! eigenvalues agrees to 1e-11 relative (measured: 1.6e-11 on `ten-ibr-sei5`, 1.5e-12 on
+//! `two-ibr-sei`, 4.6e-12 on `two-ibr`; tolerance 1e-9) since the dense eigensolver works on
+//! the balanced Jacobian: before, its backward error ε‖J‖ on this Jacobian with entries up
+//! to 1.2e7/s moved it by up to 5.6e-5.
 
 use sei_e2e::{ok, run, s};
 use std::path::{Path, PathBuf};
@@ -129,10 +130,10 @@ fn compare(name: &str, current_tol: f64) {
             "{name} stage {k}: stable {} max Re λ {:.9} (params) {:.9} (FMUs): {rel:.1e}",
             p.0, p.1, f.1
         );
-        assert!(rel < 1e-4, "{name}: stage {k}: max Re λ {} vs {}", p.1, f.1);
-        // docs/fmi.md quotes the FMU run's last stage of two-ibr-sei: −1.9328802.
+        assert!(rel < 1e-9, "{name}: stage {k}: max Re λ {} vs {}", p.1, f.1);
+        // docs/fmi.md quotes the last stage of two-ibr-sei: −1.93288243.
         if name == "two-ibr-sei" && k == 1 {
-            assert!((f.1 + 1.9328802).abs() < 2e-7, "{}", f.1);
+            assert!((f.1 + 1.93288243).abs() < 1e-8, "{}", f.1);
         }
     }
     assert_eq!(a.header, b.header);

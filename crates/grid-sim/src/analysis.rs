@@ -184,6 +184,12 @@ fn fmu_calls_ok(sys: &System) -> crate::Result<()> {
     }
 }
 
+/// The eigenvalues of `a` after balancing ([`sei_numerics::balance::matrix_scales`]).
+fn balanced_eigenvalues(a: &Mat<f64>) -> Result<Vec<c64>, faer::linalg::evd::EvdError> {
+    let t = sei_numerics::balance::matrix_scales(a);
+    sei_numerics::balance::similarity(a, &t).eigenvalues()
+}
+
 fn verdict_unchecked(sys: &System, t: f64, refs: &[Option<SeiRef>]) -> crate::Result<Verdict> {
     let l = linearise_with(sys, t, refs.to_vec())?;
     let n = l.active.len();
@@ -198,14 +204,13 @@ fn verdict_unchecked(sys: &System, t: f64, refs: &[Option<SeiRef>]) -> crate::Re
             let d = j.matrix.to_dense();
             for block in crate::sparsity::components(&j.matrix) {
                 let b = Mat::from_fn(block.len(), block.len(), |r, c| d[(block[r], block[c])]);
-                lam.extend(b.eigenvalues().map_err(|_| no_convergence())?);
+                lam.extend(balanced_eigenvalues(&b).map_err(|_| no_convergence())?);
             }
             lam
         }
         None => {
             let j = jacobian(n, &l.xa, &f);
-            Mat::from_fn(n, n, |r, c| j[r][c])
-                .eigenvalues()
+            balanced_eigenvalues(&Mat::from_fn(n, n, |r, c| j[r][c]))
                 .map_err(|_| no_convergence())?
         }
     };
@@ -387,10 +392,17 @@ fn analyse_unchecked(sys: &System, t: f64) -> crate::Result<Analysis> {
     let f = rhs_active(sys, &l);
     let j = jacobian(n, &l.xa, &f);
     let jm = Mat::from_fn(n, n, |r, c| j[r][c]);
-    let eig = jm.eigen().map_err(|_| {
-        crate::Error::Computation("eigendecomposition of the Jacobian did not converge".to_string())
-    })?;
-    let v: Mat<c64> = eig.U().to_owned();
+    // Balanced first (faer's eigensolver does not): its backward error is then ε‖T⁻¹JT‖,
+    // orders of magnitude below ε‖J‖ for these Jacobians (entries from 1e-3 to 1e7).
+    let t_bal = sei_numerics::balance::matrix_scales(&jm);
+    let eig = sei_numerics::balance::similarity(&jm, &t_bal)
+        .eigen()
+        .map_err(|_| {
+            crate::Error::Computation(
+                "eigendecomposition of the Jacobian did not converge".to_string(),
+            )
+        })?;
+    let v: Mat<c64> = Mat::from_fn(n, n, |r, c| eig.U()[(r, c)] * t_bal[r]);
     let lam: Vec<c64> = eig.S().column_vector().iter().copied().collect();
     let eye = Mat::<c64>::from_fn(n, n, |r, c| {
         if r == c {

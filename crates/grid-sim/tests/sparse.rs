@@ -14,14 +14,16 @@ fn spec_is_twenty_with_seis(sys: &grid_sim::model::System) -> bool {
 
 /// The sparse path against the dense one: every eigenvalue it reports is a dense
 /// eigenvalue, and every dense eigenvalue inside a shift's disk (the region where the sparse
-/// path claims completeness) is reported; the verdicts agree. Tolerance 5e-5 relative:
-/// these networks have clusters of nearly identical, ill-conditioned slow modes (many equal
-/// inverters). There the dense solver disagrees with itself (faer's `eigen` and
-/// `eigenvalues` on the same 298-state Jacobian differ by 1.1e-6 relative at −1.1892), and
-/// the two paths differ by up to 1.8e-5 relative (−2.05421 against −2.05425, inside a
-/// cluster of 20 modes between −2.0 and −2.1). The growing mode of the
-/// unstable network: 15.601730 against 15.601722 (5e-7).
-fn agree(spec: Spec, t: f64, count: usize) {
+/// path claims completeness) is reported; the verdicts agree, to `tol` relative (to |λ|,
+/// at least 1): 1e-8 on the generated chains with SEIs (issue 13's model), 1e-7 on the
+/// unstable one and on the meshed network of GFMs, GFLs and constant-power loads
+/// (measured 3.8e-8 and 3.3e-8: the growing mode 15.60173020 against 15.60172963). These networks have clusters of nearly identical,
+/// ill-conditioned slow modes (many equal inverters) and entries from 1e-3 to 1e7: before
+/// the dense path balanced the Jacobian (`sei_numerics::balance::matrix_scales`) its
+/// backward error ε‖J‖ moved those slow modes by up to 3.6e-5 relative; balanced, the two
+/// paths agree to 8.6e-10 on the 20 rightmost of the 50-inverter chain and 7.4e-9 on all
+/// 111 the sparse path finds (`grid-sim eig gen/n50/scenario.json --at 0.5 [--sparse]`).
+fn agree(spec: Spec, t: f64, count: usize, tol: f64) {
     let dir = tempfile::tempdir().unwrap();
     let sys = load(&spec, dir.path());
     let dense = analyse(&sys, t).unwrap();
@@ -32,13 +34,29 @@ fn agree(spec: Spec, t: f64, count: usize) {
         assert_eq!(info.colours, 31);
     }
     assert_eq!(sparse.stable, dense.stable);
+    let worst = sparse
+        .eigenvalues
+        .iter()
+        .map(|e| {
+            dense
+                .eigenvalues
+                .iter()
+                .map(|d| (d.re - e.re).hypot(d.im - e.im) / e.re.hypot(e.im).max(1.0))
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(0.0, f64::max);
+    eprintln!(
+        "sparse vs dense: {} eigenvalues, largest relative difference {worst:.2e}; max Re λ {} / {}",
+        sparse.eigenvalues.len(),
+        sparse.max_real_eig,
+        dense.max_real_eig
+    );
     assert!(
-        (sparse.max_real_eig - dense.max_real_eig).abs()
-            <= 5e-5 * dense.max_real_eig.abs().max(1.0)
+        (sparse.max_real_eig - dense.max_real_eig).abs() <= tol * dense.max_real_eig.abs().max(1.0)
     );
     let near = |a: (f64, f64), b: (f64, f64)| {
         let scale = a.0.hypot(a.1).max(1.0);
-        (a.0 - b.0).hypot(a.1 - b.1) <= 5e-5 * scale
+        (a.0 - b.0).hypot(a.1 - b.1) <= tol * scale
     };
     for s in &sparse.eigenvalues {
         assert!(
@@ -85,12 +103,27 @@ fn twenty_inverters_with_seis() {
         },
         0.5,
         20,
+        1e-8,
+    );
+}
+
+/// Issue 13's comparison: the 50-inverter chain with SEIs, the 20 rightmost to 1e-8.
+#[test]
+fn fifty_inverters_with_seis() {
+    agree(
+        Spec {
+            sei: SeiChoice::All,
+            ..Spec::new(50, 2)
+        },
+        0.5,
+        20,
+        1e-8,
     );
 }
 
 #[test]
 fn twenty_inverters_without_seis_unstable() {
-    agree(Spec::new(20, 2), 0.5, 10);
+    agree(Spec::new(20, 2), 0.5, 10, 1e-7);
 }
 
 #[test]
@@ -107,6 +140,7 @@ fn fifty_inverters_meshed_mixed() {
         },
         0.0,
         20,
+        1e-7,
     );
 }
 

@@ -10,7 +10,32 @@ use crate::ss::StateSpace;
 /// The scaling vector $t$ (powers of two).
 pub fn balancing_scales(sys: &StateSpace) -> Vec<f64> {
     let (a, b, c) = (sys.a(), sys.b(), sys.c());
-    let n = sys.nstates();
+    scales(a, |i, t| {
+        let col: f64 = (0..sys.noutputs()).map(|k| (c[(k, i)] * t).abs()).sum();
+        let row: f64 = (0..sys.ninputs()).map(|k| (b[(i, k)] / t).abs()).sum();
+        (col, row)
+    })
+}
+
+/// The scaling vector $t$ (powers of two) of a square matrix alone: $T^{-1}AT$ has its
+/// off-diagonal row and column 1-norms balanced, so its norm is near the smallest a
+/// diagonal similarity gives, and an eigensolver's backward error $\varepsilon\lVert
+/// T^{-1}AT\rVert$ is that much smaller (the eigenvalues are those of $A$; an eigenvector
+/// $y$ of $T^{-1}AT$ is $x = Ty$ of $A$). What LAPACK's `geev` does by default and faer's
+/// eigensolver does not.
+pub fn matrix_scales(a: &faer::Mat<f64>) -> Vec<f64> {
+    scales(a, |_, _| (0.0, 0.0))
+}
+
+/// $T^{-1}AT$ for the scales $t$ of [`matrix_scales`].
+pub fn similarity(a: &faer::Mat<f64>, t: &[f64]) -> faer::Mat<f64> {
+    faer::Mat::from_fn(a.nrows(), a.ncols(), |r, c| a[(r, c)] * t[c] / t[r])
+}
+
+/// The balancing sweeps (Parlett–Reinsch, radix 2): `extra(i, t_i)` adds the column and
+/// row norms from outside A (a system's C column and B row of state i).
+fn scales(a: &faer::Mat<f64>, extra: impl Fn(usize, f64) -> (f64, f64)) -> Vec<f64> {
+    let n = a.nrows();
     let mut t = vec![1.0f64; n];
     let radix = 2.0f64;
     for _sweep in 0..64 {
@@ -24,12 +49,9 @@ pub fn balancing_scales(sys: &StateSpace) -> Vec<f64> {
                     row += (a[(i, j)] * t[j] / t[i]).abs();
                 }
             }
-            for k in 0..sys.noutputs() {
-                col += (c[(k, i)] * t[i]).abs();
-            }
-            for k in 0..sys.ninputs() {
-                row += (b[(i, k)] / t[i]).abs();
-            }
+            let (ec, er) = extra(i, t[i]);
+            col += ec;
+            row += er;
             if col == 0.0 || row == 0.0 || !col.is_finite() || !row.is_finite() {
                 continue;
             }
