@@ -4,7 +4,7 @@
 For each N, ``grid-sim generate --ibrs N --microgrids 2 --sei all`` (two microgrids tied at
 0.4 s, 1 s simulated). Ours: ``sei.Scenario.states`` (diffsol's BDF; the sparse Jacobian
 and LU from 200 states, the dense ones below). The peer: ``scipy.integrate.solve_ivp``
-with ``method="BDF"``, the same rtol = atol = 1e-6, restarted at the same segment
+with ``method="BDF"``, the same rtol = atol (``--tol``, default 1e-6), restarted at the same segment
 boundaries from the same initial state, its Jacobian by finite differences grouped with
 ``jac_sparsity`` (the pattern ``Segment.jac_sparsity`` declares), on the same right-hand
 side (``Segment.rhs``: the model's Rust code, called from Python). Both sample every 1 ms;
@@ -79,9 +79,10 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("n", nargs="*", type=int, default=[50, 200])
     p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--tol", type=float, default=1e-6, help="rtol = atol of both (default 1e-6)")
     a = p.parse_args()
-    rtol = atol = 1e-6
-    print(f"scipy {scipy.__version__}, numpy {np.__version__}, sei {sei.__version__}")
+    rtol = atol = a.tol
+    print(f"scipy {scipy.__version__}, numpy {np.__version__}, sei {sei.__version__}, rtol = atol = {rtol:g}")
     print("| N | states | grid-sim BDF | SciPy BDF | SciPy / grid-sim | largest relative difference |")
     print("|---:|---:|---:|---:|---:|---:|")
     for n_ibr in a.n:

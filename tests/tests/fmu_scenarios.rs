@@ -429,6 +429,50 @@ fn three_phase_fmus_are_co_simulated_from_the_flat_start() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("three-phase port"), "{err}");
     assert!(!dir.path().join("dq").exists());
+    // So do a sweep (its members are judged by d-q eigenvalues) and the gain probe (the
+    // gain is the d-q port's); sensor noise, whose level is the d-q equilibrium's, is refused
+    // with its field named.
+    let (code, _, err) = run(
+        "grid-sim",
+        &[
+            "sweep",
+            s(&abc),
+            "--members",
+            "2",
+            "--out",
+            s(&dir.path().join("sw")),
+        ],
+    );
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("three-phase port") && !dir.path().join("sw").exists(),
+        "{err}"
+    );
+    let fmu = dir.path().join("gfm-pogaku-abc.fmu");
+    let (code, _, err) = run("grid-sim", &["probe-gain", s(&fmu)]);
+    assert_eq!(code, 3, "{err}");
+    assert!(
+        err.contains("not a d-q port: it has the three-phase port"),
+        "{err}"
+    );
+    let mut noisy: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&abc).unwrap()).unwrap();
+    noisy["ibrs"][0]["sei"]["noise"] = serde_json::json!({"snr_db": 30, "seed": 1});
+    let noisy_path = dir.path().join("noisy.json");
+    std::fs::write(&noisy_path, noisy.to_string()).unwrap();
+    let (code, _, err) = run(
+        "grid-sim",
+        &[
+            "run",
+            s(&noisy_path),
+            "--mode",
+            "emt",
+            "--out",
+            s(&dir.path().join("n")),
+        ],
+    );
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("ibrs[0].sei.noise"), "{err}");
     assert!(early10 < 1e-3 && early20 < 2e-3, "{early10} {early20}");
     // `two-ibr` (no SEIs: the tie makes it unstable, +0.82/s, into a limit cycle) cut at
     // 1.2 s: the waveforms say unstable as the eigenvalues do.

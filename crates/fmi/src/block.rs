@@ -354,13 +354,11 @@ impl LocalJacobian {
 
 /// An inverter FMU's port in co-simulation ([`Port::Dq`] or [`Port::Abc`]): `step` holds
 /// the inputs over [t, t + h] and returns the outputs at its end: (v_od, v_oq, ω) on the
-/// d-q port, (v_a, v_b, v_c) and ω if the FMU declares it on the three-phase port.
+/// d-q port, (v_a, v_b, v_c, ω) on the three-phase port.
 pub struct CoSimBlock {
     inst: Instance,
     /// The port.
     pub port: Port,
-    /// Whether `omega` is among the outputs (always on the d-q port).
-    pub has_omega: bool,
     input_vrs: Vec<u32>,
     output_vrs: Vec<u32>,
     output_names: Vec<&'static str>,
@@ -386,12 +384,7 @@ impl CoSimBlock {
         if d.co_simulation.is_none() {
             lacks.push("no <CoSimulation> interface: the EMT mode steps the FMU".to_string());
         }
-        let has_omega = scalar("omega").is_some();
-        let required = port
-            .inputs()
-            .iter()
-            .chain(port.outputs())
-            .chain((port == Port::Dq).then_some(&"omega"));
+        let required = port.inputs().iter().chain(port.outputs()).chain(&["omega"]);
         for n in required {
             if scalar(n).is_none() {
                 lacks.push(format!("no scalar real {n:?}"));
@@ -420,13 +413,10 @@ impl CoSimBlock {
         inst.enter_initialization()?;
         inst.exit_initialization()?;
         let mut output_names: Vec<&'static str> = port.outputs().to_vec();
-        if has_omega {
-            output_names.push("omega");
-        }
+        output_names.push("omega");
         Ok(CoSimBlock {
             inst,
             port,
-            has_omega,
             input_vrs,
             output_vrs: output_names.iter().map(|n| vr(n)).collect(),
             output_names,

@@ -1243,8 +1243,9 @@ impl Stage<'_, '_> {
 /// over the step (the host cannot tell it otherwise: an error of order ω₀H in the phase of
 /// its input, first order in H like the rest); its v_abc at t_{n+1} is taken into the
 /// host's frame there, (v_d, v_q) = Park(θ(t_{n+1}), v_abc), and held as on the d-q port.
-/// With an `omega` output the host's frame follows the FMU's (δ̇ = ω − ω₀, both at angle 0
-/// when the FMU starts); without one it is the nominal frame (δ̇ = 0).
+/// The host's frame follows the FMU's through its `omega` output (δ̇ = ω − ω₀, both at
+/// angle 0 when the FMU starts), so the SEI law and the held voltage are in the inverter's
+/// own frame, as on the d-q port.
 ///
 /// ## Start
 /// From the d-q equilibrium: each FMU is initialised with its operating-point current and
@@ -1267,13 +1268,12 @@ struct CoSim {
 
 /// The FMU outputs `y` of inverter k's port as held by the host, (v_d, v_q, ω) in the
 /// host's frame at angle `theta` (see [`CoSim`]).
-fn held_outputs(sys: &System, b: &sei_fmi::block::CoSimBlock, theta: f64, y: &[f64]) -> [f64; 3] {
+fn held_outputs(b: &sei_fmi::block::CoSimBlock, theta: f64, y: &[f64]) -> [f64; 3] {
     match b.port {
         sei_fmi::port::Port::Dq => [y[0], y[1], y[2]],
         sei_fmi::port::Port::Abc => {
             let v = park(theta, &y[..3]);
-            let w = if b.has_omega { y[3] } else { sys.omega_0 };
-            [v[0], v[1], w]
+            [v[0], v[1], y[3]]
         }
     }
 }
@@ -1375,7 +1375,7 @@ impl CoSim {
             let zero = vec![0.0; f.port_inputs()];
             let mut b = f.cosim(&zero).map_err(fail)?;
             let y = b.outputs().map_err(fail)?;
-            sc.fmu_y[k] = held_outputs(sys, &b, 0.0, &y);
+            sc.fmu_y[k] = held_outputs(&b, 0.0, &y);
             blocks.push((k, b));
         }
         Ok(Some(CoSim {
@@ -1396,7 +1396,7 @@ impl CoSim {
         if let Some(ys) = self.pending.take() {
             for ((k, b), y) in self.blocks.iter().zip(ys) {
                 let theta = model.sys.omega_0 * t + x[model.ibr_off[*k]];
-                sc.fmu_y[*k] = held_outputs(model.sys, b, theta, &y);
+                sc.fmu_y[*k] = held_outputs(b, theta, &y);
             }
         }
         true
@@ -1466,14 +1466,13 @@ impl CoSim {
     }
 }
 
-/// The span before the warm-up's end over which the flat start must have settled (s): a
-/// whole number of 50 Hz, 60 Hz and 8 kHz periods, so that a steady periodic waveform
-/// (switching ripple included) repeats exactly over it.
+/// The span before the warm-up's end over which the flat start must have settled (s; a
+/// third of the warm-up if that is shorter).
 pub const SETTLE_SPAN: f64 = 0.1;
 
-/// How settled the flat start must be: every inverter's d-q quantities change over
-/// [`SETTLE_SPAN`] by at most this, relative to the largest of their kind (V, A, W and var
-/// together, rad/s to ω₀).
+/// How settled the flat start must be: every inverter's frame-independent terminal
+/// quantities (|i_o|, |v_o|, P, Q, ω) change over [`SETTLE_SPAN`] by at most this,
+/// relative to the largest of their kind (A, V, W and var together, rad/s to ω₀).
 pub const SETTLE_TOL: f64 = 1e-6;
 
 /// Default warm-up of the flat start (s; a scenario's `simulation.warm_up`).
@@ -1486,48 +1485,61 @@ fn flat_step(sys: &System, requested: Option<f64>) -> crate::Result<f64> {
     Ok(requested.unwrap_or(1.0 / (20.0 * carrier(sys)?)))
 }
 
-/// The flat start's settling check: the d-q columns of `before` and `after` (rows at the
-/// two ends of [`SETTLE_SPAN`]) within [`SETTLE_TOL`]; else why not, naming the worst.
-fn settled(sys: &System, before: &[f64], after: &[f64]) -> Result<(), String> {
+/// The largest change of every inverter's frame-independent terminal quantities (|i_o|,
+/// |v_o|, P, Q, ω) between two rows, relative to the largest of their kind (A, V, W and var
+/// together, rad/s to ω₀), and where it is (inverter, quantity).
+fn largest_change(sys: &System, before: &[f64], after: &[f64]) -> (f64, usize, &'static str) {
     let n = sys.ibrs.len();
     let off = 8 * n;
-    const KINDS: [(&str, usize); 7] = [
-        ("i_od", 0),
-        ("i_oq", 0),
-        ("v_od", 1),
-        ("v_oq", 1),
-        ("p", 2),
-        ("q", 2),
-        ("omega", 3),
-    ];
+    // The d-q columns of a row, per IBR: i_od, i_oq, v_od, v_oq, p, q, ω.
+    let quantities = |row: &[f64], k: usize| {
+        let c = &row[off + 7 * k..off + 7 * k + 7];
+        [c[0].hypot(c[1]), c[2].hypot(c[3]), c[4], c[5], c[6]]
+    };
+    const NAMES: [&str; 5] = ["|i_o|", "|v_o|", "p", "q", "omega"];
+    const KIND: [usize; 5] = [0, 1, 2, 2, 3];
     let mut scale = [1e-9f64, 1e-9, 1e-9, sys.omega_0];
     for k in 0..n {
-        for (j, (_, kind)) in KINDS.iter().enumerate() {
-            if *kind < 3 {
-                scale[*kind] = scale[*kind].max(after[off + 7 * k + j].abs());
+        for (j, v) in quantities(after, k).iter().enumerate() {
+            if KIND[j] < 3 {
+                scale[KIND[j]] = scale[KIND[j]].max(v.abs());
             }
         }
     }
-    let mut worst = (0.0f64, 0usize, 0usize);
+    let mut worst = (0.0f64, 0usize, NAMES[0]);
     for k in 0..n {
-        for (j, (_, kind)) in KINDS.iter().enumerate() {
-            let i = off + 7 * k + j;
-            let r = (after[i] - before[i]).abs() / scale[*kind];
+        let (a, b) = (quantities(before, k), quantities(after, k));
+        for j in 0..5 {
+            let r = (b[j] - a[j]).abs() / scale[KIND[j]];
             if !(r <= worst.0) {
-                worst = (r, k, j);
+                worst = (r, k, NAMES[j]);
             }
         }
     }
-    if worst.0 <= SETTLE_TOL {
+    worst
+}
+
+/// The flat start's settling check on rows at −2Δ, −Δ and 0 ([`SETTLE_SPAN`] = Δ): the
+/// last span's change within [`SETTLE_TOL`]; else why not, naming the worst: still
+/// settling (raise the warm-up), or not settling at all (the last span's change not 10 %
+/// below the one before: the t = 0 topology unstable without its SEIs, or a floor of the
+/// co-simulation's own error).
+fn settled(sys: &System, rows: &[Vec<f64>; 3], span: f64) -> Result<(), String> {
+    let (d1, _, _) = largest_change(sys, &rows[0], &rows[1]);
+    let (d2, k, what) = largest_change(sys, &rows[1], &rows[2]);
+    if d2 <= SETTLE_TOL {
         return Ok(());
     }
-    Err(format!(
-        "the flat start has not settled by t = 0: over the last {SETTLE_SPAN} s of the {} s warm-up, {}.{} changed by {:.2e} of its kind's largest value (at most {SETTLE_TOL:e}); raise simulation.warm_up",
-        sys.warm_up,
-        sei_io::text::line(&sys.ibrs[worst.1].name),
-        KINDS[worst.2].0,
-        worst.0
-    ))
+    let name = sei_io::text::line(&sys.ibrs[k].name);
+    let head = format!(
+        "simulation.warm_up: the flat start has not settled by t = 0: over the last {span} s of the {} s warm-up, {name}'s {what} changed by {d2:.2e} of its kind's largest value (at most {SETTLE_TOL:e})",
+        sys.warm_up
+    );
+    Err(if d2 < 0.9 * d1 {
+        format!("{head}, and it is still settling: raise simulation.warm_up")
+    } else {
+        format!("{head}, no less than over the {span} s before ({d1:.2e}): it does not seem to settle. The t = 0 topology may be unstable without its SEIs (they act from t = 0 only), or the co-simulation's own error lies above the tolerance (a smaller --fmu-step lowers it)")
+    })
 }
 
 /// Runs the EMT model of `sys` to t_end: from its t = 0 equilibrium, or, when an inverter
@@ -1571,10 +1583,16 @@ pub fn simulate(
         let c = CoSim::start(sys, &eq0.x, &sei.at(sys, 0.0), opts.fmu_step, &mut sc)?;
         (model.from_dq(&eq0.x), Some(sei), c)
     };
+    if flat && opts.converter == Converter::Switching && model.params.iter().any(|m| m.is_some()) {
+        return Err(crate::Error::Usage(
+            "--converter: a flat start with parameter-file inverters needs the averaged converter (--converter average): its settling check compares the state over the warm-up's last spans, which the PWM ripple, not periodic at the droop's frequency, never lets agree".into(),
+        ));
+    }
     // The flat start's SEI references, measured as each SEI arms.
     let mut measured: Vec<Option<SeiRef>> = vec![None; sys.ibrs.len()];
-    let settle_at = -SETTLE_SPAN.min(sys.warm_up / 2.0);
-    let mut before: Option<Vec<f64>> = None;
+    let span = SETTLE_SPAN.min(sys.warm_up / 3.0);
+    let settle_points = [-2.0 * span, -span, 0.0];
+    let mut settle_rows: Vec<Vec<f64>> = Vec::new();
     let mut bounds = crate::sim::boundaries(sys);
     if flat {
         bounds.insert(0, t0);
@@ -1644,13 +1662,13 @@ pub fn simulate(
             let at_exchange = cosim
                 .as_mut()
                 .is_some_and(|c| c.arrive(&model, t, &x, &mut sc));
-            // The flat start's settling check: a row at both ends of its last span.
-            if warm && (before.is_none() && t >= settle_at - 1e-12 || t >= tb - 1e-12) {
+            // The flat start's settling check: rows at −2Δ, −Δ and 0.
+            if warm && settle_rows.len() < 3 && t >= settle_points[settle_rows.len()] - 1e-12 {
                 set_refs(&mut sc, t);
-                let row = model.row(t, &topo, &x, &mut sc, &mean.means());
-                match before.take() {
-                    None => before = Some(row),
-                    Some(b) => settled(sys, &b, &row).map_err(crate::Error::Computation)?,
+                settle_rows.push(model.row(t, &topo, &x, &mut sc, &mean.means()));
+                if let [a, b, c] = settle_rows.as_slice() {
+                    settled(sys, &[a.clone(), b.clone(), c.clone()], span)
+                        .map_err(crate::Error::Computation)?;
                 }
             }
             if at_exchange {
@@ -1702,8 +1720,10 @@ pub fn simulate(
                     t1 = c.next;
                 }
             }
-            if warm && before.is_none() && settle_at > t + 1e-12 && settle_at < t1 {
-                t1 = settle_at;
+            if let Some(&p) = settle_points.get(settle_rows.len()) {
+                if warm && p > t + 1e-12 && p < t1 {
+                    t1 = p;
+                }
             }
             if t1 > tb - 1e-3 * h {
                 t1 = tb;

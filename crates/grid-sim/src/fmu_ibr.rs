@@ -169,7 +169,7 @@ impl FmuIbr {
 
     /// A three-phase FMU: its no-load outputs from a co-simulation instance initialised at
     /// zero current, (v_d, v_q) = Park(0, v_abc) (its frame at angle 0 when it starts) and
-    /// ω its `omega` output or, if it has none, the phase advance of v_abc over 2 ms.
+    /// ω its `omega` output.
     fn open_abc(
         path: &Path,
         set: &[(String, Vec<f64>)],
@@ -180,16 +180,7 @@ impl FmuIbr {
         let mut b = CoSimBlock::open(path, set, &[0.0; 3], 0.0, worker, options(timeout))?;
         let y = b.outputs()?;
         let v = crate::emt::park(0.0, &y[..3]);
-        let omega = match b.has_omega {
-            true => y[3],
-            false => {
-                let h = 2e-3;
-                let y1 = b.step(0.0, h, &[0.0; 3])?;
-                let v1 = crate::emt::park(0.0, &y1[..3]);
-                let turn = (v[0] * v1[1] - v[1] * v1[0]).atan2(v[0] * v1[0] + v[1] * v1[1]);
-                turn / h
-            }
-        };
+        let omega = y[3];
         let sha256 = sei_fmi::Fmu::open(path)?.sha256().to_string();
         Ok(FmuIbr {
             path: path.to_path_buf(),

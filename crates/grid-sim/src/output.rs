@@ -494,7 +494,7 @@ pub fn waveform_verdict(
     tb: f64,
     envelopes: &[Envelope],
 ) -> bool {
-    if tb - ta < 2.0 * WINDOW {
+    if tb - ta < 2.0 * WINDOW - 1e-9 {
         return false;
     }
     (0..sys.ibrs.len()).zip(envelopes).all(|(k, e)| {

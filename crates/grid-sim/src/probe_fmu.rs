@@ -155,6 +155,12 @@ pub fn probe_fmu(
         names(&req.inputs, DQ_INPUTS),
         names(&req.outputs, DQ_OUTPUTS),
     );
+    if req.inputs.is_empty() && sei_fmi::port::Port::of(d) == sei_fmi::port::Port::Abc {
+        return Err(crate::Error::Input(format!(
+            "{}: not a d-q port: it has the three-phase port (i_a, i_b, i_c in; v_a, v_b, v_c out), which a scenario co-simulates in the EMT mode; the gain is defined on the d-q port, in the inverter's own frame, which a three-phase port does not expose",
+            sei_io::text::path(path)
+        )));
+    }
     if in_names.len() != 2 || out_names.len() != 2 {
         return Err(crate::Error::Usage(
             "the probe's port has two inputs and two outputs (d and q)".into(),

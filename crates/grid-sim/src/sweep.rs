@@ -90,6 +90,16 @@ impl Family {
     pub fn load(path: &Path) -> crate::Result<Family> {
         let sys = crate::load(path)?;
         let at = sei_io::text::path(path);
+        // Members are judged by their d-q eigenvalues (and `--simulate-worst` runs the d-q
+        // mode): refused up front, before any member runs.
+        if let Some(e) = sys.dq_refusal() {
+            return Err(e.context(&at));
+        }
+        if sys.start_flat {
+            return Err(crate::Error::Usage(format!(
+                "{at}: simulation.start: \"flat\" is the EMT mode's start; a sweep judges its members by their d-q eigenvalues"
+            )));
+        }
         let text = sei_io::output::read_text(path, sei_io::output::MAX_INPUT_BYTES)
             .map_err(|e| input(format!("{at}: {e}")))?;
         let mut base = sei_io::json::value(&text).map_err(|e| input(format!("{at}: {e}")))?;

@@ -222,3 +222,65 @@ fn refusals() {
         "unknown variant `phasor`",
     );
 }
+
+/// `grid-sim ARGS… SCENARIO --out DIR` on `body`: its exit code and stderr, and whether DIR
+/// was left behind.
+fn run_on(body: &str, args: &[&str]) -> (Option<i32>, String, bool) {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("flat.json");
+    let ibr = format!(
+        "{}/../../specs/ibr/gfm-pogaku.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    std::fs::write(&f, body.replace("IBR_FILE", &ibr)).unwrap();
+    let out = dir.path().join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .args(args)
+        .arg(&f)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!err.contains("panicked"), "{err}");
+    (o.status.code(), err, out.exists())
+}
+
+/// The flat start (`simulation.start`, `warm_up`): bad values named, the d-q mode and the
+/// PWM converter refused (exit 2), a warm-up too short to settle refused (exit 4) with the
+/// field named; nothing written.
+#[test]
+fn flat_start_refusals() {
+    let sim =
+        |extra: &str| format!(r#"{{{BUSES}, {IBRS}, "simulation": {{"t_end": 0.3{extra}}}}}"#);
+    refuse(&sim(r#", "start": "cold""#), "simulation.start: \"cold\"");
+    refuse(
+        &sim(r#", "warm_up": 0"#),
+        "simulation.warm_up: 0 s is outside [0.01, 60] s",
+    );
+    let flat = sim(r#", "start": "flat""#);
+    let (code, err, left) = run_on(&flat, &["run"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("simulation.start") && !left, "{err}");
+    let (code, err, left) = run_on(&flat, &["run", "--mode", "emt"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("--converter average") && !left, "{err}");
+    let (code, err, left) = run_on(&flat, &["sweep", "--members", "2"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("simulation.start") && !left, "{err}");
+    // 50 ms of warm-up cannot settle the droop (its slowest mode is −31/s).
+    let short = sim(r#", "start": "flat", "warm_up": 0.05"#);
+    let (code, err, left) = run_on(&short, &["run", "--mode", "emt", "--converter", "average"]);
+    assert_eq!(code, Some(4), "{err}");
+    assert!(
+        err.contains("simulation.warm_up: the flat start has not settled") && !left,
+        "{err}"
+    );
+    // Settled at the default 1 s: runs, its verdicts from the waveforms.
+    let (code, err, left) = run_on(
+        &flat,
+        &["run", "--mode", "emt", "--converter", "average", "--json"],
+    );
+    assert_eq!(code, Some(0), "{err}");
+    assert!(left);
+}

@@ -585,7 +585,7 @@ pub unsafe extern "C" fn fmi2GetBoolean(
             return i.error("fmi2GetBoolean: null array");
         };
         for (r, o) in vrs.iter().zip(out.iter_mut()) {
-            if *r != vr::EMT {
+            if *r != vr::EMT || i.port == Port::Abc {
                 return i.error(&format!(
                     "fmi2GetBoolean: no Boolean has value reference {r}"
                 ));
@@ -614,7 +614,8 @@ pub unsafe extern "C" fn fmi2SetBoolean(
             return i.error("fmi2SetBoolean: null array");
         };
         for (r, v) in vrs.iter().zip(values) {
-            if *r != vr::EMT {
+            // The three-phase port has no emt_time_scale (its model description lists none).
+            if *r != vr::EMT || i.port == Port::Abc {
                 return i.error(&format!(
                     "fmi2SetBoolean: no Boolean has value reference {r}"
                 ));

@@ -162,8 +162,9 @@ fn dq_variables(p: &IbrParams) -> (String, String, String) {
     (v, structure, interfaces)
 }
 
-/// The three-phase port's variables (inputs, outputs, `emt_time_scale`; the states stay
-/// hidden, as an EMT tool's export hides them), model structure and interface.
+/// The three-phase port's variables (inputs and outputs: the states stay hidden, as an EMT
+/// tool's export hides them, and there is no `emt_time_scale`: nothing is certified on this
+/// port, and a run must not hold the slow states), model structure and interface.
 fn abc_variables() -> (String, String, String) {
     let mut v = String::new();
     for (k, ph) in ["a", "b", "c"].iter().enumerate() {
@@ -182,7 +183,6 @@ fn abc_variables() -> (String, String, String) {
         r#"    <ScalarVariable name="omega" valueReference="{VR_OMEGA}" causality="output" variability="continuous" initial="calculated" description="frequency of the inverter's control frame"><Real unit="rad/s"/></ScalarVariable>
 "#
     ));
-    v.push_str(&emt_variable());
     let structure = unknowns("Outputs", 4..=7) + &unknowns("InitialUnknowns", 4..=7);
     let interfaces = format!(
         "  <CoSimulation modelIdentifier=\"{MODEL_IDENTIFIER}\" canHandleVariableCommunicationStepSize=\"true\"/>\n"
