@@ -8,6 +8,9 @@
 //! * Model exchange: FMPy integrates with CVode (relative tolerance 1e-8): the difference is
 //!   CVode's and RK4's truncation errors; 1e-7 of V₀ (measured 1.5e-6 V, 5e-9 of V₀).
 //!
+//! * The three-phase export (`--port abc`): validated, and its no-load co-simulation the
+//!   balanced set of the inverter's steady state to rounding.
+//!
 //! Needs python3 with fmpy (`.ci/run` installs it).
 
 use grid_sim::dual::{Dual, Scalar};
@@ -92,13 +95,15 @@ fn reference(m: &IbrModel, step_at: f64, i_od: f64, stop: f64, interval: f64) ->
     out
 }
 
-#[test]
-fn fmpy_validates_the_exported_fmu_and_its_simulations_agree_with_the_simulators_model() {
+/// `gain-cert export-fmu --port PORT` of the Pogaku GFM, checked by
+/// `scripts/fmpy_check.py FMU OUT.json ARGS…`: FMPy's report (its validation asserted
+/// clean) and the inverter's model.
+fn exported_in_fmpy(port: &str, args: &[&str]) -> (serde_json::Value, IbrModel) {
     let dir = tempfile::tempdir().expect("tempdir");
     let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../specs/ibr/gfm-pogaku.json");
     let fmu = dir.path().join("gfm.fmu");
     let st = Command::new(env!("CARGO_BIN_EXE_gain-cert"))
-        .args(["export-fmu", "--ibr"])
+        .args(["export-fmu", "--port", port, "--ibr"])
         .arg(&spec)
         .arg("--out")
         .arg(&fmu)
@@ -111,6 +116,7 @@ fn fmpy_validates_the_exported_fmu_and_its_simulations_agree_with_the_simulators
         .arg(&script)
         .arg(&fmu)
         .arg(&json)
+        .args(args)
         .output()
         .expect("python3 (with fmpy: pip install fmpy)");
     assert!(
@@ -132,6 +138,12 @@ fn fmpy_validates_the_exported_fmu_and_its_simulations_agree_with_the_simulators
         sei_ibr::IbrParams::Gfm(g) => IbrModel::Gfm(g),
         sei_ibr::IbrParams::Gfl(g) => IbrModel::Gfl(g),
     };
+    (r, model)
+}
+
+#[test]
+fn fmpy_validates_the_exported_fmu_and_its_simulations_agree_with_the_simulators_model() {
+    let (r, model) = exported_in_fmpy("dq", &[]);
     let reference = reference(&model, 0.01, -10.0, 0.2, 1e-3);
     let v0 = model.v0();
     for (kind, tol) in [("CoSimulation", 1e-11), ("ModelExchange", 1e-7)] {
@@ -173,36 +185,7 @@ fn fmpy_validates_the_exported_fmu_and_its_simulations_agree_with_the_simulators
 /// rounding (1e-9 of V₀ over 0.1 s).
 #[test]
 fn fmpy_validates_the_three_phase_export_and_sees_its_no_load_sinusoid() {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../specs/ibr/gfm-pogaku.json");
-    let fmu = dir.path().join("gfm-abc.fmu");
-    let st = Command::new(env!("CARGO_BIN_EXE_gain-cert"))
-        .args(["export-fmu", "--port", "abc", "--ibr"])
-        .arg(&spec)
-        .arg("--out")
-        .arg(&fmu)
-        .status()
-        .expect("gain-cert");
-    assert!(st.success());
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/fmpy_check.py");
-    let json = dir.path().join("fmpy.json");
-    let o = Command::new("python3")
-        .arg(&script)
-        .arg(&fmu)
-        .arg(&json)
-        .args(["--abc", "--stop", "0.1"])
-        .output()
-        .expect("python3 (with fmpy: pip install fmpy)");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("json");
-    assert_eq!(r["problems"], serde_json::json!([]), "{}", r["problems"]);
-    let params =
-        sei_ibr::parse_ibr(&std::fs::read_to_string(&spec).expect("spec")).expect("params");
-    let model = match params {
-        sei_ibr::IbrParams::Gfm(g) => IbrModel::Gfm(g),
-        sei_ibr::IbrParams::Gfl(g) => IbrModel::Gfl(g),
-    };
+    let (r, model) = exported_in_fmpy("abc", &["--abc", "--stop", "0.1"]);
     let x = grid_sim::dynamics::block_steady_state(&model, DEFAULT_V_DC, [0.0; 2]).expect("x");
     let nc = n_control(&model);
     let vo = [x[nc + filter::V_OD], x[nc + filter::V_OQ]];

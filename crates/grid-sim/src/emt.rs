@@ -1299,6 +1299,19 @@ fn fmu_start_error(sys: &System, k: usize, e: sei_fmi::FmiError) -> crate::Error
     }
 }
 
+/// Where a run's FMU inverters start ([`CoSim::start`]).
+#[derive(Clone, Copy)]
+enum Start<'a> {
+    /// At the d-q equilibrium `x_dq` with the SEI references `refs` (d-q FMUs only).
+    Equilibrium {
+        x_dq: &'a [f64],
+        refs: &'a [Option<SeiRef>],
+    },
+    /// The flat start at host time `t0` < 0: every FMU initialised at zero current, its
+    /// frame at angle 0.
+    Flat { t0: f64 },
+}
+
 impl CoSim {
     fn fmus(sys: &System) -> Vec<(usize, &crate::fmu_ibr::FmuIbr)> {
         sys.ibrs
@@ -1308,11 +1321,10 @@ impl CoSim {
             .collect()
     }
 
-    /// From the d-q equilibrium `x_dq` (d-q FMUs only); `None` without FMU inverters.
+    /// The FMU inverters started as `from` says (`None` without FMU inverters).
     fn start(
         sys: &System,
-        x_dq: &[f64],
-        refs: &[Option<SeiRef>],
+        from: Start<'_>,
         step: Option<f64>,
         sc: &mut Scratch,
     ) -> crate::Result<Option<CoSim>> {
@@ -1321,70 +1333,69 @@ impl CoSim {
             return Ok(None);
         }
         let step = fmu_step(step)?;
-        let net = sys.network(&sys.topology_at(0.0), x_dq);
         let mut blocks = Vec::new();
         for (k, f) in fmus {
             let fail = |e| fmu_start_error(sys, k, e);
-            let name = sei_io::text::line(&sys.ibrs[k].name).into_owned();
-            let o = sys.ibr_offset(k);
-            let y_eq = f.outputs(&x_dq[o + 1..o + 1 + f.n()]);
-            let term = sys.terminal_at(k, x_dq, &net, refs);
-            let u = [-term.i_out[0], -term.i_out[1]];
-            let mut b = f.cosim(&u).map_err(fail)?;
-            let dt = 1e-3;
-            let mut y = b.outputs().map_err(fail)?;
-            let steps = (FMU_WARM_UP / dt).round() as usize;
-            for i in 0..steps {
-                y = b.step(i as f64 * dt, dt, &u).map_err(fail)?;
-            }
-            let dv = (y[0] - y_eq[0]).hypot(y[1] - y_eq[1]);
-            let dw = (y[2] - y_eq[2]).abs();
-            if !(dv <= 1e-6 * y_eq[0].hypot(y_eq[1]) && dw <= 1e-6 * y_eq[2].abs()) {
-                return Err(crate::Error::Computation(format!(
-                    "IBR {name} (ibrs[{k}].fmu): co-simulated {FMU_WARM_UP} s at its operating-point current, the FMU does not reach the d-q equilibrium: v_odq off by {dv:.3e} V, ω by {dw:.3e} rad/s (its co-simulation and model-exchange interfaces disagree, or its steady state is not unique)"
-                )));
-            }
-            sc.fmu_y[k] = [y[0], y[1], y[2]];
+            let b = match from {
+                Start::Equilibrium { x_dq, refs } => {
+                    let (b, y) = Self::warm(sys, k, f, x_dq, refs)?;
+                    sc.fmu_y[k] = y;
+                    b
+                }
+                Start::Flat { .. } => {
+                    let mut b = f.cosim(&vec![0.0; f.port_inputs()]).map_err(fail)?;
+                    let y = b.outputs().map_err(fail)?;
+                    sc.fmu_y[k] = held_outputs(&b, 0.0, &y);
+                    b
+                }
+            };
             blocks.push((k, b));
         }
+        let (clock, next) = match from {
+            Start::Equilibrium { .. } => (FMU_WARM_UP, 0.0),
+            Start::Flat { t0 } => (-t0, t0),
+        };
         Ok(Some(CoSim {
             blocks,
             step,
-            clock: FMU_WARM_UP,
-            next: 0.0,
+            clock,
+            next,
             pending: None,
         }))
     }
 
-    /// From the flat start at host time `t0` < 0: every FMU initialised at zero current,
-    /// its frame at angle 0 (`None` without FMU inverters).
-    fn start_flat(
+    /// FMU k (a d-q port) initialised with its operating-point current from the d-q
+    /// equilibrium `x_dq` and stepped [`FMU_WARM_UP`] s with it; refused unless its outputs
+    /// then are the equilibrium's.
+    fn warm(
         sys: &System,
-        t0: f64,
-        step: Option<f64>,
-        sc: &mut Scratch,
-    ) -> crate::Result<Option<CoSim>> {
-        let fmus = Self::fmus(sys);
-        if fmus.is_empty() {
-            return Ok(None);
+        k: usize,
+        f: &crate::fmu_ibr::FmuIbr,
+        x_dq: &[f64],
+        refs: &[Option<SeiRef>],
+    ) -> crate::Result<(sei_fmi::block::CoSimBlock, [f64; 3])> {
+        let fail = |e| fmu_start_error(sys, k, e);
+        let name = sei_io::text::line(&sys.ibrs[k].name).into_owned();
+        let net = sys.network(&sys.topology_at(0.0), x_dq);
+        let o = sys.ibr_offset(k);
+        let y_eq = f.outputs(&x_dq[o + 1..o + 1 + f.n()]);
+        let term = sys.terminal_at(k, x_dq, &net, refs);
+        let u = [-term.i_out[0], -term.i_out[1]];
+        let mut b = f.cosim(&u).map_err(fail)?;
+        let dt = 1e-3;
+        let mut y = b.outputs().map_err(fail)?;
+        let steps = (FMU_WARM_UP / dt).round() as usize;
+        for i in 0..steps {
+            y = b.step(i as f64 * dt, dt, &u).map_err(fail)?;
         }
-        let step = fmu_step(step)?;
-        let mut blocks = Vec::new();
-        for (k, f) in fmus {
-            let fail = |e| fmu_start_error(sys, k, e);
-            let zero = vec![0.0; f.port_inputs()];
-            let mut b = f.cosim(&zero).map_err(fail)?;
-            let y = b.outputs().map_err(fail)?;
-            sc.fmu_y[k] = held_outputs(&b, 0.0, &y);
-            blocks.push((k, b));
+        let dv = (y[0] - y_eq[0]).hypot(y[1] - y_eq[1]);
+        let dw = (y[2] - y_eq[2]).abs();
+        if !(dv <= 1e-6 * y_eq[0].hypot(y_eq[1]) && dw <= 1e-6 * y_eq[2].abs()) {
+            return Err(crate::Error::Computation(format!(
+                "IBR {name} (ibrs[{k}].fmu): co-simulated {FMU_WARM_UP} s at its operating-point current, the FMU does not reach the d-q equilibrium: v_odq off by {dv:.3e} V, ω by {dw:.3e} rad/s (its co-simulation and model-exchange interfaces disagree, or its steady state is not unique)"
+            )));
         }
-        Ok(Some(CoSim {
-            blocks,
-            step,
-            clock: -t0,
-            next: t0,
-            pending: None,
-        }))
+        Ok((b, [y[0], y[1], y[2]]))
     }
 
     /// At t: whether t is a communication point; if it is, the outputs of the step that ends
@@ -1574,13 +1585,18 @@ pub fn simulate(
     let mut sc = model.scratch();
     let t0 = if flat { -sys.warm_up } else { 0.0 };
     let (mut x, sei, mut cosim) = if flat {
-        let c = CoSim::start_flat(sys, t0, opts.fmu_step, &mut sc)?;
+        let c = CoSim::start(sys, Start::Flat { t0 }, opts.fmu_step, &mut sc)?;
         (model.flat_state(t0), None, c)
     } else {
         let eq0 = solve(sys, &sys.topology_at(0.0), &sei_refs(sys, 0.0)?)
             .map_err(|e| e.context("initial equilibrium"))?;
         let sei = crate::analysis::SeiRefs::of(sys)?;
-        let c = CoSim::start(sys, &eq0.x, &sei.at(sys, 0.0), opts.fmu_step, &mut sc)?;
+        let refs = sei.at(sys, 0.0);
+        let from = Start::Equilibrium {
+            x_dq: &eq0.x,
+            refs: &refs,
+        };
+        let c = CoSim::start(sys, from, opts.fmu_step, &mut sc)?;
         (model.from_dq(&eq0.x), Some(sei), c)
     };
     if flat && opts.converter == Converter::Switching && model.params.iter().any(|m| m.is_some()) {
