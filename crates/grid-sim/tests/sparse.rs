@@ -15,14 +15,13 @@ fn spec_is_twenty_with_seis(sys: &grid_sim::model::System) -> bool {
 /// The sparse path against the dense one: every eigenvalue it reports is a dense
 /// eigenvalue, and every dense eigenvalue inside a shift's disk (the region where the sparse
 /// path claims completeness) is reported; the verdicts agree, to `tol` relative (to |λ|,
-/// at least 1): 1e-8 on the generated chains with SEIs (issue 13's model), 1e-7 on the
-/// unstable one and on the meshed network of GFMs, GFLs and constant-power loads
-/// (measured 3.8e-8 and 3.3e-8: the growing mode 15.60173020 against 15.60172963). These networks have clusters of nearly identical,
+/// at least 1): 1e-8 on the generated chains with SEIs (issue 13's model; measured 9.5e-11
+/// on 50 inverters, 1.5e-9 on 20), 1e-7 on the unstable one and on the meshed network of
+/// GFMs, GFLs and constant-power loads (measured 1.1e-8 and 1.0e-8). These networks have clusters of nearly identical,
 /// ill-conditioned slow modes (many equal inverters) and entries from 1e-3 to 1e7: before
 /// the dense path balanced the Jacobian (`sei_numerics::balance::matrix_scales`) its
-/// backward error ε‖J‖ moved those slow modes by up to 3.6e-5 relative; balanced, the two
-/// paths agree to 8.6e-10 on the 20 rightmost of the 50-inverter chain and 7.4e-9 on all
-/// 111 the sparse path finds (`grid-sim eig gen/n50/scenario.json --at 0.5 [--sparse]`).
+/// backward error ε‖J‖ moved those slow modes by up to 3.6e-5 relative
+/// (`grid-sim eig gen/n50/scenario.json --at 0.5 [--sparse]`).
 fn agree(spec: Spec, t: f64, count: usize, tol: f64) {
     let dir = tempfile::tempdir().unwrap();
     let sys = load(&spec, dir.path());

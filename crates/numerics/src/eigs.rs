@@ -8,8 +8,15 @@
 //! estimate |h_{m+1,m} y_m| is at most `tol`·|θ| (so every pair nearer σ than an accepted
 //! one is accepted too), and each reports its true residual ‖A x − λ x‖ / (‖A‖₁ ‖x‖),
 //! computed with A itself. If fewer than `count` pairs converge, the factorisation is
-//! extended to twice the steps (up to `max_steps` or n), the steps taken kept. The shifts
-//! run in parallel (rayon), each with its own LU and basis.
+//! restarted thick (Wu–Simon, Stewart's Krylov–Schur in effect): the `keep` Ritz vectors
+//! nearest σ span an invariant subspace of H_m, so with Q_k an orthonormal basis of their
+//! coefficients (QR) and T_k = Q_kᴴ H_m Q_k, (A − σI)⁻¹ V_m Q_k = V_m Q_k T_k + h_{m+1,m}
+//! v_{m+1} e_mᴴ Q_k is again a Krylov decomposition of k steps, which Arnoldi extends. The
+//! basis never grows beyond [`basis_size`] vectors, so each step's Gram–Schmidt costs
+//! O(n·p), not O(n·steps); at most `max_steps` solves per shift. (If the kept Ritz vectors
+//! are too close to dependent for Q_k to span an invariant subspace, to 1e-10 of ‖H_m‖,
+//! the basis grows instead.) The shifts run in parallel (rayon), each with its own LU and
+//! basis.
 //!
 //! A real A has conjugate pairs: the shifts are taken in the closed upper half-plane and each
 //! accepted λ with Im λ ≠ 0 brings its conjugate.
@@ -33,7 +40,7 @@ pub struct EigsOptions {
     /// ‖(A − σI)⁻¹x − θx‖ ≤ tol·|θ| (ARPACK's criterion): λ − σ is then accurate to about
     /// tol relative, times the eigenvalue's condition number.
     pub tol: f64,
-    /// Most Arnoldi steps per shift.
+    /// Most Arnoldi steps (solves with A − σI) per shift.
     pub max_steps: usize,
 }
 
@@ -66,9 +73,15 @@ pub struct ShiftReport {
     pub found: usize,
     /// Distance from the shift to the farthest accepted eigenvalue.
     pub radius: f64,
-    /// Arnoldi steps of the last basis.
+    /// Arnoldi steps (solves) taken, restarts included.
     pub steps: usize,
     pub max_residual: f64,
+}
+
+/// The largest basis a shift keeps: room for twice the wanted pairs and 20 more (at least
+/// 60), at most n.
+pub fn basis_size(count: usize, n: usize) -> usize {
+    (2 * count + 20).max(60).min(n)
 }
 
 /// ‖A‖₁ of a sparse matrix.
@@ -144,15 +157,22 @@ pub fn shift_invert(
             let lu = shifted(a, s)?
                 .sp_lu()
                 .map_err(|_| NumericsError::Decomposition("sparse LU of A - sigma I"))?;
+            let mut p = basis_size(opts.count, n).min(mmax);
+            let keep = (opts.count + opts.count / 2)
+                .min(p.saturating_sub(2))
+                .max(1);
             let mut krylov = Krylov::new(n, mmax);
-            let mut m = (2 * opts.count + 20).min(mmax);
             let pairs = loop {
-                krylov.extend(&lu, m)?;
+                krylov.extend(&lu, p)?;
                 let pairs = krylov.ritz(a, anorm, s, opts.tol)?;
-                if pairs.len() >= opts.count.min(n) || krylov.done() || m >= mmax {
+                if pairs.len() >= opts.count.min(n) || krylov.done() || krylov.solves >= mmax {
                     break pairs;
                 }
-                m = (2 * m).min(mmax);
+                // Thick restart to `keep` steps; the basis grows instead when the kept Ritz
+                // vectors do not span an invariant subspace to working accuracy.
+                if krylov.steps < p || !krylov.restart(keep)? {
+                    p = (2 * p).min(mmax).min(n);
+                }
             };
             let take: Vec<EigPair> = pairs.into_iter().take(opts.count).collect();
             let report = ShiftReport {
@@ -163,7 +183,7 @@ pub fn shift_invert(
                     .iter()
                     .map(|p| (p.lambda - s).norm())
                     .fold(0.0, f64::max),
-                steps: krylov.steps,
+                steps: krylov.solves,
                 max_residual: take.iter().map(|p| p.residual).fold(0.0, f64::max),
             };
             Ok((take, report))
@@ -230,8 +250,10 @@ struct Krylov {
     /// The basis, n × (mmax + 1); columns 0 ..= steps are set.
     v: Mat<c64>,
     h: Mat<c64>,
-    /// Steps taken.
+    /// Steps of the current decomposition.
     steps: usize,
+    /// Solves with A − σI, restarts included.
+    solves: usize,
     /// An invariant subspace was found: every Ritz pair is exact.
     invariant: bool,
 }
@@ -247,6 +269,7 @@ impl Krylov {
             v,
             h: Mat::<c64>::zeros(mmax + 1, mmax),
             steps: 0,
+            solves: 0,
             invariant: false,
         }
     }
@@ -281,6 +304,7 @@ impl Krylov {
             }
             self.h[(j + 1, j)] = c64::new(beta, 0.0);
             self.steps = j + 1;
+            self.solves += 1;
             if beta <= 1e-14 * self.h[(0, 0)].norm().max(f64::MIN_POSITIVE) {
                 self.invariant = true;
                 break;
@@ -291,6 +315,50 @@ impl Krylov {
             }
         }
         Ok(())
+    }
+
+    /// Thick restart ([module docs](self)) to the `keep` Ritz vectors nearest σ; `false`
+    /// (and nothing changed) if their coefficients do not span an invariant subspace of
+    /// H_m to 1e-10 of its norm.
+    fn restart(&mut self, keep: usize) -> Result<bool> {
+        let m = self.steps;
+        if self.invariant || keep == 0 || keep >= m {
+            return Ok(false);
+        }
+        let hm = Mat::<c64>::from_fn(m, m, |i, j| self.h[(i, j)]);
+        let e = hm
+            .eigen()
+            .map_err(|_| NumericsError::Decomposition("eigenvalues of the Arnoldi matrix"))?;
+        let (u, theta) = (e.U(), e.S().column_vector());
+        let mut order: Vec<usize> = (0..m).collect();
+        order.sort_by(|&x, &y| theta[y].norm().total_cmp(&theta[x].norm()));
+        let y = Mat::<c64>::from_fn(m, keep, |i, j| u[(i, order[j])]);
+        let q = y.qr().compute_thin_Q();
+        let t = q.adjoint() * &hm * &q;
+        let defect = (&hm * &q - &q * &t).norm_l2();
+        if !(defect <= 1e-10 * hm.norm_l2()) {
+            return Ok(false);
+        }
+        let beta = self.h[(m, m - 1)];
+        let vk = self.v.as_ref().subcols(0, m) * &q;
+        let next = self.v.as_ref().subcols(m, 1).to_owned();
+        for j in 0..keep {
+            for i in 0..self.v.nrows() {
+                self.v[(i, j)] = vk[(i, j)];
+            }
+        }
+        for i in 0..self.v.nrows() {
+            self.v[(i, keep)] = next[(i, 0)];
+        }
+        self.h.fill(c64::new(0.0, 0.0));
+        for i in 0..keep {
+            for j in 0..keep {
+                self.h[(i, j)] = t[(i, j)];
+            }
+            self.h[(keep, i)] = beta * q[(m - 1, i)];
+        }
+        self.steps = keep;
+        Ok(true)
     }
 
     /// The accepted Ritz pairs of the current factorisation, nearest σ first.
