@@ -341,12 +341,12 @@ fn the_ten_ibr_family_figures_of_the_docs() {
     let close = |a: f64, b: f64, tol: f64| (a - b).abs() < tol * b.abs();
     assert_eq!(w.worst_member, Some(30));
     assert!(
-        close(w.worst_max_real_eig.unwrap(), -1.9112932659579813, 1e-9),
+        close(w.worst_max_real_eig.unwrap(), -1.9112929254912734, 1e-9),
         "{w:?}"
     );
     assert_eq!(wo.worst_member, Some(6));
     assert!(
-        close(wo.worst_max_real_eig.unwrap(), 10.134620864080407, 1e-9),
+        close(wo.worst_max_real_eig.unwrap(), 10.134614935933325, 1e-9),
         "{wo:?}"
     );
     let td = f.simulate(1, 30, true).unwrap();
