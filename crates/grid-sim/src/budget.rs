@@ -8,7 +8,8 @@
 //!
 //! with $c = 2$ for the d-q mode and $c = 3$ for the EMT mode (its three-phase columns),
 //! plus the tables of sensor noise drawn in advance (four channels per SEI at its rate).
-//! The EMT mode takes $t_\text{end}/h$ fixed RK4 steps; the d-q BDF adapts its step, and
+//! The EMT mode takes $t_\text{end}/h$ fixed RK4 steps (from a flat start, $(t_\text{end} +
+//! t_\text{warm-up})/h$); the d-q BDF adapts its step, and
 //! $t_\text{end}\cdot 10^4$ bounds its step count from above on every case of `specs/`
 //! (its steps are rarely shorter than 0.1 ms). A run above [`Budget`] is refused with the
 //! estimate and the flag that raises the limit (exit 6).
@@ -83,7 +84,11 @@ pub fn estimate(sys: &System, output_step: f64, emt_step: Option<f64>) -> Estima
         .map(|n| 8.0 * 4.0 * (sys.t_end * n.rate_hz + 2.0))
         .sum();
     let (factor, steps) = match emt_step {
-        Some(h) => (3.0, sys.t_end / h),
+        // A flat start integrates its warm-up too.
+        Some(h) => (
+            3.0,
+            (sys.t_end + if sys.flat_start() { sys.warm_up } else { 0.0 }) / h,
+        ),
         None => (2.0, sys.t_end * DQ_STEPS_PER_SECOND),
     };
     Estimate {

@@ -223,8 +223,8 @@ fn refusals() {
     );
 }
 
-/// `grid-sim ARGS… SCENARIO --out DIR` on `body`: its exit code and stderr, and whether DIR
-/// was left behind.
+/// `grid-sim ARGS… SCENARIO --out DIR` on `body`: its exit code, its stderr then stdout,
+/// and whether DIR was left behind.
 fn run_on(body: &str, args: &[&str]) -> (Option<i32>, String, bool) {
     let dir = tempfile::tempdir().unwrap();
     let f = dir.path().join("flat.json");
@@ -241,7 +241,8 @@ fn run_on(body: &str, args: &[&str]) -> (Option<i32>, String, bool) {
         .arg(&out)
         .output()
         .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    // stderr, then stdout (a `--json` report).
+    let err = String::from_utf8_lossy(&o.stderr).into_owned() + &String::from_utf8_lossy(&o.stdout);
     assert!(!err.contains("panicked"), "{err}");
     (o.status.code(), err, out.exists())
 }
@@ -276,6 +277,22 @@ fn flat_start_refusals() {
         err.contains("simulation.warm_up: the flat start has not settled") && !left,
         "{err}"
     );
+    // The step budget counts the warm-up: 60 s of it at 1 µs is 6e7 steps for a 0.3 s run.
+    let long = sim(r#", "start": "flat", "warm_up": 60"#);
+    let (code, err, left) = run_on(
+        &long,
+        &[
+            "run",
+            "--mode",
+            "emt",
+            "--converter",
+            "average",
+            "--step",
+            "1e-6",
+        ],
+    );
+    assert_eq!(code, Some(6), "{err}");
+    assert!(err.contains("integration steps") && !left, "{err}");
     // Settled at the default 1 s: runs, its verdicts from the waveforms.
     let (code, err, left) = run_on(
         &flat,
@@ -283,4 +300,5 @@ fn flat_start_refusals() {
     );
     assert_eq!(code, Some(0), "{err}");
     assert!(left);
+    assert!(err.contains("\"verdict_from\": \"waveforms\""), "{err}");
 }
