@@ -29,7 +29,7 @@ pub fn matrix_scales(a: &faer::Mat<f64>) -> Vec<f64> {
 
 /// $T^{-1}AT$ for the scales $t$ of [`matrix_scales`].
 pub fn similarity(a: &faer::Mat<f64>, t: &[f64]) -> faer::Mat<f64> {
-    faer::Mat::from_fn(a.nrows(), a.ncols(), |r, c| a[(r, c)] * t[c] / t[r])
+    crate::dense::from_fn(a.nrows(), a.ncols(), |r, c| a[(r, c)] * t[c] / t[r])
 }
 
 /// The balancing sweeps (Parlett–Reinsch, radix 2): `extra(i, t_i)` adds the column and

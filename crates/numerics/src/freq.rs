@@ -7,7 +7,7 @@ use faer::{c64, Mat};
 
 /// Converts a real matrix to complex.
 pub fn to_complex(m: &Mat<f64>) -> Mat<c64> {
-    Mat::from_fn(m.nrows(), m.ncols(), |i, j| c64::new(m[(i, j)], 0.0))
+    crate::dense::from_fn(m.nrows(), m.ncols(), |i, j| c64::new(m[(i, j)], 0.0))
 }
 
 /// Largest singular value of a complex matrix. Closed form when one dimension is 1 or 2
@@ -58,7 +58,7 @@ pub fn freq_response(sys: &StateSpace, omega: f64) -> Result<Mat<c64>> {
         return Ok(d);
     }
     let a = sys.a();
-    let lhs = Mat::from_fn(n, n, |i, j| {
+    let lhs = crate::dense::from_fn(n, n, |i, j| {
         c64::new(-a[(i, j)], if i == j { omega } else { 0.0 })
     });
     let rhs = to_complex(sys.b());

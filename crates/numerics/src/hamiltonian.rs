@@ -49,16 +49,21 @@ pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
     if sys.is_strictly_proper() {
         let g = faer::Scale(1.0 / gamma) * (b * b.transpose());
         let q = faer::Scale(1.0 / gamma) * (c.transpose() * c);
-        return HamiltonianBlocks { f: a.clone(), g, q };
+        return HamiltonianBlocks {
+            f: crate::dense::copy(a),
+            g,
+            q,
+        };
     }
-    let r = Mat::from_fn(m, m, |i, j| if i == j { gamma * gamma } else { 0.0 }) - d.transpose() * d;
+    let r = crate::dense::from_fn(m, m, |i, j| if i == j { gamma * gamma } else { 0.0 })
+        - d.transpose() * d;
     let lu = r.partial_piv_lu();
     let rinv_dtc = lu.solve(d.transpose() * c); // m×n
     let rinv_bt = lu.solve(b.transpose()); // m×n
     let f = a + b * &rinv_dtc;
     let g = faer::Scale(gamma) * (b * &rinv_bt);
     let rinv_dt = lu.solve(d.transpose()); // m×p
-    let w = Mat::from_fn(p, p, |i, j| if i == j { 1.0 } else { 0.0 }) + d * &rinv_dt;
+    let w = crate::dense::from_fn(p, p, |i, j| if i == j { 1.0 } else { 0.0 }) + d * &rinv_dt;
     let q = faer::Scale(1.0 / gamma) * (c.transpose() * &w * c);
     HamiltonianBlocks { f, g, q }
 }
@@ -66,7 +71,7 @@ pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
 /// Assembles $H = [F, G; -Q, -F^\top]$.
 pub fn assemble(hb: &HamiltonianBlocks) -> Mat<f64> {
     let n = hb.f.nrows();
-    Mat::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+    crate::dense::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
         (true, true) => hb.f[(i, j)],
         (true, false) => hb.g[(i, j - n)],
         (false, true) => -hb.q[(i - n, j)],
@@ -204,7 +209,7 @@ pub fn pencil(sys: &StateSpace, gamma: f64) -> (Mat<f64>, Mat<f64>) {
     let (n, m, p) = (sys.nstates(), sys.ninputs(), sys.noutputs());
     let size = 2 * n + m + p;
     let (o1, o2, o3) = (n, 2 * n, 2 * n + m);
-    let mm = Mat::from_fn(size, size, |i, j| {
+    let mm = crate::dense::from_fn(size, size, |i, j| {
         if i < o1 {
             if j < o1 {
                 a[(i, j)]
@@ -254,6 +259,6 @@ pub fn pencil(sys: &StateSpace, gamma: f64) -> (Mat<f64>, Mat<f64>) {
             }
         }
     });
-    let e = Mat::from_fn(size, size, |i, j| if i == j && i < o2 { 1.0 } else { 0.0 });
+    let e = crate::dense::from_fn(size, size, |i, j| if i == j && i < o2 { 1.0 } else { 0.0 });
     (mm, e)
 }

@@ -7,7 +7,9 @@
 //! | [`eig`] | eigenvalues, the Hurwitz test of Lemma 3 |
 //! | [`freq`] | $G(j\omega)$ and $\sigma_{\max}$ |
 //! | [`balance`] | exact diagonal state balancing |
+//! | [`dense`] | faer matrices with zeroed column padding (fast products) |
 //! | [`hamiltonian`] | the level test $H(\gamma)$ and its pencil fallback |
+//! | [`square_reduced`] | Van Loan's square-reduced Hamiltonian eigenvalues on $n\times n$ blocks |
 //! | [`hinf`] | $\lVert G\rVert_\infty$ by Bruinsma–Steinbuch, with a certified bracket |
 //! | [`riccati`] | independent bounded-real confirmation of an upper bound |
 //! | [`sei`] | the passivated system an SEI creates (Lemma 2) |
@@ -16,6 +18,7 @@
 //! Dense linear algebra is faer's.
 
 pub mod balance;
+pub mod dense;
 pub mod eig;
 pub mod eigs;
 pub mod error;
@@ -26,6 +29,7 @@ pub mod model_file;
 pub mod ofp;
 pub mod riccati;
 pub mod sei;
+pub mod square_reduced;
 pub mod ss;
 
 pub use error::{NumericsError, Result};

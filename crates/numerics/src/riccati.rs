@@ -139,8 +139,8 @@ pub fn verify_decomposed(
         return Ok(out);
     }
     let u = eig.U();
-    let x1 = Mat::from_fn(n, n, |i, j| u[(i, stable[j])]);
-    let x2 = Mat::from_fn(n, n, |i, j| u[(n + i, stable[j])]);
+    let x1 = crate::dense::from_fn(n, n, |i, j| u[(i, stable[j])]);
+    let x2 = crate::dense::from_fn(n, n, |i, j| u[(n + i, stable[j])]);
     // X = X2 X1^{-1}  <=>  X1^T X^T = X2^T
     let xt = x1
         .transpose()
@@ -153,12 +153,12 @@ pub fn verify_decomposed(
         out.reason = Some("the stable invariant subspace has no graph form (X1 singular)".into());
         return Ok(out);
     }
-    let imag = Mat::from_fn(n, n, |i, j| xc[(i, j)].im);
-    let x = Mat::from_fn(n, n, |i, j| xc[(i, j)].re);
+    let imag = crate::dense::from_fn(n, n, |i, j| xc[(i, j)].im);
+    let x = crate::dense::from_fn(n, n, |i, j| xc[(i, j)].re);
     let realness = fro(&imag) / xnorm;
-    let asym = Mat::from_fn(n, n, |i, j| x[(i, j)] - x[(j, i)]);
+    let asym = crate::dense::from_fn(n, n, |i, j| x[(i, j)] - x[(j, i)]);
     out.symmetry = fro(&asym) / xnorm;
-    let xs = Mat::from_fn(n, n, |i, j| 0.5 * (x[(i, j)] + x[(j, i)]));
+    let xs = crate::dense::from_fn(n, n, |i, j| 0.5 * (x[(i, j)] + x[(j, i)]));
     let ev = xs
         .self_adjoint_eigenvalues(Side::Lower)
         .map_err(|_| NumericsError::Decomposition("symmetric eigenvalues of X"))?;

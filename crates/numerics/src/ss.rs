@@ -88,7 +88,13 @@ impl StateSpace {
         check_finite("b", &b)?;
         check_finite("c", &c)?;
         check_finite("d", &d)?;
-        Ok(Self { a, b, c, d })
+        let z = crate::dense::copy;
+        Ok(Self {
+            a: z(&a),
+            b: z(&b),
+            c: z(&c),
+            d: z(&d),
+        })
     }
 
     /// Builds a strictly proper system (D = 0).
@@ -151,9 +157,9 @@ impl StateSpace {
     /// its entries. $G(s)$ is unchanged.
     pub fn diagonal_similarity(&self, t: &[f64]) -> Self {
         let n = self.nstates();
-        let a = Mat::from_fn(n, n, |i, j| self.a[(i, j)] * t[j] / t[i]);
-        let b = Mat::from_fn(n, self.ninputs(), |i, j| self.b[(i, j)] / t[i]);
-        let c = Mat::from_fn(self.noutputs(), n, |i, j| self.c[(i, j)] * t[j]);
+        let a = crate::dense::from_fn(n, n, |i, j| self.a[(i, j)] * t[j] / t[i]);
+        let b = crate::dense::from_fn(n, self.ninputs(), |i, j| self.b[(i, j)] / t[i]);
+        let c = crate::dense::from_fn(self.noutputs(), n, |i, j| self.c[(i, j)] * t[j]);
         Self {
             a,
             b,
@@ -169,8 +175,8 @@ impl StateSpace {
         if m != p {
             return Err(NumericsError::NotSquare("I - kG", m, p));
         }
-        let c = Mat::from_fn(p, self.nstates(), |i, j| -k * self.c[(i, j)]);
-        let d = Mat::from_fn(
+        let c = crate::dense::from_fn(p, self.nstates(), |i, j| -k * self.c[(i, j)]);
+        let d = crate::dense::from_fn(
             p,
             m,
             |i, j| if i == j { 1.0 } else { 0.0 } - k * self.d[(i, j)],
@@ -194,5 +200,5 @@ pub fn mat_from_rows(field: &str, rows: &[Vec<f64>], ncols_if_empty: usize) -> R
             ));
         }
     }
-    Ok(Mat::from_fn(nrows, ncols, |i, j| rows[i][j]))
+    Ok(crate::dense::from_fn(nrows, ncols, |i, j| rows[i][j]))
 }

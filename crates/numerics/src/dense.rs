@@ -1,0 +1,33 @@
+//! faer matrices whose column padding is zero.
+//!
+//! faer pads each column to a SIMD multiple and its matrix-product kernels compute on the
+//! padding rows too (the results are discarded). `Mat::from_fn` and `clone` leave that
+//! padding as whatever the allocator returned; when it holds subnormal numbers every
+//! product pays the CPU's microcode assist: a 60×60 product measured 14× slower (0.14 ms
+//! instead of 0.01 ms, `docs/performance.md`). Every matrix this crate multiplies is built
+//! here instead.
+
+use faer::traits::ComplexField;
+use faer::Mat;
+
+/// `Mat::from_fn` with the padding zeroed.
+pub fn from_fn<T: ComplexField>(
+    nrows: usize,
+    ncols: usize,
+    mut f: impl FnMut(usize, usize) -> T,
+) -> Mat<T> {
+    let mut m = Mat::<T>::zeros(nrows, ncols);
+    for j in 0..ncols {
+        for i in 0..nrows {
+            m[(i, j)] = f(i, j);
+        }
+    }
+    m
+}
+
+/// A copy of `m` with the padding zeroed.
+pub fn copy<T: ComplexField>(m: &Mat<T>) -> Mat<T> {
+    let mut out = Mat::<T>::zeros(m.nrows(), m.ncols());
+    out.copy_from(m);
+    out
+}
