@@ -14,9 +14,19 @@
 //! $$M = \begin{bmatrix} A & 0 & B & 0\\ 0 & -A^\top & 0 & -C^\top\\
 //!   0 & B^\top & -\gamma I & D^\top\\ C & 0 & D & -\gamma I\end{bmatrix},\quad
 //!   E = \operatorname{diag}(I_n, I_n, 0, 0).$$
+//!
+//! The eigenvalues of $H$ come from Van Loan's square-reduced method by default
+//! ([`crate::square_reduced`]: an $n\times n$ eigenproblem, the $\pm\lambda$ pairing exact, a
+//! simple imaginary-axis eigenvalue kept exactly on the axis). Its eigenvalues carry an
+//! error $\delta\mu = c\,\varepsilon\lVert H^2\rVert$ in $\mu = \lambda^2$; wherever that error
+//! could change the answer of the imaginary-axis test ([`AxisTest`]) — eigenvalues near 0,
+//! nearly equal real $\mu$ that could be a split complex pair, a real part within the error of
+//! the test's band — the level is recomputed with the general $2n\times 2n$ solver, which is
+//! also available on its own ([`LevelSolver::General`]) as the cross-check.
 
 use crate::eig::fro;
 use crate::error::{NumericsError, Result};
+use crate::square_reduced::{refine_cluster, square_reduce, Refined};
 use crate::ss::StateSpace;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat};
@@ -25,8 +35,10 @@ use faer::{c64, Mat};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LevelMethod {
-    /// Eigenvalues of the 2n×2n Hamiltonian matrix.
+    /// Eigenvalues of the 2n×2n Hamiltonian matrix by the general (QR) eigensolver.
     Hamiltonian,
+    /// Van Loan's square-reduced method on n×n blocks ([`crate::square_reduced`]).
+    SquareReduced,
     /// Generalised eigenvalues of the (2n+m+p) extended pencil.
     Pencil,
 }
@@ -79,6 +91,17 @@ pub fn assemble(hb: &HamiltonianBlocks) -> Mat<f64> {
     })
 }
 
+/// Which eigensolver the level test uses outside the pencil regime.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LevelSolver {
+    /// The square-reduced method, falling back to the general solver where its accuracy
+    /// could change the answer.
+    #[default]
+    Structured,
+    /// The general 2n×2n eigensolver only (the cross-check).
+    General,
+}
+
 /// Options of the imaginary-axis test.
 #[derive(Clone, Copy, Debug)]
 pub struct AxisTest {
@@ -121,15 +144,154 @@ fn axis_omegas(ev: impl Iterator<Item = c64>, scale: f64, t: &AxisTest) -> Vec<f
 /// Detects the frequencies where $\gamma$ is a singular value of $G(j\omega)$.
 /// `sigma_d` is $\sigma_{\max}(D)$; requires `gamma > sigma_d`.
 pub fn level_test(sys: &StateSpace, gamma: f64, sigma_d: f64, t: &AxisTest) -> Result<Level> {
-    level_test_keep(sys, gamma, sigma_d, t, false).map(|(l, _)| l)
+    level_test_keep(sys, gamma, sigma_d, t, false, LevelSolver::Structured).map(|(l, _)| l)
 }
 
-/// The Hamiltonian, its blocks and its eigendecomposition, kept from a level test so the
-/// upper-bound confirmation at the same level does not decompose it again.
-pub struct Decomposed {
-    pub blocks: HamiltonianBlocks,
-    pub h: Mat<f64>,
-    pub eigen: faer::linalg::solvers::Eigen<f64>,
+/// What a level test keeps for the upper-bound confirmation at the same level
+/// ([`crate::riccati`]), so it does not decompose $H$ again.
+pub enum Decomposed {
+    /// The general eigendecomposition of the assembled $H$.
+    General {
+        blocks: HamiltonianBlocks,
+        h: Mat<f64>,
+        eigen: faer::linalg::solvers::Eigen<f64>,
+    },
+    /// The square-reduced form: $(Q_1, Q_2)$ and the eigendecomposition of $W$.
+    SquareReduced {
+        blocks: HamiltonianBlocks,
+        q1: Mat<f64>,
+        q2: Mat<f64>,
+        eigen: faer::linalg::solvers::Eigen<f64>,
+        /// $\lVert H\rVert_F$ and $\lVert H^2\rVert_F$.
+        norm_h: f64,
+        norm_n: f64,
+        /// Clusters of $W$'s eigenvalues refined on $H$ (their Ritz vectors replace the
+        /// formula's).
+        groups: Vec<Group>,
+    },
+}
+
+/// $\lVert H\rVert_F$ from its blocks.
+pub fn norm_from_blocks(hb: &HamiltonianBlocks) -> f64 {
+    (2.0 * fro(&hb.f).powi(2) + fro(&hb.g).powi(2) + fro(&hb.q).powi(2)).sqrt()
+}
+
+/// A cluster of $W$'s eigenvalues (indices into its eigenvalue list) replaced by their
+/// refinement on $H$.
+pub struct Group {
+    pub members: Vec<usize>,
+    pub refined: Refined,
+}
+
+/// Largest cluster the refinement handles; a bigger one goes to the general solver.
+pub const MAX_GROUP: usize = 8;
+
+/// The imaginary-axis crossings from the eigenvalues $\mu$ of $W$ (square-reduced form), with
+/// the clusters that needed refinement, or `None` when the general solver must decide.
+///
+/// A simple real $\mu < 0$ of the real matrix $W$ stays real under perturbation, so its pair
+/// $\pm j\sqrt{-\mu}$ is exactly on the axis: a crossing. Eigenvalues near the negative real
+/// axis that lie close together (a tangent pair, a complex pair whose distance from the
+/// axis is within the error $\delta\mu/(2|\lambda|)$) are refined on $H$
+/// ([`refine_cluster`]) and judged by the general test on their Ritz values. The rest are far
+/// from the axis.
+fn structured_omegas(
+    mu: &[c64],
+    norm_h: f64,
+    norm_n: f64,
+    t: &AxisTest,
+    refine: &dyn Fn(f64, f64, usize) -> Option<Refined>,
+) -> Option<(Vec<f64>, Vec<Group>)> {
+    let dmu = t.abs_factor * f64::EPSILON * norm_n;
+    let floor = t.abs_factor * f64::EPSILON * norm_h;
+    let band = |lam: c64| t.rel * lam.norm() + floor;
+    let mut w = Vec::new();
+    let mut groups = Vec::new();
+    let mut near = Vec::new();
+    for (i, &m) in mu.iter().enumerate() {
+        if !(m.re.is_finite() && m.im.is_finite()) || m.norm() <= dmu {
+            return None;
+        }
+        if m.re < 0.0 && m.im.abs() <= 1e-2 * m.norm() {
+            near.push(i);
+            continue;
+        }
+        // Far from the negative real axis: λ = √μ is far from the imaginary axis unless the
+        // error could bring it there.
+        if m.im < 0.0 {
+            continue;
+        }
+        let lam = m.sqrt();
+        let err = dmu / (2.0 * lam.norm());
+        if lam.re.abs() - err <= band(lam) {
+            if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+                eprintln!("structured: far eigenvalue {m} ambiguous (err {err:e})");
+            }
+            return None;
+        }
+    }
+    near.sort_by(|&a, &b| mu[a].re.total_cmp(&mu[b].re));
+    let mut start = 0;
+    while start < near.len() {
+        let mut end = start + 1;
+        while end < near.len() {
+            let (a, b) = (mu[near[end - 1]], mu[near[end]]);
+            if (b.re - a.re).abs() > 1e-3 * a.norm().max(b.norm()) + dmu {
+                break;
+            }
+            end += 1;
+        }
+        let members: Vec<usize> = near[start..end].to_vec();
+        start = end;
+        let first = mu[members[0]];
+        if members.len() == 1 && first.im == 0.0 {
+            w.push((-first.re).sqrt());
+            continue;
+        }
+        if members.len() == 2 && first.im != 0.0 && mu[members[1]] == first.conj() {
+            // One complex pair on its own: decided if the error cannot move it across.
+            let lam = first.sqrt();
+            let err = dmu / (2.0 * lam.norm());
+            let re = lam.re.abs();
+            if re + err <= band(lam) {
+                w.push(lam.im.abs());
+                continue;
+            }
+            if re - err > band(lam) {
+                continue;
+            }
+        }
+        if members.len() > MAX_GROUP {
+            return None;
+        }
+        // Refined on H near +jω_c, ω_c from the cluster's centre.
+        let (lo, hi) = members
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &k| {
+                (l.min(mu[k].re), h.max(mu[k].re))
+            });
+        let omega_c = (-(lo + hi) / 2.0).sqrt();
+        let spread_mu = (hi - lo).max(members.iter().map(|&k| mu[k].im.abs()).fold(0.0, f64::max));
+        let refined = refine(omega_c, spread_mu / (2.0 * omega_c), members.len());
+        if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+            let m: Vec<c64> = members.iter().map(|&k| mu[k]).collect();
+            eprintln!(
+                "structured: cluster {m:?} refined {:?}",
+                refined
+                    .as_ref()
+                    .map(|r| (r.residual / norm_h, r.values.clone()))
+            );
+        }
+        let refined = refined?;
+        for &z in &refined.values {
+            if z.re.abs() <= band(z) {
+                w.push(z.im.abs());
+            }
+        }
+        groups.push(Group { members, refined });
+    }
+    w.sort_by(f64::total_cmp);
+    Some((w, groups))
 }
 
 /// [`level_test`], optionally computing eigenvectors too (`keep`) and returning them.
@@ -140,6 +302,7 @@ pub fn level_test_keep(
     sigma_d: f64,
     t: &AxisTest,
     keep: bool,
+    solver: LevelSolver,
 ) -> Result<(Level, Option<Decomposed>)> {
     if !(gamma > sigma_d) {
         return Err(NumericsError::Hinf(format!(
@@ -147,60 +310,107 @@ pub fn level_test_keep(
         )));
     }
     let ill = gamma * gamma - sigma_d * sigma_d < PENCIL_THRESHOLD * gamma * gamma;
-    if !ill {
-        let hb = blocks(sys, gamma);
-        let h = assemble(&hb);
-        let scale = fro(&h);
-        if keep {
-            let eigen = h
-                .eigen()
-                .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
-            let ev: Vec<c64> = eigen.S().column_vector().iter().copied().collect();
-            let level = Level {
-                omegas: axis_omegas(ev.into_iter(), scale, t),
-                method: LevelMethod::Hamiltonian,
-            };
-            return Ok((
-                level,
-                Some(Decomposed {
-                    blocks: hb,
-                    h,
-                    eigen,
-                }),
-            ));
-        }
-        let ev = h
-            .eigenvalues()
-            .map_err(|_| NumericsError::Decomposition("Hamiltonian eigenvalue iteration"))?;
-        Ok((
-            Level {
-                omegas: axis_omegas(ev.into_iter(), scale, t),
-                method: LevelMethod::Hamiltonian,
-            },
-            None,
-        ))
-    } else {
-        let (m_mat, e_mat) = pencil(sys, gamma);
-        let ge = m_mat
-            .generalized_eigen(&e_mat)
-            .map_err(|_| NumericsError::Decomposition("QZ iteration of the extended pencil"))?;
-        let (sa, sb) = (ge.S_a(), ge.S_b());
-        let scale = fro(&m_mat);
-        let mut finite = Vec::new();
-        for k in 0..sa.dim() {
-            let (al, be) = (sa[k], sb[k]);
-            if be.norm() > 1e-10 * al.norm().max(f64::MIN_POSITIVE) {
-                finite.push(al / be);
-            }
-        }
-        Ok((
-            Level {
-                omegas: axis_omegas(finite.into_iter(), scale, t),
-                method: LevelMethod::Pencil,
-            },
-            None,
-        ))
+    if ill {
+        return pencil_level(sys, gamma, t).map(|l| (l, None));
     }
+    let hb = blocks(sys, gamma);
+    if solver == LevelSolver::Structured {
+        let norm_h = norm_from_blocks(&hb);
+        let sr = square_reduce(&hb, keep);
+        let (mu, eigen) = if keep {
+            let e =
+                sr.w.eigen()
+                    .map_err(|_| NumericsError::Decomposition("eigendecomposition of W"))?;
+            let mu: Vec<c64> = e.S().column_vector().iter().copied().collect();
+            (mu, Some(e))
+        } else {
+            let mu =
+                sr.w.eigenvalues()
+                    .map_err(|_| NumericsError::Decomposition("eigenvalues of W"))?;
+            (mu, None)
+        };
+        let refine =
+            |omega_c: f64, spread: f64, k: usize| refine_cluster(&hb, norm_h, omega_c, spread, k);
+        if let Some((omegas, groups)) = structured_omegas(&mu, norm_h, sr.norm_n, t, &refine) {
+            let level = Level {
+                omegas,
+                method: LevelMethod::SquareReduced,
+            };
+            let kept = match (eigen, sr.q) {
+                (Some(eigen), Some((q1, q2))) => Some(Decomposed::SquareReduced {
+                    blocks: hb,
+                    q1,
+                    q2,
+                    eigen,
+                    norm_h,
+                    norm_n: sr.norm_n,
+                    groups,
+                }),
+                _ => None,
+            };
+            return Ok((level, kept));
+        }
+    }
+    general_level(hb, t, keep)
+}
+
+/// The level test by the general eigensolver on the assembled $H$.
+fn general_level(
+    hb: HamiltonianBlocks,
+    t: &AxisTest,
+    keep: bool,
+) -> Result<(Level, Option<Decomposed>)> {
+    let h = assemble(&hb);
+    let scale = fro(&h);
+    if keep {
+        let eigen = h
+            .eigen()
+            .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
+        let ev: Vec<c64> = eigen.S().column_vector().iter().copied().collect();
+        let level = Level {
+            omegas: axis_omegas(ev.into_iter(), scale, t),
+            method: LevelMethod::Hamiltonian,
+        };
+        return Ok((
+            level,
+            Some(Decomposed::General {
+                blocks: hb,
+                h,
+                eigen,
+            }),
+        ));
+    }
+    let ev = h
+        .eigenvalues()
+        .map_err(|_| NumericsError::Decomposition("Hamiltonian eigenvalue iteration"))?;
+    Ok((
+        Level {
+            omegas: axis_omegas(ev.into_iter(), scale, t),
+            method: LevelMethod::Hamiltonian,
+        },
+        None,
+    ))
+}
+
+/// The level test on the extended pencil (γ²I − DᵀD nearly singular).
+fn pencil_level(sys: &StateSpace, gamma: f64, t: &AxisTest) -> Result<Level> {
+    let (m_mat, e_mat) = pencil(sys, gamma);
+    let ge = m_mat
+        .generalized_eigen(&e_mat)
+        .map_err(|_| NumericsError::Decomposition("QZ iteration of the extended pencil"))?;
+    let (sa, sb) = (ge.S_a(), ge.S_b());
+    let scale = fro(&m_mat);
+    let mut finite = Vec::new();
+    for k in 0..sa.dim() {
+        let (al, be) = (sa[k], sb[k]);
+        if be.norm() > 1e-10 * al.norm().max(f64::MIN_POSITIVE) {
+            finite.push(al / be);
+        }
+    }
+    Ok(Level {
+        omegas: axis_omegas(finite.into_iter(), scale, t),
+        method: LevelMethod::Pencil,
+    })
 }
 
 /// The extended pencil $(M, E)$ at level $\gamma$.

@@ -23,7 +23,7 @@ use crate::balance::balance;
 use crate::eig::{check_hurwitz, require_hurwitz, spectral_abscissa};
 use crate::error::{NumericsError, Result};
 use crate::freq::{sigma_max_at, sigma_max_real, Modal};
-use crate::hamiltonian::{level_test_keep, AxisTest, LevelMethod};
+use crate::hamiltonian::{level_test_keep, AxisTest, LevelMethod, LevelSolver};
 use crate::riccati::{verify_decomposed, verify_upper_bound, UpperBoundCheck};
 use crate::ss::StateSpace;
 
@@ -38,6 +38,8 @@ pub struct HinfOptions {
     pub verify_upper: bool,
     /// Imaginary-axis test of the Hamiltonian eigenvalues.
     pub axis: AxisTest,
+    /// Eigensolver of the level test (default: square-reduced, general where it must).
+    pub solver: LevelSolver,
 }
 
 impl Default for HinfOptions {
@@ -47,6 +49,7 @@ impl Default for HinfOptions {
             max_iter: 100,
             verify_upper: true,
             axis: AxisTest::default(),
+            solver: LevelSolver::default(),
         }
     }
 }
@@ -217,8 +220,15 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             iterations += 1;
             let level = lb + lb * margin;
             // Keep the eigenvectors when they will be needed for the confirmation.
-            let (lvl, kept) = level_test_keep(&sys, level, sigma_d, &axis, opts.verify_upper)?;
+            let (lvl, kept) =
+                level_test_keep(&sys, level, sigma_d, &axis, opts.verify_upper, opts.solver)?;
             method = Some(lvl.method);
+            if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+                eprintln!(
+                    "hinf: level {level:.15e} {:?} crossings {:?}",
+                    lvl.method, lvl.omegas
+                );
+            }
             if lvl.omegas.is_empty() {
                 break (level, kept);
             }
@@ -248,6 +258,12 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             Some(dec) => verify_decomposed(&sys, dec, UpperBoundCheck::new(level))?,
             None => verify_upper_bound(&sys, level, sigma_d)?,
         };
+        if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+            eprintln!(
+                "hinf: check {} ok {} tol {:e} sym {:e} res {:e} {:?}",
+                check.method, check.ok, check.tol, check.symmetry, check.residual_rel, check.reason
+            );
+        }
         if check.ok {
             upper_check = Some(check);
             break level;

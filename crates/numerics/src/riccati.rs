@@ -3,8 +3,11 @@
 //! For Hurwitz $A$ and $\gamma > \sigma_{\max}(D)$: $\lVert G\rVert_\infty < \gamma$ iff the
 //! Riccati equation $F^\top X + X F + X G_h X + Q_h = 0$ (blocks of $H(\gamma)$, see
 //! [`crate::hamiltonian`]) has a stabilising solution $X = X^\top \succeq 0$.
-//! We take the stable invariant subspace $[X_1; X_2]$ of $H(\gamma)$ from its
-//! eigenvectors, form $X = X_2 X_1^{-1}$ and check, with tolerances stated below,
+//! We take the stable invariant subspace $[X_1; X_2]$ of $H(\gamma)$ from the decomposition
+//! the last level test kept — from the eigenvectors of $W$ in the square-reduced form
+//! ([`crate::square_reduced`]: $\lambda_i S b_i + H S b_i$ with $\lambda_i = -\sqrt{\mu_i}$), or
+//! from $H$'s own eigenvectors (the general solver, and the fallback when the square-reduced
+//! subspace fails a check) — form $X = X_2 X_1^{-1}$ and check, with tolerances stated below,
 //! that $H$ has exactly $n$ eigenvalues clearly left of the axis, that $X$ is real,
 //! symmetric and positive semidefinite, and that the Riccati residual is small.
 //! This is a different computation from the level test that produced the bound,
@@ -12,7 +15,9 @@
 
 use crate::eig::fro;
 use crate::error::{NumericsError, Result};
-use crate::hamiltonian::{assemble, blocks, level_test, AxisTest, Decomposed, PENCIL_THRESHOLD};
+use crate::hamiltonian::{
+    assemble, blocks, level_test, AxisTest, Decomposed, HamiltonianBlocks, PENCIL_THRESHOLD,
+};
 use crate::ss::StateSpace;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat, Side};
@@ -25,7 +30,9 @@ pub const RICCATI_TOL: f64 = 1e-6;
 pub struct UpperBoundCheck {
     /// The level checked.
     pub gamma: f64,
-    /// Which test was used: `riccati` or, when γ²I − DᵀD is ill-conditioned, `pencil`.
+    /// Which test was used: `riccati` (the subspace from H's eigenvectors),
+    /// `riccati_square_reduced` (from the square-reduced form) or, when γ²I − DᵀD is
+    /// ill-conditioned, `pencil`.
     pub method: &'static str,
     /// Whether every check passed.
     pub ok: bool,
@@ -97,15 +104,19 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
     if gamma * gamma - sigma_d * sigma_d < PENCIL_THRESHOLD * gamma * gamma {
         return verify_pencil(sys, gamma, sigma_d, out);
     }
+    verify_general(sys, out)
+}
 
-    let hb = blocks(sys, gamma);
+/// The Riccati checks with the subspace from the general eigendecomposition of $H$.
+fn verify_general(sys: &StateSpace, out: UpperBoundCheck) -> Result<UpperBoundCheck> {
+    let hb = blocks(sys, out.gamma);
     let h = assemble(&hb);
     let eigen = h
         .eigen()
         .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
     verify_decomposed(
         sys,
-        &Decomposed {
+        &Decomposed::General {
             blocks: hb,
             h,
             eigen,
@@ -114,33 +125,165 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
     )
 }
 
-/// The Riccati checks on an already decomposed Hamiltonian at level `out.gamma`.
+/// The Riccati checks on an already decomposed Hamiltonian at level `out.gamma`. A
+/// square-reduced decomposition whose subspace fails is re-checked with the general one.
 pub fn verify_decomposed(
     sys: &StateSpace,
     dec: &Decomposed,
     mut out: UpperBoundCheck,
 ) -> Result<UpperBoundCheck> {
     let n = sys.nstates();
-    let (hb, h, eig) = (&dec.blocks, &dec.h, &dec.eigen);
-    let s: Vec<c64> = eig.S().column_vector().iter().copied().collect();
-    let stable: Vec<usize> = (0..2 * n).filter(|&k| s[k].re < 0.0).collect();
-    // Accuracy of the computed invariant subspace degrades like ε‖H‖/min|Re λ| (the
-    // eigenvalues closest to the axis are the worst conditioned). The checks use that as
-    // their tolerance, within [1e-6, 1e-2]: a subspace that mixes in an imaginary-axis
-    // eigenvalue (a missed crossing) is not Lagrangian and gives an X that is wrong by O(1).
-    let min_re = s.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
-    let tol = (1e2 * f64::EPSILON * fro(h) / min_re).clamp(RICCATI_TOL, 1e-2);
-    out.tol = tol;
-    if stable.len() != n {
-        out.reason = Some(format!(
-            "H(γ) has {} eigenvalues in the open left half-plane, need {n}",
-            stable.len()
-        ));
-        return Ok(out);
+    match dec {
+        Decomposed::General { blocks, h, eigen } => {
+            let s: Vec<c64> = eigen.S().column_vector().iter().copied().collect();
+            let stable: Vec<usize> = (0..2 * n).filter(|&k| s[k].re < 0.0).collect();
+            // Accuracy of the computed invariant subspace degrades like ε‖H‖/min|Re λ| (the
+            // eigenvalues closest to the axis are the worst conditioned). The checks use that
+            // as their tolerance, within [1e-6, 1e-2]: a subspace that mixes in an
+            // imaginary-axis eigenvalue (a missed crossing) is not Lagrangian and gives an X
+            // that is wrong by O(1).
+            let min_re = s.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
+            out.tol = (1e2 * f64::EPSILON * fro(h) / min_re).clamp(RICCATI_TOL, 1e-2);
+            if stable.len() != n {
+                out.reason = Some(format!(
+                    "H(γ) has {} eigenvalues in the open left half-plane, need {n}",
+                    stable.len()
+                ));
+                return Ok(out);
+            }
+            let u = eigen.U();
+            let x1 = crate::dense::from_fn(n, n, |i, j| u[(i, stable[j])]);
+            let x2 = crate::dense::from_fn(n, n, |i, j| u[(n + i, stable[j])]);
+            check_graph(blocks, &x1, &x2, out)
+        }
+        Decomposed::SquareReduced {
+            blocks,
+            q1,
+            q2,
+            eigen,
+            norm_h,
+            norm_n,
+            groups,
+        } => {
+            out.method = "riccati_square_reduced";
+            let mu: Vec<c64> = eigen.S().column_vector().iter().copied().collect();
+            let mut grouped = vec![false; n];
+            for g in groups {
+                for &k in &g.members {
+                    grouped[k] = true;
+                }
+            }
+            // λ_i = −√μ_i, the stable member of each pair; a cluster's stable Ritz values.
+            let mut lam: Vec<c64> = mu.iter().map(|m| -m.sqrt()).collect();
+            // A cluster's stable eigenvalues: the refined ones left of the axis near +jω_c and
+            // their conjugates near −jω_c, one per member.
+            let mut cluster_vectors = Vec::new();
+            for g in groups {
+                let stable: Vec<usize> = (0..g.refined.values.len())
+                    .filter(|&c| g.refined.values[c].re < 0.0)
+                    .collect();
+                if 2 * stable.len() != g.members.len() {
+                    let reason = format!(
+                        "a refined cluster of {} has {} stable Ritz values near +jω",
+                        g.members.len(),
+                        stable.len()
+                    );
+                    return fallback(sys, out.gamma, reason);
+                }
+                let mut slots = g.members.iter();
+                for &c in &stable {
+                    let z = g.refined.values[c];
+                    for conj in [false, true] {
+                        if let Some(&k) = slots.next() {
+                            lam[k] = if conj { z.conj() } else { z };
+                            cluster_vectors.push((k, c, conj, g));
+                        }
+                    }
+                }
+            }
+            if let Some(z) = lam.iter().find(|z| !(z.re < 0.0)) {
+                // A (numerically) tangent pair left on the axis: the general subspace,
+                // which sees the pair split, decides.
+                let reason = format!("H(γ) has the eigenvalue {z} on the imaginary axis");
+                return fallback(sys, out.gamma, reason);
+            }
+            let min_re = lam.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
+            let min_abs = (0..n)
+                .filter(|&k| !grouped[k])
+                .map(|k| lam[k].norm())
+                .fold(f64::INFINITY, f64::min);
+            // The square-root loss ε‖H²‖/|λ| adds to the subspace error (module docs of
+            // square_reduced); refined clusters carry the general error.
+            let loss = if min_abs.is_finite() {
+                norm_n / (2.0 * min_abs)
+            } else {
+                0.0
+            };
+            out.tol = (1e2 * f64::EPSILON * (norm_h + loss) / min_re).clamp(RICCATI_TOL, 1e-2);
+            let (f, g, q) = (&blocks.f, &blocks.g, &blocks.q);
+            // S = [Q1; −Q2], HS = [F Q1 − G Q2; −Q Q1 + Fᵀ Q2]; column i of the stable
+            // subspace is λ_i S v_i + H S v_i for W's eigenvector v_i.
+            let hs1 = f * q1 - g * q2;
+            let hs2 = f.transpose() * q2 - q * q1;
+            let v = eigen.U();
+            let vr = crate::dense::from_fn(n, n, |i, j| v[(i, j)].re);
+            let vi = crate::dense::from_fn(n, n, |i, j| v[(i, j)].im);
+            let part = |s: &Mat<f64>, hs: &Mat<f64>, sign: f64| {
+                let (sr, si) = (s * &vr, s * &vi);
+                let (hr, hi) = (hs * &vr, hs * &vi);
+                crate::dense::from_fn(n, n, |i, j| {
+                    let sv = c64::new(sign * sr[(i, j)], sign * si[(i, j)]);
+                    lam[j] * sv + c64::new(hr[(i, j)], hi[(i, j)])
+                })
+            };
+            let mut x1 = part(q1, &hs1, 1.0);
+            let mut x2 = part(q2, &hs2, -1.0);
+            for &(k, c, conj, g) in &cluster_vectors {
+                let v = |i: usize| {
+                    let z = g.refined.vectors[(i, c)];
+                    if conj {
+                        z.conj()
+                    } else {
+                        z
+                    }
+                };
+                for i in 0..n {
+                    x1[(i, k)] = v(i);
+                    x2[(i, k)] = v(n + i);
+                }
+            }
+            let checked = check_graph(blocks, &x1, &x2, out)?;
+            if checked.ok {
+                return Ok(checked);
+            }
+            fallback(sys, checked.gamma, checked.reason.unwrap_or_default())
+        }
     }
-    let u = eig.U();
-    let x1 = crate::dense::from_fn(n, n, |i, j| u[(i, stable[j])]);
-    let x2 = crate::dense::from_fn(n, n, |i, j| u[(n + i, stable[j])]);
+}
+
+/// The general check after the square-reduced one could not confirm (`why`).
+fn fallback(sys: &StateSpace, gamma: f64, why: String) -> Result<UpperBoundCheck> {
+    if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+        eprintln!("riccati: square-reduced subspace refused: {why}");
+    }
+    let mut general = verify_general(sys, UpperBoundCheck::new(gamma))?;
+    if !general.ok {
+        general.reason = general
+            .reason
+            .map(|r| format!("{r} (the square-reduced subspace failed too: {why})"));
+    }
+    Ok(general)
+}
+
+/// The checks on $X = X_2 X_1^{-1}$ from a basis $[X_1; X_2]$ of the stable subspace.
+fn check_graph(
+    hb: &HamiltonianBlocks,
+    x1: &Mat<c64>,
+    x2: &Mat<c64>,
+    mut out: UpperBoundCheck,
+) -> Result<UpperBoundCheck> {
+    let n = x1.nrows();
+    let tol = out.tol;
     // X = X2 X1^{-1}  <=>  X1^T X^T = X2^T
     let xt = x1
         .transpose()

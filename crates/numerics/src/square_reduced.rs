@@ -30,7 +30,7 @@
 //! (for the Riccati confirmation, [`crate::riccati`]) follows from the eigenvectors of $W$.
 
 use crate::hamiltonian::HamiltonianBlocks;
-use faer::Mat;
+use faer::{c64, Mat};
 
 /// The square-reduced form of $H$.
 pub struct SquareReduced {
@@ -328,6 +328,141 @@ fn reduce(r: &mut Reduction) {
             r.reflect(&p, j);
         }
     }
+}
+
+/// Orthonormalises the columns of `m` in place (Gram–Schmidt, twice); `None` if they are
+/// numerically dependent (a column keeps less than 1e-8 of its norm).
+fn orthonormalise(m: &mut Mat<c64>) -> Option<()> {
+    let (rows, cols) = (m.nrows(), m.ncols());
+    for j in 0..cols {
+        let before: f64 = (0..rows).map(|i| m[(i, j)].norm_sqr()).sum::<f64>().sqrt();
+        for _ in 0..2 {
+            for l in 0..j {
+                let d: c64 = (0..rows).map(|i| m[(i, l)].conj() * m[(i, j)]).sum();
+                for i in 0..rows {
+                    let x = m[(i, l)];
+                    m[(i, j)] -= d * x;
+                }
+            }
+        }
+        let after: f64 = (0..rows).map(|i| m[(i, j)].norm_sqr()).sum::<f64>().sqrt();
+        if !(after > 1e-8 * before) {
+            return None;
+        }
+        for i in 0..rows {
+            m[(i, j)] *= 1.0 / after;
+        }
+    }
+    Some(())
+}
+
+/// $H v$ for complex $v = [v_1; v_2]$ (columns of `v`), from the blocks.
+fn apply_h(hc: &[Mat<c64>; 3], v: &Mat<c64>) -> Mat<c64> {
+    let n = hc[0].nrows();
+    let (f, g, q) = (&hc[0], &hc[1], &hc[2]);
+    let (v1, v2) = (v.subrows(0, n), v.subrows(n, n));
+    let top = f * v1 + g * v2;
+    let bot = -(q * v1) - f.transpose() * v2;
+    crate::dense::from_fn(2 * n, v.ncols(), |i, j| {
+        if i < n {
+            top[(i, j)]
+        } else {
+            bot[(i - n, j)]
+        }
+    })
+}
+
+/// Largest accepted residual $\lVert HB - BR\rVert_F/\lVert H\rVert_F$ of a refinement: a
+/// backward error of $10^{-10}$, as large as a general solver's on a hard cluster.
+pub const REFINE_RESIDUAL: f64 = 1e-10;
+
+/// A cluster of $H$'s eigenvalues near $+j\omega_c$, refined on $H$ itself: the Ritz pairs on
+/// the $k$-dimensional subspace that inverse iteration with $H - \sigma I$ converges to. Their
+/// error is that of a $2n\times 2n$ solver, $\varepsilon\lVert H\rVert$ times their
+/// conditioning, without the square-root loss of the square-reduced eigenvalues.
+pub struct Refined {
+    /// The $k$ Ritz values near $+j\omega_c$ (their conjugates are eigenvalues too).
+    pub values: Vec<c64>,
+    /// Their eigenvectors in $\mathbb C^{2n}$ (columns).
+    pub vectors: Mat<c64>,
+    /// $\lVert HB - BR\rVert_F$ of the orthonormal basis $B$ and $R = B^* H B$.
+    pub residual: f64,
+}
+
+/// Refines the `k` eigenvalues of $H$ near $+j\omega_c$ (a cluster of `k` eigenvalues of $W$
+/// near $-\omega_c^2$ whose imaginary-axis status the square-reduced accuracy cannot decide):
+/// subspace iteration with $(H - \sigma I)^{-1}$, $\sigma = j\omega_c + d$, the offset $d$ ten
+/// times the cluster's `spread` (a shift inside a near-Jordan pair would magnify one
+/// direction until the other is lost to rounding), at most 8 sweeps until the subspace is
+/// invariant to $10^3\varepsilon\lVert H\rVert_F$ (or stops improving below
+/// [`REFINE_RESIDUAL`]), then Rayleigh–Ritz. `None` when it does not
+/// converge; the caller then uses the general solver.
+pub fn refine_cluster(
+    hb: &HamiltonianBlocks,
+    norm_h: f64,
+    omega_c: f64,
+    spread: f64,
+    k: usize,
+) -> Option<Refined> {
+    use faer::linalg::solvers::Solve;
+    let n = hb.f.nrows();
+    if k == 0 || k > n {
+        return None;
+    }
+    let d = (10.0 * spread)
+        .max(1e-8 * omega_c)
+        .max(1e3 * f64::EPSILON * norm_h);
+    let sigma = c64::new(d, omega_c);
+    let to_c = crate::freq::to_complex;
+    let hc = [to_c(&hb.f), to_c(&hb.g), to_c(&hb.q)];
+    let shifted = crate::dense::from_fn(2 * n, 2 * n, |i, j| {
+        let h = match (i < n, j < n) {
+            (true, true) => hb.f[(i, j)],
+            (true, false) => hb.g[(i, j - n)],
+            (false, true) => -hb.q[(i - n, j)],
+            (false, false) => -hb.f[(j - n, i - n)],
+        };
+        c64::new(h, 0.0) - if i == j { sigma } else { c64::new(0.0, 0.0) }
+    });
+    let lu = shifted.partial_piv_lu();
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64 ^ (n as u64);
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let mut b = crate::dense::from_fn(2 * n, k, |_, _| c64::new(rnd(), rnd()));
+    orthonormalise(&mut b)?;
+    let mut last = f64::INFINITY;
+    for _ in 0..8 {
+        b = lu.solve(&b);
+        if !b.as_ref().is_all_finite() || orthonormalise(&mut b).is_none() {
+            return None;
+        }
+        let hbm = apply_h(&hc, &b);
+        let r = b.adjoint() * &hbm;
+        let res = &hbm - &b * &r;
+        let residual = (0..k)
+            .map(|j| (0..2 * n).map(|i| res[(i, j)].norm_sqr()).sum::<f64>())
+            .sum::<f64>()
+            .sqrt();
+        // Converged at the rounding floor, or stagnated below the acceptance bound.
+        let done = residual <= 1e3 * f64::EPSILON * norm_h
+            || (residual > 0.5 * last && residual <= REFINE_RESIDUAL * norm_h);
+        last = residual;
+        if done {
+            let eig = r.eigen().ok()?;
+            let values: Vec<c64> = eig.S().column_vector().iter().copied().collect();
+            let vectors = &b * eig.U();
+            return Some(Refined {
+                values,
+                vectors,
+                residual,
+            });
+        }
+    }
+    None
 }
 
 #[cfg(test)]

@@ -1,0 +1,166 @@
+//! The square-reduced level test against the general 2n×2n eigensolver (its cross-check),
+//! on the AB13DD battery `tests/data/hinf_battery.json` and on the peer benchmark's kind of
+//! system, and the refinement of tangent clusters.
+
+use sei_numerics::freq::sigma_max_real;
+use sei_numerics::hamiltonian::{level_test_keep, AxisTest, LevelMethod, LevelSolver};
+use sei_numerics::model_file::model_from_value;
+use sei_numerics::{hinf_norm, HinfOptions, StateSpace};
+
+fn battery() -> Vec<(String, StateSpace, f64)> {
+    let path = format!(
+        "{}/../../tests/data/hinf_battery.json",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let v: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v.iter()
+        .map(|s| {
+            let m = model_from_value(s, usize::MAX).unwrap();
+            let g = s["reference"]["gamma"].as_f64().unwrap();
+            (s["name"].as_str().unwrap().to_string(), m.sys, g)
+        })
+        .collect()
+}
+
+/// Away from tangency (levels 0.5, 0.9, 1.1 and 2 times the norm) both solvers find the same
+/// crossings. Frequencies agree to 1e-6 relative: the square-reduced eigenvalues carry
+/// ε‖H‖²/|λ|, which for the battery's widest spread of poles (1e-3…1e5 rad/s) is ~1e-7 of
+/// the lowest crossing.
+#[test]
+fn crossings_agree_with_the_general_solver() {
+    let axis = AxisTest::default();
+    let mut structured = 0;
+    let mut compared = 0;
+    for (name, sys, norm) in battery() {
+        let sys = sei_numerics::balance::balance(&sys);
+        let sigma_d = sigma_max_real(sys.d()).unwrap();
+        for factor in [0.5, 0.9, 1.1, 2.0] {
+            let level = norm * factor;
+            if !(level > sigma_d * (1.0 + 1e-6)) {
+                continue;
+            }
+            let (s, _) =
+                level_test_keep(&sys, level, sigma_d, &axis, false, LevelSolver::Structured)
+                    .unwrap();
+            let (g, _) =
+                level_test_keep(&sys, level, sigma_d, &axis, false, LevelSolver::General).unwrap();
+            if g.method == LevelMethod::Pencil {
+                continue;
+            }
+            assert_eq!(g.method, LevelMethod::Hamiltonian);
+            structured += usize::from(s.method == LevelMethod::SquareReduced);
+            compared += 1;
+            assert_eq!(
+                s.omegas.len(),
+                g.omegas.len(),
+                "{name} at {factor}·γ: {:?} vs {:?}",
+                s.omegas,
+                g.omegas
+            );
+            for (a, b) in s.omegas.iter().zip(&g.omegas) {
+                assert!(
+                    (a - b).abs() <= 1e-6 * b.abs().max(1e-300),
+                    "{name} at {factor}·γ: crossing {a} vs {b}"
+                );
+            }
+        }
+    }
+    // The structured path decides most levels itself (the rest fall back, by design).
+    assert!(compared >= 100, "{compared}");
+    assert!(
+        structured * 10 >= compared * 9,
+        "{structured} of {compared}"
+    );
+}
+
+/// The default (square-reduced) and the general-only solver give the same certified
+/// bracket (to 1e-8) on every battery member, each confirmed by its Riccati check.
+#[test]
+fn norms_agree_with_the_general_solver() {
+    for (name, sys, _) in battery() {
+        let s = hinf_norm(&sys, &HinfOptions::default()).unwrap();
+        let g = hinf_norm(
+            &sys,
+            &HinfOptions {
+                solver: LevelSolver::General,
+                ..HinfOptions::default()
+            },
+        )
+        .unwrap();
+        assert!(s.upper_check.as_ref().is_some_and(|c| c.ok), "{name}");
+        assert!(g.upper_check.as_ref().is_some_and(|c| c.ok), "{name}");
+        assert_ne!(g.method, LevelMethod::SquareReduced, "{name}");
+        // Both brackets are 1e-9 wide around the norm; on the battery's ill-conditioned
+        // members (ζ = 1e-6 resonances under a similarity, where float64 resolves σ_max to
+        // ~1e-8, see ab13dd_battery.rs) they may sit apart by that much.
+        let rel = (s.gamma_upper - g.gamma_upper).abs() / g.gamma_upper;
+        assert!(
+            rel <= 1e-8,
+            "{name}: [{}, {}] vs [{}, {}]",
+            s.gamma_lower,
+            s.gamma_upper,
+            g.gamma_lower,
+            g.gamma_upper
+        );
+    }
+}
+
+/// A peak far below ‖H‖ (a 0.1 rad/s resonance beside a 1e4 rad/s one): at the final level
+/// the pair of eigenvalues off the axis by ~1e-7 is beyond the square-reduced accuracy
+/// (its W-eigenvalues come out as two real numbers, i.e. on the axis), so the cluster is
+/// refined on H; the refined pair is off the axis, mirror-symmetric as a Hamiltonian's must
+/// be, and the Riccati confirmation uses its vectors.
+#[test]
+fn tangent_clusters_are_refined_on_h() {
+    use faer::Mat;
+    use sei_numerics::hamiltonian::Decomposed;
+    // Blocks: resonance (ω 0.1, ζ 0.01), resonance (ω 1e4, ζ 0.3), a real pole at −500.
+    let (w1, z1, w2, z2) = (0.1f64, 0.01f64, 1e4f64, 0.3f64);
+    let a = Mat::from_fn(5, 5, |i, j| match (i, j) {
+        (0, 1) => 1.0,
+        (1, 0) => -w1 * w1,
+        (1, 1) => -2.0 * z1 * w1,
+        (2, 3) => 1.0,
+        (3, 2) => -w2 * w2,
+        (3, 3) => -2.0 * z2 * w2,
+        (4, 4) => -500.0,
+        _ => 0.0,
+    });
+    let b = Mat::from_fn(5, 2, |i, j| {
+        [[0.0, 0.0], [1.0, 0.3], [0.0, 0.0], [0.5, 1e3], [1.0, 2.0]][i][j]
+    });
+    let c = Mat::from_fn(2, 5, |i, j| {
+        [[1.0, 0.2, 1e-3, 0.0, 1.0], [0.3, 0.0, 0.0, 1e-3, 2.0]][i][j]
+    });
+    let sys = StateSpace::strictly_proper(a, b, c).unwrap();
+    let h = hinf_norm(&sys, &HinfOptions::default()).unwrap();
+    let check = h.upper_check.as_ref().unwrap();
+    assert!(check.ok, "{check:?}");
+    assert_eq!(check.method, "riccati_square_reduced");
+    assert!((h.peak_rad_s - 0.1).abs() < 0.01, "{}", h.peak_rad_s);
+    let bal = sei_numerics::balance::balance(&sys);
+    let (lvl, dec) = level_test_keep(
+        &bal,
+        h.gamma_upper,
+        0.0,
+        &AxisTest::default(),
+        true,
+        LevelSolver::Structured,
+    )
+    .unwrap();
+    assert_eq!(lvl.method, LevelMethod::SquareReduced);
+    assert!(lvl.omegas.is_empty(), "{:?}", lvl.omegas);
+    let Some(Decomposed::SquareReduced { groups, .. }) = dec else {
+        panic!("not square-reduced");
+    };
+    assert_eq!(groups.len(), 1);
+    let v = &groups[0].refined.values;
+    assert_eq!(v.len(), 2);
+    // ±x + jω: mirror images about the axis (a near-Jordan pair: its Ritz values are
+    // sensitive, so 1e-3 of x and 1e-9 of ω).
+    let (p, q) = (v[0], v[1]);
+    assert!(p.re * q.re < 0.0, "{v:?}");
+    assert!((p.re + q.re).abs() <= 1e-3 * p.re.abs(), "{v:?}");
+    assert!((p.im - q.im).abs() <= 1e-9 * p.im, "{v:?}");
+}
