@@ -27,6 +27,7 @@ How to run (from anywhere; paths are relative to the repository root)
     python3 scripts/bench_peer.py
     python3 scripts/bench_peer.py --sizes 8 60      # subset
     python3 scripts/bench_peer.py --no-rust         # AB13DD side only
+    python3 scripts/bench_peer.py --family shifted  # standard-normal A, shifted
 
 Threads: by default the script runs AB13DD with ONE BLAS thread
 (``--blas-threads 1``, applied as OPENBLAS_NUM_THREADS/OMP_NUM_THREADS before
@@ -120,6 +121,21 @@ def make_system(n, rng):
     return a, b, c, d
 
 
+def make_shifted(n, rng):
+    """The issue's family: standard-normal A shifted so its spectral abscissa is -0.5,
+    B and C standard normal, D = 0."""
+    a = rng.standard_normal((n, n))
+    a -= (np.max(np.linalg.eigvals(a).real) + 0.5) * np.eye(n)
+    b = rng.standard_normal((n, M))
+    c = rng.standard_normal((P, n))
+    d = np.zeros((P, M))
+    assert np.max(np.linalg.eigvals(a).real) < 0.0
+    return a, b, c, d
+
+
+FAMILIES = {"modal": make_system, "shifted": make_shifted}
+
+
 def write_system(path, name, a, b, c, d):
     rec = {"name": name, "a": a.tolist(), "b": b.tolist(), "c": c.tolist(),
            "d": d.tolist()}
@@ -204,6 +220,9 @@ def main():
     ap.add_argument("--blas-threads", default="1",
                     help="BLAS threads for AB13DD (default 1; 0 = leave the "
                     "environment alone)")
+    ap.add_argument("--family", choices=sorted(FAMILIES), default="modal",
+                    help="modal: damped modes mixed by a similarity (default); "
+                    "shifted: standard-normal A shifted to abscissa -0.5")
     ap.add_argument("--no-rust", action="store_true",
                     help="only generate the systems and time AB13DD")
     args = ap.parse_args()
@@ -223,20 +242,22 @@ def main():
             blas_threads(), _BLAS_THREADS),
         "- AB13DD via control.linfnorm(sys, tol=%g) (EQUIL='S', JOBE='I'); "
         "median of 21 (n <= 60) / 5 (n = 200) / 3 (n = 400) repeats after "
-        "one warm-up; m = p = 2, D = 0, seed %d" % (TOL, SEED),
+        "one warm-up; m = p = 2, D = 0, seed %d, family %s" % (TOL, SEED, args.family),
     ]
     print("\n".join(header), flush=True)
 
+    make = FAMILIES[args.family]
+    suffix = "" if args.family == "modal" else "-" + args.family
     rng = np.random.default_rng(SEED)
     systems = {}
     for n in SIZES:  # always generate all sizes so each file is reproducible
-        systems[n] = make_system(n, rng)
+        systems[n] = make(n, rng)
     files, results = [], {}
     for n in args.sizes:
         if n not in systems:
-            systems[n] = make_system(n, np.random.default_rng(SEED + n))
+            systems[n] = make(n, np.random.default_rng(SEED + n))
         a, b, c, d = systems[n]
-        path = os.path.join(OUTDIR, "n%d.json" % n)
+        path = os.path.join(OUTDIR, "n%d%s.json" % (n, suffix))
         write_system(path, "bench_n%d_m%d_p%d" % (n, M, P), a, b, c, d)
         files.append(path)
         reps = repeats_for(n)
@@ -280,7 +301,7 @@ def main():
                     "sei-numerics --example hinf_bench`)")
     table = "\n".join(rows)
     print("\n" + table)
-    report = os.path.join(OUTDIR, "report.md")
+    report = os.path.join(OUTDIR, "report%s.md" % suffix)
     with open(report, "w") as f:
         f.write("\n".join(header) + "\n\n" + table + "\n")
     print("\nwrote %s" % os.path.relpath(report, ROOT))

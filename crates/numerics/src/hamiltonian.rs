@@ -180,11 +180,36 @@ pub fn norm_from_blocks(hb: &HamiltonianBlocks) -> f64 {
 /// refinement on $H$.
 pub struct Group {
     pub members: Vec<usize>,
+    /// The Ritz pairs: the members' eigenvalues near $+j\omega_c$, or, `at_zero`, all $2k$
+    /// of $\pm\sqrt{\mu}$ near the origin.
     pub refined: Refined,
+    pub at_zero: bool,
 }
+
+/// $\mu$ this many times its error $\delta\mu$ from 0 is refined with the origin's cluster.
+pub const ZERO_CLUSTER: f64 = 4.0;
 
 /// Largest cluster the refinement handles; a bigger one goes to the general solver.
 pub const MAX_GROUP: usize = 8;
+
+/// Distance from $j\omega_c$ to the nearest eigenvalue of $H$ outside the cluster: the
+/// $\pm\sqrt{\mu}$ of the other $\mu$, and the cluster's own mirror image near $-j\omega_c$.
+fn gap_to(mu: &[c64], members: &[usize], omega_c: f64) -> f64 {
+    let c = c64::new(0.0, omega_c);
+    let mirror = if omega_c > 0.0 {
+        2.0 * omega_c
+    } else {
+        f64::INFINITY
+    };
+    mu.iter()
+        .enumerate()
+        .filter(|(k, _)| !members.contains(k))
+        .map(|(_, m)| {
+            let l = m.sqrt();
+            (l - c).norm().min((-l - c).norm())
+        })
+        .fold(mirror, f64::min)
+}
 
 /// The imaginary-axis crossings from the eigenvalues $\mu$ of $W$ (square-reduced form), with
 /// the clusters that needed refinement, or `None` when the general solver must decide.
@@ -200,7 +225,7 @@ fn structured_omegas(
     norm_h: f64,
     norm_n: f64,
     t: &AxisTest,
-    refine: &dyn Fn(f64, f64, usize) -> Option<Refined>,
+    refine: &dyn Fn(f64, f64, f64, usize) -> Option<Refined>,
 ) -> Option<(Vec<f64>, Vec<Group>)> {
     let dmu = t.abs_factor * f64::EPSILON * norm_n;
     let floor = t.abs_factor * f64::EPSILON * norm_h;
@@ -208,9 +233,14 @@ fn structured_omegas(
     let mut w = Vec::new();
     let mut groups = Vec::new();
     let mut near = Vec::new();
+    let mut zero = Vec::new();
     for (i, &m) in mu.iter().enumerate() {
-        if !(m.re.is_finite() && m.im.is_finite()) || m.norm() <= dmu {
+        if !(m.re.is_finite() && m.im.is_finite()) {
             return None;
+        }
+        if m.norm() <= ZERO_CLUSTER * dmu {
+            zero.push(i);
+            continue;
         }
         if m.re < 0.0 && m.im.abs() <= 1e-2 * m.norm() {
             near.push(i);
@@ -229,6 +259,39 @@ fn structured_omegas(
             }
             return None;
         }
+    }
+    if !zero.is_empty() {
+        // μ within its error of 0: H's 2k eigenvalues ±√μ near the origin, refined together
+        // (a peak at or near ω = 0).
+        if zero.len() > MAX_GROUP {
+            return None;
+        }
+        let radius = zero
+            .iter()
+            .map(|&k| mu[k].norm().sqrt())
+            .fold(0.0, f64::max);
+        let gap = gap_to(mu, &zero, 0.0);
+        let refined = refine(0.0, radius, gap, 2 * zero.len());
+        if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+            let m: Vec<c64> = zero.iter().map(|&k| mu[k]).collect();
+            eprintln!(
+                "structured: cluster at 0 {m:?} refined {:?}",
+                refined
+                    .as_ref()
+                    .map(|r| (r.residual / norm_h, r.values.clone()))
+            );
+        }
+        let refined = refined?;
+        for &z in &refined.values {
+            if z.im >= 0.0 && z.re.abs() <= band(z) {
+                w.push(z.im);
+            }
+        }
+        groups.push(Group {
+            members: zero,
+            refined,
+            at_zero: true,
+        });
     }
     near.sort_by(|&a, &b| mu[a].re.total_cmp(&mu[b].re));
     let mut start = 0;
@@ -262,6 +325,12 @@ fn structured_omegas(
             }
         }
         if members.len() > MAX_GROUP {
+            if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+                eprintln!(
+                    "structured: a cluster of {} eigenvalues near the axis",
+                    members.len()
+                );
+            }
             return None;
         }
         // Refined on H near +jω_c, ω_c from the cluster's centre.
@@ -272,7 +341,8 @@ fn structured_omegas(
             });
         let omega_c = (-(lo + hi) / 2.0).sqrt();
         let spread_mu = (hi - lo).max(members.iter().map(|&k| mu[k].im.abs()).fold(0.0, f64::max));
-        let refined = refine(omega_c, spread_mu / (2.0 * omega_c), members.len());
+        let gap = gap_to(mu, &members, omega_c);
+        let refined = refine(omega_c, spread_mu / (2.0 * omega_c), gap, members.len());
         if std::env::var_os("SEI_HINF_DEBUG").is_some() {
             let m: Vec<c64> = members.iter().map(|&k| mu[k]).collect();
             eprintln!(
@@ -288,7 +358,11 @@ fn structured_omegas(
                 w.push(z.im.abs());
             }
         }
-        groups.push(Group { members, refined });
+        groups.push(Group {
+            members,
+            refined,
+            at_zero: false,
+        });
     }
     w.sort_by(f64::total_cmp);
     Some((w, groups))
@@ -329,8 +403,9 @@ pub fn level_test_keep(
                     .map_err(|_| NumericsError::Decomposition("eigenvalues of W"))?;
             (mu, None)
         };
-        let refine =
-            |omega_c: f64, spread: f64, k: usize| refine_cluster(&hb, norm_h, omega_c, spread, k);
+        let refine = |omega_c: f64, spread: f64, gap: f64, k: usize| {
+            refine_cluster(&hb, norm_h, omega_c, spread, gap, k)
+        };
         if let Some((omegas, groups)) = structured_omegas(&mu, norm_h, sr.norm_n, t, &refine) {
             let level = Level {
                 omegas,

@@ -182,9 +182,12 @@ pub fn verify_decomposed(
                 let stable: Vec<usize> = (0..g.refined.values.len())
                     .filter(|&c| g.refined.values[c].re < 0.0)
                     .collect();
-                if 2 * stable.len() != g.members.len() {
+                // Near the origin all 2k are refined (k stable); near +jω_c the k there
+                // (k/2 stable, their conjugates the other k/2).
+                let per = if g.at_zero { 1 } else { 2 };
+                if per * stable.len() != g.members.len() {
                     let reason = format!(
-                        "a refined cluster of {} has {} stable Ritz values near +jω",
+                        "a refined cluster of {} has {} stable Ritz values",
                         g.members.len(),
                         stable.len()
                     );
@@ -193,7 +196,7 @@ pub fn verify_decomposed(
                 let mut slots = g.members.iter();
                 for &c in &stable {
                     let z = g.refined.values[c];
-                    for conj in [false, true] {
+                    for conj in [false, true].into_iter().take(per) {
                         if let Some(&k) = slots.next() {
                             lam[k] = if conj { z.conj() } else { z };
                             cluster_vectors.push((k, c, conj, g));

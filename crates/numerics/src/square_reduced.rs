@@ -42,6 +42,10 @@ pub struct SquareReduced {
     pub q: Option<(Mat<f64>, Mat<f64>)>,
 }
 
+/// Order from which each reflector's updates run on two threads (rayon): below it a fork
+/// costs more than it saves.
+pub const PARALLEL_MIN: usize = 512;
+
 /// A square column-major matrix: the reduction's working storage (whole-column slices).
 struct Square {
     n: usize,
@@ -215,6 +219,7 @@ struct Reduction {
     y: Square,
     q: Option<(Square, Square)>,
     scratch: Vec<f64>,
+    scratch2: Vec<f64>,
 }
 
 impl Reduction {
@@ -223,16 +228,40 @@ impl Reduction {
     #[inline(always)]
     fn reflect(&mut self, p: &Reflector, j: usize) {
         let n = self.w.n;
+        let Reduction {
+            w,
+            x,
+            y,
+            q,
+            scratch,
+            scratch2,
+        } = self;
+        let (q1, q2) = match q {
+            Some((a, b)) => (Some(a), Some(b)),
+            None => (None, None),
+        };
         // W: rows r0.. of columns j.. (columns < j are zero there: Hessenberg); all rows of
-        // columns r0...
-        p.left(&mut self.w, j..n);
-        p.right(&mut self.w, 0..n, &mut self.scratch);
-        // X: skew, full; Y: skew, its columns (and so rows) < j are already zero.
-        p.skew(&mut self.x, 0, &mut self.scratch);
-        p.skew(&mut self.y, j, &mut self.scratch);
-        if let Some((q1, q2)) = &mut self.q {
-            p.right(q1, 0..n, &mut self.scratch);
-            p.right(q2, 0..n, &mut self.scratch);
+        // columns r0... X: skew, full; Y: skew, its columns (and so rows) < j are zero.
+        let first = |s: &mut Vec<f64>| {
+            p.left(w, j..n);
+            p.right(w, 0..n, s);
+            if let Some(q1) = q1 {
+                p.right(q1, 0..n, s);
+            }
+        };
+        let second = |s: &mut Vec<f64>| {
+            p.skew(x, 0, s);
+            p.skew(y, j, s);
+            if let Some(q2) = q2 {
+                p.right(q2, 0..n, s);
+            }
+        };
+        // Two halves of about equal work; on two threads once they outweigh a fork.
+        if n >= PARALLEL_MIN {
+            rayon::join(|| first(scratch), || second(scratch2));
+        } else {
+            first(scratch);
+            second(scratch2);
         }
     }
 
@@ -293,8 +322,15 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
         y: Square::from_mat(&y0),
         q: accumulate.then(|| (Square::identity(n), Square::zeros(n))),
         scratch: Vec::new(),
+        scratch2: Vec::new(),
     };
-    reduce(&mut r);
+    if n >= PARALLEL_MIN {
+        // On a pool thread, so each reflector's join forks to the one other worker instead
+        // of parking this thread while two workers spin.
+        rayon::join(|| reduce(&mut r), || ());
+    } else {
+        reduce(&mut r);
+    }
     let mut w = r.w.to_mat();
     // Exact zeros below the subdiagonal (rounding residue of the reflectors).
     for j in 0..n {
@@ -372,6 +408,10 @@ fn apply_h(hc: &[Mat<c64>; 3], v: &Mat<c64>) -> Mat<c64> {
     })
 }
 
+/// Most subspace-iteration sweeps of a refinement (each a solve with the factored
+/// $H - \sigma I$: $O(n^2 k)$).
+pub const REFINE_SWEEPS: usize = 30;
+
 /// Largest accepted residual $\lVert HB - BR\rVert_F/\lVert H\rVert_F$ of a refinement: a
 /// backward error of $10^{-10}$, as large as a general solver's on a hard cluster.
 pub const REFINE_RESIDUAL: f64 = 1e-10;
@@ -391,9 +431,9 @@ pub struct Refined {
 
 /// Refines the `k` eigenvalues of $H$ near $+j\omega_c$ (a cluster of `k` eigenvalues of $W$
 /// near $-\omega_c^2$ whose imaginary-axis status the square-reduced accuracy cannot decide):
-/// subspace iteration with $(H - \sigma I)^{-1}$, $\sigma = j\omega_c + d$, the offset $d$ ten
-/// times the cluster's `spread` (a shift inside a near-Jordan pair would magnify one
-/// direction until the other is lost to rounding), at most 8 sweeps until the subspace is
+/// subspace iteration with $(H - \sigma I)^{-1}$, $\sigma = j\omega_c + d$, the offset $d$
+/// between the cluster's `spread` and the `gap` to the rest of the spectrum (a shift inside a
+/// near-Jordan pair would magnify one direction until the other is lost to rounding), at most [`REFINE_SWEEPS`] sweeps until the subspace is
 /// invariant to $10^3\varepsilon\lVert H\rVert_F$ (or stops improving below
 /// [`REFINE_RESIDUAL`]), then Rayleigh–Ritz. `None` when it does not
 /// converge; the caller then uses the general solver.
@@ -402,6 +442,7 @@ pub fn refine_cluster(
     norm_h: f64,
     omega_c: f64,
     spread: f64,
+    gap: f64,
     k: usize,
 ) -> Option<Refined> {
     use faer::linalg::solvers::Solve;
@@ -409,7 +450,12 @@ pub fn refine_cluster(
     if k == 0 || k > n {
         return None;
     }
-    let d = (10.0 * spread)
+    // Between the cluster and the rest of the spectrum (geometric mean of ten spreads and
+    // the gap): far enough from a near-Jordan pair, near enough to converge fast.
+    let d = (10.0 * spread * gap)
+        .sqrt()
+        .min(0.25 * gap)
+        .max(10.0 * spread)
         .max(1e-8 * omega_c)
         .max(1e3 * f64::EPSILON * norm_h);
     let sigma = c64::new(d, omega_c);
@@ -435,9 +481,12 @@ pub fn refine_cluster(
     let mut b = crate::dense::from_fn(2 * n, k, |_, _| c64::new(rnd(), rnd()));
     orthonormalise(&mut b)?;
     let mut last = f64::INFINITY;
-    for _ in 0..8 {
+    for _ in 0..REFINE_SWEEPS {
         b = lu.solve(&b);
         if !b.as_ref().is_all_finite() || orthonormalise(&mut b).is_none() {
+            if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+                eprintln!("refine: the basis collapsed (shift offset {d:e})");
+            }
             return None;
         }
         let hbm = apply_h(&hc, &b);
@@ -448,8 +497,14 @@ pub fn refine_cluster(
             .sum::<f64>()
             .sqrt();
         // Converged at the rounding floor, or stagnated below the acceptance bound.
+        if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+            eprintln!(
+                "refine: residual {:e} (offset {d:e}, gap {gap:e})",
+                residual / norm_h
+            );
+        }
         let done = residual <= 1e3 * f64::EPSILON * norm_h
-            || (residual > 0.5 * last && residual <= REFINE_RESIDUAL * norm_h);
+            || (residual > 0.9 * last && residual <= REFINE_RESIDUAL * norm_h);
         last = residual;
         if done {
             let eig = r.eigen().ok()?;

@@ -3,8 +3,9 @@
 //! system, and the refinement of tangent clusters.
 
 use sei_numerics::freq::sigma_max_real;
-use sei_numerics::hamiltonian::{level_test_keep, AxisTest, LevelMethod, LevelSolver};
+use sei_numerics::hamiltonian::{blocks, level_test_keep, AxisTest, LevelMethod, LevelSolver};
 use sei_numerics::model_file::model_from_value;
+use sei_numerics::square_reduced::square_reduce;
 use sei_numerics::{hinf_norm, HinfOptions, StateSpace};
 
 fn battery() -> Vec<(String, StateSpace, f64)> {
@@ -24,9 +25,8 @@ fn battery() -> Vec<(String, StateSpace, f64)> {
 }
 
 /// Away from tangency (levels 0.5, 0.9, 1.1 and 2 times the norm) both solvers find the same
-/// crossings. Frequencies agree to 1e-6 relative: the square-reduced eigenvalues carry
-/// ε‖H‖²/|λ|, which for the battery's widest spread of poles (1e-3…1e5 rad/s) is ~1e-7 of
-/// the lowest crossing.
+/// crossings, at frequencies that agree to the square-reduced error δμ/(2ω) (plus 1e-8,
+/// the general solver's relative axis band).
 #[test]
 fn crossings_agree_with_the_general_solver() {
     let axis = AxisTest::default();
@@ -58,10 +58,13 @@ fn crossings_agree_with_the_general_solver() {
                 s.omegas,
                 g.omegas
             );
+            // ω = √(−μ) carries δμ/(2ω), δμ = 100 ε‖H²‖ (the test's own error model).
+            let norm_n = square_reduce(&blocks(&sys, level), false).norm_n;
             for (a, b) in s.omegas.iter().zip(&g.omegas) {
+                let tol = 1e-8 * b + 100.0 * f64::EPSILON * norm_n / (2.0 * b);
                 assert!(
-                    (a - b).abs() <= 1e-6 * b.abs().max(1e-300),
-                    "{name} at {factor}·γ: crossing {a} vs {b}"
+                    (a - b).abs() <= tol,
+                    "{name} at {factor}·γ: crossing {a} vs {b} (tol {tol:e})"
                 );
             }
         }
@@ -157,10 +160,12 @@ fn tangent_clusters_are_refined_on_h() {
     assert_eq!(groups.len(), 1);
     let v = &groups[0].refined.values;
     assert_eq!(v.len(), 2);
-    // ±x + jω: mirror images about the axis (a near-Jordan pair: its Ritz values are
-    // sensitive, so 1e-3 of x and 1e-9 of ω).
+    // One on each side of the axis, well outside the axis test's band. A near-Jordan pair
+    // moves ~1e-7 under a 1e-10 perturbation, so its mirror symmetry (exact for H) is only
+    // checked to 1e-2 of x and 1e-5 of ω.
     let (p, q) = (v[0], v[1]);
     assert!(p.re * q.re < 0.0, "{v:?}");
-    assert!((p.re + q.re).abs() <= 1e-3 * p.re.abs(), "{v:?}");
-    assert!((p.im - q.im).abs() <= 1e-9 * p.im, "{v:?}");
+    assert!(p.re.abs().min(q.re.abs()) > 10.0 * 1e-8 * p.norm(), "{v:?}");
+    assert!((p.re + q.re).abs() <= 1e-2 * p.re.abs(), "{v:?}");
+    assert!((p.im - q.im).abs() <= 1e-5 * p.im, "{v:?}");
 }
