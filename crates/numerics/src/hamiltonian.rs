@@ -51,6 +51,10 @@ pub struct HamiltonianBlocks {
     pub f: Mat<f64>,
     pub g: Mat<f64>,
     pub q: Mat<f64>,
+    /// Low-rank factors $G = G_l G_r$ ($n\times m$, $m\times n$) and $Q = Q_l Q_r$
+    /// ($n\times p$, $p\times n$): $H$ is block-diagonal plus rank $m+p$.
+    pub g_factors: (Mat<f64>, Mat<f64>),
+    pub q_factors: (Mat<f64>, Mat<f64>),
 }
 
 /// Builds the blocks of $H(\gamma)$. Requires $\gamma > \sigma_{\max}(D)$.
@@ -59,12 +63,14 @@ pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
     let m = sys.ninputs();
     let p = sys.noutputs();
     if sys.is_strictly_proper() {
-        let g = faer::Scale(1.0 / gamma) * (b * b.transpose());
-        let q = faer::Scale(1.0 / gamma) * (c.transpose() * c);
+        let gl = faer::Scale(1.0 / gamma) * b;
+        let ql = faer::Scale(1.0 / gamma) * c.transpose();
         return HamiltonianBlocks {
             f: crate::dense::copy(a),
-            g,
-            q,
+            g: faer::Scale(1.0 / gamma) * (b * b.transpose()),
+            q: faer::Scale(1.0 / gamma) * (c.transpose() * c),
+            g_factors: (gl, b.transpose().to_owned()),
+            q_factors: (ql, crate::dense::copy(c)),
         };
     }
     let r = crate::dense::from_fn(m, m, |i, j| if i == j { gamma * gamma } else { 0.0 })
@@ -73,11 +79,20 @@ pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
     let rinv_dtc = lu.solve(d.transpose() * c); // m×n
     let rinv_bt = lu.solve(b.transpose()); // m×n
     let f = a + b * &rinv_dtc;
+    let gl = faer::Scale(gamma) * b;
     let g = faer::Scale(gamma) * (b * &rinv_bt);
     let rinv_dt = lu.solve(d.transpose()); // m×p
     let w = crate::dense::from_fn(p, p, |i, j| if i == j { 1.0 } else { 0.0 }) + d * &rinv_dt;
+    let ql = faer::Scale(1.0 / gamma) * c.transpose();
+    let qr = &w * c;
     let q = faer::Scale(1.0 / gamma) * (c.transpose() * &w * c);
-    HamiltonianBlocks { f, g, q }
+    HamiltonianBlocks {
+        f,
+        g,
+        q,
+        g_factors: (gl, rinv_bt),
+        q_factors: (ql, qr),
+    }
 }
 
 /// Assembles $H = [F, G; -Q, -F^\top]$.

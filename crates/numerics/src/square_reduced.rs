@@ -408,6 +408,94 @@ fn apply_h(hc: &[Mat<c64>; 3], v: &Mat<c64>) -> Mat<c64> {
     })
 }
 
+/// Solves with $H - \sigma I = \operatorname{diag}(F - \sigma I, -F^\top - \sigma I) + UV^\top$,
+/// $U = \operatorname{diag}(G_l, -Q_l)$, $V^\top = [0, G_r; Q_r, 0]$ (rank $m+p$), by the
+/// Woodbury identity: two $n\times n$ complex LU factorisations instead of one of
+/// $2n\times 2n$ (a quarter of the work and of the memory).
+struct ShiftedSolve {
+    top: faer::linalg::solvers::PartialPivLu<c64>,
+    bot: faer::linalg::solvers::PartialPivLu<c64>,
+    /// $D_\sigma^{-1}U$: its two nonzero blocks.
+    zt: Mat<c64>,
+    zb: Mat<c64>,
+    cap: faer::linalg::solvers::PartialPivLu<c64>,
+    gr: Mat<c64>,
+    qr: Mat<c64>,
+}
+
+impl ShiftedSolve {
+    fn new(hb: &HamiltonianBlocks, sigma: c64) -> Option<Self> {
+        use faer::linalg::solvers::Solve;
+        let n = hb.f.nrows();
+        let to_c = crate::freq::to_complex;
+        let (gl, gr) = (to_c(&hb.g_factors.0), to_c(&hb.g_factors.1));
+        let (ql, qr) = (to_c(&hb.q_factors.0), to_c(&hb.q_factors.1));
+        let (m, p) = (gl.ncols(), ql.ncols());
+        let diag = |i: usize, j: usize| if i == j { sigma } else { c64::new(0.0, 0.0) };
+        let top = crate::dense::from_fn(n, n, |i, j| c64::new(hb.f[(i, j)], 0.0) - diag(i, j))
+            .partial_piv_lu();
+        let bot = crate::dense::from_fn(n, n, |i, j| c64::new(-hb.f[(j, i)], 0.0) - diag(i, j))
+            .partial_piv_lu();
+        let zt = top.solve(&gl);
+        let zb = bot.solve(-&ql);
+        // I + VᵀZ = [I, G_r Z_b; Q_r Z_t, I].
+        let (gz, qz) = (&gr * &zb, &qr * &zt);
+        let cap = crate::dense::from_fn(m + p, m + p, |i, j| {
+            let one = if i == j {
+                c64::new(1.0, 0.0)
+            } else {
+                c64::new(0.0, 0.0)
+            };
+            match (i < m, j < m) {
+                (true, false) => gz[(i, j - m)],
+                (false, true) => qz[(i - m, j)],
+                _ => one,
+            }
+        })
+        .partial_piv_lu();
+        let ok = zt.as_ref().is_all_finite() && zb.as_ref().is_all_finite();
+        ok.then_some(Self {
+            top,
+            bot,
+            zt,
+            zb,
+            cap,
+            gr,
+            qr,
+        })
+    }
+
+    /// $(H - \sigma I)^{-1} B$.
+    fn solve(&self, b: &Mat<c64>) -> Mat<c64> {
+        use faer::linalg::solvers::Solve;
+        let n = self.zt.nrows();
+        let m = self.zt.ncols();
+        let yt = self.top.solve(b.subrows(0, n));
+        let yb = self.bot.solve(b.subrows(n, n));
+        // Vᵀy = [G_r y_b; Q_r y_t]; x = y − Z (I + VᵀZ)⁻¹ Vᵀy.
+        let (vy_top, vy_bot) = (&self.gr * &yb, &self.qr * &yt);
+        let vy = crate::dense::from_fn(m + self.qr.nrows(), b.ncols(), |i, j| {
+            if i < m {
+                vy_top[(i, j)]
+            } else {
+                vy_bot[(i - m, j)]
+            }
+        });
+        let w = self.cap.solve(&vy);
+        let (xt, xb) = (
+            &yt - &self.zt * w.subrows(0, m),
+            &yb - &self.zb * w.subrows(m, w.nrows() - m),
+        );
+        crate::dense::from_fn(2 * n, b.ncols(), |i, j| {
+            if i < n {
+                xt[(i, j)]
+            } else {
+                xb[(i - n, j)]
+            }
+        })
+    }
+}
+
 /// Most subspace-iteration sweeps of a refinement (each a solve with the factored
 /// $H - \sigma I$: $O(n^2 k)$).
 pub const REFINE_SWEEPS: usize = 30;
@@ -431,7 +519,7 @@ pub struct Refined {
 
 /// Refines the `k` eigenvalues of $H$ near $+j\omega_c$ (a cluster of `k` eigenvalues of $W$
 /// near $-\omega_c^2$ whose imaginary-axis status the square-reduced accuracy cannot decide):
-/// subspace iteration with $(H - \sigma I)^{-1}$, $\sigma = j\omega_c + d$, the offset $d$
+/// subspace iteration with $(H - \sigma I)^{-1}$ ([`ShiftedSolve`]), $\sigma = j\omega_c + d$, the offset $d$
 /// between the cluster's `spread` and the `gap` to the rest of the spectrum (a shift inside a
 /// near-Jordan pair would magnify one direction until the other is lost to rounding), at most [`REFINE_SWEEPS`] sweeps until the subspace is
 /// invariant to $10^3\varepsilon\lVert H\rVert_F$ (or stops improving below
@@ -445,7 +533,6 @@ pub fn refine_cluster(
     gap: f64,
     k: usize,
 ) -> Option<Refined> {
-    use faer::linalg::solvers::Solve;
     let n = hb.f.nrows();
     if k == 0 || k > n {
         return None;
@@ -461,16 +548,7 @@ pub fn refine_cluster(
     let sigma = c64::new(d, omega_c);
     let to_c = crate::freq::to_complex;
     let hc = [to_c(&hb.f), to_c(&hb.g), to_c(&hb.q)];
-    let shifted = crate::dense::from_fn(2 * n, 2 * n, |i, j| {
-        let h = match (i < n, j < n) {
-            (true, true) => hb.f[(i, j)],
-            (true, false) => hb.g[(i, j - n)],
-            (false, true) => -hb.q[(i - n, j)],
-            (false, false) => -hb.f[(j - n, i - n)],
-        };
-        c64::new(h, 0.0) - if i == j { sigma } else { c64::new(0.0, 0.0) }
-    });
-    let lu = shifted.partial_piv_lu();
+    let solver = ShiftedSolve::new(hb, sigma)?;
     let mut seed = 0x9e37_79b9_7f4a_7c15u64 ^ (n as u64);
     let mut rnd = || {
         seed = seed
@@ -482,7 +560,7 @@ pub fn refine_cluster(
     orthonormalise(&mut b)?;
     let mut last = f64::INFINITY;
     for _ in 0..REFINE_SWEEPS {
-        b = lu.solve(&b);
+        b = solver.solve(&b);
         if !b.as_ref().is_all_finite() || orthonormalise(&mut b).is_none() {
             if std::env::var_os("SEI_HINF_DEBUG").is_some() {
                 eprintln!("refine: the basis collapsed (shift offset {d:e})");
@@ -541,6 +619,8 @@ mod tests {
             f,
             g: &b * b.transpose(),
             q: c.transpose() * &c,
+            g_factors: (b.clone(), b.transpose().to_owned()),
+            q_factors: (c.transpose().to_owned(), c.clone()),
         }
     }
 
