@@ -106,11 +106,17 @@ pub fn assemble(hb: &HamiltonianBlocks) -> Mat<f64> {
     })
 }
 
+/// Largest order the square-reduced path takes. Its reduction is unblocked (level-2): from
+/// about a thousand states its three n×n blocks stream from memory at every reflector and
+/// it stops beating the general solver's blocked kernels (measured at 2000 states: 38 s for
+/// the reduction alone, `docs/performance.md`).
+pub const STRUCTURED_MAX_STATES: usize = 1000;
+
 /// Which eigensolver the level test uses outside the pencil regime.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LevelSolver {
-    /// The square-reduced method, falling back to the general solver where its accuracy
-    /// could change the answer.
+    /// The square-reduced method up to [`STRUCTURED_MAX_STATES`], falling back to the
+    /// general solver where its accuracy could change the answer.
     #[default]
     Structured,
     /// The general 2n×2n eigensolver only (the cross-check).
@@ -403,7 +409,7 @@ pub fn level_test_keep(
         return pencil_level(sys, gamma, t).map(|l| (l, None));
     }
     let hb = blocks(sys, gamma);
-    if solver == LevelSolver::Structured {
+    if solver == LevelSolver::Structured && hb.f.nrows() <= STRUCTURED_MAX_STATES {
         let norm_h = norm_from_blocks(&hb);
         let sr = square_reduce(&hb, keep);
         let (mu, eigen) = if keep {
