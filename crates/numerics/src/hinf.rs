@@ -6,8 +6,8 @@
 //! 2. $A$ must be Hurwitz (Lemma 3, `lemma: Khalil`), else the gain is infinite and we refuse;
 //! 3. the lower bound starts from $\sigma_{\max}$ at $\omega = 0$, $\omega = \infty$
 //!    ($\sigma_{\max}(D)$) and each mode's peak estimate ($|\lambda|$ and $\operatorname{Im}\lambda$
-//!    of every pole), ranked in modal coordinates; the best three are refined by a
-//!    golden-section search over the mode's half-power band and evaluated densely, so the
+//!    of every pole), ranked in modal coordinates; the best three are refined by Brent's
+//!    search over the mode's half-power band and evaluated densely, so the
 //!    first level test usually already confirms the bound;
 //! 4. at the level $\gamma = (1 + \epsilon)\gamma_{lb}$ the imaginary-axis eigenvalues
 //!    $j\omega_i$ of $H(\gamma)$ ([`crate::hamiltonian`], a scale-free test, pencil fallback) give
@@ -82,36 +82,81 @@ fn midpoint(lo: f64, hi: f64) -> f64 {
     }
 }
 
-/// Golden-section search for a local maximum of `f` on `[lo, hi]` in log-frequency.
+/// A local maximum of `f` on `[lo, hi]`, searched in log-frequency by Brent's method
+/// (parabolic interpolation safeguarded by golden sections; Brent 1973, *Algorithms for
+/// Minimization without Derivatives*, ch. 5). Near a peak σ_max is flat to second order, so
+/// locating it to 1e-8 relative puts the value within ~1e-16 of the maximum: the stopping
+/// tolerance. The result only seeds the lower bound; the level tests certify it.
 fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
-    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let g = |x: f64| -f(x.exp());
+    let golden = 0.5 * (3.0 - 5f64.sqrt());
     let (mut a, mut b) = (lo.ln(), hi.ln());
-    let mut x1 = b - phi * (b - a);
-    let mut x2 = a + phi * (b - a);
-    let (mut f1, mut f2) = (f(x1.exp()), f(x2.exp()));
+    let mut x = a + golden * (b - a);
+    let (mut w, mut v) = (x, x);
+    let mut fx = g(x);
+    let (mut fw, mut fv) = (fx, fx);
+    let (mut d, mut e) = (0.0f64, 0.0f64);
     for _ in 0..100 {
-        if (b - a).abs() <= 1e-13 * (1.0 + a.abs().max(b.abs())) {
+        let m = 0.5 * (a + b);
+        let tol = 1e-8 * x.abs() + 1e-12;
+        if (x - m).abs() <= 2.0 * tol - 0.5 * (b - a) {
             break;
         }
-        if f1 < f2 {
-            a = x1;
-            x1 = x2;
-            f1 = f2;
-            x2 = a + phi * (b - a);
-            f2 = f(x2.exp());
+        let mut parabolic = false;
+        if e.abs() > tol {
+            let r = (x - w) * (fx - fv);
+            let mut q = (x - v) * (fx - fw);
+            let mut p = (x - v) * q - (x - w) * r;
+            q = 2.0 * (q - r);
+            if q > 0.0 {
+                p = -p;
+            } else {
+                q = -q;
+            }
+            let e_prev = e;
+            e = d;
+            if p.abs() < (0.5 * q * e_prev).abs() && p > q * (a - x) && p < q * (b - x) {
+                d = p / q;
+                let u = x + d;
+                if u - a < 2.0 * tol || b - u < 2.0 * tol {
+                    d = if x < m { tol } else { -tol };
+                }
+                parabolic = true;
+            }
+        }
+        if !parabolic {
+            e = if x < m { b - x } else { a - x };
+            d = golden * e;
+        }
+        let u = if d.abs() >= tol {
+            x + d
+        } else if d > 0.0 {
+            x + tol
         } else {
-            b = x2;
-            x2 = x1;
-            f2 = f1;
-            x1 = b - phi * (b - a);
-            f1 = f(x1.exp());
+            x - tol
+        };
+        let fu = g(u);
+        if fu <= fx {
+            if u < x {
+                b = x;
+            } else {
+                a = x;
+            }
+            (v, fv, w, fw, x, fx) = (w, fw, x, fx, u, fu);
+        } else {
+            if u < x {
+                a = u;
+            } else {
+                b = u;
+            }
+            if fu <= fw || w == x {
+                (v, fv, w, fw) = (w, fw, u, fu);
+            } else if fu <= fv || v == x || v == w {
+                (v, fv) = (u, fu);
+            }
         }
     }
-    if f1 > f2 {
-        x1.exp()
-    } else {
-        x2.exp()
-    }
+    x.exp()
 }
 
 /// Computes $\lVert G\rVert_\infty$ with a certified bracket (see the module docs).

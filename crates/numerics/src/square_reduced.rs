@@ -240,28 +240,15 @@ impl Reduction {
             Some((a, b)) => (Some(a), Some(b)),
             None => (None, None),
         };
-        // W: rows r0.. of columns j.. (columns < j are zero there: Hessenberg); all rows of
-        // columns r0... X: skew, full; Y: skew, its columns (and so rows) < j are zero.
-        let first = |s: &mut Vec<f64>| {
-            p.left(w, j..n);
-            p.right(w, 0..n, s);
-            if let Some(q1) = q1 {
-                p.right(q1, 0..n, s);
-            }
-        };
-        let second = |s: &mut Vec<f64>| {
-            p.skew(x, 0, s);
-            p.skew(y, j, s);
-            if let Some(q2) = q2 {
-                p.right(q2, 0..n, s);
-            }
-        };
         // Two halves of about equal work; on two threads once they outweigh a fork.
         if n >= PARALLEL_MIN {
-            rayon::join(|| first(scratch), || second(scratch2));
+            rayon::join(
+                || reflect_w(p, w, q1, j, scratch),
+                || reflect_xy(p, x, y, q2, j, scratch2),
+            );
         } else {
-            first(scratch);
-            second(scratch2);
+            reflect_w(p, w, q1, j, scratch);
+            reflect_xy(p, x, y, q2, j, scratch2);
         }
     }
 
@@ -342,6 +329,38 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
         w,
         norm_n,
         q: r.q.map(|(a, b)| (a.to_mat(), b.to_mat())),
+    }
+}
+
+/// $W \leftarrow PWP$ (rows `r0..` of columns `j..` — columns below `j` are zero there, W
+/// being Hessenberg — and all rows of columns `r0..`), $Q_1 \leftarrow Q_1 P$; compiled for
+/// the CPU's vector extensions, chosen at run time.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx2+fma", "x86_64+avx2+fma"))]
+fn reflect_w(p: &Reflector, w: &mut Square, q1: Option<&mut Square>, j: usize, s: &mut Vec<f64>) {
+    let n = w.n;
+    p.left(w, j..n);
+    p.right(w, 0..n, s);
+    if let Some(q1) = q1 {
+        p.right(q1, 0..n, s);
+    }
+}
+
+/// $X \leftarrow PXP$ (skew, full), $Y \leftarrow PYP$ (skew, its rows and columns below `j`
+/// are zero), $Q_2 \leftarrow Q_2 P$; compiled like [`reflect_w`].
+#[multiversion::multiversion(targets("x86_64+avx512f+avx2+fma", "x86_64+avx2+fma"))]
+fn reflect_xy(
+    p: &Reflector,
+    x: &mut Square,
+    y: &mut Square,
+    q2: Option<&mut Square>,
+    j: usize,
+    s: &mut Vec<f64>,
+) {
+    let n = x.n;
+    p.skew(x, 0, s);
+    p.skew(y, j, s);
+    if let Some(q2) = q2 {
+        p.right(q2, 0..n, s);
     }
 }
 
