@@ -117,6 +117,9 @@ impl Modal {
     /// $\sigma_{\max}(G(j\omega))$ evaluated in modal form.
     pub fn sigma_max(&self, omega: f64) -> f64 {
         let (p, m) = (self.d.nrows(), self.d.ncols());
+        if p <= 2 && m <= 2 && omega.is_finite() {
+            return self.sigma_max_small(omega);
+        }
         let mut g = self.d.clone();
         if !omega.is_finite() {
             return sigma_max(&g).unwrap_or(f64::NAN);
@@ -131,5 +134,35 @@ impl Modal {
             }
         }
         sigma_max(&g).unwrap_or(f64::NAN)
+    }
+
+    /// [`Modal::sigma_max`] for p, m ≤ 2 (the d-q port) on the stack: no allocation per
+    /// evaluation, σ_max in closed form (λ_max of the 2×2 Gram matrix).
+    fn sigma_max_small(&self, omega: f64) -> f64 {
+        let (p, m) = (self.d.nrows(), self.d.ncols());
+        let mut g = [[c64::new(0.0, 0.0); 2]; 2];
+        for (i, row) in g.iter_mut().enumerate().take(p) {
+            for (j, x) in row.iter_mut().enumerate().take(m) {
+                *x = self.d[(i, j)];
+            }
+        }
+        for (k, &lam) in self.poles.iter().enumerate() {
+            let w = c64::new(1.0, 0.0) / (c64::new(-lam.re, omega - lam.im));
+            for j in 0..m {
+                let bw = self.bt[(k, j)] * w;
+                for (i, row) in g.iter_mut().enumerate().take(p) {
+                    row[j] += self.ct[(i, k)] * bw;
+                }
+            }
+        }
+        // Gram matrix of the columns: [g00 g01; conj(g01) g11].
+        let (mut g00, mut g11, mut g01) = (0.0, 0.0, c64::new(0.0, 0.0));
+        for row in g.iter().take(p) {
+            g00 += row[0].norm_sqr();
+            g11 += row[1].norm_sqr();
+            g01 += row[0].conj() * row[1];
+        }
+        let lam = 0.5 * (g00 + g11) + (0.25 * (g00 - g11) * (g00 - g11) + g01.norm_sqr()).sqrt();
+        lam.max(0.0).sqrt()
     }
 }

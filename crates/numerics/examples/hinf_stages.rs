@@ -1,0 +1,70 @@
+//! Times the stages of one H∞ level test on a model file, at the level ‖G‖∞·(1 + 1e-9),
+//! for `docs/performance.md`: the eigendecomposition of A, the square-reduced reduction
+//! (forced, whatever the size), the eigendecomposition of W, a cluster refinement, and the
+//! general 2n×2n eigendecomposition it replaces (skipped with `--no-general`).
+//!
+//! `cargo build --release -p sei-numerics --example hinf_stages`
+//! `target/release/examples/hinf_stages MODEL.json [--no-general]`
+
+use sei_numerics::hamiltonian::{assemble, blocks, norm_from_blocks};
+use sei_numerics::model_file::parse_models;
+use sei_numerics::square_reduced::{refine_cluster, square_reduce};
+use std::time::Instant;
+
+fn timed<R>(what: &str, f: impl FnOnce() -> R) -> R {
+    let t = Instant::now();
+    let r = f();
+    println!("{what:<40} {:>10.3} s", t.elapsed().as_secs_f64());
+    r
+}
+
+fn main() {
+    sei_numerics::prefer_sequential();
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let Some(path) = args.iter().find(|a| !a.starts_with("--")) else {
+        eprintln!("usage: hinf_stages MODEL.json [--no-general]");
+        std::process::exit(2);
+    };
+    let general = !args.iter().any(|a| a == "--no-general");
+    let model = std::fs::read_to_string(path)
+        .map_err(|e| e.to_string())
+        .and_then(|t| parse_models(&t, usize::MAX).map_err(|e| e.to_string()))
+        .map(|mut m| m.remove(0));
+    let model = match model {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("{path}: {e}");
+            std::process::exit(3);
+        }
+    };
+    let norm = match timed("hinf_norm (default, certified)", || {
+        sei_numerics::hinf_norm(&model.sys, &Default::default())
+    }) {
+        Ok(h) => h.gamma_upper,
+        Err(e) => {
+            eprintln!("{path}: {e}");
+            std::process::exit(4);
+        }
+    };
+    let sys = sei_numerics::balance::balance(&model.sys);
+    println!("n = {}, gamma = {norm:.12e}", sys.nstates());
+    let _ = timed("eigendecomposition of A", || sys.a().eigen().is_ok());
+    let hb = blocks(&sys, norm * (1.0 + 1e-9));
+    let sr = timed("square-reduced reduction, with Q", || {
+        square_reduce(&hb, true)
+    });
+    let _ = timed("square-reduced reduction, without Q", || {
+        square_reduce(&hb, false)
+    });
+    let _ = timed("eigendecomposition of W", || sr.w.eigen().is_ok());
+    let nh = norm_from_blocks(&hb);
+    let _ = timed("refinement of a pair near j·1 rad/s", || {
+        refine_cluster(&hb, nh, 1.0, 1e-6, 0.5, 2).is_some()
+    });
+    if general {
+        let h = assemble(&hb);
+        let _ = timed("general 2n×2n eigendecomposition of H", || {
+            h.eigen().is_ok()
+        });
+    }
+}
