@@ -107,9 +107,9 @@ pub fn assemble(hb: &HamiltonianBlocks) -> Mat<f64> {
 }
 
 /// Largest order the square-reduced path takes. Its reduction is unblocked (level-2): from
-/// about a thousand states its three n×n blocks stream from memory at every reflector and
-/// it stops beating the general solver's blocked kernels (measured at 2000 states: 38 s for
-/// the reduction alone, `docs/performance.md`).
+/// about a thousand states its three n×n blocks stream from memory at every reflector and it
+/// no longer beats the general solver's blocked kernels (at 1996 states the reduction alone
+/// takes 27 s, the whole general-solver norm 46 s; `docs/performance.md`).
 pub const STRUCTURED_MAX_STATES: usize = 1000;
 
 /// Which eigensolver the level test uses outside the pencil regime.
