@@ -213,6 +213,22 @@ pub const ZERO_CLUSTER: f64 = 4.0;
 /// Largest cluster the refinement handles; a bigger one goes to the general solver.
 pub const MAX_GROUP: usize = 8;
 
+/// With `SEI_HINF_DEBUG` set, prints a refined cluster: its W-eigenvalues, the relative
+/// residual and the Ritz values (or that the refinement gave up).
+fn debug_cluster(
+    where_: &str,
+    mu: &[c64],
+    members: &[usize],
+    refined: Option<&Refined>,
+    norm_h: f64,
+) {
+    if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+        let m: Vec<c64> = members.iter().map(|&k| mu[k]).collect();
+        let r = refined.map(|r| (r.residual / norm_h, &r.values));
+        eprintln!("structured: cluster {where_} {m:?} refined {r:?}");
+    }
+}
+
 /// Distance from $j\omega_c$ to the nearest eigenvalue of $H$ outside the cluster: the
 /// $\pm\sqrt{\mu}$ of the other $\mu$, and the cluster's own mirror image near $-j\omega_c$.
 fn gap_to(mu: &[c64], members: &[usize], omega_c: f64) -> f64 {
@@ -293,15 +309,7 @@ fn structured_omegas(
             .fold(0.0, f64::max);
         let gap = gap_to(mu, &zero, 0.0);
         let refined = refine(0.0, radius, gap, 2 * zero.len());
-        if std::env::var_os("SEI_HINF_DEBUG").is_some() {
-            let m: Vec<c64> = zero.iter().map(|&k| mu[k]).collect();
-            eprintln!(
-                "structured: cluster at 0 {m:?} refined {:?}",
-                refined
-                    .as_ref()
-                    .map(|r| (r.residual / norm_h, r.values.clone()))
-            );
-        }
+        debug_cluster("at 0", mu, &zero, refined.as_ref(), norm_h);
         let refined = refined?;
         for &z in &refined.values {
             if z.im >= 0.0 && z.re.abs() <= band(z) {
@@ -364,15 +372,7 @@ fn structured_omegas(
         let spread_mu = (hi - lo).max(members.iter().map(|&k| mu[k].im.abs()).fold(0.0, f64::max));
         let gap = gap_to(mu, &members, omega_c);
         let refined = refine(omega_c, spread_mu / (2.0 * omega_c), gap, members.len());
-        if std::env::var_os("SEI_HINF_DEBUG").is_some() {
-            let m: Vec<c64> = members.iter().map(|&k| mu[k]).collect();
-            eprintln!(
-                "structured: cluster {m:?} refined {:?}",
-                refined
-                    .as_ref()
-                    .map(|r| (r.residual / norm_h, r.values.clone()))
-            );
-        }
+        debug_cluster("near the axis", mu, &members, refined.as_ref(), norm_h);
         let refined = refined?;
         for &z in &refined.values {
             if z.re.abs() <= band(z) {
