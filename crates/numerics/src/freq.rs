@@ -163,6 +163,9 @@ impl Modal {
             g01 += row[0].conj() * row[1];
         }
         let lam = 0.5 * (g00 + g11) + (0.25 * (g00 - g11) * (g00 - g11) + g01.norm_sqr()).sqrt();
+        if lam.is_nan() {
+            return f64::NAN;
+        }
         lam.max(0.0).sqrt()
     }
 }

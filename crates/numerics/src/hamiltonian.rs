@@ -412,17 +412,18 @@ pub fn level_test_keep(
     if solver == LevelSolver::Structured && hb.f.nrows() <= STRUCTURED_MAX_STATES {
         let norm_h = norm_from_blocks(&hb);
         let sr = square_reduce(&hb, keep);
-        let (mu, eigen) = if keep {
-            let e =
-                sr.w.eigen()
-                    .map_err(|_| NumericsError::Decomposition("eigendecomposition of W"))?;
-            let mu: Vec<c64> = e.S().column_vector().iter().copied().collect();
-            (mu, Some(e))
+        // W's eigenproblem can fail where H's would not (H² overflows for ‖H‖ ≳ 1e154):
+        // the general solver then decides.
+        let decomposed = if keep {
+            sr.w.eigen().ok().map(|e| {
+                let mu: Vec<c64> = e.S().column_vector().iter().copied().collect();
+                (mu, Some(e))
+            })
         } else {
-            let mu =
-                sr.w.eigenvalues()
-                    .map_err(|_| NumericsError::Decomposition("eigenvalues of W"))?;
-            (mu, None)
+            sr.w.eigenvalues().ok().map(|mu| (mu, None))
+        };
+        let Some((mu, eigen)) = decomposed else {
+            return general_level(hb, t, keep);
         };
         let refine = |omega_c: f64, spread: f64, gap: f64, k: usize| {
             refine_cluster(&hb, norm_h, omega_c, spread, gap, k)

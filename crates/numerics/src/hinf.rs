@@ -85,7 +85,7 @@ fn midpoint(lo: f64, hi: f64) -> f64 {
 /// A local maximum of `f` on `[lo, hi]`, searched in log-frequency by Brent's method
 /// (parabolic interpolation safeguarded by golden sections; Brent 1973, *Algorithms for
 /// Minimization without Derivatives*, ch. 5). Near a peak σ_max is flat to second order, so
-/// locating it to 1e-8 of the search band puts the value within ~1e-16 of the maximum: the
+/// locating it to 1e-8 of the search band puts the value within ~1e-15 of the maximum: the
 /// stopping tolerance. The result only seeds the lower bound; the level tests certify it.
 fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
     let g = |x: f64| -f(x.exp());
@@ -96,7 +96,7 @@ fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
     let mut fx = g(x);
     let (mut fw, mut fv) = (fx, fx);
     let (mut d, mut e) = (0.0f64, 0.0f64);
-    // Relative to the search band (4ζ wide for a mode of damping ζ), so a sharp peak is
+    // Relative to the search band (about 8ζ wide in log ω for a mode of damping ζ), so a sharp peak is
     // located as finely, relative to its width, as a broad one.
     let width = b - a;
     for _ in 0..200 {

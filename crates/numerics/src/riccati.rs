@@ -11,7 +11,11 @@
 //! that $H$ has exactly $n$ eigenvalues clearly left of the axis, that $X$ is real,
 //! symmetric and positive semidefinite, and that the Riccati residual is small.
 //! This is a different computation from the level test that produced the bound,
-//! so a crossing missed there is caught here.
+//! so a crossing missed there is caught here. On the square-reduced path the subspace is
+//! built from the same decomposition as the level test (W's eigenvectors, the refined Ritz
+//! vectors), so there the check tests X, not the eigenvalues again: a refined tangent pair
+//! accepted at its residual bound (1e-10‖H‖) could let an upper bound about 1e-10 too low
+//! pass, which `gain-cert`'s 1e-6 certificate margin covers.
 
 use crate::eig::fro;
 use crate::error::{NumericsError, Result};
@@ -65,7 +69,8 @@ impl UpperBoundCheck {
 }
 
 /// In the pencil regime (γ²I − DᵀD nearly singular) the Riccati form does not exist in
-/// floating point; the pencil is re-examined with a stricter axis test instead.
+/// floating point; the pencil is re-examined with a looser axis test instead (100× the band),
+/// so a crossing the level test only just missed is found.
 fn verify_pencil(
     sys: &StateSpace,
     gamma: f64,
@@ -255,11 +260,12 @@ pub fn verify_decomposed(
                     x2[(i, k)] = v(n + i);
                 }
             }
-            let checked = check_graph(blocks, &x1, &x2, out)?;
-            if checked.ok {
-                return Ok(checked);
+            let gamma = out.gamma;
+            match check_graph(blocks, &x1, &x2, out) {
+                Ok(checked) if checked.ok => Ok(checked),
+                Ok(checked) => fallback(sys, gamma, checked.reason.unwrap_or_default()),
+                Err(e) => fallback(sys, gamma, e.to_string()),
             }
-            fallback(sys, checked.gamma, checked.reason.unwrap_or_default())
         }
     }
 }
@@ -294,7 +300,13 @@ fn check_graph(
         .partial_piv_lu()
         .solve(x2.transpose().to_owned());
     let xc: Mat<c64> = xt.transpose().to_owned();
-    let xnorm = fro_c(&xc).max(f64::MIN_POSITIVE);
+    let xnorm = fro_c(&xc);
+    // NaN would pass every `>` test below: refuse a non-finite X first.
+    let xnorm = if xnorm.is_finite() {
+        xnorm.max(f64::MIN_POSITIVE)
+    } else {
+        f64::INFINITY
+    };
     if !xnorm.is_finite() {
         out.reason = Some("the stable invariant subspace has no graph form (X1 singular)".into());
         return Ok(out);

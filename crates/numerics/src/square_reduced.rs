@@ -553,17 +553,21 @@ pub fn refine_cluster(
     k: usize,
 ) -> Option<Refined> {
     let n = hb.f.nrows();
-    if k == 0 || k > n {
+    if k == 0 || k > 2 * n {
         return None;
     }
     // Between the cluster and the rest of the spectrum (geometric mean of ten spreads and
-    // the gap): far enough from a near-Jordan pair, near enough to converge fast.
+    // the gap): far enough from a near-Jordan pair, near enough to converge fast. A cluster
+    // not separated from the rest by forty spreads is left to the general solver.
+    if !(40.0 * spread < gap) {
+        return None;
+    }
     let d = (10.0 * spread * gap)
         .sqrt()
-        .min(0.25 * gap)
         .max(10.0 * spread)
         .max(1e-8 * omega_c)
-        .max(1e3 * f64::EPSILON * norm_h);
+        .max(1e3 * f64::EPSILON * norm_h)
+        .min(0.25 * gap);
     let sigma = c64::new(d, omega_c);
     let to_c = crate::freq::to_complex;
     let hc = [to_c(&hb.f), to_c(&hb.g), to_c(&hb.q)];
@@ -606,6 +610,12 @@ pub fn refine_cluster(
         if done {
             let eig = r.eigen().ok()?;
             let values: Vec<c64> = eig.S().column_vector().iter().copied().collect();
+            // The subspace must be the cluster's: every Ritz value nearer jω_c than the rest
+            // of the spectrum.
+            let centre = c64::new(0.0, omega_c);
+            if values.iter().any(|z| !((z - centre).norm() < 0.5 * gap)) {
+                return None;
+            }
             let vectors = &b * eig.U();
             return Some(Refined {
                 values,
