@@ -1,9 +1,12 @@
-//! The square-reduced level test against the general 2n×2n eigensolver (its cross-check),
+//! The square-reduced reduction itself (PVL form, orthogonality, eigenvalues), the
+//! square-reduced level test against the general 2n×2n eigensolver (its cross-check),
 //! on the AB13DD battery `tests/data/hinf_battery.json` and on the peer benchmark's kind of
 //! system, and the refinement of tangent clusters.
 
 use sei_numerics::freq::sigma_max_real;
-use sei_numerics::hamiltonian::{blocks, level_test_keep, AxisTest, LevelMethod, LevelSolver};
+use sei_numerics::hamiltonian::{
+    assemble, blocks, level_test_keep, AxisTest, HamiltonianBlocks, LevelMethod, LevelSolver,
+};
 use sei_numerics::model_file::model_from_value;
 use sei_numerics::square_reduced::square_reduce;
 use sei_numerics::{hinf_norm, HinfOptions, StateSpace};
@@ -168,4 +171,100 @@ fn tangent_clusters_are_refined_on_h() {
     assert!(p.re.abs().min(q.re.abs()) > 10.0 * 1e-8 * p.norm(), "{v:?}");
     assert!((p.re + q.re).abs() <= 1e-2 * p.re.abs(), "{v:?}");
     assert!((p.im - q.im).abs() <= 1e-5 * p.im, "{v:?}");
+}
+
+// The reduction itself, on random Hamiltonian blocks.
+fn lcg(seed: &mut u64) -> f64 {
+    *seed = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+}
+
+fn random_blocks(n: usize, seed: u64) -> HamiltonianBlocks {
+    let mut s = seed;
+    let f = sei_numerics::dense::from_fn(n, n, |_, _| lcg(&mut s));
+    let b = sei_numerics::dense::from_fn(n, 2, |_, _| lcg(&mut s));
+    let c = sei_numerics::dense::from_fn(2, n, |_, _| lcg(&mut s));
+    HamiltonianBlocks {
+        f,
+        g: &b * b.transpose(),
+        q: c.transpose() * &c,
+        g_factors: (b.clone(), b.transpose().to_owned()),
+        q_factors: (c.transpose().to_owned(), c.clone()),
+    }
+}
+
+/// $\mathcal Q^\top N \mathcal Q$ has the PVL form and $\mathcal Q$ is orthogonal, to a
+/// few hundred roundoffs of $\lVert N\rVert$.
+#[test]
+fn pvl_form_and_orthogonality() {
+    for (n, seed) in [(1, 1), (2, 2), (5, 3), (12, 4), (31, 5)] {
+        let hb = random_blocks(n, seed);
+        let h = assemble(&hb);
+        let nmat = &h * &h;
+        let sr = square_reduce(&hb, true);
+        let (q1, q2) = sr.q.as_ref().unwrap();
+        let qs = sei_numerics::dense::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+            (true, true) => q1[(i, j)],
+            (true, false) => q2[(i, j - n)],
+            (false, true) => -q2[(i - n, j)],
+            (false, false) => q1[(i - n, j - n)],
+        });
+        let eye = faer::Mat::<f64>::identity(2 * n, 2 * n);
+        let orth = sei_numerics::eig::fro(&(qs.transpose() * &qs - &eye));
+        assert!(
+            orth < 100.0 * f64::EPSILON * (2 * n) as f64,
+            "n={n}: {orth:e}"
+        );
+        let t = qs.transpose() * &nmat * &qs;
+        let tol = 200.0 * f64::EPSILON * sr.norm_n * (n as f64).max(1.0);
+        for i in 0..n {
+            for j in 0..n {
+                // (2,1) block zero, (1,1) block = W, (2,2) block = Wᵀ.
+                assert!(
+                    t[(n + i, j)].abs() < tol,
+                    "n={n} Y[{i},{j}] = {:e}",
+                    t[(n + i, j)]
+                );
+                assert!((t[(i, j)] - sr.w[(i, j)]).abs() < tol, "n={n} W[{i},{j}]");
+                assert!(
+                    (t[(n + i, n + j)] - sr.w[(j, i)]).abs() < tol,
+                    "n={n} (2,2)[{i},{j}]"
+                );
+            }
+        }
+        let fro_n = sei_numerics::eig::fro(&nmat);
+        assert!((fro_n - sr.norm_n).abs() <= 1e-12 * fro_n);
+    }
+}
+
+/// $\pm\sqrt{\mu(W)}$ are $H$'s eigenvalues, to the square-root accuracy
+/// $\varepsilon\lVert N\rVert/|\lambda|$ the module docs state.
+#[test]
+fn square_roots_are_the_hamiltonian_eigenvalues() {
+    for (n, seed) in [(3, 7), (10, 8), (40, 9)] {
+        let hb = random_blocks(n, seed);
+        let h = assemble(&hb);
+        let mut ev: Vec<faer::c64> = h.eigenvalues().unwrap();
+        let sr = square_reduce(&hb, false);
+        let mu: Vec<faer::c64> = sr.w.eigenvalues().unwrap();
+        for m in mu {
+            let l = m.sqrt();
+            for cand in [l, -l] {
+                let (k, d) = ev
+                    .iter()
+                    .enumerate()
+                    .map(|(k, z)| (k, (z - cand).norm()))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .unwrap();
+                let tol = 1e4
+                    * f64::EPSILON
+                    * (sr.norm_n / l.norm().max(1e-300) + sei_numerics::eig::fro(&h));
+                assert!(d < tol, "n={n}: λ={cand} off by {d:e} (tol {tol:e})");
+                ev.swap_remove(k);
+            }
+        }
+        assert!(ev.is_empty());
+    }
 }
