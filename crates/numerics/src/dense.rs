@@ -3,9 +3,9 @@
 //! faer pads each column to a SIMD multiple and its matrix-product kernels compute on the
 //! padding rows too (the results are discarded). `Mat::from_fn` and `clone` leave that
 //! padding as whatever the allocator returned; when it holds subnormal numbers every
-//! product pays the CPU's microcode assist: a 60×60 product measured 14× slower (0.14 ms
-//! instead of 0.01 ms, `docs/performance.md`). Every matrix this crate multiplies is built
-//! here instead.
+//! product pays the CPU's microcode assist and runs many times slower (seen on the 60-state
+//! benchmark system while profiling; not a pinned figure). Every matrix this crate
+//! multiplies is built here instead.
 
 use faer::traits::ComplexField;
 use faer::Mat;
