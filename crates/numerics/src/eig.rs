@@ -16,8 +16,7 @@ pub fn fro(m: &Mat<f64>) -> f64 {
 
 /// Eigenvalues of a real square matrix (complex pairs included).
 pub fn eigenvalues(a: &Mat<f64>) -> Result<Vec<c64>> {
-    a.eigenvalues()
-        .map_err(|_| NumericsError::Decomposition("nonsymmetric eigenvalue iteration"))
+    crate::schur::eigenvalues(a)
 }
 
 /// The margin below which a real part counts as "not strictly negative":

@@ -96,9 +96,10 @@ pub struct Modal {
 impl Modal {
     /// Eigendecomposition of `A`; `None` if it fails.
     pub fn new(sys: &StateSpace) -> Option<Self> {
-        let eig = sys.a().eigen().ok()?;
-        let v: Mat<c64> = eig.U().to_owned();
-        let poles: Vec<c64> = eig.S().column_vector().iter().copied().collect();
+        let crate::schur::Eigen {
+            values: poles,
+            vectors: v,
+        } = crate::schur::eigen(sys.a()).ok()?;
         let bt = v.partial_piv_lu().solve(&to_complex(sys.b()));
         let ct = &to_complex(sys.c()) * &v;
         Some(Self {

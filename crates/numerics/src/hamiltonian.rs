@@ -175,14 +175,14 @@ pub enum Decomposed {
     General {
         blocks: HamiltonianBlocks,
         h: Mat<f64>,
-        eigen: faer::linalg::solvers::Eigen<f64>,
+        eigen: crate::schur::Eigen,
     },
     /// The square-reduced form: $(Q_1, Q_2)$ and the eigendecomposition of $W$.
     SquareReduced {
         blocks: HamiltonianBlocks,
         q1: Mat<f64>,
         q2: Mat<f64>,
-        eigen: faer::linalg::solvers::Eigen<f64>,
+        eigen: crate::schur::Eigen,
         /// $\lVert H\rVert_F$ and $\lVert H^2\rVert_F$.
         norm_h: f64,
         norm_n: f64,
@@ -415,12 +415,13 @@ pub fn level_test_keep(
         // W's eigenproblem can fail where H's would not (H² overflows for ‖H‖ ≳ 1e154):
         // the general solver then decides.
         let decomposed = if keep {
-            sr.w.eigen().ok().map(|e| {
-                let mu: Vec<c64> = e.S().column_vector().iter().copied().collect();
-                (mu, Some(e))
-            })
+            crate::schur::eigen_hessenberg(&sr.w)
+                .ok()
+                .map(|e| (e.values.clone(), Some(e)))
         } else {
-            sr.w.eigenvalues().ok().map(|mu| (mu, None))
+            crate::schur::eigenvalues_hessenberg(&sr.w)
+                .ok()
+                .map(|mu| (mu, None))
         };
         let Some((mu, eigen)) = decomposed else {
             return general_level(hb, t, keep);
@@ -460,10 +461,9 @@ fn general_level(
     let h = assemble(&hb);
     let scale = fro(&h);
     if keep {
-        let eigen = h
-            .eigen()
+        let eigen = crate::schur::eigen(&h)
             .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
-        let ev: Vec<c64> = eigen.S().column_vector().iter().copied().collect();
+        let ev = eigen.values.clone();
         let level = Level {
             omegas: axis_omegas(ev.into_iter(), scale, t),
             method: LevelMethod::Hamiltonian,
@@ -477,8 +477,7 @@ fn general_level(
             }),
         ));
     }
-    let ev = h
-        .eigenvalues()
+    let ev = crate::schur::eigenvalues(&h)
         .map_err(|_| NumericsError::Decomposition("Hamiltonian eigenvalue iteration"))?;
     Ok((
         Level {

@@ -5,6 +5,7 @@
 //! | [`ss`] | validated state-space systems $(A, B, C, D)$ |
 //! | [`model_file`] | the JSON LTI model file format |
 //! | [`eig`] | eigenvalues, the Hurwitz test of Lemma 3 |
+//! | [`schur`] | small dense eigenproblems by the Francis double-shift QR iteration |
 //! | [`freq`] | $G(j\omega)$ and $\sigma_{\max}$ |
 //! | [`balance`] | exact diagonal state balancing |
 //! | [`dense`] | faer matrices with zeroed column padding (fast products) |
@@ -28,6 +29,7 @@ pub mod hinf;
 pub mod model_file;
 pub mod ofp;
 pub mod riccati;
+pub mod schur;
 pub mod sei;
 pub mod square_reduced;
 pub mod ss;

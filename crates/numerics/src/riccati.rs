@@ -42,8 +42,8 @@ pub struct UpperBoundCheck {
     pub ok: bool,
     /// ‖X − Xᵀ‖/‖X‖.
     pub symmetry: f64,
-    /// λ_min((X+Xᵀ)/2)/‖X‖ (≥ −tol required).
-    pub min_eig_rel: f64,
+    /// Whether (X+Xᵀ)/2 + tol‖X‖I has a Cholesky factor, i.e. λ_min ≥ −tol‖X‖.
+    pub semidefinite: bool,
     /// Riccati residual relative to the size of its terms.
     pub residual_rel: f64,
     /// Tolerance used by the checks (adapted to the conditioning of the subspace).
@@ -60,7 +60,7 @@ impl UpperBoundCheck {
             method: "riccati",
             ok: false,
             symmetry: f64::NAN,
-            min_eig_rel: f64::NAN,
+            semidefinite: false,
             residual_rel: f64::NAN,
             tol: RICCATI_TOL,
             reason: None,
@@ -93,16 +93,6 @@ fn verify_pencil(
     Ok(out)
 }
 
-fn fro_c(m: &Mat<c64>) -> f64 {
-    let mut s = 0.0;
-    for j in 0..m.ncols() {
-        for i in 0..m.nrows() {
-            s += m[(i, j)].norm_sqr();
-        }
-    }
-    s.sqrt()
-}
-
 /// Confirms $\lVert G\rVert_\infty < \gamma$ without using the iteration that found γ.
 pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<UpperBoundCheck> {
     let out = UpperBoundCheck::new(gamma);
@@ -116,8 +106,7 @@ pub fn verify_upper_bound(sys: &StateSpace, gamma: f64, sigma_d: f64) -> Result<
 fn verify_general(sys: &StateSpace, out: UpperBoundCheck) -> Result<UpperBoundCheck> {
     let hb = blocks(sys, out.gamma);
     let h = assemble(&hb);
-    let eigen = h
-        .eigen()
+    let eigen = crate::schur::eigen(&h)
         .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
     verify_decomposed(
         sys,
@@ -130,6 +119,68 @@ fn verify_general(sys: &StateSpace, out: UpperBoundCheck) -> Result<UpperBoundCh
     )
 }
 
+/// How column `k` of a real basis is made from complex vectors closed under conjugation.
+#[derive(Clone, Copy)]
+enum Slot {
+    /// A real eigenvalue: the vector with its phase removed.
+    Real,
+    /// The real part of the vector of a complex eigenvalue whose conjugate's column holds
+    /// the imaginary part.
+    Re(usize),
+    /// The imaginary part of the vector of column `.0`.
+    Im(usize),
+}
+
+/// Pairs each complex `key[k]` with the column holding its exact conjugate (the solvers
+/// return conjugate pairs exactly); a key without one is an error.
+fn pair(key: &[c64]) -> std::result::Result<Vec<Slot>, String> {
+    let k = key.len();
+    let mut slots: Vec<Option<Slot>> = vec![None; k];
+    for j in 0..k {
+        if slots[j].is_some() {
+            continue;
+        }
+        if key[j].im == 0.0 {
+            slots[j] = Some(Slot::Real);
+            continue;
+        }
+        let partner = (j + 1..k)
+            .find(|&p| slots[p].is_none() && key[p] == key[j].conj())
+            .ok_or_else(|| format!("the eigenvalue {} has no exact conjugate", key[j]))?;
+        slots[j] = Some(Slot::Re(partner));
+        slots[partner] = Some(Slot::Im(j));
+    }
+    Ok(slots.into_iter().map(|s| s.unwrap_or(Slot::Real)).collect())
+}
+
+/// The real basis vector for column `k` (`slots` from [`pair`]) of the complex vectors
+/// `col(j)` (rows `0..rows`).
+fn real_column(
+    slots: &[Slot],
+    k: usize,
+    rows: usize,
+    col: impl Fn(usize, usize) -> c64,
+) -> Vec<f64> {
+    match slots[k] {
+        Slot::Real => {
+            // An eigenvector of a real eigenvalue of a real matrix is real up to a phase:
+            // divide by the phase of its largest entry.
+            let big = (0..rows)
+                .map(|i| col(i, k))
+                .max_by(|a, b| a.norm_sqr().total_cmp(&b.norm_sqr()))
+                .unwrap_or(c64::new(1.0, 0.0));
+            let phase = if big.norm() > 0.0 {
+                big.conj() / big.norm()
+            } else {
+                c64::new(1.0, 0.0)
+            };
+            (0..rows).map(|i| (col(i, k) * phase).re).collect()
+        }
+        Slot::Re(_) => (0..rows).map(|i| col(i, k).re).collect(),
+        Slot::Im(j) => (0..rows).map(|i| col(i, j).im).collect(),
+    }
+}
+
 /// The Riccati checks on an already decomposed Hamiltonian at level `out.gamma`. A
 /// square-reduced decomposition whose subspace fails is re-checked with the general one.
 pub fn verify_decomposed(
@@ -140,7 +191,7 @@ pub fn verify_decomposed(
     let n = sys.nstates();
     match dec {
         Decomposed::General { blocks, h, eigen } => {
-            let s: Vec<c64> = eigen.S().column_vector().iter().copied().collect();
+            let s = &eigen.values;
             let stable: Vec<usize> = (0..2 * n).filter(|&k| s[k].re < 0.0).collect();
             // Accuracy of the computed invariant subspace degrades like ε‖H‖/min|Re λ| (the
             // eigenvalues closest to the axis are the worst conditioned). The checks use that
@@ -156,9 +207,24 @@ pub fn verify_decomposed(
                 ));
                 return Ok(out);
             }
-            let u = eigen.U();
-            let x1 = crate::dense::from_fn(n, n, |i, j| u[(i, stable[j])]);
-            let x2 = crate::dense::from_fn(n, n, |i, j| u[(n + i, stable[j])]);
+            let key: Vec<c64> = stable.iter().map(|&k| s[k]).collect();
+            let slots = match pair(&key) {
+                Ok(slots) => slots,
+                Err(reason) => {
+                    out.reason = Some(reason);
+                    return Ok(out);
+                }
+            };
+            let u = &eigen.vectors;
+            let mut x1 = Mat::<f64>::zeros(n, n);
+            let mut x2 = Mat::<f64>::zeros(n, n);
+            for k in 0..n {
+                let col = real_column(&slots, k, 2 * n, |i, j| u[(i, stable[j])]);
+                for i in 0..n {
+                    x1[(i, k)] = col[i];
+                    x2[(i, k)] = col[n + i];
+                }
+            }
             check_graph(blocks, &x1, &x2, out)
         }
         Decomposed::SquareReduced {
@@ -171,7 +237,7 @@ pub fn verify_decomposed(
             groups,
         } => {
             out.method = "riccati_square_reduced";
-            let mu: Vec<c64> = eigen.S().column_vector().iter().copied().collect();
+            let mu = &eigen.values;
             let mut grouped = vec![false; n];
             for g in groups {
                 for &k in &g.members {
@@ -180,6 +246,9 @@ pub fn verify_decomposed(
             }
             // λ_i = −√μ_i, the stable member of each pair; a cluster's stable Ritz values.
             let mut lam: Vec<c64> = mu.iter().map(|m| -m.sqrt()).collect();
+            // The key the columns are paired by: μ (exact conjugates from the solver), or
+            // for a refined column its Ritz value.
+            let mut key = mu.clone();
             // A cluster's stable eigenvalues: the refined ones left of the axis near +jω_c and
             // their conjugates near −jω_c, one per member.
             let mut cluster_vectors = Vec::new();
@@ -204,6 +273,7 @@ pub fn verify_decomposed(
                     for conj in [false, true].into_iter().take(per) {
                         if let Some(&k) = slots.next() {
                             lam[k] = if conj { z.conj() } else { z };
+                            key[k] = lam[k];
                             cluster_vectors.push((k, c, conj, g));
                         }
                     }
@@ -215,6 +285,10 @@ pub fn verify_decomposed(
                 let reason = format!("H(γ) has the eigenvalue {z} on the imaginary axis");
                 return fallback(sys, out.gamma, reason);
             }
+            let slots = match pair(&key) {
+                Ok(slots) => slots,
+                Err(reason) => return fallback(sys, out.gamma, reason),
+            };
             let min_re = lam.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
             let min_abs = (0..n)
                 .filter(|&k| !grouped[k])
@@ -228,36 +302,50 @@ pub fn verify_decomposed(
                 0.0
             };
             out.tol = (1e2 * f64::EPSILON * (norm_h + loss) / min_re).clamp(RICCATI_TOL, 1e-2);
-            let (f, g, q) = (&blocks.f, &blocks.g, &blocks.q);
-            // S = [Q1; −Q2], HS = [F Q1 − G Q2; −Q Q1 + Fᵀ Q2]; column i of the stable
-            // subspace is λ_i S v_i + H S v_i for W's eigenvector v_i.
-            let hs1 = f * q1 - g * q2;
-            let hs2 = f.transpose() * q2 - q * q1;
-            let v = eigen.U();
-            let vr = crate::dense::from_fn(n, n, |i, j| v[(i, j)].re);
-            let vi = crate::dense::from_fn(n, n, |i, j| v[(i, j)].im);
-            let part = |s: &Mat<f64>, hs: &Mat<f64>, sign: f64| {
-                let (sr, si) = (s * &vr, s * &vi);
-                let (hr, hi) = (hs * &vr, hs * &vi);
-                crate::dense::from_fn(n, n, |i, j| {
-                    let sv = c64::new(sign * sr[(i, j)], sign * si[(i, j)]);
-                    lam[j] * sv + c64::new(hr[(i, j)], hi[(i, j)])
-                })
-            };
-            let mut x1 = part(q1, &hs1, 1.0);
-            let mut x2 = part(q2, &hs2, -1.0);
-            for &(k, c, conj, g) in &cluster_vectors {
-                let v = |i: usize| {
-                    let z = g.refined.vectors[(i, c)];
-                    if conj {
-                        z.conj()
-                    } else {
-                        z
-                    }
+            let (f, gh, qh) = (&blocks.f, &blocks.g_factors, &blocks.q_factors);
+            // S = [Q1; −Q2], HS = [F Q1 − G Q2; −Q Q1 + Fᵀ Q2] (G, Q by their factors).
+            let hs1 = f * q1 - &gh.0 * (&gh.1 * q2);
+            let hs2 = f.transpose() * q2 - &qh.0 * (&qh.1 * q1);
+            // Column k of the stable subspace is λ_k S b_k + H S b_k for W's eigenvector b_k;
+            // in the real basis, with b = b_r + i b_i and λ = λ_r + iλ_i, the pair's columns
+            // are λ_r S b_r − λ_i S b_i + HS b_r and λ_r S b_i + λ_i S b_r + HS b_i.
+            let v = &eigen.vectors;
+            let mut bv = Mat::<f64>::zeros(n, n);
+            for k in (0..n).filter(|&k| !grouped[k]) {
+                let col = real_column(&slots, k, n, |i, j| v[(i, j)]);
+                for (i, x) in col.into_iter().enumerate() {
+                    bv[(i, k)] = x;
+                }
+            }
+            let (p1, p2) = (q1 * &bv, q2 * &bv);
+            let (r1, r2) = (&hs1 * &bv, &hs2 * &bv);
+            let mut x1 = Mat::<f64>::zeros(n, n);
+            let mut x2 = Mat::<f64>::zeros(n, n);
+            for k in (0..n).filter(|&k| !grouped[k]) {
+                // (the coefficient of S b on this column, of S b on the partner's column)
+                let (own, other, partner) = match slots[k] {
+                    Slot::Real => (lam[k].re, 0.0, k),
+                    Slot::Re(p) => (lam[k].re, -lam[k].im, p),
+                    Slot::Im(j) => (lam[j].re, lam[j].im, j),
                 };
                 for i in 0..n {
-                    x1[(i, k)] = v(i);
-                    x2[(i, k)] = v(n + i);
+                    x1[(i, k)] = own * p1[(i, k)] + other * p1[(i, partner)] + r1[(i, k)];
+                    x2[(i, k)] = -(own * p2[(i, k)] + other * p2[(i, partner)]) + r2[(i, k)];
+                }
+            }
+            // Refined columns: their Ritz vectors of H (and conjugates), in the same basis.
+            let mut refined = Mat::<c64>::zeros(2 * n, n);
+            for &(k, c, conj, g) in &cluster_vectors {
+                for i in 0..2 * n {
+                    let z = g.refined.vectors[(i, c)];
+                    refined[(i, k)] = if conj { z.conj() } else { z };
+                }
+            }
+            for &(k, ..) in &cluster_vectors {
+                let col = real_column(&slots, k, 2 * n, |i, j| refined[(i, j)]);
+                for i in 0..n {
+                    x1[(i, k)] = col[i];
+                    x2[(i, k)] = col[n + i];
                 }
             }
             let gamma = out.gamma;
@@ -284,11 +372,11 @@ fn fallback(sys: &StateSpace, gamma: f64, why: String) -> Result<UpperBoundCheck
     Ok(general)
 }
 
-/// The checks on $X = X_2 X_1^{-1}$ from a basis $[X_1; X_2]$ of the stable subspace.
+/// The checks on $X = X_2 X_1^{-1}$ from a real basis $[X_1; X_2]$ of the stable subspace.
 fn check_graph(
     hb: &HamiltonianBlocks,
-    x1: &Mat<c64>,
-    x2: &Mat<c64>,
+    x1: &Mat<f64>,
+    x2: &Mat<f64>,
     mut out: UpperBoundCheck,
 ) -> Result<UpperBoundCheck> {
     let n = x1.nrows();
@@ -299,44 +387,34 @@ fn check_graph(
         .to_owned()
         .partial_piv_lu()
         .solve(x2.transpose().to_owned());
-    let xc: Mat<c64> = xt.transpose().to_owned();
-    let xnorm = fro_c(&xc);
+    let x = crate::dense::copy(&xt.transpose().to_owned());
+    let xnorm = fro(&x);
     // NaN would pass every `>` test below: refuse a non-finite X first.
-    let xnorm = if xnorm.is_finite() {
-        xnorm.max(f64::MIN_POSITIVE)
-    } else {
-        f64::INFINITY
-    };
     if !xnorm.is_finite() {
         out.reason = Some("the stable invariant subspace has no graph form (X1 singular)".into());
         return Ok(out);
     }
-    let imag = crate::dense::from_fn(n, n, |i, j| xc[(i, j)].im);
-    let x = crate::dense::from_fn(n, n, |i, j| xc[(i, j)].re);
-    let realness = fro(&imag) / xnorm;
+    let xnorm = xnorm.max(f64::MIN_POSITIVE);
     let asym = crate::dense::from_fn(n, n, |i, j| x[(i, j)] - x[(j, i)]);
     out.symmetry = fro(&asym) / xnorm;
     let xs = crate::dense::from_fn(n, n, |i, j| 0.5 * (x[(i, j)] + x[(j, i)]));
-    let ev = xs
-        .self_adjoint_eigenvalues(Side::Lower)
-        .map_err(|_| NumericsError::Decomposition("symmetric eigenvalues of X"))?;
-    out.min_eig_rel = ev.first().copied().unwrap_or(0.0) / xnorm;
-    let res = hb.f.transpose() * &xs + &xs * &hb.f + &xs * &hb.g * &xs + &hb.q;
+    // λ_min(X) ≥ −tol‖X‖ iff X + tol‖X‖I has a Cholesky factor (to rounding).
+    let shifted = crate::dense::from_fn(n, n, |i, j| {
+        xs[(i, j)] + if i == j { tol * xnorm } else { 0.0 }
+    });
+    out.semidefinite = shifted.llt(Side::Lower).is_ok();
+    // F^T X + X F + X G X + Q, with X G X = (X G_l)(G_r X).
+    let (gl, gr) = &hb.g_factors;
+    let res = hb.f.transpose() * &xs + &xs * &hb.f + (&xs * gl) * (gr * &xs) + &hb.q;
     let scale = 2.0 * fro(&hb.f) * xnorm + fro(&hb.g) * xnorm * xnorm + fro(&hb.q);
     out.residual_rel = fro(&res) / scale.max(f64::MIN_POSITIVE);
     let mut fails = Vec::new();
-    if realness > tol {
-        fails.push(format!(
-            "X is not real (rel. imaginary part {realness:.1e})"
-        ));
-    }
     if out.symmetry > tol {
         fails.push(format!("X is not symmetric ({:.1e})", out.symmetry));
     }
-    if out.min_eig_rel < -tol {
+    if !out.semidefinite {
         fails.push(format!(
-            "X is not positive semidefinite (λ_min/‖X‖ = {:.1e})",
-            out.min_eig_rel
+            "X is not positive semidefinite (X + {tol:.1e}‖X‖I has no Cholesky factor)"
         ));
     }
     if !(out.residual_rel <= tol) {
