@@ -1,5 +1,6 @@
 //! Times the stages of one H∞ level test on a model file, at the level ‖G‖∞·(1 + 1e-9),
-//! for `docs/performance.md`: the eigendecomposition of A, the square-reduced reduction
+//! for `docs/performance.md`: the Hessenberg and modal forms of A, one LU evaluation of
+//! σ_max, the square-reduced reduction
 //! (forced, whatever the size), the eigendecomposition of W, a cluster refinement, and the
 //! general 2n×2n eigendecomposition it replaces (skipped with `--no-general`).
 //!
@@ -48,7 +49,17 @@ fn main() {
     };
     let sys = sei_numerics::balance::balance(&model.sys);
     println!("n = {}, gamma = {norm:.12e}", sys.nstates());
-    let _ = timed("eigendecomposition of A", || sys.a().eigen().is_ok());
+    let resp = timed("Hessenberg form of A", || {
+        sei_numerics::freq::HessenbergResponse::new(&sys)
+    });
+    if let Ok(resp) = &resp {
+        let _ = timed("modal form (eigendecomposition of H_A)", || {
+            sei_numerics::freq::Modal::from_hessenberg(resp).is_some()
+        });
+    }
+    let _ = timed("LU evaluation of sigma_max at 1 rad/s", || {
+        sei_numerics::freq::sigma_max_at(&sys, 1.0).is_ok()
+    });
     let hb = blocks(&sys, norm * (1.0 + 1e-9));
     let sr = timed("square-reduced reduction, with Q", || {
         square_reduce(&hb, true)
@@ -56,7 +67,12 @@ fn main() {
     let _ = timed("square-reduced reduction, without Q", || {
         square_reduce(&hb, false)
     });
-    let _ = timed("eigendecomposition of W", || sr.w.eigen().is_ok());
+    let _ = timed("eigenvalues of W", || {
+        sei_numerics::schur::eigenvalues_hessenberg(&sr.w).is_ok()
+    });
+    let _ = timed("eigendecomposition of W", || {
+        sei_numerics::schur::eigen_hessenberg(&sr.w).is_ok()
+    });
     let nh = norm_from_blocks(&hb);
     let _ = timed("refinement of a pair near j·1 rad/s", || {
         refine_cluster(&hb, nh, 1.0, 1e-6, 0.5, 2).is_some()
@@ -64,7 +80,7 @@ fn main() {
     if general {
         let h = assemble(&hb);
         let _ = timed("general 2n×2n eigendecomposition of H", || {
-            h.eigen().is_ok()
+            sei_numerics::schur::eigen(&h).is_ok()
         });
     }
 }

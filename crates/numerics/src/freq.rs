@@ -82,6 +82,128 @@ pub fn sigma_max_at(sys: &StateSpace, omega: f64) -> Result<f64> {
     sigma_max(&freq_response(sys, omega)?)
 }
 
+/// $G(j\omega)$ from the orthogonal Hessenberg form $A = U H U^\top$ (computed once):
+/// $G(j\omega) = (CU)(j\omega I - H)^{-1}(U^\top B) + D$. Each frequency costs one
+/// $O(n^2)$ Hessenberg solve (Gaussian elimination with partial pivoting between adjacent
+/// rows) instead of the $O(n^3)$ LU of [`freq_response`]. It is backward stable, but only
+/// normwise: on a graded $A$ (time scales 1e-3 to 1e5 s) the slow modes lose digits that a
+/// direct LU of $j\omega I - A$ keeps (2.5e-9 against 7e-10 relative on the battery's
+/// `timescales_fast_peak_siso_n8`), so the H∞ iteration ranks frequencies with it and
+/// takes the values that enter its lower bound from [`freq_response`].
+pub struct HessenbergResponse {
+    /// $H$, row-major (the solve works along rows).
+    rows: Vec<f64>,
+    h: Mat<f64>,
+    ub: Mat<f64>,
+    cu: Mat<f64>,
+    d: Mat<f64>,
+}
+
+impl HessenbergResponse {
+    /// Reduces $A$ to Hessenberg form.
+    pub fn new(sys: &StateSpace) -> Result<Self> {
+        let (h, u) = crate::schur::hessenberg_form(sys.a())?;
+        let n = h.nrows();
+        let rows = (0..n * n).map(|k| h[(k / n, k % n)]).collect();
+        Ok(Self {
+            rows,
+            ub: u.transpose() * sys.b(),
+            cu: sys.c() * &u,
+            d: crate::dense::copy(sys.d()),
+            h,
+        })
+    }
+
+    /// The Hessenberg matrix $H$.
+    pub fn hessenberg(&self) -> &Mat<f64> {
+        &self.h
+    }
+
+    /// Solves $(j\omega I - H) Y = R$ for the $n\times m$ row-major `r`, in place.
+    fn solve(&self, omega: f64, x: &mut [c64]) -> Result<()> {
+        let (n, m) = (self.h.nrows(), self.ub.ncols());
+        // M = jωI − H, row-major.
+        let mut a: Vec<c64> = self
+            .rows
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| c64::new(-v, if k / n == k % n { omega } else { 0.0 }))
+            .collect();
+        for k in 0..n.saturating_sub(1) {
+            let (top, rest) = a.split_at_mut((k + 1) * n);
+            let (rk, rk1) = (&mut top[k * n..], &mut rest[..n]);
+            if rk1[k].norm_sqr() > rk[k].norm_sqr() {
+                rk[k..].swap_with_slice(&mut rk1[k..]);
+                let (xt, xr) = x.split_at_mut((k + 1) * m);
+                xt[k * m..].swap_with_slice(&mut xr[..m]);
+            }
+            if rk[k].norm_sqr() == 0.0 {
+                continue;
+            }
+            let l = rk1[k] / rk[k];
+            for (b, t) in rk1[k + 1..].iter_mut().zip(&rk[k + 1..]) {
+                *b -= l * t;
+            }
+            for c in 0..m {
+                let xk = x[k * m + c];
+                x[(k + 1) * m + c] -= l * xk;
+            }
+        }
+        for i in (0..n).rev() {
+            let row = &a[i * n..(i + 1) * n];
+            if row[i].norm_sqr() == 0.0 {
+                return Err(self.pole(omega));
+            }
+            for c in 0..m {
+                let mut s = x[i * m + c];
+                for j in i + 1..n {
+                    s -= row[j] * x[j * m + c];
+                }
+                x[i * m + c] = s / row[i];
+            }
+        }
+        Ok(())
+    }
+
+    fn pole(&self, omega: f64) -> NumericsError {
+        NumericsError::Hinf(format!(
+            "G(j{omega}) is not finite: jω is (numerically) a pole"
+        ))
+    }
+
+    /// $G(j\omega)$; `omega = f64::INFINITY` gives $D$.
+    pub fn response(&self, omega: f64) -> Result<Mat<c64>> {
+        let d = to_complex(&self.d);
+        if omega.is_infinite() {
+            return Ok(d);
+        }
+        let (n, m) = (self.h.nrows(), self.ub.ncols());
+        let mut y: Vec<c64> = (0..n * m)
+            .map(|k| c64::new(self.ub[(k / m, k % m)], 0.0))
+            .collect();
+        self.solve(omega, &mut y)?;
+        let mut g = d;
+        for j in 0..m {
+            for i in 0..g.nrows() {
+                let mut s = g[(i, j)];
+                for k in 0..n {
+                    s += y[k * m + j] * self.cu[(i, k)];
+                }
+                if !(s.re.is_finite() && s.im.is_finite()) {
+                    return Err(self.pole(omega));
+                }
+                g[(i, j)] = s;
+            }
+        }
+        Ok(g)
+    }
+
+    /// $\sigma_{\max}(G(j\omega))$; `omega = ∞` gives $\sigma_{\max}(D)$.
+    pub fn sigma_max(&self, omega: f64) -> Result<f64> {
+        sigma_max(&self.response(omega)?)
+    }
+}
+
 /// Cheap evaluation of $G(j\omega)$ in modal coordinates $A = V \Lambda V^{-1}$:
 /// $G(j\omega) = \sum_k \tilde C_{:k} \tilde B_{k:} / (j\omega - \lambda_k) + D$.
 /// Used only to *rank* candidate frequencies; values that enter a bound are
@@ -94,7 +216,7 @@ pub struct Modal {
 }
 
 impl Modal {
-    /// Eigendecomposition of `A`; `None` if it fails.
+    /// The eigendecomposition $A = V \Lambda V^{-1}$; `None` if it fails.
     pub fn new(sys: &StateSpace) -> Option<Self> {
         let crate::schur::Eigen {
             values: poles,
@@ -107,6 +229,23 @@ impl Modal {
             ct,
             bt,
             d: to_complex(sys.d()),
+        })
+    }
+
+    /// The eigendecomposition $H = V_H \Lambda V_H^{-1}$ of the Hessenberg form
+    /// ($A = (UV_H)\Lambda(UV_H)^{-1}$); `None` if it fails.
+    pub fn from_hessenberg(r: &HessenbergResponse) -> Option<Self> {
+        let crate::schur::Eigen {
+            values: poles,
+            vectors: v,
+        } = crate::schur::eigen_hessenberg(&r.h).ok()?;
+        let bt = v.partial_piv_lu().solve(&to_complex(&r.ub));
+        let ct = &to_complex(&r.cu) * &v;
+        Some(Self {
+            poles,
+            ct,
+            bt,
+            d: to_complex(&r.d),
         })
     }
 

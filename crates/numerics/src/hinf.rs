@@ -7,7 +7,7 @@
 //! 3. the lower bound starts from $\sigma_{\max}$ at $\omega = 0$, $\omega = \infty$
 //!    ($\sigma_{\max}(D)$) and each mode's peak estimate ($|\lambda|$ and $\operatorname{Im}\lambda$
 //!    of every pole), ranked in modal coordinates; the best three are refined by Brent's
-//!    search over the mode's half-power band and evaluated densely, so the
+//!    search over the mode's half-power band and evaluated exactly, so the
 //!    first level test usually already confirms the bound;
 //! 4. at the level $\gamma = (1 + \epsilon)\gamma_{lb}$ the imaginary-axis eigenvalues
 //!    $j\omega_i$ of $H(\gamma)$ ([`crate::hamiltonian`], a scale-free test, pencil fallback) give
@@ -16,13 +16,17 @@
 //! 5. the upper bound is confirmed independently ([`crate::riccati`]), and raised slightly if
 //!    the confirmation fails.
 //!
-//! Every value that enters $\gamma_{lb}$ is a dense evaluation of $\sigma_{\max}(G(j\omega))$,
-//! so $\gamma_{lb}$ is witnessed by `peak_rad_s`.
+//! Frequencies are ranked in modal form (or, when its eigenvectors are ill-conditioned, and
+//! to choose among the best three, from the orthogonal Hessenberg form of $A$,
+//! [`crate::freq::HessenbergResponse`], one $O(n^2)$ solve per frequency, on small systems);
+//! every value that enters $\gamma_{lb}$ is a direct LU
+//! evaluation of $\sigma_{\max}(G(j\omega))$ ([`crate::freq::sigma_max_at`]), the most
+//! accurate on graded systems, so $\gamma_{lb}$ is witnessed by `peak_rad_s`.
 
 use crate::balance::balance;
 use crate::eig::{check_hurwitz, require_hurwitz, spectral_abscissa};
 use crate::error::{NumericsError, Result};
-use crate::freq::{sigma_max_at, sigma_max_real, Modal};
+use crate::freq::{sigma_max_at, sigma_max_real, HessenbergResponse, Modal};
 use crate::hamiltonian::{level_test_keep, AxisTest, LevelMethod, LevelSolver};
 use crate::riccati::{verify_decomposed, verify_upper_bound, UpperBoundCheck};
 use crate::ss::StateSpace;
@@ -172,8 +176,24 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     }
     let sys = balance(sys);
     let sigma_d = sigma_max_real(sys.d())?;
-    // One eigendecomposition of A serves the Hurwitz test and the modal evaluator.
-    let modal = Modal::new(&sys);
+    // Up to `schur::VECTORS_MAX` states one Hessenberg form of A serves the modal form (the
+    // QR iteration starts from it) and O(n²) ranking evaluations. Above, faer's blocked
+    // eigensolver on A is faster than the unblocked reduction, and an LU evaluation is
+    // cheap beside it (measured: docs/performance.md, `hinf_stages`).
+    let resp = if sys.nstates() <= crate::schur::VECTORS_MAX {
+        Some(HessenbergResponse::new(&sys)?)
+    } else {
+        None
+    };
+    let modal = match &resp {
+        Some(r) => Modal::from_hessenberg(r),
+        None => Modal::new(&sys),
+    };
+    // σ_max(G(jω)) without the modal form: for ranking, not for the lower bound.
+    let rank = |w: f64| match &resp {
+        Some(r) => r.sigma_max(w),
+        None => sigma_max_at(&sys, w),
+    };
     let poles = match &modal {
         Some(m) => {
             let p = m.poles().to_vec();
@@ -185,7 +205,7 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     let abscissa = spectral_abscissa(&poles);
 
     // Starting frequencies: 0, ∞ and each mode's peak estimate; ranked cheaply in modal
-    // form, then the best are refined locally and evaluated densely.
+    // form, then the best are refined locally and evaluated exactly.
     let mut cands: Vec<(f64, f64)> = vec![(0.0, 0.0)]; // (ω, damping ζ of the mode)
     for z in &poles {
         let zeta = -z.re / z.norm();
@@ -196,15 +216,15 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             cands.push((z.norm(), 1.0));
         }
     }
-    // The modal form is trusted for ranking only if it reproduces a dense evaluation at
+    // The modal form is trusted for ranking only if it reproduces an exact evaluation at
     // the candidates' slowest and fastest frequencies (an ill-conditioned eigenvector matrix
-    // would not); otherwise candidates are evaluated densely.
+    // would not); otherwise candidates are evaluated exactly.
     let modal_ok = modal.as_ref().filter(|m| {
         let ws = [
             cands.get(1).map_or(1.0, |c| c.0),
             cands.last().map_or(1.0, |c| c.0),
         ];
-        ws.iter().all(|&w| match sigma_max_at(&sys, w) {
+        ws.iter().all(|&w| match rank(w) {
             Ok(d) => (m.sigma_max(w) - d).abs() <= 1e-6 * d.max(f64::MIN_POSITIVE),
             Err(_) => false,
         })
@@ -212,12 +232,14 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     let eval = |w: f64| -> f64 {
         match modal_ok {
             Some(m) => m.sigma_max(w),
-            None => sigma_max_at(&sys, w).unwrap_or(0.0),
+            None => rank(w).unwrap_or(0.0),
         }
     };
     let mut ranked: Vec<(f64, f64, f64)> = cands.iter().map(|&(w, z)| (eval(w), w, z)).collect();
     ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
-    let (mut lb, mut peak) = (sigma_d, f64::INFINITY);
+    // The best three, refined, are compared by the ranking evaluator; the winner's value
+    // comes from a direct LU solve, the witness of the lower bound (module docs).
+    let mut best: Option<(f64, f64)> = None; // (σ_max, ω)
     for &(_, w, zeta) in ranked.iter().take(3) {
         let w = if w > 0.0 && modal_ok.is_some() {
             let r = (4.0 * zeta).clamp(1e-9, 0.5);
@@ -225,6 +247,13 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
         } else {
             w
         };
+        let s = rank(w)?;
+        if best.is_none_or(|(b, _)| s > b) {
+            best = Some((s, w));
+        }
+    }
+    let (mut lb, mut peak) = (sigma_d, f64::INFINITY);
+    if let Some((_, w)) = best {
         let s = sigma_max_at(&sys, w)?;
         if s > lb {
             lb = s;

@@ -119,6 +119,39 @@ fn verify_general(sys: &StateSpace, out: UpperBoundCheck) -> Result<UpperBoundCh
     )
 }
 
+/// The nearest set closed under conjugation: `z` and its nearest partner `p` become an
+/// exact pair when `p` is nearer $\bar z$ than `z` itself is (|p − z̄| < |Im z|); a value
+/// without such a partner is real (its imaginary part is rounding).
+fn conjugate_closed(values: &[c64]) -> Vec<c64> {
+    let mut out = values.to_vec();
+    let mut done = vec![false; values.len()];
+    for i in 0..values.len() {
+        if done[i] {
+            continue;
+        }
+        done[i] = true;
+        let z = values[i];
+        let partner = (0..values.len())
+            .filter(|&j| !done[j])
+            .min_by(|&a, &b| {
+                (values[a] - z.conj())
+                    .norm()
+                    .total_cmp(&(values[b] - z.conj()).norm())
+            })
+            .filter(|&j| (values[j] - z.conj()).norm() < z.im.abs());
+        match partner {
+            Some(j) => {
+                done[j] = true;
+                let mid = 0.5 * (z + values[j].conj());
+                out[i] = mid;
+                out[j] = mid.conj();
+            }
+            None => out[i] = c64::new(z.re, 0.0),
+        }
+    }
+    out
+}
+
 /// How column `k` of a real basis is made from complex vectors closed under conjugation.
 #[derive(Clone, Copy)]
 enum Slot {
@@ -267,9 +300,17 @@ pub fn verify_decomposed(
                     );
                     return fallback(sys, out.gamma, reason);
                 }
+                // Near the origin rounding leaves the refined values of a real H only nearly
+                // closed under conjugation; make them exactly so (the pairing of the real
+                // basis needs it). Near +jω_c the conjugates are added below.
+                let raw: Vec<c64> = stable.iter().map(|&c| g.refined.values[c]).collect();
+                let snapped = if g.at_zero {
+                    conjugate_closed(&raw)
+                } else {
+                    raw
+                };
                 let mut slots = g.members.iter();
-                for &c in &stable {
-                    let z = g.refined.values[c];
+                for (&c, &z) in stable.iter().zip(&snapped) {
                     for conj in [false, true].into_iter().take(per) {
                         if let Some(&k) = slots.next() {
                             lam[k] = if conj { z.conj() } else { z };

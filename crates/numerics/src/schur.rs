@@ -121,6 +121,18 @@ pub fn eigenvalues_hessenberg(h: &Mat<f64>) -> Result<Vec<c64>> {
     francis(&mut w, None, false)
 }
 
+/// The orthogonal Hessenberg form $A = U H U^\top$: returns $(H, U)$ (Householder
+/// reflectors, backward stable).
+pub fn hessenberg_form(a: &Mat<f64>) -> Result<(Mat<f64>, Mat<f64>)> {
+    check_square(a)?;
+    let n = a.nrows();
+    let mut h = Work::from_mat(a);
+    let mut u = Work::identity(n);
+    hessenberg(&mut h, Some(&mut u));
+    let to_mat = |w: &Work| crate::dense::from_fn(n, n, |i, j| w.at(i, j));
+    Ok((to_mat(&h), to_mat(&u)))
+}
+
 /// Eigenvalues and eigenvectors of `a`.
 pub fn eigen(a: &Mat<f64>) -> Result<Eigen> {
     check_square(a)?;

@@ -1,0 +1,80 @@
+//! The Hessenberg-form frequency response against the dense LU one, and its refusal at a pole.
+
+use faer::Mat;
+use sei_numerics::freq::{freq_response, HessenbergResponse, Modal};
+use sei_numerics::StateSpace;
+
+fn lcg(seed: &mut u64) -> f64 {
+    *seed = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+}
+
+/// A seeded stable system: random A shifted left of its spectral abscissa, random B, C, D.
+fn system(n: usize, m: usize, p: usize, seed: u64) -> StateSpace {
+    let mut s = seed;
+    let mut a = Mat::from_fn(n, n, |_, _| lcg(&mut s));
+    let abscissa = sei_numerics::eig::eigenvalues(&a)
+        .unwrap()
+        .iter()
+        .map(|z| z.re)
+        .fold(f64::NEG_INFINITY, f64::max);
+    for i in 0..n {
+        a[(i, i)] -= abscissa + 0.05;
+    }
+    let b = Mat::from_fn(n, m, |_, _| lcg(&mut s));
+    let c = Mat::from_fn(p, n, |_, _| lcg(&mut s));
+    let d = Mat::from_fn(p, m, |_, _| lcg(&mut s));
+    StateSpace::new(a, b, c, d).unwrap()
+}
+
+/// Both solves are backward stable, so they agree to ε times the condition number of
+/// jωI − A times ‖G‖; with the abscissa at −0.05 and ‖A‖ ~ n/√12 that stays below ~1e4.
+#[test]
+fn agrees_with_the_dense_solve() {
+    for (n, m, p, seed) in [(1, 1, 1, 1), (2, 2, 2, 2), (9, 2, 3, 3), (40, 3, 2, 4)] {
+        let sys = system(n, m, p, seed);
+        let r = HessenbergResponse::new(&sys).unwrap();
+        for w in [0.0, 1e-3, 0.1, 1.0, 3.7, 100.0, 1e6, f64::INFINITY] {
+            let fast = r.response(w).unwrap();
+            let dense = freq_response(&sys, w).unwrap();
+            let scale = (0..p)
+                .flat_map(|i| (0..m).map(move |j| (i, j)))
+                .map(|(i, j)| dense[(i, j)].norm())
+                .fold(0.0, f64::max);
+            for i in 0..p {
+                for j in 0..m {
+                    let e = (fast[(i, j)] - dense[(i, j)]).norm();
+                    assert!(e <= 1e-11 * scale, "n = {n}, ω = {w}: {e:e} vs {scale:e}");
+                }
+            }
+        }
+        // The modal form built on the same Hessenberg matrix reproduces it too.
+        let modal = Modal::from_hessenberg(&r).unwrap();
+        for w in [0.0, 0.5, 20.0] {
+            let (a, b) = (modal.sigma_max(w), r.sigma_max(w).unwrap());
+            assert!((a - b).abs() <= 1e-9 * b, "n = {n}, ω = {w}: {a} vs {b}");
+        }
+    }
+}
+
+#[test]
+fn a_pole_on_the_axis_is_an_error() {
+    // A = [0 1; −1 0]: poles ±j, so G(j·1) does not exist.
+    let a = Mat::from_fn(2, 2, |i, j| match (i, j) {
+        (0, 1) => 1.0,
+        (1, 0) => -1.0,
+        _ => 0.0,
+    });
+    let sys = StateSpace::new(
+        a,
+        Mat::from_fn(2, 1, |i, _| (i + 1) as f64),
+        Mat::from_fn(1, 2, |_, j| (j + 1) as f64),
+        Mat::zeros(1, 1),
+    )
+    .unwrap();
+    let r = HessenbergResponse::new(&sys).unwrap();
+    assert!(r.response(1.0).is_err());
+    assert!(r.response(2.0).is_ok());
+}
