@@ -9,7 +9,8 @@
 
 use sei_numerics::hamiltonian::{assemble, blocks, norm_from_blocks};
 use sei_numerics::model_file::parse_models;
-use sei_numerics::square_reduced::{refine_cluster, square_reduce};
+use sei_numerics::refine::refine_cluster;
+use sei_numerics::square_reduced::square_reduce;
 use std::time::Instant;
 
 fn timed<R>(what: &str, f: impl FnOnce() -> R) -> R {

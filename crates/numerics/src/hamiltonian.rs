@@ -26,7 +26,8 @@
 
 use crate::eig::fro;
 use crate::error::{NumericsError, Result};
-use crate::square_reduced::{refine_cluster, square_reduce, Refined};
+use crate::refine::{refine_cluster, Refined};
+use crate::square_reduced::square_reduce;
 use crate::ss::StateSpace;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat};

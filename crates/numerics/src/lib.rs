@@ -11,6 +11,7 @@
 //! | [`dense`] | faer matrices with zeroed column padding (fast products) |
 //! | [`hamiltonian`] | the level test $H(\gamma)$ and its pencil fallback |
 //! | [`square_reduced`] | Van Loan's square-reduced Hamiltonian eigenvalues on $n\times n$ blocks |
+//! | [`refine`] | refinement of undecided Hamiltonian eigenvalue clusters on $H$ itself |
 //! | [`hinf`] | $\lVert G\rVert_\infty$ by Bruinsma–Steinbuch, with a certified bracket |
 //! | [`riccati`] | independent bounded-real confirmation of an upper bound |
 //! | [`sei`] | the passivated system an SEI creates (Lemma 2) |
@@ -28,6 +29,7 @@ pub mod hamiltonian;
 pub mod hinf;
 pub mod model_file;
 pub mod ofp;
+pub mod refine;
 pub mod riccati;
 pub mod schur;
 pub mod sei;
