@@ -12,7 +12,7 @@ use crate::hamiltonian::HamiltonianBlocks;
 use faer::linalg::solvers::{PartialPivLu, Solve};
 use faer::traits::ComplexField;
 use faer::{c64, Mat};
-use std::ops::{Add, Mul, MulAssign, Neg, Sub, SubAssign};
+use std::ops::{Add, AddAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
 /// Most subspace-iteration sweeps of a refinement (each a solve with the factored
 /// $H - \sigma I$: $O(n^2 k)$).
@@ -43,6 +43,7 @@ trait Field:
     + Sub<Output = Self>
     + Mul<Output = Self>
     + Neg<Output = Self>
+    + AddAssign
     + SubAssign
     + MulAssign
 {
@@ -108,7 +109,7 @@ fn orthonormalise<T: Field>(m: &mut Mat<T>) -> Option<()> {
             for l in 0..j {
                 let mut d = T::of(0.0, 0.0);
                 for i in 0..rows {
-                    d = d + m[(i, l)].conjugate() * m[(i, j)];
+                    d += m[(i, l)].conjugate() * m[(i, j)];
                 }
                 for i in 0..rows {
                     let x = m[(i, l)];
