@@ -343,13 +343,6 @@ pub fn verify_decomposed(
                 0.0
             };
             out.tol = (1e2 * f64::EPSILON * (norm_h + loss) / min_re).clamp(RICCATI_TOL, 1e-2);
-            let (f, gh, qh) = (&blocks.f, &blocks.g_factors, &blocks.q_factors);
-            // S = [Q1; −Q2], HS = [F Q1 − G Q2; −Q Q1 + Fᵀ Q2] (G, Q by their factors).
-            let hs1 = f * q1 - &gh.0 * (&gh.1 * q2);
-            let hs2 = f.transpose() * q2 - &qh.0 * (&qh.1 * q1);
-            // Column k of the stable subspace is λ_k S b_k + H S b_k for W's eigenvector b_k;
-            // in the real basis, with b = b_r + i b_i and λ = λ_r + iλ_i, the pair's columns
-            // are λ_r S b_r − λ_i S b_i + HS b_r and λ_r S b_i + λ_i S b_r + HS b_i.
             let v = &eigen.vectors;
             let mut bv = Mat::<f64>::zeros(n, n);
             for k in (0..n).filter(|&k| !grouped[k]) {
@@ -358,8 +351,12 @@ pub fn verify_decomposed(
                     bv[(i, k)] = x;
                 }
             }
+            // S B_v = [P1; −P2] with P_i = Q_i B_v, and HS B_v = [F P1 − G P2; −Q P1 + Fᵀ P2]
+            // (G, Q by their low-rank factors): four n×n products.
+            let (f, gh, qh) = (&blocks.f, &blocks.g_factors, &blocks.q_factors);
             let (p1, p2) = (q1 * &bv, q2 * &bv);
-            let (r1, r2) = (&hs1 * &bv, &hs2 * &bv);
+            let r1 = f * &p1 - &gh.0 * (&gh.1 * &p2);
+            let r2 = f.transpose() * &p2 - &qh.0 * (&qh.1 * &p1);
             let mut x1 = Mat::<f64>::zeros(n, n);
             let mut x2 = Mat::<f64>::zeros(n, n);
             for k in (0..n).filter(|&k| !grouped[k]) {
@@ -375,15 +372,22 @@ pub fn verify_decomposed(
                 }
             }
             // Refined columns: their Ritz vectors of H (and conjugates), in the same basis.
-            let mut refined = Mat::<c64>::zeros(2 * n, n);
+            let mut refined: Vec<Option<Vec<c64>>> = vec![None; n];
             for &(k, c, conj, g) in &cluster_vectors {
-                for i in 0..2 * n {
+                let col = (0..2 * n).map(|i| {
                     let z = g.refined.vectors[(i, c)];
-                    refined[(i, k)] = if conj { z.conj() } else { z };
-                }
+                    if conj {
+                        z.conj()
+                    } else {
+                        z
+                    }
+                });
+                refined[k] = Some(col.collect());
             }
             for &(k, ..) in &cluster_vectors {
-                let col = real_column(&slots, k, 2 * n, |i, j| refined[(i, j)]);
+                let col = real_column(&slots, k, 2 * n, |i, j| {
+                    refined[j].as_ref().map_or(c64::new(0.0, 0.0), |v| v[i])
+                });
                 for i in 0..n {
                     x1[(i, k)] = col[i];
                     x2[(i, k)] = col[n + i];
@@ -444,9 +448,10 @@ fn check_graph(
         xs[(i, j)] + if i == j { tol * xnorm } else { 0.0 }
     });
     out.semidefinite = shifted.llt(Side::Lower).is_ok();
-    // F^T X + X F + X G X + Q, with X G X = (X G_l)(G_r X).
+    // F^T X + X F + X G X + Q = Z + Zᵀ + (X G_l)(G_r X) + Q with Z = X F (X symmetric).
     let (gl, gr) = &hb.g_factors;
-    let res = hb.f.transpose() * &xs + &xs * &hb.f + (&xs * gl) * (gr * &xs) + &hb.q;
+    let z = &xs * &hb.f;
+    let res = &z + z.transpose() + (&xs * gl) * (gr * &xs) + &hb.q;
     let scale = 2.0 * fro(&hb.f) * xnorm + fro(&hb.g) * xnorm * xnorm + fro(&hb.q);
     out.residual_rel = fro(&res) / scale.max(f64::MIN_POSITIVE);
     let mut fails = Vec::new();
