@@ -89,7 +89,12 @@ pub struct ModelArgs {
     #[arg(long, requires = "fmu", value_delimiter = ',')]
     pub outputs: Vec<String>,
     /// Longest time one FMU call may take, seconds (the FMU is killed past it).
-    #[arg(long, default_value_t = 30.0, requires = "fmu")]
+    #[arg(
+        allow_hyphen_values = true,
+        long,
+        default_value_t = 30.0,
+        requires = "fmu"
+    )]
     pub fmu_timeout: f64,
     /// The model file to write (secret, mode 0600; it may not exist).
     #[arg(long)]
@@ -142,7 +147,7 @@ pub struct GainArgs {
     #[arg(long)]
     pub json: bool,
     /// Relative width of the γ bracket, in [1e-12, 1e-2].
-    #[arg(long, default_value_t = 1e-9)]
+    #[arg(allow_hyphen_values = true, long, default_value_t = 1e-9)]
     pub tol: f64,
     /// Largest model accepted (states); the work grows as the cube of the states.
     #[arg(long, default_value_t = DEFAULT_MAX_STATES)]
@@ -176,7 +181,7 @@ pub struct CertifyArgs {
     #[arg(long)]
     pub opening: Option<PathBuf>,
     /// Relative width of the γ bracket, in [1e-12, 1e-2].
-    #[arg(long, default_value_t = 1e-9)]
+    #[arg(allow_hyphen_values = true, long, default_value_t = 1e-9)]
     pub tol: f64,
     /// Largest model accepted (states).
     #[arg(long, default_value_t = DEFAULT_MAX_STATES)]

@@ -30,10 +30,10 @@ pub enum Cmd {
         /// The scenario file (docs/scenario.md).
         scenario: PathBuf,
         /// Relative tolerance; overrides `simulation.rtol` (default 1e-6).
-        #[arg(long)]
+        #[arg(allow_hyphen_values = true, long)]
         rtol: Option<f64>,
         /// Absolute tolerance; overrides `simulation.atol` (default 1e-6).
-        #[arg(long)]
+        #[arg(allow_hyphen_values = true, long)]
         atol: Option<f64>,
         #[command(flatten)]
         run: RunArgs,
@@ -68,10 +68,10 @@ pub enum Cmd {
         outputs: Vec<String>,
         /// The band swept, low,high in rad/s (default: parameter file [5 ω_c, π f_s]; FMU
         /// [157, 25133], the seed's inverters').
-        #[arg(long, value_delimiter = ',')]
+        #[arg(allow_hyphen_values = true, long, value_delimiter = ',')]
         band: Vec<f64>,
         /// FMU: longest time one FMU call may take, seconds.
-        #[arg(long, default_value_t = 300.0)]
+        #[arg(allow_hyphen_values = true, long, default_value_t = 300.0)]
         fmu_timeout: f64,
         /// Print the result as JSON.
         #[arg(long)]
@@ -87,13 +87,13 @@ pub enum Cmd {
         trust: Option<PathBuf>,
         /// Measurement tolerance: the check fails when the probe exceeds the certified γ by
         /// more than this fraction.
-        #[arg(long, default_value_t = 0.02)]
+        #[arg(allow_hyphen_values = true, long, default_value_t = 0.02)]
         tol: f64,
         /// Injection amplitude (A).
-        #[arg(long, default_value_t = 0.5)]
+        #[arg(allow_hyphen_values = true, long, default_value_t = 0.5)]
         amplitude: f64,
         /// Real power drawn at the operating point (W).
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(allow_hyphen_values = true, long, default_value_t = 0.0)]
         p_op: f64,
         /// Points of the logarithmic frequency grid, in [3, 400].
         #[arg(long, default_value_t = 28)]
@@ -208,7 +208,7 @@ pub enum Cmd {
         /// The scenario file.
         scenario: PathBuf,
         /// Time (s) whose topology is checked, in [0, t_end].
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(allow_hyphen_values = true, long, default_value_t = 0.0)]
         at: f64,
         /// Print the result as JSON.
         #[arg(long)]
@@ -220,7 +220,7 @@ pub enum Cmd {
         /// The scenario file.
         scenario: PathBuf,
         /// Time (s) whose topology is linearised, in [0, t_end].
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(allow_hyphen_values = true, long, default_value_t = 0.0)]
         at: f64,
         /// Print the result as JSON.
         #[arg(long)]
@@ -287,7 +287,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub force: bool,
     /// Output sampling step (s); overrides the scenario's `simulation.output_step` (default 1e-4).
-    #[arg(long)]
+    #[arg(allow_hyphen_values = true, long)]
     pub output_step: Option<f64>,
     #[command(flatten)]
     pub emt: EmtArgs,
@@ -312,21 +312,21 @@ pub struct EmtArgs {
     pub converter: ConverterArg,
     /// EMT integration step (s); default 1/(20·f_s) = 6.25 µs at 8 kHz, smaller if RK4's
     /// stability bound for the network needs it (a larger step is refused).
-    #[arg(long)]
+    #[arg(allow_hyphen_values = true, long)]
     pub step: Option<f64>,
     /// EMT: communication step of the co-simulated FMU inverters (s); default 10 µs
     /// (docs/fmi.md shows the convergence in it).
-    #[arg(long)]
+    #[arg(allow_hyphen_values = true, long)]
     pub fmu_step: Option<f64>,
 }
 
 #[derive(clap::Args)]
 pub struct LimitArgs {
     /// Largest estimated memory of a run (GiB); a run above it is refused (exit 6).
-    #[arg(long, default_value_t = crate::budget::DEFAULT_MAX_MEMORY_GIB)]
+    #[arg(allow_hyphen_values = true, long, default_value_t = crate::budget::DEFAULT_MAX_MEMORY_GIB)]
     pub max_memory: f64,
     /// Largest estimated number of integration steps (exit 6 above it).
-    #[arg(long, default_value_t = crate::budget::DEFAULT_MAX_STEPS)]
+    #[arg(allow_hyphen_values = true, long, default_value_t = crate::budget::DEFAULT_MAX_STEPS)]
     pub max_steps: f64,
     /// Most states of the system (exit 6 above it).
     #[arg(long, default_value_t = crate::budget::SPARSE_MAX_STATES)]
@@ -471,8 +471,9 @@ fn report(
         for e in s.energy.iter().filter(|e| e.e_vn != 0.0 || e.e_cn != 0.0) {
             sei_io::say!(
  o,
-                "energy {} [{:.2}, {:.2}] s: E = {:.1} J, E_c = {:.2} J, E_v = {:.2} J, |E_I/E| = {:.2}%",
-                safe(&e.ibr), e.t_start, e.t_end, e.e_n, e.e_cn, e.e_vn, e.ratio_percent
+                "energy {} [{:.2}, {:.2}] s: E = {:.1} J, E_c = {:.2} J, E_v = {:.2} J, |E_I/E| = {}",
+                safe(&e.ibr), e.t_start, e.t_end, e.e_n, e.e_cn, e.e_vn,
+                e.ratio_percent.map_or("n/a (no energy produced)".into(), |r| format!("{r:.2}%"))
             );
         }
         sei_io::say!(

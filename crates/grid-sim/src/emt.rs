@@ -1576,8 +1576,8 @@ pub fn simulate(
         ));
     }
     if opts.output_step < h {
-        return Err(crate::Error::Computation(format!(
-            "EMT: the output step {} s is shorter than the integration step {h} s",
+        return Err(crate::Error::Usage(format!(
+            "--output-step: {} s is shorter than the EMT integration step {h} s (raise it or lower --step)",
             opts.output_step
         )));
     }

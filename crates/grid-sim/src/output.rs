@@ -250,8 +250,10 @@ pub struct Energy {
     pub e_cn: f64,
     /// Energy consumed by the SEI's series voltage source (J): ∫ 3/2 v''·i_g.
     pub e_vn: f64,
-    /// |(E_cn + E_vn)/E_n| in percent.
-    pub ratio_percent: f64,
+    /// |(E_cn + E_vn)/E_n| in percent; `None` (JSON `null`) when the IBR produced no energy
+    /// in the window (|E_n| at most [`NO_ENERGY`] of the largest IBR's: disconnected, or
+    /// idle), where the ratio would be rounding over rounding.
+    pub ratio_percent: Option<f64>,
 }
 
 /// Instantaneous powers (W) of IBR k: (P_n produced, P_cn shunt consumed, P_vn series consumed).
@@ -294,6 +296,9 @@ impl RefTimeline {
     }
 }
 
+/// Relative energy below which an IBR counts as having produced none in a window.
+pub const NO_ENERGY: f64 = 1e-9;
+
 /// SEI energies over `windows`, trapezoidal rule on the samples of the table's `P_out`,
 /// `P_c` and `P_v` columns.
 pub fn energies(sys: &System, table: &Table, windows: &[[f64; 2]]) -> Vec<Energy> {
@@ -325,12 +330,17 @@ pub fn energies(sys: &System, table: &Table, windows: &[[f64; 2]]) -> Vec<Energy
                 e_n: e[0],
                 e_cn: e[1],
                 e_vn: e[2],
-                ratio_percent: if e[0] != 0.0 {
-                    100.0 * ((e[1] + e[2]) / e[0]).abs()
-                } else {
-                    0.0
-                },
+                ratio_percent: Some(100.0 * ((e[1] + e[2]) / e[0]).abs()),
             });
+        }
+        // The ratio only where the IBR produced energy (relative to this window's largest).
+        let start = out.len() - sys.ibrs.len();
+        let window = &mut out[start..];
+        let largest = window.iter().map(|e| e.e_n.abs()).fold(0.0, f64::max);
+        for e in window {
+            if !(e.e_n.abs() > NO_ENERGY * largest) {
+                e.ratio_percent = None;
+            }
         }
     }
     out

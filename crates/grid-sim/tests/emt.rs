@@ -267,6 +267,40 @@ fn cli_emt_run() {
     ]);
     assert_eq!(o.status.code(), Some(3));
     assert!(String::from_utf8_lossy(&o.stderr).contains("droop-only model has no EMT form"));
+    // Option values: an output step below the integration step, and a negative value in
+    // exponent notation (which must reach the positivity check, not be taken for a flag),
+    // are usage errors that leave nothing behind.
+    let scenario = common::scenario("two-ibr-sei");
+    for (flag, value, says) in [
+        (
+            "--output-step",
+            "5e-6",
+            "shorter than the EMT integration step",
+        ),
+        ("--fmu-step", "-1e-5", "must be a positive number"),
+        ("--step", "-1e-5", "must be a positive number"),
+    ] {
+        let out = dir.path().join("refused");
+        let mut args = vec![
+            "run",
+            scenario.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--mode",
+            "emt",
+            "--step",
+            "1e-5",
+        ];
+        if flag == "--step" {
+            args.truncate(args.len() - 2);
+        }
+        args.extend([flag, value]);
+        let o = common::cli(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{flag} {value}: {err}");
+        assert!(err.contains(says), "{flag} {value}: {err}");
+        assert!(!out.exists(), "{flag} {value} left {}", out.display());
+    }
 }
 
 /// The step is checked against RK4's stability bound over every stage's eigenvalues: the

@@ -139,8 +139,8 @@ fn sei_energy_matches_the_seed_table() {
             e.e_n
         );
         assert!(
-            (e.ratio_percent - ratio).abs() <= 1.0,
-            "{ibr} from {t0}: ratio {} vs {ratio}",
+            (e.ratio_percent.unwrap() - ratio).abs() <= 1.0,
+            "{ibr} from {t0}: ratio {:?} vs {ratio}",
             e.ratio_percent
         );
         assert_eq!(

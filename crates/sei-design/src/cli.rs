@@ -69,16 +69,16 @@ pub enum Cmd {
 #[command(allow_negative_numbers = true)]
 pub struct CheckArgs {
     /// The IBR's L2 gain γ (Ω).
-    #[arg(long)]
+    #[arg(allow_hyphen_values = true, long)]
     pub gamma: f64,
     /// SEI shunt gain α (S).
-    #[arg(long)]
+    #[arg(allow_hyphen_values = true, long)]
     pub alpha: f64,
     /// SEI series gain β (Ω).
-    #[arg(long)]
+    #[arg(allow_hyphen_values = true, long)]
     pub beta: f64,
     /// SEI voltage gain κ.
-    #[arg(long)]
+    #[arg(allow_hyphen_values = true, long)]
     pub kappa: f64,
     /// Print the result as JSON.
     #[arg(long)]
@@ -98,12 +98,12 @@ pub struct DesignArgs {
     #[command(flatten)]
     pub trust: Trust,
     /// Target OFP index σ (S); default: the σ of the least-effort design.
-    #[arg(long)]
+    #[arg(allow_hyphen_values = true, long)]
     pub sigma: Option<f64>,
     #[arg(long, value_enum, default_value_t = Objective::Paper)]
     pub objective: Objective,
     /// Relative margin on both constraints of Lemma 2.
-    #[arg(long, default_value_t = DEFAULT_MARGIN)]
+    #[arg(allow_hyphen_values = true, long, default_value_t = DEFAULT_MARGIN)]
     pub margin: f64,
     /// Output design file (one certificate).
     #[arg(long)]
@@ -129,7 +129,7 @@ pub struct TradeoffArgs {
     #[command(flatten)]
     pub trust: Trust,
     /// Relative margin on both constraints of Lemma 2.
-    #[arg(long, default_value_t = DEFAULT_MARGIN)]
+    #[arg(allow_hyphen_values = true, long, default_value_t = DEFAULT_MARGIN)]
     pub margin: f64,
     /// Points of the table, in [2, 10000].
     #[arg(long, default_value_t = 21)]
