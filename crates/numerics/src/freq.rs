@@ -233,16 +233,19 @@ impl Modal {
     }
 
     /// The eigendecomposition $H = V_H \Lambda V_H^{-1}$ of the Hessenberg form
-    /// ($A = (UV_H)\Lambda(UV_H)^{-1}$); `None` if it fails.
+    /// ($A = (UV_H)\Lambda(UV_H)^{-1}$), with $V_H = Z_c X$ from the complex Schur form
+    /// ([`crate::schur::Triangular`]): $\tilde C = (CU Z_c)X$, $\tilde B = X^{-1}(Z_c^H U^\top B)$,
+    /// neither $V_H$ formed nor factored. `None` if it fails.
     pub fn from_hessenberg(r: &HessenbergResponse) -> Option<Self> {
-        let crate::schur::Eigen {
-            values: poles,
-            vectors: v,
-        } = crate::schur::eigen_hessenberg(&r.h).ok()?;
-        let bt = v.partial_piv_lu().solve(&to_complex(&r.ub));
-        let ct = &to_complex(&r.cu) * &v;
+        let t = crate::schur::triangular_hessenberg(&r.h).ok()?;
+        let ct = &(&to_complex(&r.cu) * &t.z) * &t.x;
+        let bt = t.solve_x(&(t.z.adjoint() * to_complex(&r.ub)));
+        let finite = |m: &Mat<c64>| m.as_ref().is_all_finite();
+        if !(finite(&ct) && finite(&bt)) {
+            return None;
+        }
         Some(Self {
-            poles,
+            poles: t.values,
             ct,
             bt,
             d: to_complex(&r.d),

@@ -142,7 +142,7 @@ pub fn eigen(a: &Mat<f64>) -> Result<Eigen> {
     let mut h = Work::from_mat(a);
     let mut z = Work::identity(a.nrows());
     hessenberg(&mut h, Some(&mut z));
-    vectors(h, z)
+    triangular(h, z)?.eigen()
 }
 
 /// Eigenvalues and eigenvectors of the upper Hessenberg `h`.
@@ -153,7 +153,7 @@ pub fn eigen_hessenberg(h: &Mat<f64>) -> Result<Eigen> {
     }
     let mut w = Work::from_mat(h);
     zero_below_subdiagonal(&mut w);
-    vectors(w, Work::identity(h.nrows()))
+    triangular(w, Work::identity(h.nrows()))?.eigen()
 }
 
 fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
@@ -201,7 +201,9 @@ fn householder(x: &mut [f64]) -> (f64, f64) {
     if tail == 0.0 {
         return (0.0, alpha);
     }
-    let beta = -alpha.signum() * alpha.hypot(tail);
+    // √(α² + t²) rather than `hypot` (a libm call per bulge step); `tail` is a plain
+    // square root of a sum of squares already.
+    let beta = -alpha.signum() * (alpha * alpha + tail * tail).sqrt();
     let scale = 1.0 / (alpha - beta);
     for t in &mut x[1..] {
         *t *= scale;
@@ -522,8 +524,58 @@ fn apply_right2(
     }
 }
 
-/// Eigenvectors from the Hessenberg `h` and the accumulated `z` (step 3 of the module docs).
-fn vectors(mut h: Work, mut z: Work) -> Result<Eigen> {
+/// The complex Schur form with the eigenvectors of its triangular factor: $A = Z_c T_c Z_c^H$,
+/// $T_c X = X\Lambda$ with $X$ unit upper triangular, so the eigenvectors are $V = Z_c X$.
+/// Kept apart because a caller that needs $CV$ and $V^{-1}B$ (the modal form) gets them as
+/// $(CZ_c)X$ and $X^{-1}(Z_c^H B)$ in $O(n^2)$ each, without forming $V$ or factoring it.
+pub struct Triangular {
+    /// $\lambda_k$, in the order of $T_c$'s diagonal.
+    pub values: Vec<c64>,
+    /// $Z_c$, unitary.
+    pub z: Mat<c64>,
+    /// $X$, unit upper triangular.
+    pub x: Mat<c64>,
+}
+
+impl Triangular {
+    /// $V = Z_c X$ with unit columns.
+    pub fn eigen(self) -> Result<Eigen> {
+        let mut vectors = &self.z * &self.x;
+        normalise_columns(&mut vectors)?;
+        Ok(Eigen {
+            values: self.values,
+            vectors,
+        })
+    }
+
+    /// $X^{-1} Y$ for `y` with $n$ rows (back substitution, $X$ unit upper triangular).
+    pub fn solve_x(&self, y: &Mat<c64>) -> Mat<c64> {
+        let n = self.x.nrows();
+        let mut out = crate::dense::copy(y);
+        for c in 0..y.ncols() {
+            for i in (0..n).rev() {
+                let mut s = out[(i, c)];
+                for j in i + 1..n {
+                    s -= self.x[(i, j)] * out[(j, c)];
+                }
+                out[(i, c)] = s;
+            }
+        }
+        out
+    }
+}
+
+/// The triangular eigendecomposition ([`Triangular`]) of the upper Hessenberg `h`, whatever
+/// its size (the unblocked QR iteration: meant for orders up to about [`VECTORS_MAX`]).
+pub fn triangular_hessenberg(h: &Mat<f64>) -> Result<Triangular> {
+    check_square(h)?;
+    let mut w = Work::from_mat(h);
+    zero_below_subdiagonal(&mut w);
+    triangular(w, Work::identity(h.nrows()))
+}
+
+/// Step 3 of the module docs from the Hessenberg `h` and the accumulated `z`.
+fn triangular(mut h: Work, mut z: Work) -> Result<Triangular> {
     let n = h.n;
     let values = francis(&mut h, Some(&mut z), true)?;
     let zero = c64::new(0.0, 0.0);
@@ -596,7 +648,8 @@ fn vectors(mut h: Work, mut z: Work) -> Result<Eigen> {
         rhs[k] = c64::new(1.0, 0.0);
         for j in (0..k).rev() {
             let mut piv = tcols[j][j] - lam;
-            if piv.norm() < smin {
+            // (Squared moduli: `norm` is a libm `hypot` call, O(n²) of them here.)
+            if piv.norm_sqr() < smin * smin {
                 piv = c64::new(smin, 0.0);
             }
             let xj = rhs[j] / piv;
@@ -604,7 +657,7 @@ fn vectors(mut h: Work, mut z: Work) -> Result<Eigen> {
             for (r, c) in rhs[..j].iter_mut().zip(&tcols[j][..j]) {
                 *r -= c * xj;
             }
-            if xj.norm() > 1e150 {
+            if xj.norm_sqr() > 1e300 {
                 // Rescale all of x (solved and pending) to stay finite; it is normalised below.
                 for r in rhs.iter_mut() {
                     *r *= 1e-150;
@@ -615,7 +668,5 @@ fn vectors(mut h: Work, mut z: Work) -> Result<Eigen> {
             x[(i, k)] = *r;
         }
     }
-    let mut vectors = &zc * &x;
-    normalise_columns(&mut vectors)?;
-    Ok(Eigen { values, vectors })
+    Ok(Triangular { values, z: zc, x })
 }
