@@ -1,5 +1,5 @@
 //! Times the stages of one H∞ level test on a model file, at the level ‖G‖∞·(1 + 1e-9),
-//! for `docs/performance.md`: the Hessenberg and modal forms of A, one LU evaluation of
+//! for `docs/performance.md`: the modal form of A (as `hinf_norm` builds it), one LU evaluation of
 //! σ_max, the square-reduced reduction
 //! (forced, whatever the size), the eigendecomposition of W, a cluster refinement, and the
 //! general 2n×2n eigendecomposition it replaces (skipped with `--no-general`).
@@ -50,12 +50,20 @@ fn main() {
     };
     let sys = sei_numerics::balance::balance(&model.sys);
     println!("n = {}, gamma = {norm:.12e}", sys.nstates());
-    let resp = timed("Hessenberg form of A", || {
-        sei_numerics::freq::HessenbergResponse::new(&sys)
-    });
-    if let Ok(resp) = &resp {
-        let _ = timed("modal form (eigendecomposition of H_A)", || {
-            sei_numerics::freq::Modal::from_hessenberg(resp).is_some()
+    // The modal form as hinf_norm builds it: from the Hessenberg form up to
+    // schur::VECTORS_MAX states, from faer's eigendecomposition of A above.
+    if sys.nstates() <= sei_numerics::schur::VECTORS_MAX {
+        let resp = timed("Hessenberg form of A", || {
+            sei_numerics::freq::HessenbergResponse::new(&sys)
+        });
+        if let Ok(resp) = &resp {
+            let _ = timed("modal form (complex Schur form of H_A)", || {
+                sei_numerics::freq::Modal::from_hessenberg(resp).is_some()
+            });
+        }
+    } else {
+        let _ = timed("modal form (eigendecomposition of A)", || {
+            sei_numerics::freq::Modal::new(&sys).is_some()
         });
     }
     let _ = timed("LU evaluation of sigma_max at 1 rad/s", || {
