@@ -12,8 +12,10 @@ What it does
 2. Times ``control.linfnorm(sys, tol=1e-10)`` (which calls slycot's AB13DD
    with EQUIL='S') on each: one untimed warm-up call, then the median of
    21 repeats for n <= 60, 5 for n = 200, 3 for n = 400 (time.perf_counter).
-3. Runs the Rust bench binary ``target/release/examples/hinf_bench`` with all
-   the files as arguments (if it exists; otherwise prints how to build it).
+3. Right after each size's AB13DD timing, runs the Rust bench binary
+   ``target/release/examples/hinf_bench`` on that size's file (if it exists;
+   otherwise prints how to build it), so a change in the shared machine's load
+   between sizes hits both sides of a row alike.
    It prints one JSON object per line:
    ``{"file", "n", "gamma", "gamma_lower", "median_s", "repeats"}``.
 4. Prints a markdown table (n | AB13DD median (ms) | ours median (ms) |
@@ -252,7 +254,10 @@ def main():
     systems = {}
     for n in SIZES:  # always generate all sizes so each file is reproducible
         systems[n] = make(n, rng)
+    # Each size's AB13DD timing is followed at once by ours on the same file, so a change in
+    # the shared machine's background load hits both sides of a row alike.
     files, results = [], {}
+    ours = None if args.no_rust else {}
     for n in args.sizes:
         if n not in systems:
             systems[n] = make(n, np.random.default_rng(SEED + n))
@@ -268,8 +273,12 @@ def main():
               " (min %.3f, max %.3f, %d repeats)"
               % (n, gamma, fpeak, med * 1e3, min(ts) * 1e3, max(ts) * 1e3, reps),
               flush=True)
-
-    ours = None if args.no_rust else run_rust(files, args.bin)
+        if ours is not None:
+            mine = run_rust([path], args.bin)
+            if mine is None:
+                ours = None
+            else:
+                ours.update(mine)
 
     # "ours, bracket only" is the like-for-like comparison with AB13DD (both stop at a
     # level with no imaginary-axis eigenvalue); "ours, certified" adds the independent

@@ -85,8 +85,12 @@ def test_bad_requests(root):
         sei.Scenario.from_dict(sc, base=root / "specs/scenarios").run()
 
 
+# The child installs Python's own Ctrl-C handler: a process started with SIGINT ignored
+# (any background job of a non-interactive shell, as CI scripts often are) inherits that,
+# and Python then installs none.
 LONG = """
-import json, sys, sei
+import json, signal, sys, sei
+signal.signal(signal.SIGINT, signal.default_int_handler)
 sc = json.load(open(sys.argv[1]))
 sc["simulation"] = {"t_end": 60.0, "output_step": 0.01}
 s = sei.Scenario.from_dict(sc, base=sys.argv[2])

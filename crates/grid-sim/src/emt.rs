@@ -1577,7 +1577,7 @@ pub fn simulate(
     }
     if opts.output_step < h {
         return Err(crate::Error::Usage(format!(
-            "--output-step: {} s is shorter than the EMT integration step {h} s (raise it or lower --step)",
+            "the output step {} s (--output-step, or the scenario's simulation.output_step) is shorter than the EMT integration step {h} s: raise it or lower --step",
             opts.output_step
         )));
     }

@@ -119,7 +119,7 @@ impl HessenbergResponse {
         &self.h
     }
 
-    /// Solves $(j\omega I - H) Y = R$ for the $n\times m$ row-major `r`, in place.
+    /// Solves $(j\omega I - H) Y = X$ for the $n\times m$ row-major `x`, in place.
     fn solve(&self, omega: f64, x: &mut [c64]) -> Result<()> {
         let (n, m) = (self.h.nrows(), self.ub.ncols());
         // M = jωI − H, row-major.
@@ -132,15 +132,17 @@ impl HessenbergResponse {
         for k in 0..n.saturating_sub(1) {
             let (top, rest) = a.split_at_mut((k + 1) * n);
             let (rk, rk1) = (&mut top[k * n..], &mut rest[..n]);
-            if rk1[k].norm_sqr() > rk[k].norm_sqr() {
+            // |re| + |im| (squares underflow for tiny entries).
+            let size = |z: c64| z.re.abs() + z.im.abs();
+            if size(rk1[k]) > size(rk[k]) {
                 rk[k..].swap_with_slice(&mut rk1[k..]);
                 let (xt, xr) = x.split_at_mut((k + 1) * m);
                 xt[k * m..].swap_with_slice(&mut xr[..m]);
             }
-            if rk[k].norm_sqr() == 0.0 {
+            if size(rk[k]) == 0.0 {
                 continue;
             }
-            let l = rk1[k] / rk[k];
+            let l = crate::scalar::cdiv(rk1[k], rk[k]);
             for (b, t) in rk1[k + 1..].iter_mut().zip(&rk[k + 1..]) {
                 *b -= l * t;
             }
@@ -151,7 +153,7 @@ impl HessenbergResponse {
         }
         for i in (0..n).rev() {
             let row = &a[i * n..(i + 1) * n];
-            if row[i].norm_sqr() == 0.0 {
+            if row[i].re == 0.0 && row[i].im == 0.0 {
                 return Err(self.pole(omega));
             }
             for c in 0..m {
@@ -159,7 +161,7 @@ impl HessenbergResponse {
                 for j in i + 1..n {
                     s -= row[j] * x[j * m + c];
                 }
-                x[i * m + c] = s / row[i];
+                x[i * m + c] = crate::scalar::cdiv(s, row[i]);
             }
         }
         Ok(())

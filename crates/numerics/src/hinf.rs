@@ -7,7 +7,7 @@
 //! 3. the lower bound starts from $\sigma_{\max}$ at $\omega = 0$, $\omega = \infty$
 //!    ($\sigma_{\max}(D)$) and each mode's peak estimate ($|\lambda|$ and $\operatorname{Im}\lambda$
 //!    of every pole), ranked in modal coordinates; the best three are refined by Brent's
-//!    search over the mode's half-power band and evaluated exactly, so the
+//!    search over the mode's half-power band and evaluated directly, so the
 //!    first level test usually already confirms the bound;
 //! 4. at the level $\gamma = (1 + \epsilon)\gamma_{lb}$ the imaginary-axis eigenvalues
 //!    $j\omega_i$ of $H(\gamma)$ ([`crate::hamiltonian`], a scale-free test, pencil fallback) give
@@ -205,7 +205,7 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     let abscissa = spectral_abscissa(&poles);
 
     // Starting frequencies: 0, ∞ and each mode's peak estimate; ranked cheaply in modal
-    // form, then the best are refined locally and evaluated exactly.
+    // form, then the best are refined locally and evaluated directly.
     let mut cands: Vec<(f64, f64)> = vec![(0.0, 0.0)]; // (ω, damping ζ of the mode)
     for z in &poles {
         let zeta = -z.re / z.norm();
@@ -216,9 +216,9 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             cands.push((z.norm(), 1.0));
         }
     }
-    // The modal form is trusted for ranking only if it reproduces an exact evaluation at
+    // The modal form is trusted for ranking only if it reproduces a direct evaluation at
     // the candidates' slowest and fastest frequencies (an ill-conditioned eigenvector matrix
-    // would not); otherwise candidates are evaluated exactly.
+    // would not); otherwise candidates are evaluated directly (Hessenberg form or LU).
     let modal_ok = modal.as_ref().filter(|m| {
         let ws = [
             cands.get(1).map_or(1.0, |c| c.0),

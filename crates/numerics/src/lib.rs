@@ -6,6 +6,7 @@
 //! | [`model_file`] | the JSON LTI model file format |
 //! | [`eig`] | eigenvalues, the Hurwitz test of Lemma 3 |
 //! | [`schur`] | small dense eigenproblems by the Francis double-shift QR iteration |
+//! | [`scalar`] | overflow-safe scalar kernels (norm, complex division) |
 //! | [`freq`] | $G(j\omega)$ and $\sigma_{\max}$ |
 //! | [`balance`] | exact diagonal state balancing |
 //! | [`dense`] | faer matrices with zeroed column padding (fast products) |
@@ -31,6 +32,7 @@ pub mod model_file;
 pub mod ofp;
 pub mod refine;
 pub mod riccati;
+pub mod scalar;
 pub mod schur;
 pub mod sei;
 pub mod square_reduced;

@@ -7,9 +7,11 @@
 //! the last level test kept — from the eigenvectors of $W$ in the square-reduced form
 //! ([`crate::square_reduced`]: $\lambda_i S b_i + H S b_i$ with $\lambda_i = -\sqrt{\mu_i}$), or
 //! from $H$'s own eigenvectors (the general solver, and the fallback when the square-reduced
-//! subspace fails a check) — form $X = X_2 X_1^{-1}$ and check, with tolerances stated below,
-//! that $H$ has exactly $n$ eigenvalues clearly left of the axis, that $X$ is real,
-//! symmetric and positive semidefinite, and that the Riccati residual is small.
+//! subspace fails a check) — in a real basis (a conjugate pair's vector contributes its real
+//! and imaginary parts), form $X = X_2 X_1^{-1}$ and check, with tolerances stated below,
+//! that $H$ has exactly $n$ eigenvalues clearly left of the axis, that $X$ is symmetric and
+//! positive semidefinite (a Cholesky factor of $X + \mathrm{tol}\lVert X\rVert I$), and that the
+//! Riccati residual is small.
 //! This is a different computation from the level test that produced the bound,
 //! so a crossing missed there is caught here. On the square-reduced path the subspace is
 //! built from the same decomposition as the level test (W's eigenvectors, the refined Ritz
@@ -26,7 +28,7 @@ use crate::ss::StateSpace;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat, Side};
 
-/// Smallest relative tolerance of the realness, symmetry, definiteness and residual checks.
+/// Smallest relative tolerance of the symmetry, definiteness and residual checks.
 pub const RICCATI_TOL: f64 = 1e-6;
 
 /// The outcome of [`verify_upper_bound`].
@@ -119,9 +121,10 @@ fn verify_general(sys: &StateSpace, out: UpperBoundCheck) -> Result<UpperBoundCh
     )
 }
 
-/// The nearest set closed under conjugation: `z` and its nearest partner `p` become an
-/// exact pair when `p` is nearer $\bar z$ than `z` itself is (|p − z̄| < |Im z|); a value
-/// without such a partner is real (its imaginary part is rounding).
+/// The nearest set closed under conjugation: `z` and its nearest partner `p` (nearest to
+/// $\bar z$) become an exact pair when $|p - \bar z| < |\operatorname{Im} z|$ — half the
+/// distance from `z` to $\bar z$; a value without such a partner is real (its imaginary part
+/// is rounding).
 fn conjugate_closed(values: &[c64]) -> Vec<c64> {
     let mut out = values.to_vec();
     let mut done = vec![false; values.len()];
@@ -164,9 +167,10 @@ enum Slot {
     Im(usize),
 }
 
-/// Pairs each complex `key[k]` with the column holding its exact conjugate (the solvers
-/// return conjugate pairs exactly); a key without one is an error.
-fn pair(key: &[c64]) -> std::result::Result<Vec<Slot>, String> {
+/// Pairs each complex `key[k]` with the column of the same `class` holding its exact
+/// conjugate (the solvers return conjugate pairs exactly; a class keeps W's eigenvalues and
+/// refined Ritz values apart); a key without one is an error.
+fn pair(key: &[c64], class: &[bool]) -> std::result::Result<Vec<Slot>, String> {
     let k = key.len();
     let mut slots: Vec<Option<Slot>> = vec![None; k];
     for j in 0..k {
@@ -178,7 +182,7 @@ fn pair(key: &[c64]) -> std::result::Result<Vec<Slot>, String> {
             continue;
         }
         let partner = (j + 1..k)
-            .find(|&p| slots[p].is_none() && key[p] == key[j].conj())
+            .find(|&p| slots[p].is_none() && class[p] == class[j] && key[p] == key[j].conj())
             .ok_or_else(|| format!("the eigenvalue {} has no exact conjugate", key[j]))?;
         slots[j] = Some(Slot::Re(partner));
         slots[partner] = Some(Slot::Im(j));
@@ -241,7 +245,7 @@ pub fn verify_decomposed(
                 return Ok(out);
             }
             let key: Vec<c64> = stable.iter().map(|&k| s[k]).collect();
-            let slots = match pair(&key) {
+            let slots = match pair(&key, &vec![false; n]) {
                 Ok(slots) => slots,
                 Err(reason) => {
                     out.reason = Some(reason);
@@ -326,7 +330,7 @@ pub fn verify_decomposed(
                 let reason = format!("H(γ) has the eigenvalue {z} on the imaginary axis");
                 return fallback(sys, out.gamma, reason);
             }
-            let slots = match pair(&key) {
+            let slots = match pair(&key, &grouped) {
                 Ok(slots) => slots,
                 Err(reason) => return fallback(sys, out.gamma, reason),
             };

@@ -4,7 +4,7 @@
 //!
 //! faer's general eigensolver is built for large matrices (blocked Hessenberg reduction,
 //! multishift QR with aggressive early deflation); on the 8- to 100-state models of inverter
-//! controllers its set-up costs dominate (an 8×8 eigendecomposition took ~20 µs), and it
+//! controllers its set-up costs dominate (8×8 eigenvalues 12 µs against 4 µs here, `examples/eig_bench.rs`), and it
 //! cannot start from a matrix that is already Hessenberg — which $W$ of the square-reduced
 //! method is ([`crate::square_reduced`]). Here:
 //!
@@ -32,7 +32,8 @@ use faer::{c64, Mat};
 pub const VALUES_MAX: usize = 200;
 
 /// Largest order whose eigenvectors are computed here (the full Schur form costs about
-/// twice the eigenvalues alone): ours is faster up to about 100.
+/// twice the eigenvalues alone): measured before the hand-over, ours took 4.3 ms at 100
+/// states against faer's 3.9 ms and 0.9 ms at 60 against 1.4 ms.
 pub const VECTORS_MAX: usize = 80;
 
 /// Sweeps without deflation after which an exceptional shift is used (LAPACK's `KEXSH`).
@@ -114,7 +115,9 @@ pub fn eigenvalues(a: &Mat<f64>) -> Result<Vec<c64>> {
 pub fn eigenvalues_hessenberg(h: &Mat<f64>) -> Result<Vec<c64>> {
     check_square(h)?;
     if h.nrows() > VALUES_MAX {
-        return h.eigenvalues().map_err(|_| not_converged());
+        return hessenberg_part(h)
+            .eigenvalues()
+            .map_err(|_| not_converged());
     }
     let mut w = Work::from_mat(h);
     zero_below_subdiagonal(&mut w);
@@ -149,11 +152,23 @@ pub fn eigen(a: &Mat<f64>) -> Result<Eigen> {
 pub fn eigen_hessenberg(h: &Mat<f64>) -> Result<Eigen> {
     check_square(h)?;
     if h.nrows() > VECTORS_MAX {
-        return faer_eigen(h);
+        return faer_eigen(&hessenberg_part(h));
     }
     let mut w = Work::from_mat(h);
     zero_below_subdiagonal(&mut w);
     triangular(w, Work::identity(h.nrows()))?.eigen()
+}
+
+/// `h` with the entries below its subdiagonal zeroed (what the `_hessenberg` functions
+/// promise to ignore), for faer.
+fn hessenberg_part(h: &Mat<f64>) -> Mat<f64> {
+    crate::dense::from_fn(h.nrows(), h.ncols(), |i, j| {
+        if i <= j + 1 {
+            h[(i, j)]
+        } else {
+            0.0
+        }
+    })
 }
 
 fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
@@ -197,13 +212,12 @@ fn zero_below_subdiagonal(h: &mut Work) {
 #[inline(always)]
 fn householder(x: &mut [f64]) -> (f64, f64) {
     let alpha = x[0];
-    let tail = x[1..].iter().map(|t| t * t).sum::<f64>().sqrt();
+    let tail = crate::scalar::norm2(&x[1..]);
     if tail == 0.0 {
         return (0.0, alpha);
     }
-    // √(α² + t²) rather than `hypot` (a libm call per bulge step); `tail` is a plain
-    // square root of a sum of squares already.
-    let beta = -alpha.signum() * (alpha * alpha + tail * tail).sqrt();
+    // ‖x‖ without a libm `hypot` call per bulge step, scaled like `tail`.
+    let beta = -alpha.signum() * crate::scalar::norm2(&[alpha, tail]);
     let scale = 1.0 / (alpha - beta);
     for t in &mut x[1..] {
         *t *= scale;
@@ -262,6 +276,18 @@ fn hessenberg(h: &mut Work, mut z: Option<&mut Work>) {
 /// The eigenvalues of the $2\times2$ block $\begin{bmatrix}a & b\\ c & d\end{bmatrix}$,
 /// conjugate pairs exact.
 fn block_eigenvalues(a: f64, b: f64, c: f64, d: f64) -> (c64, c64) {
+    // Scaled by the largest entry, so the squares below cannot overflow or underflow.
+    let scale = a.abs().max(b.abs()).max(c.abs()).max(d.abs());
+    if !(scale > 0.0) || !scale.is_finite() {
+        let z = c64::new(if scale == 0.0 { 0.0 } else { f64::NAN }, 0.0);
+        return (z, z);
+    }
+    let (l1, l2) = unit_block_eigenvalues(a / scale, b / scale, c / scale, d / scale);
+    (l1 * scale, l2 * scale)
+}
+
+/// [`block_eigenvalues`] of a block with entries of magnitude at most 1.
+fn unit_block_eigenvalues(a: f64, b: f64, c: f64, d: f64) -> (c64, c64) {
     let p = 0.5 * (a - d);
     let bc = b * c;
     let disc = p * p + bc;
@@ -356,7 +382,8 @@ fn francis(h: &mut Work, mut z: Option<&mut Work>, want_t: bool) -> Result<Vec<c
             values[i - 1] = l1;
             values[i] = l2;
         }
-        if values[i].re.is_nan() || values[l].re.is_nan() {
+        let finite = |z: c64| z.re.is_finite() && z.im.is_finite();
+        if !(finite(values[i]) && finite(values[l])) {
             return Err(not_converged());
         }
         kdefl = 0;
@@ -525,7 +552,7 @@ fn apply_right2(
 }
 
 /// The complex Schur form with the eigenvectors of its triangular factor: $A = Z_c T_c Z_c^H$,
-/// $T_c X = X\Lambda$ with $X$ unit upper triangular, so the eigenvectors are $V = Z_c X$.
+/// $T_c X = X\Lambda$ with $X$ upper triangular, so the eigenvectors are $V = Z_c X$.
 /// Kept apart because a caller that needs $CV$ and $V^{-1}B$ (the modal form) gets them as
 /// $(CZ_c)X$ and $X^{-1}(Z_c^H B)$ in $O(n^2)$ each, without forming $V$ or factoring it.
 pub struct Triangular {
@@ -533,7 +560,7 @@ pub struct Triangular {
     pub values: Vec<c64>,
     /// $Z_c$, unitary.
     pub z: Mat<c64>,
-    /// $X$, unit upper triangular.
+    /// $X$, upper triangular (unit diagonal unless a column was rescaled against overflow).
     pub x: Mat<c64>,
 }
 
@@ -548,7 +575,7 @@ impl Triangular {
         })
     }
 
-    /// $X^{-1} Y$ for `y` with $n$ rows (back substitution, $X$ unit upper triangular).
+    /// $X^{-1} Y$ for `y` with $n$ rows (back substitution).
     pub fn solve_x(&self, y: &Mat<c64>) -> Mat<c64> {
         let n = self.x.nrows();
         let mut out = crate::dense::copy(y);
@@ -558,7 +585,7 @@ impl Triangular {
                 for j in i + 1..n {
                     s -= self.x[(i, j)] * out[(j, c)];
                 }
-                out[(i, c)] = s;
+                out[(i, c)] = s / self.x[(i, i)];
             }
         }
         out
@@ -605,8 +632,8 @@ fn triangular(mut h: Work, mut z: Work) -> Result<Triangular> {
                 q
             }
         };
-        let nx = (x0.norm_sqr() + x1.norm_sqr()).sqrt();
-        if !(nx > 0.0) {
+        let nx = crate::scalar::norm2(&[x0.re, x0.im, x1.re, x1.im]);
+        if !(nx > 0.0 && nx.is_finite()) {
             return Err(not_converged());
         }
         let (g0, g1) = (x0 / nx, x1 / nx);
@@ -652,16 +679,18 @@ fn triangular(mut h: Work, mut z: Work) -> Result<Triangular> {
             if piv.norm_sqr() < smin * smin {
                 piv = c64::new(smin, 0.0);
             }
-            let xj = rhs[j] / piv;
-            rhs[j] = xj;
-            for (r, c) in rhs[..j].iter_mut().zip(&tcols[j][..j]) {
-                *r -= c * xj;
-            }
+            let mut xj = crate::scalar::cdiv(rhs[j], piv);
             if xj.norm_sqr() > 1e300 {
-                // Rescale all of x (solved and pending) to stay finite; it is normalised below.
+                // Rescale all of x (solved and pending) before it can overflow; it is
+                // normalised below, and `solve_x` divides by the diagonal it leaves.
                 for r in rhs.iter_mut() {
                     *r *= 1e-150;
                 }
+                xj *= 1e-150;
+            }
+            rhs[j] = xj;
+            for (r, c) in rhs[..j].iter_mut().zip(&tcols[j][..j]) {
+                *r -= c * xj;
             }
         }
         for (i, r) in rhs.iter().enumerate() {

@@ -44,7 +44,7 @@ pub struct SquareReduced {
 
 /// Order from which each reflector's updates run on two threads (rayon): below it a fork
 /// costs more than it saves.
-pub const PARALLEL_MIN: usize = 128;
+pub const PARALLEL_MIN: usize = 512;
 
 /// A square column-major matrix: the reduction's working storage (whole-column slices).
 struct Square {
@@ -116,11 +116,11 @@ impl Reflector {
     #[inline(always)]
     fn new(r0: usize, x: &[f64]) -> Option<Self> {
         let alpha = x[0];
-        let tail: f64 = x[1..].iter().map(|t| t * t).sum::<f64>().sqrt();
+        let tail = crate::scalar::norm2(&x[1..]);
         if tail == 0.0 {
             return None;
         }
-        let norm = alpha.hypot(tail);
+        let norm = crate::scalar::norm2(&[alpha, tail]);
         let beta = if alpha >= 0.0 { -norm } else { norm };
         let tau = (beta - alpha) / beta;
         let scale = 1.0 / (alpha - beta);

@@ -184,6 +184,28 @@ fn structured_hard_cases() {
     assert!(match_distance(&e.values, &want) < 1e-8, "{:?}", e.values);
 }
 
+/// Eigenvalues scale with the matrix far beyond where squares of entries overflow (1e160)
+/// or underflow (1e-170): the reflector norms and the 2×2 blocks are computed scaled.
+#[test]
+fn extreme_scales_keep_their_eigenvalues() {
+    let a = random(7, 31);
+    let reference = eigenvalues(&a).unwrap();
+    for s in [1e160, 1e-170] {
+        let scaled = Mat::from_fn(7, 7, |i, j| a[(i, j)] * s);
+        let ev: Vec<c64> = eigenvalues(&scaled)
+            .unwrap()
+            .iter()
+            .map(|z| z / s)
+            .collect();
+        let d = match_distance(&ev, &reference);
+        assert!(d < 1e-12 * fro(&a), "scale {s:e}: {d:e}");
+        // (Scaled back: the residual's own squares would overflow or underflow.)
+        let e = eigen(&scaled).unwrap();
+        let values: Vec<c64> = e.values.iter().map(|z| z / s).collect();
+        assert!(residual(&a, &values, &e.vectors) < 200.0 * f64::EPSILON);
+    }
+}
+
 #[test]
 fn non_finite_and_non_square_inputs_are_errors() {
     let mut a = random(4, 3);
