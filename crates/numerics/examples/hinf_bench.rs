@@ -1,6 +1,7 @@
 //! Bench binary: times `hinf_norm` on model files, for side-by-side runs with SLICOT AB13DD
 //! (`scripts/bench_peer.py` runs both). Prints one JSON object per line:
-//! `{"file", "n", "gamma", "gamma_lower", "median_s", "median_unverified_s", "repeats"}`.
+//! `{"file", "n", "gamma", "gamma_lower", "median_s", "median_unverified_s", "repeats"}`
+//! (medians after one untimed warm-up call, as the peer's timing makes).
 //!
 //! `cargo build --release -p sei-numerics --example hinf_bench`
 //! `target/release/examples/hinf_bench FILE...`
@@ -44,6 +45,15 @@ fn main() {
             } else {
                 3
             };
+            // One untimed warm-up call, as the peer's timing makes (first-touch page faults,
+            // the CPU's frequency ramp).
+            let _ = hinf_norm(
+                &m.sys,
+                &HinfOptions {
+                    rel_tol: tol,
+                    ..HinfOptions::default()
+                },
+            );
             let mut times = Vec::new();
             let mut times_unverified = Vec::new();
             let mut last = None;
