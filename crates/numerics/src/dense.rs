@@ -1,4 +1,5 @@
-//! faer matrices whose column padding is zero.
+//! Dense storage: faer matrices whose column padding is zero, and [`Square`], the plain
+//! column-major slice the crate's own level-2 kernels work on.
 //!
 //! faer pads each column to a SIMD multiple and its matrix-product kernels compute on the
 //! padding rows too (the results are discarded). `Mat::from_fn` and `clone` leave that
@@ -30,4 +31,67 @@ pub fn copy<T: ComplexField>(m: &Mat<T>) -> Mat<T> {
     let mut out = Mat::<T>::zeros(m.nrows(), m.ncols());
     out.copy_from(m);
     out
+}
+
+/// A square column-major matrix as one plain slice: the working storage of the level-2
+/// kernels that want whole columns as slices (the square-reduced reduction, the QR
+/// iteration), where faer's strided views would cost bounds checks per entry.
+pub(crate) struct Square {
+    pub(crate) n: usize,
+    pub(crate) data: Vec<f64>,
+}
+
+impl Square {
+    pub(crate) fn from_mat(m: &Mat<f64>) -> Self {
+        let n = m.nrows();
+        let mut data = Vec::with_capacity(n * n);
+        for j in 0..n {
+            data.extend((0..n).map(|i| m[(i, j)]));
+        }
+        Self { n, data }
+    }
+
+    pub(crate) fn identity(n: usize) -> Self {
+        let mut data = vec![0.0; n * n];
+        for i in 0..n {
+            data[i * n + i] = 1.0;
+        }
+        Self { n, data }
+    }
+
+    pub(crate) fn zeros(n: usize) -> Self {
+        Self {
+            n,
+            data: vec![0.0; n * n],
+        }
+    }
+
+    pub(crate) fn to_mat(&self) -> Mat<f64> {
+        crate::dense::from_fn(self.n, self.n, |i, j| self.data[j * self.n + i])
+    }
+
+    #[inline(always)]
+    pub(crate) fn at(&self, i: usize, j: usize) -> f64 {
+        self.data[j * self.n + i]
+    }
+
+    #[inline(always)]
+    pub(crate) fn at_mut(&mut self, i: usize, j: usize) -> &mut f64 {
+        &mut self.data[j * self.n + i]
+    }
+
+    #[inline(always)]
+    pub(crate) fn set(&mut self, i: usize, j: usize, x: f64) {
+        self.data[j * self.n + i] = x;
+    }
+
+    #[inline(always)]
+    pub(crate) fn col(&self, j: usize) -> &[f64] {
+        &self.data[j * self.n..(j + 1) * self.n]
+    }
+
+    #[inline(always)]
+    pub(crate) fn col_mut(&mut self, j: usize) -> &mut [f64] {
+        &mut self.data[j * self.n..(j + 1) * self.n]
+    }
 }

@@ -23,6 +23,7 @@
 //! \lVert A\rVert)$), complex ones come in exact conjugate pairs. Above [`VALUES_MAX`] ([`VECTORS_MAX`]
 //! for eigenvectors) the functions hand over to faer, whose blocked algorithms win there.
 
+use crate::dense::Square;
 use crate::error::{NumericsError, Result};
 use faer::{c64, Mat};
 
@@ -45,41 +46,6 @@ pub struct Eigen {
     pub values: Vec<c64>,
     /// $v_k$ in column $k$.
     pub vectors: Mat<c64>,
-}
-
-/// Column-major square working storage.
-struct Work {
-    n: usize,
-    d: Vec<f64>,
-}
-
-impl Work {
-    fn from_mat(a: &Mat<f64>) -> Self {
-        let n = a.nrows();
-        let mut d = Vec::with_capacity(n * n);
-        for j in 0..n {
-            d.extend((0..n).map(|i| a[(i, j)]));
-        }
-        Self { n, d }
-    }
-
-    fn identity(n: usize) -> Self {
-        let mut d = vec![0.0; n * n];
-        for i in 0..n {
-            d[i * n + i] = 1.0;
-        }
-        Self { n, d }
-    }
-
-    #[inline(always)]
-    fn at(&self, i: usize, j: usize) -> f64 {
-        self.d[j * self.n + i]
-    }
-
-    #[inline(always)]
-    fn at_mut(&mut self, i: usize, j: usize) -> &mut f64 {
-        &mut self.d[j * self.n + i]
-    }
 }
 
 fn not_converged() -> NumericsError {
@@ -105,7 +71,7 @@ pub fn eigenvalues(a: &Mat<f64>) -> Result<Vec<c64>> {
     if a.nrows() > VALUES_MAX {
         return a.eigenvalues().map_err(|_| not_converged());
     }
-    let mut h = Work::from_mat(a);
+    let mut h = Square::from_mat(a);
     hessenberg(&mut h, None);
     francis(&mut h, None, false)
 }
@@ -119,7 +85,7 @@ pub fn eigenvalues_hessenberg(h: &Mat<f64>) -> Result<Vec<c64>> {
             .eigenvalues()
             .map_err(|_| not_converged());
     }
-    let mut w = Work::from_mat(h);
+    let mut w = Square::from_mat(h);
     zero_below_subdiagonal(&mut w);
     francis(&mut w, None, false)
 }
@@ -129,11 +95,10 @@ pub fn eigenvalues_hessenberg(h: &Mat<f64>) -> Result<Vec<c64>> {
 pub fn hessenberg_form(a: &Mat<f64>) -> Result<(Mat<f64>, Mat<f64>)> {
     check_square(a)?;
     let n = a.nrows();
-    let mut h = Work::from_mat(a);
-    let mut u = Work::identity(n);
+    let mut h = Square::from_mat(a);
+    let mut u = Square::identity(n);
     hessenberg(&mut h, Some(&mut u));
-    let to_mat = |w: &Work| crate::dense::from_fn(n, n, |i, j| w.at(i, j));
-    Ok((to_mat(&h), to_mat(&u)))
+    Ok((h.to_mat(), u.to_mat()))
 }
 
 /// Eigenvalues and eigenvectors of `a`.
@@ -142,8 +107,8 @@ pub fn eigen(a: &Mat<f64>) -> Result<Eigen> {
     if a.nrows() > VECTORS_MAX {
         return faer_eigen(a);
     }
-    let mut h = Work::from_mat(a);
-    let mut z = Work::identity(a.nrows());
+    let mut h = Square::from_mat(a);
+    let mut z = Square::identity(a.nrows());
     hessenberg(&mut h, Some(&mut z));
     triangular(h, z)?.eigen()
 }
@@ -154,9 +119,9 @@ pub fn eigen_hessenberg(h: &Mat<f64>) -> Result<Eigen> {
     if h.nrows() > VECTORS_MAX {
         return faer_eigen(&hessenberg_part(h));
     }
-    let mut w = Work::from_mat(h);
+    let mut w = Square::from_mat(h);
     zero_below_subdiagonal(&mut w);
-    triangular(w, Work::identity(h.nrows()))?.eigen()
+    triangular(w, Square::identity(h.nrows()))?.eigen()
 }
 
 /// `h` with the entries below its subdiagonal zeroed (what the `_hessenberg` functions
@@ -198,7 +163,7 @@ fn normalise_columns(v: &mut Mat<c64>) -> Result<()> {
     Ok(())
 }
 
-fn zero_below_subdiagonal(h: &mut Work) {
+fn zero_below_subdiagonal(h: &mut Square) {
     let n = h.n;
     for j in 0..n {
         for i in j + 2..n {
@@ -226,7 +191,7 @@ fn householder(x: &mut [f64]) -> (f64, f64) {
 }
 
 /// $H \leftarrow Z_0^\top H Z_0$ upper Hessenberg; $Z \leftarrow Z Z_0$.
-fn hessenberg(h: &mut Work, mut z: Option<&mut Work>) {
+fn hessenberg(h: &mut Square, mut z: Option<&mut Square>) {
     let n = h.n;
     let mut v = vec![0.0; n];
     let mut w = vec![0.0; n];
@@ -243,7 +208,7 @@ fn hessenberg(h: &mut Work, mut z: Option<&mut Work>) {
         v[0] = 1.0;
         // Left: rows k+1.. of columns k+1.. (column k becomes β e₁).
         for j in k + 1..n {
-            let col = &mut h.d[j * n + k + 1..(j + 1) * n];
+            let col = &mut h.data[j * n + k + 1..(j + 1) * n];
             let s = tau * col.iter().zip(v.iter()).map(|(a, b)| a * b).sum::<f64>();
             for (a, b) in col.iter_mut().zip(v.iter()) {
                 *a -= s * b;
@@ -258,13 +223,13 @@ fn hessenberg(h: &mut Work, mut z: Option<&mut Work>) {
             let w = &mut w[..n];
             w.fill(0.0);
             for (l, &vl) in v.iter().enumerate() {
-                let col = &m.d[(k + 1 + l) * n..(k + 2 + l) * n];
+                let col = &m.data[(k + 1 + l) * n..(k + 2 + l) * n];
                 for (a, b) in w.iter_mut().zip(col) {
                     *a += vl * b;
                 }
             }
             for (l, &vl) in v.iter().enumerate() {
-                let col = &mut m.d[(k + 1 + l) * n..(k + 2 + l) * n];
+                let col = &mut m.data[(k + 1 + l) * n..(k + 2 + l) * n];
                 for (a, b) in col.iter_mut().zip(w.iter()) {
                     *a -= tau * vl * b;
                 }
@@ -309,7 +274,7 @@ fn unit_block_eigenvalues(a: f64, b: f64, c: f64, d: f64) -> (c64, c64) {
 /// The double-shift QR iteration on the Hessenberg `h`. With `want_t` the whole
 /// quasi-triangular $T$ is formed (for eigenvectors); `z`, if given, accumulates the
 /// transformations. Returns the eigenvalues in the order of $T$'s diagonal.
-fn francis(h: &mut Work, mut z: Option<&mut Work>, want_t: bool) -> Result<Vec<c64>> {
+fn francis(h: &mut Square, mut z: Option<&mut Square>, want_t: bool) -> Result<Vec<c64>> {
     let n = h.n;
     let mut values = vec![c64::new(0.0, 0.0); n];
     if n == 0 {
@@ -396,7 +361,14 @@ fn francis(h: &mut Work, mut z: Option<&mut Work>, want_t: bool) -> Result<Vec<c
 }
 
 /// One implicit double-shift QR sweep on the active block `l..=i` (`i ≥ l + 2`).
-fn sweep(h: &mut Work, mut z: Option<&mut Work>, want_t: bool, l: usize, i: usize, kdefl: usize) {
+fn sweep(
+    h: &mut Square,
+    mut z: Option<&mut Square>,
+    want_t: bool,
+    l: usize,
+    i: usize,
+    kdefl: usize,
+) {
     let n = h.n;
     let ulp = f64::EPSILON;
     // Shifts: the eigenvalues of the trailing 2×2 block, or exceptional ones.
@@ -487,27 +459,27 @@ fn sweep(h: &mut Work, mut z: Option<&mut Work>, want_t: bool, l: usize, i: usiz
             let v3 = v[2];
             let t3 = t1 * v3;
             for j in k..=i2 {
-                let col = &mut h.d[j * n + k..j * n + k + 3];
+                let col = &mut h.data[j * n + k..j * n + k + 3];
                 let sum = col[0] + v2 * col[1] + v3 * col[2];
                 col[0] -= sum * t1;
                 col[1] -= sum * t2;
                 col[2] -= sum * t3;
             }
             let top = (k + 3).min(i);
-            apply_right3(&mut h.d, n, k, i1..top + 1, [t1, t2, t3], [v2, v3]);
+            apply_right3(&mut h.data, n, k, i1..top + 1, [t1, t2, t3], [v2, v3]);
             if let Some(z) = z.as_deref_mut() {
-                apply_right3(&mut z.d, n, k, 0..n, [t1, t2, t3], [v2, v3]);
+                apply_right3(&mut z.data, n, k, 0..n, [t1, t2, t3], [v2, v3]);
             }
         } else {
             for j in k..=i2 {
-                let col = &mut h.d[j * n + k..j * n + k + 2];
+                let col = &mut h.data[j * n + k..j * n + k + 2];
                 let sum = col[0] + v2 * col[1];
                 col[0] -= sum * t1;
                 col[1] -= sum * t2;
             }
-            apply_right2(&mut h.d, n, k, i1..i + 1, [t1, t2], v2);
+            apply_right2(&mut h.data, n, k, i1..i + 1, [t1, t2], v2);
             if let Some(z) = z.as_deref_mut() {
-                apply_right2(&mut z.d, n, k, 0..n, [t1, t2], v2);
+                apply_right2(&mut z.data, n, k, 0..n, [t1, t2], v2);
             }
         }
     }
@@ -596,13 +568,13 @@ impl Triangular {
 /// its size (the unblocked QR iteration: meant for orders up to about [`VECTORS_MAX`]).
 pub fn triangular_hessenberg(h: &Mat<f64>) -> Result<Triangular> {
     check_square(h)?;
-    let mut w = Work::from_mat(h);
+    let mut w = Square::from_mat(h);
     zero_below_subdiagonal(&mut w);
-    triangular(w, Work::identity(h.nrows()))
+    triangular(w, Square::identity(h.nrows()))
 }
 
 /// Step 3 of the module docs from the Hessenberg `h` and the accumulated `z`.
-fn triangular(mut h: Work, mut z: Work) -> Result<Triangular> {
+fn triangular(mut h: Square, mut z: Square) -> Result<Triangular> {
     let n = h.n;
     let values = francis(&mut h, Some(&mut z), true)?;
     let zero = c64::new(0.0, 0.0);

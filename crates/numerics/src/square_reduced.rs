@@ -29,6 +29,7 @@
 //! $H(\lambda S b + HSb) = \lambda(\lambda Sb + HSb)$: the stable invariant subspace of $H$
 //! (for the Riccati confirmation, [`crate::riccati`]) follows from the eigenvectors of $W$.
 
+use crate::dense::Square;
 use crate::hamiltonian::HamiltonianBlocks;
 use faer::Mat;
 
@@ -45,62 +46,6 @@ pub struct SquareReduced {
 /// Order from which each reflector's updates run on two threads (rayon): below it a fork
 /// costs more than it saves.
 pub const PARALLEL_MIN: usize = 512;
-
-/// A square column-major matrix: the reduction's working storage (whole-column slices).
-struct Square {
-    n: usize,
-    data: Vec<f64>,
-}
-
-impl Square {
-    fn from_mat(m: &Mat<f64>) -> Self {
-        let n = m.nrows();
-        let mut data = Vec::with_capacity(n * n);
-        for j in 0..n {
-            data.extend((0..n).map(|i| m[(i, j)]));
-        }
-        Self { n, data }
-    }
-
-    fn identity(n: usize) -> Self {
-        let mut data = vec![0.0; n * n];
-        for i in 0..n {
-            data[i * n + i] = 1.0;
-        }
-        Self { n, data }
-    }
-
-    fn zeros(n: usize) -> Self {
-        Self {
-            n,
-            data: vec![0.0; n * n],
-        }
-    }
-
-    fn to_mat(&self) -> Mat<f64> {
-        crate::dense::from_fn(self.n, self.n, |i, j| self.data[j * self.n + i])
-    }
-
-    #[inline(always)]
-    fn at(&self, i: usize, j: usize) -> f64 {
-        self.data[j * self.n + i]
-    }
-
-    #[inline(always)]
-    fn set(&mut self, i: usize, j: usize, x: f64) {
-        self.data[j * self.n + i] = x;
-    }
-
-    #[inline(always)]
-    fn col(&self, j: usize) -> &[f64] {
-        &self.data[j * self.n..(j + 1) * self.n]
-    }
-
-    #[inline(always)]
-    fn col_mut(&mut self, j: usize) -> &mut [f64] {
-        &mut self.data[j * self.n..(j + 1) * self.n]
-    }
-}
 
 /// A Householder reflector $P = I - \tau v v^\top$ acting on indices `r0..n`, with
 /// $P x = \beta e_1$ for the `x` it was built from.
