@@ -87,7 +87,7 @@ pub fn sigma_max_at(sys: &StateSpace, omega: f64) -> Result<f64> {
 /// $O(n^2)$ Hessenberg solve (Gaussian elimination with partial pivoting between adjacent
 /// rows) instead of the $O(n^3)$ LU of [`freq_response`]. It is backward stable, but only
 /// normwise: on a graded $A$ (time scales 1e-3 to 1e5 s) the slow modes lose digits that a
-/// direct LU of $j\omega I - A$ keeps (2.5e-9 against 7e-10 relative on the battery's
+/// direct LU of $j\omega I - A$ keeps (seen while developing: 2.5e-9 against 7e-10 relative on the battery's
 /// `timescales_fast_peak_siso_n8`), so the H∞ iteration ranks frequencies with it and
 /// takes the values that enter its lower bound from [`freq_response`].
 pub struct HessenbergResponse {
