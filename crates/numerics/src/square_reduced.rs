@@ -28,10 +28,31 @@
 //! $NS = SW$. For an eigenpair $Wb = \mu b$ and $\lambda = \pm\sqrt\mu$,
 //! $H(\lambda S b + HSb) = \lambda(\lambda Sb + HSb)$: the stable invariant subspace of $H$
 //! (for the Riccati confirmation, [`crate::riccati`]) follows from the eigenvectors of $W$.
+//!
+//! ## The reduction in complex arithmetic
+//!
+//! With $z = x + iy$ for $r = [x; y]$, an orthogonal symplectic $\mathcal Q$ acts as the
+//! unitary $U = Q_1 - iQ_2$ ($z \mapsto Uz$), and $N$ as
+//! $z \mapsto Az + B\bar z$ with
+//!
+//! $$A = \tfrac12(W_0 + W_0^\top) + \tfrac i2(Y_0 - X_0)\ \text{(Hermitian)},\qquad
+//!   B = \tfrac12(W_0 - W_0^\top) + \tfrac i2(Y_0 + X_0)\ \text{(complex skew-symmetric)},$$
+//!
+//! so $\mathcal Q^\top N\mathcal Q$ is $(U^*AU,\ U^*B\bar U)$, and column $j$ of $N$ is
+//! $(A+B)e_j = W_0e_j + iY_0e_j$. One complex Householder reflector $P = I - \tau vv^*$ on
+//! indices $j+1..n$ with $P^*(A+B)e_j = \beta e_{j+1}$, $\beta$ real, does what the real
+//! algorithm's two reflectors and rotation do (Van Loan's step), at one rank-2 update of
+//! each of $A$ and $B$ ($P^*AP = A - wv^* - vw^*$, $P^*B\bar P = B - qv^\top + vq^\top$).
+//! Since the step acts on indices $> j$ only, the reduction keeps just the trailing blocks
+//! $A_{j:n,j:n}$, $B_{j:n,j:n}$; $U$ is accumulated afterwards from the stored reflectors
+//! in blocks (compact WY, $I - VTV^*$, LAPACK `zlarft`), and $W = S^\top N_0 S$ from
+//! $S = [Q_1; -Q_2]$ by six matrix products, entries below the subdiagonal set to zero.
 
 use crate::dense::Square;
 use crate::hamiltonian::HamiltonianBlocks;
-use faer::Mat;
+use crate::scalar::{cdiv, norm2};
+use faer::linalg::matmul::matmul;
+use faer::{c64, Accum, Mat, Par};
 
 /// The square-reduced form of $H$.
 pub struct SquareReduced {
@@ -43,105 +64,44 @@ pub struct SquareReduced {
     pub q: Option<(Mat<f64>, Mat<f64>)>,
 }
 
-/// Order from which each reflector's updates run on two threads (rayon): below it a fork
-/// costs more than it saves.
+/// Order from which the reduction runs on two threads (rayon): below it a fork costs more
+/// than it saves.
 pub const PARALLEL_MIN: usize = 512;
 
-/// A Householder reflector $P = I - \tau v v^\top$ acting on indices `r0..n`, with
-/// $P x = \beta e_1$ for the `x` it was built from.
+/// Reflectors per block of the accumulation of $U$.
+const BLOCK: usize = 32;
+
+/// A complex Householder reflector $P = I - \tau vv^*$ on indices `r0..n`, $v_0 = 1$, with
+/// $v$ in split real and imaginary parts.
 struct Reflector {
     r0: usize,
-    v: Vec<f64>,
-    tau: f64,
+    vr: Vec<f64>,
+    vi: Vec<f64>,
+    tau: c64,
 }
 
 impl Reflector {
-    /// The reflector for `x` placed at index `r0` (LAPACK `dlarfg` convention, $v_0 = 1$);
-    /// `None` if `x` already has the form $\beta e_1$.
-    #[inline(always)]
-    fn new(r0: usize, x: &[f64]) -> Option<Self> {
-        let alpha = x[0];
-        let tail = crate::scalar::norm2(&x[1..]);
-        if tail == 0.0 {
+    /// LAPACK `zlarfg`: $P^* c = \beta e_1$ with $\beta$ real, for $c$ = `cr` + i`ci` placed at
+    /// index `r0`; `None` if $c$ already has that form.
+    fn new(r0: usize, cr: &[f64], ci: &[f64]) -> Option<Self> {
+        let (ar, ai) = (cr[0], ci[0]);
+        let xnorm = norm2(&[norm2(&cr[1..]), norm2(&ci[1..])]);
+        if xnorm == 0.0 && ai == 0.0 {
             return None;
         }
-        let norm = crate::scalar::norm2(&[alpha, tail]);
-        let beta = if alpha >= 0.0 { -norm } else { norm };
-        let tau = (beta - alpha) / beta;
-        let scale = 1.0 / (alpha - beta);
-        let mut v = Vec::with_capacity(x.len());
-        v.push(1.0);
-        v.extend(x[1..].iter().map(|t| t * scale));
-        Some(Self { r0, v, tau })
-    }
-
-    /// $M \leftarrow P M$ on columns `cols`.
-    #[inline(always)]
-    fn left(&self, m: &mut Square, cols: std::ops::Range<usize>) {
-        let (r0, k) = (self.r0, self.v.len());
-        for j in cols {
-            let col = &mut m.col_mut(j)[r0..r0 + k];
-            let t = self.tau * dot(col, &self.v);
-            axpy(col, -t, &self.v);
+        let norm = norm2(&[ar, ai, xnorm]);
+        let beta = if ar >= 0.0 { -norm } else { norm };
+        let tau = c64::new((beta - ar) / beta, -ai / beta);
+        let scale = cdiv(c64::new(1.0, 0.0), c64::new(ar - beta, ai));
+        let mut vr = Vec::with_capacity(cr.len());
+        let mut vi = Vec::with_capacity(cr.len());
+        vr.push(1.0);
+        vi.push(0.0);
+        for (&xr, &xi) in cr[1..].iter().zip(&ci[1..]) {
+            vr.push(xr * scale.re - xi * scale.im);
+            vi.push(xr * scale.im + xi * scale.re);
         }
-    }
-
-    /// $M \leftarrow M P$ on rows `rows`; `w` is scratch.
-    #[inline(always)]
-    fn right(&self, m: &mut Square, rows: std::ops::Range<usize>, w: &mut Vec<f64>) {
-        w.clear();
-        w.resize(rows.len(), 0.0);
-        for (l, &vl) in self.v.iter().enumerate() {
-            axpy(w, vl, &m.col(self.r0 + l)[rows.clone()]);
-        }
-        for (l, &vl) in self.v.iter().enumerate() {
-            axpy(&mut m.col_mut(self.r0 + l)[rows.clone()], -self.tau * vl, w);
-        }
-    }
-
-    /// $M \leftarrow P M P$ for skew-symmetric $M$ whose rows and columns below `lo` are
-    /// zero: with $u = \tau M v$, $PMP = M + v u^\top - u v^\top$ (as $v^\top M v = 0$), one
-    /// product and a rank-2 update instead of two products and two rank-1 updates.
-    #[inline(always)]
-    fn skew(&self, m: &mut Square, lo: usize, u: &mut Vec<f64>) {
-        let n = m.n;
-        u.clear();
-        u.resize(n - lo, 0.0);
-        for (l, &vl) in self.v.iter().enumerate() {
-            axpy(u, self.tau * vl, &m.col(self.r0 + l)[lo..]);
-        }
-        // Columns l ≥ r0 lose v_l·u; rows r0.. of every column l ≥ lo gain u_l·v.
-        for l in lo..n {
-            let ul = u[l - lo];
-            let col = m.col_mut(l);
-            if l >= self.r0 {
-                axpy(&mut col[lo..], -self.v[l - self.r0], u);
-            }
-            axpy(&mut col[self.r0..], ul, &self.v);
-        }
-    }
-}
-
-/// $\sum_i a_i b_i$ with eight independent partial sums (so it vectorises).
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let mut acc = [0.0; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let tail: f64 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
-    acc.iter().sum::<f64>() + tail
-}
-
-/// $y \leftarrow y + \alpha x$.
-#[inline(always)]
-fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
-    for (a, b) in y.iter_mut().zip(x) {
-        *a += alpha * b;
+        Some(Self { r0, vr, vi, tau })
     }
 }
 
@@ -156,91 +116,11 @@ fn square(hb: &HamiltonianBlocks) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
     (w0, x0, y0)
 }
 
-/// The working state of the reduction: the three stored blocks of $N$ (its $(2,2)$ block is
-/// $W^\top$ throughout) and, optionally, $(Q_1, Q_2)$.
-struct Reduction {
-    w: Square,
-    x: Square,
-    y: Square,
-    q: Option<(Square, Square)>,
-    scratch: Vec<f64>,
-    scratch2: Vec<f64>,
-}
-
-impl Reduction {
-    /// $N \leftarrow E^\top N E$ with $E = \operatorname{diag}(P, P)$: $W, X, Y \leftarrow
-    /// PWP, PXP, PYP$ (restricted to where the earlier steps left nonzeros), $Q_i \leftarrow Q_i P$.
-    #[inline(always)]
-    fn reflect(&mut self, p: &Reflector, j: usize) {
-        let n = self.w.n;
-        let Reduction {
-            w,
-            x,
-            y,
-            q,
-            scratch,
-            scratch2,
-        } = self;
-        let (q1, q2) = match q {
-            Some((a, b)) => (Some(a), Some(b)),
-            None => (None, None),
-        };
-        // Two halves of about equal work; on two threads once they outweigh a fork.
-        if n >= PARALLEL_MIN {
-            rayon::join(
-                || reflect_w(p, w, q1, j, scratch),
-                || reflect_xy(p, x, y, q2, j, scratch2),
-            );
-        } else {
-            reflect_w(p, w, q1, j, scratch);
-            reflect_xy(p, x, y, q2, j, scratch2);
-        }
-    }
-
-    /// $N \leftarrow G^\top N G$ for the symplectic Givens rotation in the plane $(k, n+k)$,
-    /// $G = \begin{bmatrix} C & S\\ -S & C\end{bmatrix}$ with $C = I + (c-1)e_ke_k^\top$,
-    /// $S = s\,e_ke_k^\top$. The $(2,2)$ block is $W^\top$ before and after; in between
-    /// its row and column $k$ are formed from $W$'s old column and row $k$.
-    #[inline(always)]
-    fn rotate(&mut self, k: usize, c: f64, s: f64) {
-        let n = self.w.n;
-        let w_row: Vec<f64> = (0..n).map(|l| self.w.at(k, l)).collect();
-        let w_col: Vec<f64> = self.w.col(k).to_vec();
-        // Left: [row k; row n+k] ← [c −s; s c]·[row k; row n+k].
-        let mut n22_kk = 0.0;
-        for l in 0..n {
-            let (wk, yk, xk) = (w_row[l], self.y.at(k, l), self.x.at(k, l));
-            self.w.set(k, l, c * wk - s * yk);
-            self.y.set(k, l, s * wk + c * yk);
-            self.x.set(k, l, c * xk - s * w_col[l]);
-            if l == k {
-                n22_kk = s * xk + c * w_col[l];
-            }
-        }
-        // Right: [col k, col n+k] ← [col k, col n+k]·[c s; −s c].
-        for (i, &wr) in w_row.iter().enumerate() {
-            let (wi, xi, yi) = (self.w.at(i, k), self.x.at(i, k), self.y.at(i, k));
-            let zi = if i == k { n22_kk } else { wr };
-            self.w.set(i, k, c * wi - s * xi);
-            self.x.set(i, k, s * wi + c * xi);
-            self.y.set(i, k, c * yi - s * zi);
-        }
-        if let Some((q1, q2)) = &mut self.q {
-            for i in 0..n {
-                let (a, b) = (q1.at(i, k), q2.at(i, k));
-                q1.set(i, k, c * a - s * b);
-                q2.set(i, k, s * a + c * b);
-            }
-        }
-    }
-}
-
 /// The Paige–Van Loan reduction of $N = H(\gamma)^2$; `accumulate` keeps $(Q_1, Q_2)$.
 ///
-/// Step $j$ (the skew-Hamiltonian PVL algorithm): a reflector on indices $j+1..n$ zeroes
-/// $Y_{j+2:n,j}$, a rotation in the plane $(j+1, n+j+1)$ zeroes $Y_{j+1,j}$ against
-/// $W_{j+1,j}$, and a second reflector zeroes $W_{j+2:n,j}$ — so that later steps, which
-/// act on indices $> j+1$, cannot refill column $j$ of $Y$.
+/// Step $j$: the reflector of column $j$ of $A + B$ on indices $j+1..n$ (module docs), so
+/// that $W$'s column $j$ is zero below $j+1$ and $Y$'s column $j$ zero — later steps act on
+/// indices $> j+1$ and cannot refill it.
 pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced {
     let (w0, x0, y0) = square(hb);
     let n = w0.nrows();
@@ -248,84 +128,327 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
         + crate::eig::fro(&x0).powi(2)
         + crate::eig::fro(&y0).powi(2))
     .sqrt();
-    let mut r = Reduction {
-        w: Square::from_mat(&w0),
-        x: Square::from_mat(&x0),
-        y: Square::from_mat(&y0),
-        q: accumulate.then(|| (Square::identity(n), Square::zeros(n))),
-        scratch: Vec::new(),
-        scratch2: Vec::new(),
-    };
-    if n >= PARALLEL_MIN {
-        // On a pool thread, so each reflector's join forks to the one other worker instead
-        // of parking this thread while two workers spin.
-        rayon::join(|| reduce(&mut r), || ());
+    let mut a = Half::new(n, false, |i, j| {
+        (
+            0.5 * (w0[(i, j)] + w0[(j, i)]),
+            0.5 * (y0[(i, j)] - x0[(i, j)]),
+        )
+    });
+    let mut b = Half::new(n, true, |i, j| {
+        (
+            0.5 * (w0[(i, j)] - w0[(j, i)]),
+            0.5 * (y0[(i, j)] + x0[(i, j)]),
+        )
+    });
+    let reflectors = if n >= PARALLEL_MIN {
+        // On a pool thread, so each step's join forks to the one other worker instead of
+        // parking this thread while two workers spin.
+        rayon::join(|| reduce(&mut a, &mut b), || ()).0
     } else {
-        reduce(&mut r);
+        reduce(&mut a, &mut b)
+    };
+    drop((a, b));
+    let par = if n >= PARALLEL_MIN {
+        Par::rayon(0)
+    } else {
+        Par::Seq
+    };
+    let u = unitary(n, &reflectors, par);
+    let q1 = crate::dense::from_fn(n, n, |i, j| u[(i, j)].re);
+    let q2 = crate::dense::from_fn(n, n, |i, j| -u[(i, j)].im);
+    drop(u);
+    let w = hessenberg(&w0, &x0, &y0, &q1, &q2, par);
+    SquareReduced {
+        w,
+        norm_n,
+        q: accumulate.then_some((q1, q2)),
     }
-    let mut w = r.w.to_mat();
-    // Exact zeros below the subdiagonal (rounding residue of the reflectors).
+}
+
+/// $W = S^\top N_0 S = Q_1^\top(W_0Q_1 - X_0Q_2) - Q_2^\top(Y_0Q_1 - W_0^\top Q_2)$, with exact
+/// zeros below the subdiagonal (where it holds rounding residue of order $\varepsilon\lVert N\rVert$).
+fn hessenberg(
+    w0: &Mat<f64>,
+    x0: &Mat<f64>,
+    y0: &Mat<f64>,
+    q1: &Mat<f64>,
+    q2: &Mat<f64>,
+    par: Par,
+) -> Mat<f64> {
+    let n = w0.nrows();
+    let mut top = Mat::<f64>::zeros(n, n);
+    matmul(&mut top, Accum::Replace, w0, q1, 1.0, par);
+    matmul(&mut top, Accum::Add, x0, q2, -1.0, par);
+    let mut bottom = Mat::<f64>::zeros(n, n);
+    matmul(&mut bottom, Accum::Replace, y0, q1, 1.0, par);
+    matmul(&mut bottom, Accum::Add, w0.transpose(), q2, -1.0, par);
+    let mut w = Mat::<f64>::zeros(n, n);
+    matmul(&mut w, Accum::Replace, q1.transpose(), &top, 1.0, par);
+    matmul(&mut w, Accum::Add, q2.transpose(), &bottom, -1.0, par);
     for j in 0..n {
         for i in j + 2..n {
             w[(i, j)] = 0.0;
         }
     }
-    SquareReduced {
-        w,
-        norm_n,
-        q: r.q.map(|(a, b)| (a.to_mat(), b.to_mat())),
+    w
+}
+
+/// $U = P_0P_1\cdots P_{n-2}$ from the reflectors, accumulated backwards in blocks of
+/// [`BLOCK`]: $P_s\cdots P_e = I - VTV^*$ (LAPACK `zlarft`, forward, columnwise), applied to
+/// the trailing block of $U$ by three matrix products.
+fn unitary(n: usize, reflectors: &[Option<Reflector>], par: Par) -> Mat<c64> {
+    let mut u = Mat::<c64>::identity(n, n);
+    let mut end = reflectors.len();
+    while end > 0 {
+        let start = end.saturating_sub(BLOCK);
+        let (k0, b) = (start + 1, end - start);
+        let m = n - k0;
+        let mut v = Mat::<c64>::zeros(m, b);
+        let mut t = Mat::<c64>::zeros(b, b);
+        for (c, p) in reflectors[start..end].iter().enumerate() {
+            let Some(p) = p else { continue };
+            for (l, (&re, &im)) in p.vr.iter().zip(&p.vi).enumerate() {
+                v[(c + l, c)] = c64::new(re, im);
+            }
+            // T[0..c, c] = −τ T[0..c, 0..c] (V[:, 0..c]ᴴ v_c); v_c is zero above row c.
+            let z: Vec<c64> = (0..c)
+                .map(|r| (c..m).map(|i| v[(i, r)].conj() * v[(i, c)]).sum())
+                .collect();
+            for r in 0..c {
+                let s: c64 = (r..c).map(|q| t[(r, q)] * z[q]).sum();
+                t[(r, c)] = -p.tau * s;
+            }
+            t[(c, c)] = p.tau;
+        }
+        let mut sub = u.as_mut().submatrix_mut(k0, k0, m, m);
+        let mut w1 = Mat::<c64>::zeros(b, m);
+        matmul(
+            &mut w1,
+            Accum::Replace,
+            v.adjoint(),
+            sub.as_ref(),
+            c64::new(1.0, 0.0),
+            par,
+        );
+        let mut w2 = Mat::<c64>::zeros(b, m);
+        matmul(&mut w2, Accum::Replace, &t, &w1, c64::new(1.0, 0.0), par);
+        matmul(&mut sub, Accum::Add, &v, &w2, c64::new(-1.0, 0.0), par);
+        end = start;
+    }
+    u
+}
+
+/// One of the two matrices the reduction transforms, in split parts `re` + i`im`: the
+/// Hermitian $A$ ($P^*AP$) or the complex skew-symmetric $B$ ($P^*B\bar P$), with its work
+/// vectors.
+struct Half {
+    re: Square,
+    im: Square,
+    skew: bool,
+    /// The product $Av$ (or $B\bar v$) of the pending reflector, then its update vector.
+    w: (Vec<f64>, Vec<f64>),
+    /// The product of the next reflector, accumulated during the sweep.
+    y: (Vec<f64>, Vec<f64>),
+}
+
+impl Half {
+    fn new(n: usize, skew: bool, f: impl Fn(usize, usize) -> (f64, f64)) -> Self {
+        let (mut re, mut im) = (Square::zeros(n), Square::zeros(n));
+        for j in 0..n {
+            for i in 0..n {
+                let (a, b) = f(i, j);
+                re.set(i, j, a);
+                im.set(i, j, b);
+            }
+        }
+        Self {
+            re,
+            im,
+            skew,
+            w: (Vec::new(), Vec::new()),
+            y: (Vec::new(), Vec::new()),
+        }
+    }
+
+    /// The multiplier of the product: $v$ for $A$, $\bar v$ for $B$.
+    #[inline(always)]
+    fn vector(&self, p: &Reflector, l: usize) -> (f64, f64) {
+        if self.skew {
+            (p.vr[l], -p.vi[l])
+        } else {
+            (p.vr[l], p.vi[l])
+        }
+    }
+
+    /// The update vector from the product $y$ in `w`: $w = \tau y - \tfrac12
+    /// \operatorname{Re}(\bar\tau v^*\tau y)\,v$ for $A$ (so $P^*AP = A - wv^* - vw^*$, LAPACK
+    /// `zhetd2`), $q = \bar\tau y$ for $B$ (so $P^*B\bar P = B - qv^\top + vq^\top$, as
+    /// $v^*B\bar v = 0$).
+    fn coefficients(&mut self, p: &Reflector) {
+        let (tr, ti) = (p.tau.re, p.tau.im);
+        let (yr, yi) = (&mut self.w.0, &mut self.w.1);
+        if self.skew {
+            for (a, b) in yr.iter_mut().zip(yi.iter_mut()) {
+                (*a, *b) = (tr * *a + ti * *b, tr * *b - ti * *a);
+            }
+            return;
+        }
+        let (mut sr, mut si) = (0.0, 0.0);
+        for ((a, b), (&vr, &vi)) in yr.iter_mut().zip(yi.iter_mut()).zip(p.vr.iter().zip(&p.vi)) {
+            (*a, *b) = (tr * *a - ti * *b, tr * *b + ti * *a);
+            sr += vr * *a + vi * *b;
+            si += vr * *b - vi * *a;
+        }
+        let c = 0.5 * (tr * sr + ti * si);
+        for ((a, b), (&vr, &vi)) in yr.iter_mut().zip(yi.iter_mut()).zip(p.vr.iter().zip(&p.vi)) {
+            *a -= c * vr;
+            *b -= c * vi;
+        }
+    }
+
+    /// The rank-2 update of block column `l` (global column `p.r0 + l`, rows `p.r0..`):
+    /// re −= w_r a₀ + w_i a₁ + v_r a₂ + v_i a₃, im −= w_r b₀ + w_i b₁ + v_r b₂ + v_i b₃.
+    #[inline(always)]
+    fn update(&mut self, p: &Reflector, l: usize) {
+        let k = p.r0;
+        let (wr, wi) = (&self.w.0, &self.w.1);
+        let (vr, vi) = (&p.vr, &p.vi);
+        let (xr, xi, zr, zi) = (vr[l], vi[l], wr[l], wi[l]);
+        let (a, b) = if self.skew {
+            ([xr, -xi, -zr, zi], [xi, xr, -zi, -zr])
+        } else {
+            ([xr, xi, zr, zi], [-xi, xr, -zi, zr])
+        };
+        let m = vr.len();
+        let (wr, wi) = (&wr[..m], &wi[..m]);
+        let re = &mut self.re.col_mut(k + l)[k..k + m];
+        for (i, r) in re.iter_mut().enumerate() {
+            *r -= wr[i] * a[0] + wi[i] * a[1] + vr[i] * a[2] + vi[i] * a[3];
+        }
+        let im = &mut self.im.col_mut(k + l)[k..k + m];
+        for (i, r) in im.iter_mut().enumerate() {
+            *r -= wr[i] * b[0] + wi[i] * b[1] + vr[i] * b[2] + vi[i] * b[3];
+        }
     }
 }
 
-/// $W \leftarrow PWP$ (rows `r0..` of columns `j..` — columns below `j` are zero there, W
-/// being Hessenberg — and all rows of columns `r0..`), $Q_1 \leftarrow Q_1 P$; compiled for
-/// the CPU's vector extensions, chosen at run time.
-#[multiversion::multiversion(targets("x86_64+avx512f+avx2+fma", "x86_64+avx2+fma"))]
-fn reflect_w(p: &Reflector, w: &mut Square, q1: Option<&mut Square>, j: usize, s: &mut Vec<f64>) {
-    let n = w.n;
-    p.left(w, j..n);
-    p.right(w, 0..n, s);
-    if let Some(q1) = q1 {
-        p.right(q1, 0..n, s);
+/// $y \mathrel{+}= (c_r + ic_i)(x_r + ix_i)$ for one column $c$ of the block.
+#[inline(always)]
+fn accumulate(yr: &mut [f64], yi: &mut [f64], cr: &[f64], ci: &[f64], xr: f64, xi: f64) {
+    let m = yr.len();
+    let (yi, cr, ci) = (&mut yi[..m], &cr[..m], &ci[..m]);
+    for i in 0..m {
+        yr[i] += cr[i] * xr - ci[i] * xi;
+        yi[i] += cr[i] * xi + ci[i] * xr;
     }
 }
 
-/// $X \leftarrow PXP$ (skew, full), $Y \leftarrow PYP$ (skew, its rows and columns below `j`
-/// are zero), $Q_2 \leftarrow Q_2 P$; compiled like [`reflect_w`].
+/// The product of reflector `p` with the block (`w` ← $Av$ or $B\bar v$), on its own sweep:
+/// for the first reflector and one after an identity step.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx2+fma", "x86_64+avx2+fma"))]
-fn reflect_xy(
-    p: &Reflector,
-    x: &mut Square,
-    y: &mut Square,
-    q2: Option<&mut Square>,
-    j: usize,
-    s: &mut Vec<f64>,
-) {
-    let n = x.n;
-    p.skew(x, 0, s);
-    p.skew(y, j, s);
-    if let Some(q2) = q2 {
-        p.right(q2, 0..n, s);
+fn product(h: &mut Half, p: &Reflector) {
+    let (k, m) = (p.r0, p.vr.len());
+    let (yr, yi) = (&mut h.w.0, &mut h.w.1);
+    yr.clear();
+    yr.resize(m, 0.0);
+    yi.clear();
+    yi.resize(m, 0.0);
+    for l in 0..m {
+        let (xr, xi) = if h.skew {
+            (p.vr[l], -p.vi[l])
+        } else {
+            (p.vr[l], p.vi[l])
+        };
+        accumulate(yr, yi, &h.re.col(k + l)[k..], &h.im.col(k + l)[k..], xr, xi);
     }
 }
 
-/// The reduction's steps (see [`square_reduce`]), compiled for the CPU's vector extensions
-/// (chosen at run time): the kernels are level-2 loops that the compiler vectorises.
+/// The update of block columns `1..` by `p` (column 0 is done before, to build `next`),
+/// fused with the product of `next`, whose block starts one row and column further in:
+/// one pass over the block per step.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx2+fma", "x86_64+avx2+fma"))]
-fn reduce(r: &mut Reduction) {
-    let n = r.w.n;
-    for j in 0..n.saturating_sub(1) {
+fn sweep(h: &mut Half, p: &Reflector, next: Option<&Reflector>) {
+    let (k, m) = (p.r0, p.vr.len());
+    let mut y = std::mem::take(&mut h.y);
+    y.0.clear();
+    y.0.resize(m.saturating_sub(1), 0.0);
+    y.1.clear();
+    y.1.resize(m.saturating_sub(1), 0.0);
+    for l in 1..m {
+        h.update(p, l);
+        if let Some(q) = next {
+            let (xr, xi) = h.vector(q, l - 1);
+            let c = k + l;
+            accumulate(
+                &mut y.0,
+                &mut y.1,
+                &h.re.col(c)[k + 1..],
+                &h.im.col(c)[k + 1..],
+                xr,
+                xi,
+            );
+        }
+    }
+    // The next step's product becomes its update vector's input.
+    h.y = std::mem::replace(&mut h.w, y);
+}
+
+/// The reduction's steps on the trailing blocks of $A$ and $B$ (module docs); returns the
+/// reflectors, one per column $0..n-1$.
+fn reduce(a: &mut Half, b: &mut Half) -> Vec<Option<Reflector>> {
+    let n = a.re.n;
+    let mut out = Vec::with_capacity(n.saturating_sub(1));
+    if n < 2 {
+        return out;
+    }
+    let two = n >= PARALLEL_MIN;
+    let both = |a: &mut Half, b: &mut Half, f: &(dyn Fn(&mut Half) + Sync)| {
+        if two {
+            rayon::join(|| f(a), || f(b));
+        } else {
+            f(a);
+            f(b);
+        }
+    };
+    // The reflector of column j of A + B, rows j+1..n.
+    let column = |a: &Half, b: &Half, j: usize| {
         let k = j + 1;
-        if let Some(p) = Reflector::new(k, &r.y.col(j)[k..]) {
-            r.reflect(&p, j);
-        }
-        let (wk, yk) = (r.w.at(k, j), r.y.at(k, j));
-        let h = wk.hypot(yk);
-        if yk != 0.0 && h > 0.0 {
-            r.rotate(k, wk / h, -yk / h);
-        }
-        if let Some(p) = Reflector::new(k, &r.w.col(j)[k..]) {
-            r.reflect(&p, j);
-        }
+        let cr: Vec<f64> = a.re.col(j)[k..]
+            .iter()
+            .zip(&b.re.col(j)[k..])
+            .map(|(x, y)| x + y)
+            .collect();
+        let ci: Vec<f64> = a.im.col(j)[k..]
+            .iter()
+            .zip(&b.im.col(j)[k..])
+            .map(|(x, y)| x + y)
+            .collect();
+        Reflector::new(k, &cr, &ci)
+    };
+    let mut p = column(a, b, 0);
+    let mut have_product = false;
+    for j in 0..n - 1 {
+        let k = j + 1;
+        let next = match &p {
+            None => {
+                have_product = false;
+                (k + 1 < n).then(|| column(a, b, k)).flatten()
+            }
+            Some(pj) => {
+                if !have_product {
+                    both(a, b, &|h| product(h, pj));
+                }
+                a.coefficients(pj);
+                b.coefficients(pj);
+                a.update(pj, 0);
+                b.update(pj, 0);
+                let next = (k + 1 < n).then(|| column(a, b, k)).flatten();
+                both(a, b, &|h| sweep(h, pj, next.as_ref()));
+                have_product = next.is_some();
+                next
+            }
+        };
+        out.push(std::mem::replace(&mut p, next));
     }
+    out
 }

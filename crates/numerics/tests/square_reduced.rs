@@ -199,7 +199,7 @@ fn random_blocks(n: usize, seed: u64) -> HamiltonianBlocks {
 /// few hundred roundoffs of $\lVert N\rVert$.
 #[test]
 fn pvl_form_and_orthogonality() {
-    for (n, seed) in [(1, 1), (2, 2), (5, 3), (12, 4), (31, 5)] {
+    for (n, seed) in [(1, 1), (2, 2), (5, 3), (12, 4), (31, 5), (33, 6), (97, 10)] {
         let hb = random_blocks(n, seed);
         let h = assemble(&hb);
         let nmat = &h * &h;
