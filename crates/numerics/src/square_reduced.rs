@@ -270,16 +270,6 @@ impl Half {
         }
     }
 
-    /// The multiplier of the product: $v$ for $A$, $\bar v$ for $B$.
-    #[inline(always)]
-    fn vector(&self, p: &Reflector, l: usize) -> (f64, f64) {
-        if self.skew {
-            (p.vr[l], -p.vi[l])
-        } else {
-            (p.vr[l], p.vi[l])
-        }
-    }
-
     /// The update vector from the product $y$ in `w`: $w = \tau y - \tfrac12
     /// \operatorname{Re}(\bar\tau v^*\tau y)\,v$ for $A$ (so $P^*AP = A - wv^* - vw^*$, LAPACK
     /// `zhetd2`), $q = \bar\tau y$ for $B$ (so $P^*B\bar P = B - qv^\top + vq^\top$, as
@@ -306,7 +296,8 @@ impl Half {
         }
     }
 
-    /// The rank-2 update of block column `l` (global column `p.r0 + l`, rows `p.r0..`):
+    /// The rank-2 update of block column `l` (global column `p.r0 + l`) on and below the
+    /// diagonal, the only part stored (the upper part follows from the symmetry):
     /// re −= w_r a₀ + w_i a₁ + v_r a₂ + v_i a₃, im −= w_r b₀ + w_i b₁ + v_r b₂ + v_i b₃.
     #[inline(always)]
     fn update(&mut self, p: &Reflector, l: usize) {
@@ -320,26 +311,70 @@ impl Half {
             ([xr, xi, zr, zi], [-xi, xr, -zi, zr])
         };
         let m = vr.len();
-        let (wr, wi) = (&wr[..m], &wi[..m]);
-        let re = &mut self.re.col_mut(k + l)[k..k + m];
+        let (wr, wi, vr, vi) = (&wr[l..m], &wi[l..m], &vr[l..m], &vi[l..m]);
+        let re = &mut self.re.col_mut(k + l)[k + l..k + m];
         for (i, r) in re.iter_mut().enumerate() {
             *r -= wr[i] * a[0] + wi[i] * a[1] + vr[i] * a[2] + vi[i] * a[3];
         }
-        let im = &mut self.im.col_mut(k + l)[k..k + m];
+        let im = &mut self.im.col_mut(k + l)[k + l..k + m];
         for (i, r) in im.iter_mut().enumerate() {
             *r -= wr[i] * b[0] + wi[i] * b[1] + vr[i] * b[2] + vi[i] * b[3];
         }
     }
 }
 
-/// $y \mathrel{+}= (c_r + ic_i)(x_r + ix_i)$ for one column $c$ of the block.
+/// $y \mathrel{+}= Mx$ for one stored column $l$ of $M$ (`cr` + i`ci`, rows $l..$, the
+/// diagonal first): its part below the diagonal times $x_l$, and — through the symmetry —
+/// the row $l$ above it, $\bar c^\top x$ for Hermitian $M$ (whose diagonal is real),
+/// $-c^\top x$ for skew-symmetric $M$ (whose diagonal is zero). $x$ is $v$ = `vr` + i`vi`
+/// for $A$, $\bar v$ for $B$.
 #[inline(always)]
-fn accumulate(yr: &mut [f64], yi: &mut [f64], cr: &[f64], ci: &[f64], xr: f64, xi: f64) {
-    let m = yr.len();
-    let (yi, cr, ci) = (&mut yi[..m], &cr[..m], &ci[..m]);
-    for i in 0..m {
-        yr[i] += cr[i] * xr - ci[i] * xi;
-        yi[i] += cr[i] * xi + ci[i] * xr;
+#[allow(clippy::too_many_arguments)]
+fn product_column(
+    skew: bool,
+    yr: &mut [f64],
+    yi: &mut [f64],
+    cr: &[f64],
+    ci: &[f64],
+    vr: &[f64],
+    vi: &[f64],
+    l: usize,
+) {
+    let len = cr.len() - 1;
+    let (xr, xi) = (vr[l], if skew { -vi[l] } else { vi[l] });
+    let (cd, ct, cit) = (cr[0], &cr[1..=len], &ci[1..=len]);
+    let (vrt, vit) = (&vr[l + 1..l + 1 + len], &vi[l + 1..l + 1 + len]);
+    let (yrl, yrt) = yr.split_at_mut(l + 1);
+    let (yil, yit) = yi.split_at_mut(l + 1);
+    let (yrt, yit) = (&mut yrt[..len], &mut yit[..len]);
+    for t in 0..len {
+        yrt[t] += ct[t] * xr - cit[t] * xi;
+        yit[t] += ct[t] * xi + cit[t] * xr;
+    }
+    // c̄ᵀv = s₁ + i·s₂ in eight partial sums (so the loop vectorises).
+    let (mut s1, mut s2) = ([0.0f64; 8], [0.0f64; 8]);
+    let chunks = ct
+        .chunks_exact(8)
+        .zip(cit.chunks_exact(8))
+        .zip(vrt.chunks_exact(8).zip(vit.chunks_exact(8)));
+    for ((c, ci), (vr, vi)) in chunks {
+        for u in 0..8 {
+            s1[u] += c[u] * vr[u] + ci[u] * vi[u];
+            s2[u] += c[u] * vi[u] - ci[u] * vr[u];
+        }
+    }
+    for t in len / 8 * 8..len {
+        s1[0] += ct[t] * vrt[t] + cit[t] * vit[t];
+        s2[0] += ct[t] * vit[t] - cit[t] * vrt[t];
+    }
+    let (s1, s2): (f64, f64) = (s1.iter().sum(), s2.iter().sum());
+    // Row l: c̄ᵀv = s₁ + i s₂ for A; −cᵀv̄ = −s₁ + i s₂ for B.
+    if skew {
+        yrl[l] -= s1;
+        yil[l] += s2;
+    } else {
+        yrl[l] += s1 + cd * xr;
+        yil[l] += s2 + cd * xi;
     }
 }
 
@@ -354,18 +389,15 @@ fn product(h: &mut Half, p: &Reflector) {
     yi.clear();
     yi.resize(m, 0.0);
     for l in 0..m {
-        let (xr, xi) = if h.skew {
-            (p.vr[l], -p.vi[l])
-        } else {
-            (p.vr[l], p.vi[l])
-        };
-        accumulate(yr, yi, &h.re.col(k + l)[k..], &h.im.col(k + l)[k..], xr, xi);
+        let c = k + l;
+        let (cr, ci) = (&h.re.col(c)[c..k + m], &h.im.col(c)[c..k + m]);
+        product_column(h.skew, yr, yi, cr, ci, &p.vr, &p.vi, l);
     }
 }
 
 /// The update of block columns `1..` by `p` (column 0 is done before, to build `next`),
 /// fused with the product of `next`, whose block starts one row and column further in:
-/// one pass over the block per step.
+/// one pass over the stored half of the block per step.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx2+fma", "x86_64+avx2+fma"))]
 fn sweep(h: &mut Half, p: &Reflector, next: Option<&Reflector>) {
     let (k, m) = (p.r0, p.vr.len());
@@ -377,16 +409,9 @@ fn sweep(h: &mut Half, p: &Reflector, next: Option<&Reflector>) {
     for l in 1..m {
         h.update(p, l);
         if let Some(q) = next {
-            let (xr, xi) = h.vector(q, l - 1);
             let c = k + l;
-            accumulate(
-                &mut y.0,
-                &mut y.1,
-                &h.re.col(c)[k + 1..],
-                &h.im.col(c)[k + 1..],
-                xr,
-                xi,
-            );
+            let (cr, ci) = (&h.re.col(c)[c..k + m], &h.im.col(c)[c..k + m]);
+            product_column(h.skew, &mut y.0, &mut y.1, cr, ci, &q.vr, &q.vi, l - 1);
         }
     }
     // The next step's product becomes its update vector's input.
