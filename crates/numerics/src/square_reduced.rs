@@ -64,9 +64,12 @@ pub struct SquareReduced {
     pub q: Option<(Mat<f64>, Mat<f64>)>,
 }
 
-/// Order from which the reduction runs on two threads (rayon): below it a fork costs more
-/// than it saves.
-pub const PARALLEL_MIN: usize = 512;
+/// Order from which the reduction runs its two halves ($A$ and $B$) on two threads (rayon),
+/// and its matrix products with faer's parallelism: below it a fork per step costs more than
+/// it saves (`scripts/bench_peer.py` on the 2-core machine: at 200 states a threshold of 128
+/// made the certified norm slower, at 400 states 256 made the reduction ~1.3× faster;
+/// `docs/performance.md`).
+pub const PARALLEL_MIN: usize = 256;
 
 /// Reflectors per block of the accumulation of $U$.
 const BLOCK: usize = 32;

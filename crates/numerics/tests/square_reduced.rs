@@ -196,10 +196,21 @@ fn random_blocks(n: usize, seed: u64) -> HamiltonianBlocks {
 }
 
 /// $\mathcal Q^\top N \mathcal Q$ has the PVL form and $\mathcal Q$ is orthogonal, to a
-/// few hundred roundoffs of $\lVert N\rVert$.
+/// few hundred roundoffs of $\lVert N\rVert$: from one reflector to several blocks of the
+/// accumulation (33, 97) and the two-thread path (300 ≥ `PARALLEL_MIN`).
 #[test]
 fn pvl_form_and_orthogonality() {
-    for (n, seed) in [(1, 1), (2, 2), (5, 3), (12, 4), (31, 5), (33, 6), (97, 10)] {
+    assert!(300 >= sei_numerics::square_reduced::PARALLEL_MIN);
+    for (n, seed) in [
+        (1, 1),
+        (2, 2),
+        (5, 3),
+        (12, 4),
+        (31, 5),
+        (33, 6),
+        (97, 10),
+        (300, 11),
+    ] {
         let hb = random_blocks(n, seed);
         let h = assemble(&hb);
         let nmat = &h * &h;
