@@ -67,7 +67,7 @@ pub fn analyse(
             None => d.to_string(),
         },
     })?;
-    let ev = sei_numerics::eig::eigenvalues(m.sys.a()).map_err(at)?;
+    let ev = &h.poles;
     let min_damping = ev
         .iter()
         .map(|z| -z.re / z.norm())

@@ -16,7 +16,11 @@ pub fn read_text(path: &Path) -> Result<String> {
 /// Reads an LTI model file (one model or an array of models).
 pub fn read_models(path: &Path, max_states: usize) -> Result<Vec<NamedModel>> {
     let text = read_text(path)?;
-    let models = parse_models(&text, max_states).map_err(|e| match e {
+    let models = parse_models(&text, max_states);
+    // The text and the document tree are gone: a large model's leave the heap fragmented.
+    drop(text);
+    sei_io::memory::trim();
+    let models = models.map_err(|e| match e {
         sei_numerics::NumericsError::TooLarge { n, limit } => Error::Limit {
             path: path.into(),
             source: sei_io::limit::LimitError {

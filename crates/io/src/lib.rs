@@ -10,10 +10,12 @@
 //! | [`text`] | untrusted text made safe for a terminal, XML and CSV |
 //! | [`exit`] | the one exit-code table of the three tools |
 //! | [`limit`] | work estimated before it starts and refused above a limit |
+//! | [`memory`] | freed memory handed back to the system, so peak memory is live data |
 
 pub mod exit;
 pub mod json;
 pub mod limit;
+pub mod memory;
 pub mod output;
 pub mod text;
 

@@ -28,6 +28,12 @@ pub fn from_fn<T: ComplexField>(
 
 /// A copy of `m` with the padding zeroed.
 pub fn copy<T: ComplexField>(m: &Mat<T>) -> Mat<T> {
+    copy_of(m.as_ref())
+}
+
+/// A copy of the view `m` (a transpose, a factor inside a decomposition) with the padding
+/// zeroed, without an intermediate owned copy.
+pub fn copy_of<T: ComplexField>(m: faer::MatRef<'_, T>) -> Mat<T> {
     let mut out = Mat::<T>::zeros(m.nrows(), m.ncols());
     out.copy_from(m);
     out

@@ -47,15 +47,50 @@ pub enum LevelMethod {
 /// `R` is considered ill-conditioned when λ_min(R)/γ² falls below this.
 pub const PENCIL_THRESHOLD: f64 = 1e-8;
 
-/// The Hamiltonian blocks $(F, G_h, Q_h)$ with $H = [F, G_h; -Q_h, -F^\top]$.
+/// The Hamiltonian blocks $(F, G, Q)$ with $H = [F, G; -Q, -F^\top]$, $G$ and $Q$ (symmetric,
+/// of rank $m$ and $p$) by their low-rank factors only: at 2000 states two full $n\times n$
+/// matrices would be 64 MB that no structured computation needs.
 pub struct HamiltonianBlocks {
     pub f: Mat<f64>,
-    pub g: Mat<f64>,
-    pub q: Mat<f64>,
     /// Low-rank factors $G = G_l G_r$ ($n\times m$, $m\times n$) and $Q = Q_l Q_r$
     /// ($n\times p$, $p\times n$): $H$ is block-diagonal plus rank $m+p$.
     pub g_factors: (Mat<f64>, Mat<f64>),
     pub q_factors: (Mat<f64>, Mat<f64>),
+}
+
+impl HamiltonianBlocks {
+    /// $G = G_lG_r$, formed.
+    pub fn g(&self) -> Mat<f64> {
+        &self.g_factors.0 * &self.g_factors.1
+    }
+
+    /// $Q = Q_lQ_r$, formed.
+    pub fn q(&self) -> Mat<f64> {
+        &self.q_factors.0 * &self.q_factors.1
+    }
+
+    /// $\lVert G\rVert_F$ from the factors: $\lVert G_lG_r\rVert_F^2 =
+    /// \operatorname{tr}\big((G_l^\top G_l)(G_rG_r^\top)\big)$, two small Gram matrices.
+    pub fn norm_g(&self) -> f64 {
+        factored_norm(&self.g_factors)
+    }
+
+    /// $\lVert Q\rVert_F$ from the factors (as [`Self::norm_g`]).
+    pub fn norm_q(&self) -> f64 {
+        factored_norm(&self.q_factors)
+    }
+}
+
+fn factored_norm((l, r): &(Mat<f64>, Mat<f64>)) -> f64 {
+    let (gl, gr) = (l.transpose() * l, r * r.transpose());
+    let k = gl.nrows();
+    let mut t = 0.0;
+    for i in 0..k {
+        for j in 0..k {
+            t += gl[(i, j)] * gr[(j, i)];
+        }
+    }
+    t.max(0.0).sqrt()
 }
 
 /// Builds the blocks of $H(\gamma)$. Requires $\gamma > \sigma_{\max}(D)$.
@@ -68,8 +103,6 @@ pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
         let ql = faer::Scale(1.0 / gamma) * c.transpose();
         return HamiltonianBlocks {
             f: crate::dense::copy(a),
-            g: faer::Scale(1.0 / gamma) * (b * b.transpose()),
-            q: faer::Scale(1.0 / gamma) * (c.transpose() * c),
             g_factors: (gl, b.transpose().to_owned()),
             q_factors: (ql, crate::dense::copy(c)),
         };
@@ -81,16 +114,12 @@ pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
     let rinv_bt = lu.solve(b.transpose()); // m×n
     let f = a + b * &rinv_dtc;
     let gl = faer::Scale(gamma) * b;
-    let g = faer::Scale(gamma) * (b * &rinv_bt);
     let rinv_dt = lu.solve(d.transpose()); // m×p
     let w = crate::dense::from_fn(p, p, |i, j| if i == j { 1.0 } else { 0.0 }) + d * &rinv_dt;
     let ql = faer::Scale(1.0 / gamma) * c.transpose();
     let qr = &w * c;
-    let q = faer::Scale(1.0 / gamma) * (c.transpose() * &w * c);
     HamiltonianBlocks {
         f,
-        g,
-        q,
         g_factors: (gl, rinv_bt),
         q_factors: (ql, qr),
     }
@@ -99,24 +128,20 @@ pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
 /// Assembles $H = [F, G; -Q, -F^\top]$.
 pub fn assemble(hb: &HamiltonianBlocks) -> Mat<f64> {
     let n = hb.f.nrows();
+    let (g, q) = (hb.g(), hb.q());
     crate::dense::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
         (true, true) => hb.f[(i, j)],
-        (true, false) => hb.g[(i, j - n)],
-        (false, true) => -hb.q[(i - n, j)],
+        (true, false) => g[(i, j - n)],
+        (false, true) => -q[(i - n, j)],
         (false, false) => -hb.f[(j - n, i - n)],
     })
 }
 
-/// Largest order the square-reduced path takes. Its reduction is unblocked (level-2): from
-/// about a thousand states its three n×n blocks stream from memory at every reflector and it
-/// no longer beats the general solver's blocked kernels (at 1996 states the reduction alone
-/// takes 27 s, the whole general-solver norm 46 s; `docs/performance.md`).
-pub const STRUCTURED_MAX_STATES: usize = 1000;
-
 /// Which eigensolver the level test uses outside the pencil regime.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LevelSolver {
-    /// The square-reduced method up to [`STRUCTURED_MAX_STATES`], falling back to the
+    /// The square-reduced method (at every order: at 1996 states it takes about half the
+    /// general solver's time, `docs/performance.md`), falling back to the
     /// general solver where its accuracy could change the answer.
     #[default]
     Structured,
@@ -195,7 +220,7 @@ pub enum Decomposed {
 
 /// $\lVert H\rVert_F$ from its blocks.
 pub fn norm_from_blocks(hb: &HamiltonianBlocks) -> f64 {
-    (2.0 * fro(&hb.f).powi(2) + fro(&hb.g).powi(2) + fro(&hb.q).powi(2)).sqrt()
+    (2.0 * fro(&hb.f).powi(2) + hb.norm_g().powi(2) + hb.norm_q().powi(2)).sqrt()
 }
 
 /// A cluster of $W$'s eigenvalues (indices into its eigenvalue list) replaced by their
@@ -410,7 +435,7 @@ pub fn level_test_keep(
         return pencil_level(sys, gamma, t).map(|l| (l, None));
     }
     let hb = blocks(sys, gamma);
-    if solver == LevelSolver::Structured && hb.f.nrows() <= STRUCTURED_MAX_STATES {
+    if solver == LevelSolver::Structured {
         let norm_h = norm_from_blocks(&hb);
         let sr = square_reduce(&hb, keep);
         // W's eigenproblem can fail where H's would not (H² overflows for ‖H‖ ≳ 1e154):

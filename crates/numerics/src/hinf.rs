@@ -75,6 +75,10 @@ pub struct HinfNorm {
     pub upper_check: Option<UpperBoundCheck>,
     /// Spectral abscissa of A (max real part of its eigenvalues, < 0).
     pub spectral_abscissa: f64,
+    /// The poles (eigenvalues of A, computed on the balanced A), for summaries without a
+    /// second eigenvalue computation.
+    #[serde(skip)]
+    pub poles: Vec<faer::c64>,
 }
 
 /// Geometric midpoint of a frequency interval (arithmetic when it touches 0).
@@ -270,6 +274,7 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             method: LevelMethod::Hamiltonian,
             upper_check: None,
             spectral_abscissa: abscissa,
+            poles,
         });
     }
 
@@ -367,5 +372,6 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
         method: method.unwrap_or(LevelMethod::Hamiltonian),
         upper_check,
         spectral_abscissa: abscissa,
+        poles,
     })
 }

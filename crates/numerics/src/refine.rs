@@ -11,7 +11,7 @@
 use crate::hamiltonian::HamiltonianBlocks;
 use faer::linalg::solvers::{PartialPivLu, Solve};
 use faer::traits::ComplexField;
-use faer::{c64, Mat};
+use faer::{c64, Mat, MatRef};
 use std::ops::{Add, AddAssign, Mul, MulAssign, Neg, Sub, SubAssign};
 
 /// Most subspace-iteration sweeps of a refinement (each a solve with the factored
@@ -54,6 +54,9 @@ trait Field:
     fn conjugate(self) -> Self;
     /// The Ritz values and vectors of the small projected matrix `r` ($k\times k$).
     fn ritz(r: &Mat<Self>) -> Option<(Vec<c64>, Mat<c64>)>;
+    /// $Mv$ for a real $M$ (no copy of $M$ in the field: a complex $v$ by its real and
+    /// imaginary parts).
+    fn real_times(m: MatRef<'_, f64>, v: MatRef<'_, Self>) -> Mat<Self>;
 }
 
 impl Field for f64 {
@@ -73,6 +76,9 @@ impl Field for f64 {
         let e = crate::schur::eigen(r).ok()?;
         Some((e.values, e.vectors))
     }
+    fn real_times(m: MatRef<'_, f64>, v: MatRef<'_, f64>) -> Mat<f64> {
+        m * v
+    }
 }
 
 impl Field for c64 {
@@ -91,7 +97,14 @@ impl Field for c64 {
     fn ritz(r: &Mat<c64>) -> Option<(Vec<c64>, Mat<c64>)> {
         let e = r.eigen().ok()?;
         let values = e.S().column_vector().iter().copied().collect();
-        Some((values, crate::dense::copy(&e.U().to_owned())))
+        Some((values, crate::dense::copy_of(e.U())))
+    }
+    fn real_times(m: MatRef<'_, f64>, v: MatRef<'_, c64>) -> Mat<c64> {
+        let (rows, cols) = (v.nrows(), v.ncols());
+        let re = crate::dense::from_fn(rows, cols, |i, j| v[(i, j)].re);
+        let im = crate::dense::from_fn(rows, cols, |i, j| v[(i, j)].im);
+        let (a, b) = (m * &re, m * &im);
+        crate::dense::from_fn(m.nrows(), cols, |i, j| c64::new(a[(i, j)], b[(i, j)]))
     }
 }
 
@@ -140,13 +153,16 @@ fn stack<T: Field>(t: &Mat<T>, b: &Mat<T>) -> Mat<T> {
     })
 }
 
-/// $H v$ for $v = [v_1; v_2]$ (columns of `v`), from the blocks $(F, G, Q)$.
-fn apply_h<T: Field>(h: &[Mat<T>; 3], v: &Mat<T>) -> Mat<T> {
-    let n = h[0].nrows();
-    let (f, g, q) = (&h[0], &h[1], &h[2]);
+/// $H v$ for $v = [v_1; v_2]$ (columns of `v`), from $F$ and the low-rank factors of $G$
+/// and $Q$ ($O(n^2)$ per column for $F$ and $F^\top$, $O(n(m+p))$ for the rest).
+fn apply_h<T: Field>(hb: &HamiltonianBlocks, v: &Mat<T>) -> Mat<T> {
+    let n = hb.f.nrows();
     let (v1, v2) = (v.subrows(0, n), v.subrows(n, n));
-    let top = f * v1 + g * v2;
-    let bot = -(q * v1) - f.transpose() * v2;
+    let times = |m: &Mat<f64>, x: MatRef<'_, T>| T::real_times(m.as_ref(), x);
+    let (gl, gr) = &hb.g_factors;
+    let (ql, qr) = &hb.q_factors;
+    let top = times(&hb.f, v1) + times(gl, times(gr, v2).as_ref());
+    let bot = -times(ql, times(qr, v1).as_ref()) - T::real_times(hb.f.transpose(), v2);
     stack(&top, &bot)
 }
 
@@ -262,7 +278,6 @@ fn iterate<T: Field>(
     k: usize,
 ) -> Option<Refined> {
     let n = hb.f.nrows();
-    let h = [lift::<T>(&hb.f), lift::<T>(&hb.g), lift::<T>(&hb.q)];
     let solver = ShiftedSolve::new(hb, T::of(d, omega_c))?;
     let mut seed = 0x9e37_79b9_7f4a_7c15u64 ^ (n as u64);
     let mut rnd = || {
@@ -285,7 +300,7 @@ fn iterate<T: Field>(
             }
             return None;
         }
-        let hbm = apply_h(&h, &b);
+        let hbm = apply_h(hb, &b);
         let r = b.adjoint() * &hbm;
         let res = &hbm - &b * &r;
         let residual = (0..k)

@@ -262,7 +262,7 @@ pub fn verify_decomposed(
                     x2[(i, k)] = col[n + i];
                 }
             }
-            check_graph(blocks, &x1, &x2, out)
+            check_graph(blocks, x1, x2, out)
         }
         Decomposed::SquareReduced {
             blocks,
@@ -356,13 +356,14 @@ pub fn verify_decomposed(
                 }
             }
             // S B_v = [P1; −P2] with P_i = Q_i B_v, and HS B_v = [F P1 − G P2; −Q P1 + Fᵀ P2]
-            // (G, Q by their low-rank factors): four n×n products.
+            // (G, Q by their low-rank factors): four n×n products, each temporary dropped as
+            // soon as it is used (at 2000 states one n×n matrix is 32 MB).
             let (f, gh, qh) = (&blocks.f, &blocks.g_factors, &blocks.q_factors);
-            let (p1, p2) = (q1 * &bv, q2 * &bv);
-            let r1 = f * &p1 - &gh.0 * (&gh.1 * &p2);
-            let r2 = f.transpose() * &p2 - &qh.0 * (&qh.1 * &p1);
-            let mut x1 = Mat::<f64>::zeros(n, n);
-            let mut x2 = Mat::<f64>::zeros(n, n);
+            let p1 = q1 * &bv;
+            let p2 = q2 * &bv;
+            drop(bv);
+            let mut x1 = f * &p1 - &gh.0 * (&gh.1 * &p2);
+            let mut x2 = f.transpose() * &p2 - &qh.0 * (&qh.1 * &p1);
             for k in (0..n).filter(|&k| !grouped[k]) {
                 // (the coefficient of S b on this column, of S b on the partner's column)
                 let (own, other, partner) = match slots[k] {
@@ -371,10 +372,11 @@ pub fn verify_decomposed(
                     Slot::Im(j) => (lam[j].re, lam[j].im, j),
                 };
                 for i in 0..n {
-                    x1[(i, k)] = own * p1[(i, k)] + other * p1[(i, partner)] + r1[(i, k)];
-                    x2[(i, k)] = -(own * p2[(i, k)] + other * p2[(i, partner)]) + r2[(i, k)];
+                    x1[(i, k)] += own * p1[(i, k)] + other * p1[(i, partner)];
+                    x2[(i, k)] -= own * p2[(i, k)] + other * p2[(i, partner)];
                 }
             }
+            drop((p1, p2));
             // Refined columns: their Ritz vectors of H (and conjugates), in the same basis.
             let mut refined: Vec<Option<Vec<c64>>> = vec![None; n];
             for &(k, c, conj, g) in &cluster_vectors {
@@ -398,7 +400,7 @@ pub fn verify_decomposed(
                 }
             }
             let gamma = out.gamma;
-            match check_graph(blocks, &x1, &x2, out) {
+            match check_graph(blocks, x1, x2, out) {
                 Ok(checked) if checked.ok => Ok(checked),
                 Ok(checked) => fallback(sys, gamma, checked.reason.unwrap_or_default()),
                 Err(e) => fallback(sys, gamma, e.to_string()),
@@ -422,41 +424,68 @@ fn fallback(sys: &StateSpace, gamma: f64, why: String) -> Result<UpperBoundCheck
 }
 
 /// The checks on $X = X_2 X_1^{-1}$ from a real basis $[X_1; X_2]$ of the stable subspace.
+/// Every step reuses or drops its inputs (three $n\times n$ matrices live at most: at 2000
+/// states each is 32 MB).
 fn check_graph(
     hb: &HamiltonianBlocks,
-    x1: &Mat<f64>,
-    x2: &Mat<f64>,
+    x1: Mat<f64>,
+    x2: Mat<f64>,
     mut out: UpperBoundCheck,
 ) -> Result<UpperBoundCheck> {
     let n = x1.nrows();
     let tol = out.tol;
-    // X = X2 X1^{-1}  <=>  X1^T X^T = X2^T
-    let xt = x1
-        .transpose()
-        .to_owned()
-        .partial_piv_lu()
-        .solve(x2.transpose().to_owned());
-    let x = crate::dense::copy(&xt.transpose().to_owned());
-    let xnorm = fro(&x);
+    // X = X2 X1^{-1}  <=>  X1^T X^T = X2^T: `xt` holds Xᵀ.
+    let lu = x1.transpose().partial_piv_lu();
+    drop(x1);
+    let mut xt = crate::dense::copy_of(x2.transpose());
+    drop(x2);
+    lu.solve_in_place(xt.as_mut());
+    drop(lu);
+    let xnorm = fro(&xt);
     // NaN would pass every `>` test below: refuse a non-finite X first.
     if !xnorm.is_finite() {
         out.reason = Some("the stable invariant subspace has no graph form (X1 singular)".into());
         return Ok(out);
     }
     let xnorm = xnorm.max(f64::MIN_POSITIVE);
-    let asym = crate::dense::from_fn(n, n, |i, j| x[(i, j)] - x[(j, i)]);
-    out.symmetry = fro(&asym) / xnorm;
-    let xs = crate::dense::from_fn(n, n, |i, j| 0.5 * (x[(i, j)] + x[(j, i)]));
+    // ‖X − Xᵀ‖_F, then X ← (X + Xᵀ)/2 in place.
+    let mut asym = 0.0;
+    for j in 0..n {
+        for i in 0..j {
+            let (a, b) = (xt[(i, j)], xt[(j, i)]);
+            asym += 2.0 * (a - b) * (a - b);
+            let m = 0.5 * (a + b);
+            xt[(i, j)] = m;
+            xt[(j, i)] = m;
+        }
+    }
+    out.symmetry = asym.sqrt() / xnorm;
+    let mut xs = xt;
     // λ_min(X) ≥ −tol‖X‖ iff X + tol‖X‖I has a Cholesky factor (to rounding).
-    let shifted = crate::dense::from_fn(n, n, |i, j| {
-        xs[(i, j)] + if i == j { tol * xnorm } else { 0.0 }
-    });
-    out.semidefinite = shifted.llt(Side::Lower).is_ok();
+    let diagonal: Vec<f64> = (0..n).map(|i| xs[(i, i)]).collect();
+    for i in 0..n {
+        xs[(i, i)] += tol * xnorm;
+    }
+    out.semidefinite = xs.llt(Side::Lower).is_ok();
+    for (i, d) in diagonal.into_iter().enumerate() {
+        xs[(i, i)] = d;
+    }
     // F^T X + X F + X G X + Q = Z + Zᵀ + (X G_l)(G_r X) + Q with Z = X F (X symmetric).
     let (gl, gr) = &hb.g_factors;
-    let z = &xs * &hb.f;
-    let res = &z + z.transpose() + (&xs * gl) * (gr * &xs) + &hb.q;
-    let scale = 2.0 * fro(&hb.f) * xnorm + fro(&hb.g) * xnorm * xnorm + fro(&hb.q);
+    let mut res = &xs * &hb.f;
+    for j in 0..n {
+        for i in 0..=j {
+            let s = res[(i, j)] + res[(j, i)];
+            res[(i, j)] = s;
+            res[(j, i)] = s;
+        }
+    }
+    let xg = &xs * gl;
+    let gx = gr * &xs;
+    faer::linalg::matmul::matmul(&mut res, faer::Accum::Add, &xg, &gx, 1.0, faer::Par::Seq);
+    let (ql, qr) = &hb.q_factors;
+    faer::linalg::matmul::matmul(&mut res, faer::Accum::Add, ql, qr, 1.0, faer::Par::Seq);
+    let scale = 2.0 * fro(&hb.f) * xnorm + hb.norm_g() * xnorm * xnorm + hb.norm_q();
     out.residual_rel = fro(&res) / scale.max(f64::MIN_POSITIVE);
     let mut fails = Vec::new();
     if out.symmetry > tol {

@@ -138,7 +138,7 @@ fn hessenberg_part(h: &Mat<f64>) -> Mat<f64> {
 
 fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
     let e = a.eigen().map_err(|_| not_converged())?;
-    let mut vectors = crate::dense::copy(&e.U().to_owned());
+    let mut vectors = crate::dense::copy_of(e.U());
     normalise_columns(&mut vectors)?;
     Ok(Eigen {
         values: e.S().column_vector().iter().copied().collect(),

@@ -108,14 +108,34 @@ impl Reflector {
     }
 }
 
-/// $N = H^2$ in blocks $(W_0, X_0, Y_0)$, four $n\times n$ products.
-fn square(hb: &HamiltonianBlocks) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
-    let (f, g, q) = (&hb.f, &hb.g, &hb.q);
-    let w0 = f * f - g * q;
-    let fg = f * g;
-    let x0 = &fg - fg.transpose();
-    let qf = q * f;
-    let y0 = qf.transpose() - &qf;
+/// $N = H^2$ in blocks $(W_0, X_0, Y_0)$: one $n\times n$ product ($F^2$), the rest through
+/// the low-rank factors of $G$ and $Q$ ($GQ = G_l(G_rQ_l)Q_r$, $FG = (FG_l)G_r$,
+/// $QF = Q_l(Q_rF)$), the skew parts formed in place.
+fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+    let f = &hb.f;
+    let (gl, gr) = &hb.g_factors;
+    let (ql, qr) = &hb.q_factors;
+    let n = f.nrows();
+    let mut w0 = Mat::<f64>::zeros(n, n);
+    matmul(&mut w0, Accum::Replace, f, f, 1.0, par);
+    let gq = gr * ql;
+    matmul(&mut w0, Accum::Add, gl * &gq, qr, -1.0, par);
+    // X₀ = FG − (FG)ᵀ, Y₀ = (QF)ᵀ − QF.
+    let skew = |m: &mut Mat<f64>, sign: f64| {
+        for j in 0..n {
+            for i in 0..=j {
+                let d = sign * (m[(i, j)] - m[(j, i)]);
+                m[(i, j)] = d;
+                m[(j, i)] = -d;
+            }
+        }
+    };
+    let mut x0 = Mat::<f64>::zeros(n, n);
+    matmul(&mut x0, Accum::Replace, f * gl, gr, 1.0, par);
+    skew(&mut x0, 1.0);
+    let mut y0 = Mat::<f64>::zeros(n, n);
+    matmul(&mut y0, Accum::Replace, ql, qr * f, 1.0, par);
+    skew(&mut y0, -1.0);
     (w0, x0, y0)
 }
 
@@ -125,8 +145,13 @@ fn square(hb: &HamiltonianBlocks) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
 /// that $W$'s column $j$ is zero below $j+1$ and $Y$'s column $j$ zero — later steps act on
 /// indices $> j+1$ and cannot refill it.
 pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced {
-    let (w0, x0, y0) = square(hb);
-    let n = w0.nrows();
+    let n = hb.f.nrows();
+    let par = if n >= PARALLEL_MIN {
+        Par::rayon(0)
+    } else {
+        Par::Seq
+    };
+    let (w0, x0, y0) = square(hb, par);
     let norm_n = (2.0 * crate::eig::fro(&w0).powi(2)
         + crate::eig::fro(&x0).powi(2)
         + crate::eig::fro(&y0).powi(2))
@@ -151,16 +176,11 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
         reduce(&mut a, &mut b)
     };
     drop((a, b));
-    let par = if n >= PARALLEL_MIN {
-        Par::rayon(0)
-    } else {
-        Par::Seq
-    };
     let u = unitary(n, &reflectors, par);
     let q1 = crate::dense::from_fn(n, n, |i, j| u[(i, j)].re);
     let q2 = crate::dense::from_fn(n, n, |i, j| -u[(i, j)].im);
     drop(u);
-    let w = hessenberg(&w0, &x0, &y0, &q1, &q2, par);
+    let w = hessenberg((w0, x0, y0), &q1, &q2, par);
     SquareReduced {
         w,
         norm_n,
@@ -169,25 +189,26 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
 }
 
 /// $W = S^\top N_0 S = Q_1^\top(W_0Q_1 - X_0Q_2) - Q_2^\top(Y_0Q_1 - W_0^\top Q_2)$, with exact
-/// zeros below the subdiagonal (where it holds rounding residue of order $\varepsilon\lVert N\rVert$).
+/// zeros below the subdiagonal (where it holds rounding residue of order $\varepsilon\lVert N\rVert$);
+/// one $n\times n$ temporary, $N_0$'s blocks dropped once used.
 fn hessenberg(
-    w0: &Mat<f64>,
-    x0: &Mat<f64>,
-    y0: &Mat<f64>,
+    (w0, x0, y0): (Mat<f64>, Mat<f64>, Mat<f64>),
     q1: &Mat<f64>,
     q2: &Mat<f64>,
     par: Par,
 ) -> Mat<f64> {
     let n = w0.nrows();
-    let mut top = Mat::<f64>::zeros(n, n);
-    matmul(&mut top, Accum::Replace, w0, q1, 1.0, par);
-    matmul(&mut top, Accum::Add, x0, q2, -1.0, par);
-    let mut bottom = Mat::<f64>::zeros(n, n);
-    matmul(&mut bottom, Accum::Replace, y0, q1, 1.0, par);
-    matmul(&mut bottom, Accum::Add, w0.transpose(), q2, -1.0, par);
+    let mut t = Mat::<f64>::zeros(n, n);
+    matmul(&mut t, Accum::Replace, &w0, q1, 1.0, par);
+    matmul(&mut t, Accum::Add, &x0, q2, -1.0, par);
+    drop(x0);
     let mut w = Mat::<f64>::zeros(n, n);
-    matmul(&mut w, Accum::Replace, q1.transpose(), &top, 1.0, par);
-    matmul(&mut w, Accum::Add, q2.transpose(), &bottom, -1.0, par);
+    matmul(&mut w, Accum::Replace, q1.transpose(), &t, 1.0, par);
+    matmul(&mut t, Accum::Replace, &y0, q1, 1.0, par);
+    drop(y0);
+    matmul(&mut t, Accum::Add, w0.transpose(), q2, -1.0, par);
+    drop(w0);
+    matmul(&mut w, Accum::Add, q2.transpose(), &t, -1.0, par);
     for j in 0..n {
         for i in j + 2..n {
             w[(i, j)] = 0.0;

@@ -188,8 +188,6 @@ fn random_blocks(n: usize, seed: u64) -> HamiltonianBlocks {
     let c = sei_numerics::dense::from_fn(2, n, |_, _| lcg(&mut s));
     HamiltonianBlocks {
         f,
-        g: &b * b.transpose(),
-        q: c.transpose() * &c,
         g_factors: (b.clone(), b.transpose().to_owned()),
         q_factors: (c.transpose().to_owned(), c.clone()),
     }
@@ -200,7 +198,7 @@ fn random_blocks(n: usize, seed: u64) -> HamiltonianBlocks {
 /// accumulation (33, 97) and the two-thread path (300 ≥ `PARALLEL_MIN`).
 #[test]
 fn pvl_form_and_orthogonality() {
-    assert!(300 >= sei_numerics::square_reduced::PARALLEL_MIN);
+    const { assert!(300 >= sei_numerics::square_reduced::PARALLEL_MIN) };
     for (n, seed) in [
         (1, 1),
         (2, 2),

@@ -13,6 +13,7 @@ fn main() -> ExitCode {
         return sei_io::Exit::Usage.into();
     }
     sei_numerics::prefer_sequential();
+    sei_io::memory::return_large_blocks();
     match gain_cert::cli::run(gain_cert::cli::Cli::parse().cmd, &mut sei_io::Stdout) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

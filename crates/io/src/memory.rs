@@ -1,0 +1,32 @@
+//! Freed memory handed back to the system, so that a tool's peak resident memory is the data
+//! it holds, not what the allocator kept.
+//!
+//! glibc's allocator serves a request below its *mmap threshold* from the heap and keeps the
+//! memory when it is freed; the threshold starts at 128 KiB and rises to the size of every
+//! large block freed, up to 32 MiB — so after the first 2000×2000 matrix (32 MB) is freed, the
+//! next ones come from the heap and stay resident after use, and the many small blocks of a
+//! parsed JSON document stay resident as well. Measured on `gain-cert gain` with a
+//! 1996-state model (`docs/performance.md`): these two calls take the peak from 803 MB to
+//! below 500 MB. Elsewhere (other C libraries) both are no-ops.
+
+/// Serves every allocation of 1 MiB or more by its own mapping, returned to the system when
+/// freed (glibc `mallopt(M_MMAP_THRESHOLD)`, which also stops the threshold's rise). Called
+/// once at start-up by the binaries.
+pub fn return_large_blocks() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes allocator parameters; it is called before any thread
+    // that allocates is started (binaries' start-up), and its failure (0) is harmless.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
+    }
+}
+
+/// Returns the free memory inside the heap to the system (glibc `malloc_trim`): after a large
+/// input has been parsed and its text and document tree dropped.
+pub fn trim() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: malloc_trim only releases free pages of the allocator's own arenas.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
