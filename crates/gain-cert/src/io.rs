@@ -54,9 +54,9 @@ pub fn read_models(path: &Path, max_states: usize) -> Result<Vec<NamedModel>> {
 }
 
 /// Rough wall time of the certified γ of an `n`-state model on the project's 2-core
-/// machine (49 s measured at 2000 states; cubic).
+/// machine (about 25 s measured at 1996 states, `docs/performance.md`; cubic).
 pub fn seconds_for(n: usize) -> f64 {
-    49.0 * (n as f64 / 2000.0).powi(3)
+    25.0 * (n as f64 / 2000.0).powi(3)
 }
 
 /// Reads an IBR parameter file.
