@@ -241,24 +241,42 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     };
     let mut ranked: Vec<(f64, f64, f64)> = cands.iter().map(|&(w, z)| (eval(w), w, z)).collect();
     ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
-    // The best three, refined, are compared by the ranking evaluator; the winner's value
-    // comes from a direct LU solve, the witness of the lower bound (module docs).
+    // The best three, refined, are compared by the ranking evaluator (only those whose
+    // trusted modal value is within 1e-4 of the best one: the modal form matched direct
+    // evaluations to 1e-6, so the others cannot win); the winner's value comes from a direct
+    // LU solve, the witness of the lower bound (module docs).
+    let refined: Vec<(f64, f64)> = ranked
+        .iter()
+        .take(3)
+        .map(|&(v, w, zeta)| {
+            if w > 0.0 && modal_ok.is_some() {
+                let r = (4.0 * zeta).clamp(1e-9, 0.5);
+                let w = refine_peak(&eval, w / (1.0 + r), w * (1.0 + r));
+                (eval(w), w)
+            } else {
+                (v, w)
+            }
+        })
+        .collect();
+    let top = refined.iter().fold(f64::NEG_INFINITY, |m, r| m.max(r.0));
     let mut best: Option<(f64, f64)> = None; // (σ_max, ω)
-    for &(_, w, zeta) in ranked.iter().take(3) {
-        let w = if w > 0.0 && modal_ok.is_some() {
-            let r = (4.0 * zeta).clamp(1e-9, 0.5);
-            refine_peak(&eval, w / (1.0 + r), w * (1.0 + r))
-        } else {
-            w
-        };
+    for &(v, w) in &refined {
+        if modal_ok.is_some() && !(v >= top * (1.0 - 1e-4)) {
+            continue;
+        }
         let s = rank(w)?;
         if best.is_none_or(|(b, _)| s > b) {
             best = Some((s, w));
         }
     }
     let (mut lb, mut peak) = (sigma_d, f64::INFINITY);
-    if let Some((_, w)) = best {
-        let s = sigma_max_at(&sys, w)?;
+    if let Some((ranked_value, w)) = best {
+        // Without the Hessenberg form the ranking evaluator is this LU evaluation already.
+        let s = if resp.is_some() {
+            sigma_max_at(&sys, w)?
+        } else {
+            ranked_value
+        };
         if s > lb {
             lb = s;
             peak = w;
