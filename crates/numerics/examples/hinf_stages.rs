@@ -70,12 +70,8 @@ fn main() {
         sei_numerics::freq::sigma_max_at(&sys, 1.0).is_ok()
     });
     let hb = blocks(&sys, norm * (1.0 + 1e-9));
-    let sr = timed("square-reduced reduction, with Q", || {
-        square_reduce(&hb, true)
-    });
-    let _ = timed("square-reduced reduction, without Q", || {
-        square_reduce(&hb, false)
-    });
+    // (W is formed from the orthogonal factor, so the reduction always accumulates it.)
+    let sr = timed("square-reduced reduction", || square_reduce(&hb, true));
     let _ = timed("eigenvalues of W", || {
         sei_numerics::schur::eigenvalues_hessenberg(&sr.w).is_ok()
     });

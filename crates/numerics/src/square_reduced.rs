@@ -60,7 +60,7 @@ pub struct SquareReduced {
     pub w: Mat<f64>,
     /// $\lVert N\rVert_F = \lVert H^2\rVert_F$: the scale of the error in $W$'s eigenvalues.
     pub norm_n: f64,
-    /// $(Q_1, Q_2)$ of $\mathcal Q$, when accumulated.
+    /// $(Q_1, Q_2)$ of $\mathcal Q$, when asked for (always computed: $W$ is formed from it).
     pub q: Option<(Mat<f64>, Mat<f64>)>,
 }
 
@@ -139,7 +139,7 @@ fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
     (w0, x0, y0)
 }
 
-/// The Paige–Van Loan reduction of $N = H(\gamma)^2$; `accumulate` keeps $(Q_1, Q_2)$.
+/// The Paige–Van Loan reduction of $N = H(\gamma)^2$; `accumulate` returns $(Q_1, Q_2)$ too.
 ///
 /// Step $j$: the reflector of column $j$ of $A + B$ on indices $j+1..n$ (module docs), so
 /// that $W$'s column $j$ is zero below $j+1$ and $Y$'s column $j$ zero — later steps act on
