@@ -6,16 +6,18 @@
 //! large block freed, up to 32 MiB — so after the first 2000×2000 matrix (32 MB) is freed, the
 //! next ones come from the heap and stay resident after use, and the many small blocks of a
 //! parsed JSON document stay resident as well. Measured on `gain-cert gain` with a
-//! 1996-state model (`docs/performance.md`): these two calls take the peak from 803 MB to
-//! below 500 MB. Elsewhere (other C libraries) both are no-ops.
+//! 1996-state model (`docs/performance.md`): the two calls, with the leaner numerics of the
+//! same session, took the peak from 1.02 GB to 553 MB. Elsewhere (other C libraries) both
+//! are no-ops. `gain-cert` (the tool that takes models of thousands of states) calls them.
 
 /// Serves every allocation of 1 MiB or more by its own mapping, returned to the system when
 /// freed (glibc `mallopt(M_MMAP_THRESHOLD)`, which also stops the threshold's rise). Called
-/// once at start-up by the binaries.
+/// first thing in `main`.
 pub fn return_large_blocks() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
-    // SAFETY: mallopt only changes allocator parameters; it is called before any thread
-    // that allocates is started (binaries' start-up), and its failure (0) is harmless.
+    // SAFETY: mallopt only changes allocator parameters (glibc serialises it with the
+    // arena lock); called first in `main`, before any other thread is started; its failure
+    // (return value 0) only leaves the default in place.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 1 << 20);
     }

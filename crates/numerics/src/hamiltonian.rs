@@ -137,6 +137,11 @@ pub fn assemble(hb: &HamiltonianBlocks) -> Mat<f64> {
     })
 }
 
+/// Largest entry below the subdiagonal of the square-reduced $W$ (relative to
+/// $\lVert H^2\rVert_F$) the level test accepts before handing the level to the general
+/// solver: $10^4$ times the rounding level of a 2000-state reduction.
+pub const BELOW_SUBDIAGONAL_MAX: f64 = 1e-8;
+
 /// Which eigensolver the level test uses outside the pencil regime.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LevelSolver {
@@ -438,6 +443,11 @@ pub fn level_test_keep(
     if solver == LevelSolver::Structured {
         let norm_h = norm_from_blocks(&hb);
         let sr = square_reduce(&hb, keep);
+        // A reduction that left more than rounding below W's subdiagonal (it never should)
+        // would give wrong eigenvalues: the general solver decides.
+        if !(sr.below <= BELOW_SUBDIAGONAL_MAX) {
+            return general_level(hb, t, keep);
+        }
         // W's eigenproblem can fail where H's would not (H² overflows for ‖H‖ ≳ 1e154):
         // the general solver then decides.
         let decomposed = if keep {

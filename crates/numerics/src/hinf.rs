@@ -7,8 +7,9 @@
 //! 3. the lower bound starts from $\sigma_{\max}$ at $\omega = 0$, $\omega = \infty$
 //!    ($\sigma_{\max}(D)$) and each mode's peak estimate ($|\lambda|$ and $\operatorname{Im}\lambda$
 //!    of every pole), ranked in modal coordinates; the best three are refined by Brent's
-//!    search over the mode's half-power band and evaluated directly, so the
-//!    first level test usually already confirms the bound;
+//!    search over the mode's half-power band, those within 1e-4 of the best refined modal
+//!    value evaluated directly and the largest kept, so the first level test usually
+//!    already confirms the bound;
 //! 4. at the level $\gamma = (1 + \epsilon)\gamma_{lb}$ the imaginary-axis eigenvalues
 //!    $j\omega_i$ of $H(\gamma)$ ([`crate::hamiltonian`], a scale-free test, pencil fallback) give
 //!    the intervals where $\sigma_{\max} > \gamma$; $\sigma_{\max}$ at their geometric midpoints
@@ -261,7 +262,8 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     let top = refined.iter().fold(f64::NEG_INFINITY, |m, r| m.max(r.0));
     let mut best: Option<(f64, f64)> = None; // (σ_max, ω)
     for &(v, w) in &refined {
-        if modal_ok.is_some() && !(v >= top * (1.0 - 1e-4)) {
+        // (A non-finite modal value is never a reason to skip: it is evaluated directly.)
+        if modal_ok.is_some() && v.is_finite() && top.is_finite() && v < top * (1.0 - 1e-4) {
             continue;
         }
         let s = rank(w)?;

@@ -25,8 +25,9 @@ use crate::hamiltonian::{
     assemble, blocks, level_test, AxisTest, Decomposed, HamiltonianBlocks, PENCIL_THRESHOLD,
 };
 use crate::ss::StateSpace;
+use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
-use faer::{c64, Mat, Side};
+use faer::{c64, Accum, Mat, Par, Side};
 
 /// Smallest relative tolerance of the symmetry, definiteness and residual checks.
 pub const RICCATI_TOL: f64 = 1e-6;
@@ -362,8 +363,10 @@ pub fn verify_decomposed(
             let p1 = q1 * &bv;
             let p2 = q2 * &bv;
             drop(bv);
-            let mut x1 = f * &p1 - &gh.0 * (&gh.1 * &p2);
-            let mut x2 = f.transpose() * &p2 - &qh.0 * (&qh.1 * &p1);
+            let mut x1 = f * &p1;
+            matmul(&mut x1, Accum::Add, &gh.0, &gh.1 * &p2, -1.0, Par::Seq);
+            let mut x2 = f.transpose() * &p2;
+            matmul(&mut x2, Accum::Add, &qh.0, &qh.1 * &p1, -1.0, Par::Seq);
             for k in (0..n).filter(|&k| !grouped[k]) {
                 // (the coefficient of S b on this column, of S b on the partner's column)
                 let (own, other, partner) = match slots[k] {
@@ -482,9 +485,9 @@ fn check_graph(
     }
     let xg = &xs * gl;
     let gx = gr * &xs;
-    faer::linalg::matmul::matmul(&mut res, faer::Accum::Add, &xg, &gx, 1.0, faer::Par::Seq);
+    matmul(&mut res, Accum::Add, &xg, &gx, 1.0, Par::Seq);
     let (ql, qr) = &hb.q_factors;
-    faer::linalg::matmul::matmul(&mut res, faer::Accum::Add, ql, qr, 1.0, faer::Par::Seq);
+    matmul(&mut res, Accum::Add, ql, qr, 1.0, Par::Seq);
     let scale = 2.0 * fro(&hb.f) * xnorm + hb.norm_g() * xnorm * xnorm + hb.norm_q();
     out.residual_rel = fro(&res) / scale.max(f64::MIN_POSITIVE);
     let mut fails = Vec::new();

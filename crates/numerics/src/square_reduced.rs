@@ -9,9 +9,10 @@
 //!   W_0 = F^2 - GQ,\; X_0 = FG - (FG)^\top,\; Y_0 = (QF)^\top - QF,$$
 //!
 //! with $X_0$, $Y_0$ skew-symmetric. A symplectic orthogonal
-//! $\mathcal Q = \begin{bmatrix} Q_1 & Q_2\\ -Q_2 & Q_1\end{bmatrix}$, a product of
-//! Householder reflectors $\operatorname{diag}(P, P)$ and Givens rotations in the planes
-//! $(k, n+k)$, brings $N$ to the Paige–Van Loan form
+//! $\mathcal Q = \begin{bmatrix} Q_1 & Q_2\\ -Q_2 & Q_1\end{bmatrix}$ (in Van Loan's
+//! algorithm a product of Householder reflectors $\operatorname{diag}(P, P)$ and Givens
+//! rotations in the planes $(k, n+k)$; here one complex reflector per column, below) brings
+//! $N$ to the Paige–Van Loan form
 //!
 //! $$\mathcal Q^\top N \mathcal Q = \begin{bmatrix} W & X\\ 0 & W^\top\end{bmatrix},
 //!   \quad W \text{ upper Hessenberg},$$
@@ -60,6 +61,9 @@ pub struct SquareReduced {
     pub w: Mat<f64>,
     /// $\lVert N\rVert_F = \lVert H^2\rVert_F$: the scale of the error in $W$'s eigenvalues.
     pub norm_n: f64,
+    /// The largest entry of $S^\top N_0 S$ below $W$'s subdiagonal (set to zero in `w`),
+    /// relative to `norm_n`: rounding level ($\sim n\varepsilon$) for a sound reduction.
+    pub below: f64,
     /// $(Q_1, Q_2)$ of $\mathcal Q$, when asked for (always computed: $W$ is formed from it).
     pub q: Option<(Mat<f64>, Mat<f64>)>,
 }
@@ -180,23 +184,25 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
     let q1 = crate::dense::from_fn(n, n, |i, j| u[(i, j)].re);
     let q2 = crate::dense::from_fn(n, n, |i, j| -u[(i, j)].im);
     drop(u);
-    let w = hessenberg((w0, x0, y0), &q1, &q2, par);
+    let (w, below) = hessenberg((w0, x0, y0), &q1, &q2, par);
     SquareReduced {
         w,
         norm_n,
+        below: below / norm_n.max(f64::MIN_POSITIVE),
         q: accumulate.then_some((q1, q2)),
     }
 }
 
 /// $W = S^\top N_0 S = Q_1^\top(W_0Q_1 - X_0Q_2) - Q_2^\top(Y_0Q_1 - W_0^\top Q_2)$, with exact
 /// zeros below the subdiagonal (where it holds rounding residue of order $\varepsilon\lVert N\rVert$);
-/// one $n\times n$ temporary, $N_0$'s blocks dropped once used.
+/// one $n\times n$ temporary, $N_0$'s blocks dropped once used. Also returns the largest
+/// $|W_{ij}|$ set to zero.
 fn hessenberg(
     (w0, x0, y0): (Mat<f64>, Mat<f64>, Mat<f64>),
     q1: &Mat<f64>,
     q2: &Mat<f64>,
     par: Par,
-) -> Mat<f64> {
+) -> (Mat<f64>, f64) {
     let n = w0.nrows();
     let mut t = Mat::<f64>::zeros(n, n);
     matmul(&mut t, Accum::Replace, &w0, q1, 1.0, par);
@@ -209,12 +215,18 @@ fn hessenberg(
     matmul(&mut t, Accum::Add, w0.transpose(), q2, -1.0, par);
     drop(w0);
     matmul(&mut w, Accum::Add, q2.transpose(), &t, -1.0, par);
+    let mut below = 0.0f64;
     for j in 0..n {
         for i in j + 2..n {
+            // (NaN kept: `max` would drop it.)
+            let x = w[(i, j)].abs();
+            if !(x <= below) {
+                below = x;
+            }
             w[(i, j)] = 0.0;
         }
     }
-    w
+    (w, below)
 }
 
 /// $U = P_0P_1\cdots P_{n-2}$ from the reflectors, accumulated backwards in blocks of

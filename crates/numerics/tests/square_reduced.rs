@@ -3,6 +3,7 @@
 //! on the AB13DD battery `tests/data/hinf_battery.json` and on the peer benchmark's kind of
 //! system, and the refinement of tangent clusters.
 
+use faer::linalg::solvers::Solve;
 use sei_numerics::freq::sigma_max_real;
 use sei_numerics::hamiltonian::{
     assemble, blocks, level_test_keep, AxisTest, HamiltonianBlocks, LevelMethod, LevelSolver,
@@ -194,8 +195,51 @@ fn random_blocks(n: usize, seed: u64) -> HamiltonianBlocks {
 }
 
 /// $\mathcal Q^\top N \mathcal Q$ has the PVL form and $\mathcal Q$ is orthogonal, to a
-/// few hundred roundoffs of $\lVert N\rVert$: from one reflector to several blocks of the
-/// accumulation (33, 97) and the two-thread path (300 ≥ `PARALLEL_MIN`).
+/// few hundred roundoffs of $\lVert N\rVert$ (`label` names the case in a failure). The
+/// (2,1) block and the part below $W$'s subdiagonal test the reduction; $W$ itself is
+/// formed as $S^\top NS$ from the same factor, so its comparison checks the assembly.
+fn check_pvl(hb: &HamiltonianBlocks, label: &str) {
+    let n = hb.f.nrows();
+    let h = assemble(hb);
+    let nmat = &h * &h;
+    let sr = square_reduce(hb, true);
+    let (q1, q2) = sr.q.as_ref().unwrap();
+    let qs = sei_numerics::dense::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
+        (true, true) => q1[(i, j)],
+        (true, false) => q2[(i, j - n)],
+        (false, true) => -q2[(i - n, j)],
+        (false, false) => q1[(i - n, j - n)],
+    });
+    let eye = faer::Mat::<f64>::identity(2 * n, 2 * n);
+    let orth = sei_numerics::eig::fro(&(qs.transpose() * &qs - &eye));
+    assert!(
+        orth < 100.0 * f64::EPSILON * (2 * n) as f64,
+        "{label}: {orth:e}"
+    );
+    let t = qs.transpose() * &nmat * &qs;
+    let tol = 200.0 * f64::EPSILON * sr.norm_n * (n as f64).max(1.0);
+    for i in 0..n {
+        for j in 0..n {
+            // (2,1) block zero, (1,1) block = W (zero below the subdiagonal), (2,2) = Wᵀ.
+            assert!(
+                t[(n + i, j)].abs() < tol,
+                "{label} Y[{i},{j}] = {:e}",
+                t[(n + i, j)]
+            );
+            assert!((t[(i, j)] - sr.w[(i, j)]).abs() < tol, "{label} W[{i},{j}]");
+            assert!(
+                (t[(n + i, n + j)] - sr.w[(j, i)]).abs() < tol,
+                "{label} (2,2)[{i},{j}]"
+            );
+        }
+    }
+    assert!(sr.below * sr.norm_n < tol, "{label}: below {:e}", sr.below);
+    let fro_n = sei_numerics::eig::fro(&nmat);
+    assert!((fro_n - sr.norm_n).abs() <= 1e-12 * fro_n, "{label}: ‖N‖");
+}
+
+/// The PVL form from one reflector to several blocks of the accumulation (33, 97) and the
+/// two-thread path (300 ≥ `PARALLEL_MIN`).
 #[test]
 fn pvl_form_and_orthogonality() {
     const { assert!(300 >= sei_numerics::square_reduced::PARALLEL_MIN) };
@@ -209,43 +253,82 @@ fn pvl_form_and_orthogonality() {
         (97, 10),
         (300, 11),
     ] {
-        let hb = random_blocks(n, seed);
-        let h = assemble(&hb);
-        let nmat = &h * &h;
-        let sr = square_reduce(&hb, true);
-        let (q1, q2) = sr.q.as_ref().unwrap();
-        let qs = sei_numerics::dense::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
-            (true, true) => q1[(i, j)],
-            (true, false) => q2[(i, j - n)],
-            (false, true) => -q2[(i - n, j)],
-            (false, false) => q1[(i - n, j - n)],
-        });
-        let eye = faer::Mat::<f64>::identity(2 * n, 2 * n);
-        let orth = sei_numerics::eig::fro(&(qs.transpose() * &qs - &eye));
-        assert!(
-            orth < 100.0 * f64::EPSILON * (2 * n) as f64,
-            "n={n}: {orth:e}"
-        );
-        let t = qs.transpose() * &nmat * &qs;
-        let tol = 200.0 * f64::EPSILON * sr.norm_n * (n as f64).max(1.0);
-        for i in 0..n {
-            for j in 0..n {
-                // (2,1) block zero, (1,1) block = W, (2,2) block = Wᵀ.
-                assert!(
-                    t[(n + i, j)].abs() < tol,
-                    "n={n} Y[{i},{j}] = {:e}",
-                    t[(n + i, j)]
-                );
-                assert!((t[(i, j)] - sr.w[(i, j)]).abs() < tol, "n={n} W[{i},{j}]");
-                assert!(
-                    (t[(n + i, n + j)] - sr.w[(j, i)]).abs() < tol,
-                    "n={n} (2,2)[{i},{j}]"
-                );
+        check_pvl(&random_blocks(n, seed), &format!("n={n}"));
+    }
+}
+
+/// A column that is already reduced takes no reflector, and the step after it computes its
+/// product afresh: F = diag(F₁, F₂) with B and C on the first block only, so N is
+/// block-diagonal and the steps at the block boundary are identities.
+#[test]
+fn identity_steps_are_skipped() {
+    for (k, n, seed) in [(4, 9, 21), (1, 6, 22), (20, 45, 23)] {
+        let mut s = seed;
+        let f =
+            sei_numerics::dense::from_fn(
+                n,
+                n,
+                |i, j| {
+                    if (i < k) == (j < k) {
+                        lcg(&mut s)
+                    } else {
+                        0.0
+                    }
+                },
+            );
+        let b = sei_numerics::dense::from_fn(n, 2, |i, _| if i < k { lcg(&mut s) } else { 0.0 });
+        let c = sei_numerics::dense::from_fn(2, n, |_, j| if j < k { lcg(&mut s) } else { 0.0 });
+        let hb = HamiltonianBlocks {
+            f,
+            g_factors: (b.clone(), b.transpose().to_owned()),
+            q_factors: (c.transpose().to_owned(), c.clone()),
+        };
+        check_pvl(&hb, &format!("block {k} of {n}"));
+        // And the square roots of W's eigenvalues are still H's.
+        let mut ev: Vec<faer::c64> = assemble(&hb).eigenvalues().unwrap();
+        let sr = square_reduce(&hb, false);
+        let scale = sei_numerics::eig::fro(&assemble(&hb));
+        let mu: Vec<faer::c64> = sr.w.eigenvalues().unwrap();
+        for m in mu {
+            for cand in [m.sqrt(), -m.sqrt()] {
+                let (i, d) = ev
+                    .iter()
+                    .enumerate()
+                    .map(|(i, z)| (i, (z - cand).norm()))
+                    .min_by(|x, y| x.1.total_cmp(&y.1))
+                    .unwrap();
+                assert!(d < 1e-6 * scale, "block {k} of {n}: {cand} off by {d:e}");
+                ev.swap_remove(i);
             }
         }
-        let fro_n = sei_numerics::eig::fro(&nmat);
-        assert!((fro_n - sr.norm_n).abs() <= 1e-12 * fro_n);
     }
+}
+
+/// $G$ and $Q$ held as factors are the textbook blocks, $D \ne 0$ included:
+/// $G = \gamma BR^{-1}B^\top$, $Q = \gamma^{-1}C^\top(I + DR^{-1}D^\top)C$, $R = \gamma^2I - D^\top D$,
+/// and their norms from the factors are the norms of the products.
+#[test]
+fn factored_blocks_are_the_textbook_blocks() {
+    let mut s = 31;
+    let (n, m, p) = (7, 2, 3);
+    let a = sei_numerics::dense::from_fn(n, n, |i, j| lcg(&mut s) - if i == j { 3.0 } else { 0.0 });
+    let b = sei_numerics::dense::from_fn(n, m, |_, _| lcg(&mut s));
+    let c = sei_numerics::dense::from_fn(p, n, |_, _| lcg(&mut s));
+    let d = sei_numerics::dense::from_fn(p, m, |_, _| 0.3 * lcg(&mut s));
+    let sys = StateSpace::new(a, b.clone(), c.clone(), d.clone()).unwrap();
+    let gamma = 2.5;
+    let hb = blocks(&sys, gamma);
+    let r = faer::Scale(gamma * gamma) * faer::Mat::<f64>::identity(m, m) - d.transpose() * &d;
+    let rinv = r.partial_piv_lu().solve(faer::Mat::<f64>::identity(m, m));
+    let g = faer::Scale(gamma) * (&b * &rinv * b.transpose());
+    let w = faer::Mat::<f64>::identity(p, p) + &d * &rinv * d.transpose();
+    let q = faer::Scale(1.0 / gamma) * (c.transpose() * &w * &c);
+    let fro = sei_numerics::eig::fro;
+    assert!(fro(&(hb.g() - &g)) <= 1e-13 * fro(&g), "G");
+    assert!(fro(&(hb.q() - &q)) <= 1e-13 * fro(&q), "Q");
+    assert!((hb.norm_g() - fro(&g)).abs() <= 1e-13 * fro(&g), "‖G‖");
+    assert!((hb.norm_q() - fro(&q)).abs() <= 1e-13 * fro(&q), "‖Q‖");
+    check_pvl(&hb, "D ≠ 0");
 }
 
 /// $\pm\sqrt{\mu(W)}$ are $H$'s eigenvalues, to the square-root accuracy

@@ -5,6 +5,7 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    sei_io::memory::return_large_blocks();
     // Started again as the worker that runs an FMU's native code (`--fmu`), it serves and exits.
     sei_fmi::worker::serve_if_asked();
     sei_io::output::clean_up_on_interrupt();
@@ -13,7 +14,6 @@ fn main() -> ExitCode {
         return sei_io::Exit::Usage.into();
     }
     sei_numerics::prefer_sequential();
-    sei_io::memory::return_large_blocks();
     match gain_cert::cli::run(gain_cert::cli::Cli::parse().cmd, &mut sei_io::Stdout) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
