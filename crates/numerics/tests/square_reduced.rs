@@ -285,22 +285,7 @@ fn identity_steps_are_skipped() {
         };
         check_pvl(&hb, &format!("block {k} of {n}"));
         // And the square roots of W's eigenvalues are still H's.
-        let mut ev: Vec<faer::c64> = assemble(&hb).eigenvalues().unwrap();
-        let sr = square_reduce(&hb, false);
-        let scale = sei_numerics::eig::fro(&assemble(&hb));
-        let mu: Vec<faer::c64> = sr.w.eigenvalues().unwrap();
-        for m in mu {
-            for cand in [m.sqrt(), -m.sqrt()] {
-                let (i, d) = ev
-                    .iter()
-                    .enumerate()
-                    .map(|(i, z)| (i, (z - cand).norm()))
-                    .min_by(|x, y| x.1.total_cmp(&y.1))
-                    .unwrap();
-                assert!(d < 1e-6 * scale, "block {k} of {n}: {cand} off by {d:e}");
-                ev.swap_remove(i);
-            }
-        }
+        assert_square_roots(&hb, &format!("block {k} of {n}"));
     }
 }
 
@@ -336,27 +321,32 @@ fn factored_blocks_are_the_textbook_blocks() {
 #[test]
 fn square_roots_are_the_hamiltonian_eigenvalues() {
     for (n, seed) in [(3, 7), (10, 8), (40, 9)] {
-        let hb = random_blocks(n, seed);
-        let h = assemble(&hb);
-        let mut ev: Vec<faer::c64> = h.eigenvalues().unwrap();
-        let sr = square_reduce(&hb, false);
-        let mu: Vec<faer::c64> = sr.w.eigenvalues().unwrap();
-        for m in mu {
-            let l = m.sqrt();
-            for cand in [l, -l] {
-                let (k, d) = ev
-                    .iter()
-                    .enumerate()
-                    .map(|(k, z)| (k, (z - cand).norm()))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
-                    .unwrap();
-                let tol = 1e4
-                    * f64::EPSILON
-                    * (sr.norm_n / l.norm().max(1e-300) + sei_numerics::eig::fro(&h));
-                assert!(d < tol, "n={n}: λ={cand} off by {d:e} (tol {tol:e})");
-                ev.swap_remove(k);
-            }
-        }
-        assert!(ev.is_empty());
+        assert_square_roots(&random_blocks(n, seed), &format!("n={n}"));
     }
+}
+
+/// Every $\pm\sqrt{\mu}$ for the eigenvalues $\mu$ of $W$ matches one eigenvalue of $H$ (each
+/// used once) to $10^4\varepsilon(\lVert N\rVert/|\lambda| + \lVert H\rVert_F)$.
+fn assert_square_roots(hb: &HamiltonianBlocks, label: &str) {
+    let h = assemble(hb);
+    let mut ev: Vec<faer::c64> = h.eigenvalues().unwrap();
+    let sr = square_reduce(hb, false);
+    let mu: Vec<faer::c64> = sr.w.eigenvalues().unwrap();
+    for m in mu {
+        let l = m.sqrt();
+        for cand in [l, -l] {
+            let (k, d) = ev
+                .iter()
+                .enumerate()
+                .map(|(k, z)| (k, (z - cand).norm()))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap();
+            let tol = 1e4
+                * f64::EPSILON
+                * (sr.norm_n / l.norm().max(1e-300) + sei_numerics::eig::fro(&h));
+            assert!(d < tol, "{label}: λ={cand} off by {d:e} (tol {tol:e})");
+            ev.swap_remove(k);
+        }
+    }
+    assert!(ev.is_empty());
 }
