@@ -17,7 +17,7 @@ pub fn read_text(path: &Path) -> Result<String> {
 pub fn read_models(path: &Path, max_states: usize) -> Result<Vec<NamedModel>> {
     let text = read_text(path)?;
     let models = parse_models(&text, max_states);
-    // The text and the document tree are gone; a large model's leave the heap fragmented.
+    // The text and the document tree of a large model leave the heap fragmented once freed.
     drop(text);
     sei_io::memory::trim();
     let models = models.map_err(|e| match e {

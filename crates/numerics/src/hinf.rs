@@ -242,10 +242,11 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     };
     let mut ranked: Vec<(f64, f64, f64)> = cands.iter().map(|&(w, z)| (eval(w), w, z)).collect();
     ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
-    // The best three, refined, are compared by the ranking evaluator (only those whose
-    // trusted modal value is within 1e-4 of the best one: the modal form matched direct
-    // evaluations to 1e-6, so the others cannot win); the winner's value comes from a direct
-    // LU solve, the witness of the lower bound (module docs).
+    // The best three, refined, are compared by the ranking evaluator — only those whose
+    // trusted modal value is within 1e-4 of the best one (the modal form matched direct
+    // evaluations to 1e-6 at two test frequencies; should it be off by more elsewhere, a
+    // worse start costs a level test, never the bracket); the winner's value comes from a
+    // direct LU solve, the witness of the lower bound (module docs).
     let refined: Vec<(f64, f64)> = ranked
         .iter()
         .take(3)

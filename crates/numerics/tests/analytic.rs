@@ -152,3 +152,39 @@ fn passivated_static_gain_matches_the_formula() {
     let expect = (kappa * gain + beta) / (1.0 + alpha * gain);
     assert!((p.d()[(0, 0)] - expect).abs() < 1e-14);
 }
+
+/// Two band-pass modes k·2ζωₙs/(s² + 2ζωₙs + ωₙ²) at 1 and 1000 rad/s peak at k each (their
+/// tails change the other peak by ~1e-10): the higher one must win and be the witness, with
+/// the first level test confirming it — whether the two are within the 1e-4 that sends both
+/// candidates to a direct evaluation (1e-6 apart) or not (1e-3 apart).
+#[test]
+fn the_higher_of_two_near_equal_peaks_is_the_witness() {
+    let zeta = 0.01;
+    for dk in [1e-6, 1e-3] {
+        let (w1, w2, k1, k2) = (1.0, 1e3, 1.0, 1.0 + dk);
+        let sys = ss(
+            &[
+                &[0.0, 1.0, 0.0, 0.0],
+                &[-w1 * w1, -2.0 * zeta * w1, 0.0, 0.0],
+                &[0.0, 0.0, 0.0, 1.0],
+                &[0.0, 0.0, -w2 * w2, -2.0 * zeta * w2],
+            ],
+            &[&[0.0], &[1.0], &[0.0], &[1.0]],
+            &[&[0.0, 2.0 * zeta * w1 * k1, 0.0, 2.0 * zeta * w2 * k2]],
+            &[&[0.0]],
+        );
+        let h = hinf_norm(&sys, &HinfOptions::default()).unwrap();
+        assert!(
+            (h.peak_rad_s / w2 - 1.0).abs() < 1e-6,
+            "dk={dk}: peak {}",
+            h.peak_rad_s
+        );
+        assert!(
+            (h.gamma_lower - k2).abs() < 1e-9 * k2,
+            "dk={dk}: {}",
+            h.gamma_lower
+        );
+        assert!(h.gamma_upper >= h.gamma_lower, "dk={dk}");
+        assert_eq!(h.iterations, 1, "dk={dk}");
+    }
+}
