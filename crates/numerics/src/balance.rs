@@ -91,8 +91,12 @@ fn scales(a: &faer::Mat<f64>, extra: impl Fn(usize, f64) -> (f64, f64)) -> Vec<f
     t
 }
 
-/// The balanced system.
-pub fn balance(sys: &StateSpace) -> StateSpace {
+/// The balanced system: `sys` itself when every scale is 1 (no copy of a large $A$).
+pub fn balance(sys: &StateSpace) -> std::borrow::Cow<'_, StateSpace> {
     let t = balancing_scales(sys);
-    sys.diagonal_similarity(&t)
+    if t.iter().all(|&s| s == 1.0) {
+        std::borrow::Cow::Borrowed(sys)
+    } else {
+        std::borrow::Cow::Owned(sys.diagonal_similarity(&t))
+    }
 }

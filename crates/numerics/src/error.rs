@@ -38,6 +38,9 @@ pub enum NumericsError {
     /// The system is not output-feedback passive with any positive index.
     #[error("not output-feedback passive with a positive index: {0}")]
     NotOfp(String),
+    /// A work space could not be allocated.
+    #[error("not enough memory for the {0}")]
+    OutOfMemory(&'static str),
     /// A parameter given by the caller is invalid.
     #[error("{field}: {detail}")]
     Invalid { field: String, detail: String },

@@ -31,6 +31,7 @@ use crate::square_reduced::square_reduce;
 use crate::ss::StateSpace;
 use faer::linalg::solvers::Solve;
 use faer::{c64, Mat};
+use std::borrow::Cow;
 
 /// How the level test was evaluated.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -50,15 +51,16 @@ pub const PENCIL_THRESHOLD: f64 = 1e-8;
 /// The Hamiltonian blocks $(F, G, Q)$ with $H = [F, G; -Q, -F^\top]$, $G$ and $Q$ (symmetric,
 /// of rank $m$ and $p$) by their low-rank factors only: at 2000 states two full $n\times n$
 /// matrices would be 64 MB that no structured computation needs.
-pub struct HamiltonianBlocks {
-    pub f: Mat<f64>,
+pub struct HamiltonianBlocks<'a> {
+    /// $F$: borrowed from the system when $D = 0$ ($F = A$), so no copy of $A$ is held.
+    pub f: Cow<'a, Mat<f64>>,
     /// Low-rank factors $G = G_l G_r$ ($n\times m$, $m\times n$) and $Q = Q_l Q_r$
     /// ($n\times p$, $p\times n$): $H$ is block-diagonal plus rank $m+p$.
     pub g_factors: (Mat<f64>, Mat<f64>),
     pub q_factors: (Mat<f64>, Mat<f64>),
 }
 
-impl HamiltonianBlocks {
+impl HamiltonianBlocks<'_> {
     /// $G = G_lG_r$, formed.
     pub fn g(&self) -> Mat<f64> {
         &self.g_factors.0 * &self.g_factors.1
@@ -94,7 +96,7 @@ fn factored_norm((l, r): &(Mat<f64>, Mat<f64>)) -> f64 {
 }
 
 /// Builds the blocks of $H(\gamma)$. Requires $\gamma > \sigma_{\max}(D)$.
-pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
+pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks<'_> {
     let (a, b, c, d) = (sys.a(), sys.b(), sys.c(), sys.d());
     let m = sys.ninputs();
     let p = sys.noutputs();
@@ -102,7 +104,7 @@ pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
         let gl = faer::Scale(1.0 / gamma) * b;
         let ql = faer::Scale(1.0 / gamma) * c.transpose();
         return HamiltonianBlocks {
-            f: crate::dense::copy(a),
+            f: Cow::Borrowed(a),
             g_factors: (gl, b.transpose().to_owned()),
             q_factors: (ql, crate::dense::copy(c)),
         };
@@ -119,7 +121,7 @@ pub fn blocks(sys: &StateSpace, gamma: f64) -> HamiltonianBlocks {
     let ql = faer::Scale(1.0 / gamma) * c.transpose();
     let qr = &w * c;
     HamiltonianBlocks {
-        f,
+        f: Cow::Owned(f),
         g_factors: (gl, rinv_bt),
         q_factors: (ql, qr),
     }
@@ -201,16 +203,16 @@ pub fn level_test(sys: &StateSpace, gamma: f64, sigma_d: f64, t: &AxisTest) -> R
 
 /// What a level test keeps for the upper-bound confirmation at the same level
 /// ([`crate::riccati`]), so it does not decompose $H$ again.
-pub enum Decomposed {
+pub enum Decomposed<'a> {
     /// The general eigendecomposition of the assembled $H$.
     General {
-        blocks: HamiltonianBlocks,
+        blocks: HamiltonianBlocks<'a>,
         h: Mat<f64>,
         eigen: crate::schur::Eigen,
     },
     /// The square-reduced form: $(Q_1, Q_2)$ and the eigendecomposition of $W$.
     SquareReduced {
-        blocks: HamiltonianBlocks,
+        blocks: HamiltonianBlocks<'a>,
         q1: Mat<f64>,
         q2: Mat<f64>,
         eigen: crate::schur::Eigen,
@@ -422,14 +424,14 @@ fn structured_omegas(
 
 /// [`level_test`], optionally computing eigenvectors too (`keep`) and returning them.
 /// Nothing is kept in the pencil regime.
-pub fn level_test_keep(
-    sys: &StateSpace,
+pub fn level_test_keep<'a>(
+    sys: &'a StateSpace,
     gamma: f64,
     sigma_d: f64,
     t: &AxisTest,
     keep: bool,
     solver: LevelSolver,
-) -> Result<(Level, Option<Decomposed>)> {
+) -> Result<(Level, Option<Decomposed<'a>>)> {
     if !(gamma > sigma_d) {
         return Err(NumericsError::Hinf(format!(
             "level {gamma} is not above sigma_max(D) = {sigma_d}"
@@ -489,11 +491,11 @@ pub fn level_test_keep(
 }
 
 /// The level test by the general eigensolver on the assembled $H$.
-fn general_level(
-    hb: HamiltonianBlocks,
+fn general_level<'a>(
+    hb: HamiltonianBlocks<'a>,
     t: &AxisTest,
     keep: bool,
-) -> Result<(Level, Option<Decomposed>)> {
+) -> Result<(Level, Option<Decomposed<'a>>)> {
     let h = assemble(&hb);
     let scale = fro(&h);
     if keep {

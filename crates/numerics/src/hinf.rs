@@ -29,6 +29,7 @@ use crate::eig::{check_hurwitz, require_hurwitz, spectral_abscissa};
 use crate::error::{NumericsError, Result};
 use crate::freq::{sigma_max_at, sigma_max_real, HessenbergResponse, Modal};
 use crate::hamiltonian::{level_test_keep, AxisTest, LevelMethod, LevelSolver};
+use crate::parallel::PARALLEL_MIN;
 use crate::riccati::{verify_decomposed, verify_upper_bound, UpperBoundCheck};
 use crate::ss::StateSpace;
 
@@ -172,7 +173,20 @@ fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
 }
 
 /// Computes $\lVert G\rVert_\infty$ with a certified bracket (see the module docs).
+///
+/// From [`PARALLEL_MIN`] states the computation runs on a thread of rayon's pool, so the
+/// calling thread does not keep a third copy of the matrix-product kernel's per-thread
+/// packing buffer (67 MB on the reference machine) beside the pool's two.
 pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
+    if sys.nstates() >= PARALLEL_MIN {
+        rayon::join(|| norm(sys, opts), || ()).0
+    } else {
+        norm(sys, opts)
+    }
+}
+
+/// [`hinf_norm`] on the calling thread.
+fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     if !(opts.rel_tol > 0.0 && opts.rel_tol < 1.0) {
         return Err(NumericsError::Invalid {
             field: "rel_tol".into(),
@@ -357,7 +371,7 @@ pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
         if !opts.verify_upper {
             break level;
         }
-        let check = match &kept {
+        let check = match kept {
             Some(dec) => verify_decomposed(&sys, dec, UpperBoundCheck::new(level))?,
             None => verify_upper_bound(&sys, level, sigma_d)?,
         };

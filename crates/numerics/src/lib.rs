@@ -12,6 +12,7 @@
 //! | [`dense`] | faer matrices with zeroed column padding (fast products) |
 //! | [`hamiltonian`] | the level test $H(\gamma)$ and its pencil fallback |
 //! | [`square_reduced`] | Van Loan's square-reduced Hamiltonian eigenvalues on $n\times n$ blocks |
+//! | [`parallel`] | the orders from which computations use two threads |
 //! | [`refine`] | refinement of undecided Hamiltonian eigenvalue clusters on $H$ itself |
 //! | [`hinf`] | $\lVert G\rVert_\infty$ by Bruinsma–Steinbuch, with a certified bracket |
 //! | [`riccati`] | independent bounded-real confirmation of an upper bound |
@@ -30,6 +31,7 @@ pub mod hamiltonian;
 pub mod hinf;
 pub mod model_file;
 pub mod ofp;
+pub mod parallel;
 pub mod refine;
 pub mod riccati;
 pub mod scalar;

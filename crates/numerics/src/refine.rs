@@ -5,10 +5,12 @@
 //! $H - \sigma I = \operatorname{diag}(F - \sigma I, -F^\top - \sigma I) + UV^\top$ with
 //! $U = \operatorname{diag}(G_l, -Q_l)$, $V^\top = [0, G_r; Q_r, 0]$ (rank $m+p$), so each solve
 //! is two $n\times n$ LU factorisations and the Woodbury identity — a quarter of the work and
-//! memory of a $2n\times 2n$ factorisation. At $\omega_c = 0$ the shift is real and the whole
+//! memory of a $2n\times 2n$ factorisation, the two on two threads from
+//! [`PARALLEL_MIN`] states. At $\omega_c = 0$ the shift is real and the whole
 //! iteration runs in real arithmetic (a real LU costs a quarter of a complex one).
 
 use crate::hamiltonian::HamiltonianBlocks;
+use crate::parallel::PARALLEL_MIN;
 use faer::linalg::solvers::{PartialPivLu, Solve};
 use faer::traits::ComplexField;
 use faer::{c64, Mat, MatRef};
@@ -38,6 +40,8 @@ pub struct Refined {
 /// The two scalar fields of the iteration: `f64` at $\omega_c = 0$, `c64` otherwise.
 trait Field:
     ComplexField
+    + Send
+    + Sync
     + Copy
     + Add<Output = Self>
     + Sub<Output = Self>
@@ -186,10 +190,20 @@ impl<T: Field> ShiftedSolve<T> {
         let (m, p) = (gl.ncols(), ql.ncols());
         let zero = T::of(0.0, 0.0);
         let diag = |i: usize, j: usize| if i == j { sigma } else { zero };
-        let top = crate::dense::from_fn(n, n, |i, j| T::of(hb.f[(i, j)], 0.0) - diag(i, j))
-            .partial_piv_lu();
-        let bot = crate::dense::from_fn(n, n, |i, j| T::of(-hb.f[(j, i)], 0.0) - diag(i, j))
-            .partial_piv_lu();
+        let top = || {
+            crate::dense::from_fn(n, n, |i, j| T::of(hb.f[(i, j)], 0.0) - diag(i, j))
+                .partial_piv_lu()
+        };
+        let bot = || {
+            crate::dense::from_fn(n, n, |i, j| T::of(-hb.f[(j, i)], 0.0) - diag(i, j))
+                .partial_piv_lu()
+        };
+        // The two factorisations are independent: one per core on large problems.
+        let (top, bot) = if n >= PARALLEL_MIN {
+            rayon::join(top, bot)
+        } else {
+            (top(), bot())
+        };
         let zt = top.solve(&gl);
         let zb = bot.solve(-&ql);
         // I + VᵀZ = [I, G_r Z_b; Q_r Z_t, I].
@@ -216,8 +230,13 @@ impl<T: Field> ShiftedSolve<T> {
     fn solve(&self, b: &Mat<T>) -> Mat<T> {
         let n = self.zt.nrows();
         let m = self.zt.ncols();
-        let yt = self.top.solve(b.subrows(0, n));
-        let yb = self.bot.solve(b.subrows(n, n));
+        let yt = || self.top.solve(b.subrows(0, n));
+        let yb = || self.bot.solve(b.subrows(n, n));
+        let (yt, yb) = if n >= PARALLEL_MIN {
+            rayon::join(yt, yb)
+        } else {
+            (yt(), yb())
+        };
         // Vᵀy = [G_r y_b; Q_r y_t]; x = y − Z (I + VᵀZ)⁻¹ Vᵀy.
         let vy = stack(&(&self.gr * &yb), &(&self.qr * &yt));
         let w = self.cap.solve(&vy);

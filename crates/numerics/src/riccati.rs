@@ -24,6 +24,7 @@ use crate::error::{NumericsError, Result};
 use crate::hamiltonian::{
     assemble, blocks, level_test, AxisTest, Decomposed, HamiltonianBlocks, PENCIL_THRESHOLD,
 };
+use crate::parallel::PARALLEL_MIN;
 use crate::ss::StateSpace;
 use faer::linalg::matmul::matmul;
 use faer::linalg::solvers::Solve;
@@ -113,7 +114,7 @@ fn verify_general(sys: &StateSpace, out: UpperBoundCheck) -> Result<UpperBoundCh
         .map_err(|_| NumericsError::Decomposition("Hamiltonian eigendecomposition"))?;
     verify_decomposed(
         sys,
-        &Decomposed::General {
+        Decomposed::General {
             blocks: hb,
             h,
             eigen,
@@ -223,7 +224,7 @@ fn real_column(
 /// square-reduced decomposition whose subspace fails is re-checked with the general one.
 pub fn verify_decomposed(
     sys: &StateSpace,
-    dec: &Decomposed,
+    dec: Decomposed<'_>,
     mut out: UpperBoundCheck,
 ) -> Result<UpperBoundCheck> {
     let n = sys.nstates();
@@ -237,7 +238,7 @@ pub fn verify_decomposed(
             // imaginary-axis eigenvalue (a missed crossing) is not Lagrangian and gives an X
             // that is wrong by O(1).
             let min_re = s.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
-            out.tol = (1e2 * f64::EPSILON * fro(h) / min_re).clamp(RICCATI_TOL, 1e-2);
+            out.tol = (1e2 * f64::EPSILON * fro(&h) / min_re).clamp(RICCATI_TOL, 1e-2);
             if stable.len() != n {
                 out.reason = Some(format!(
                     "H(γ) has {} eigenvalues in the open left half-plane, need {n}",
@@ -263,7 +264,8 @@ pub fn verify_decomposed(
                     x2[(i, k)] = col[n + i];
                 }
             }
-            check_graph(blocks, x1, x2, out)
+            drop((h, eigen));
+            check_graph(&blocks, x1, x2, out)
         }
         Decomposed::SquareReduced {
             blocks,
@@ -277,7 +279,7 @@ pub fn verify_decomposed(
             out.method = "riccati_square_reduced";
             let mu = &eigen.values;
             let mut grouped = vec![false; n];
-            for g in groups {
+            for g in &groups {
                 for &k in &g.members {
                     grouped[k] = true;
                 }
@@ -290,7 +292,7 @@ pub fn verify_decomposed(
             // A cluster's stable eigenvalues: the refined ones left of the axis near +jω_c and
             // their conjugates near −jω_c, one per member.
             let mut cluster_vectors = Vec::new();
-            for g in groups {
+            for g in &groups {
                 let stable: Vec<usize> = (0..g.refined.values.len())
                     .filter(|&c| g.refined.values[c].re < 0.0)
                     .collect();
@@ -335,6 +337,7 @@ pub fn verify_decomposed(
                 Ok(slots) => slots,
                 Err(reason) => return fallback(sys, out.gamma, reason),
             };
+            drop(key);
             let min_re = lam.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
             let min_abs = (0..n)
                 .filter(|&k| !grouped[k])
@@ -359,14 +362,32 @@ pub fn verify_decomposed(
             // S B_v = [P1; −P2] with P_i = Q_i B_v, and HS B_v = [F P1 − G P2; −Q P1 + Fᵀ P2]
             // (G, Q by their low-rank factors): four n×n products, each temporary dropped as
             // soon as it is used (at 2000 states one n×n matrix is 32 MB).
-            let (f, gh, qh) = (&blocks.f, &blocks.g_factors, &blocks.q_factors);
-            let p1 = q1 * &bv;
-            let p2 = q2 * &bv;
-            drop(bv);
-            let mut x1 = f * &p1;
-            matmul(&mut x1, Accum::Add, &gh.0, &gh.1 * &p2, -1.0, Par::Seq);
-            let mut x2 = f.transpose() * &p2;
-            matmul(&mut x2, Accum::Add, &qh.0, &qh.1 * &p1, -1.0, Par::Seq);
+            let (f, gh, qh) = (&*blocks.f, &blocks.g_factors, &blocks.q_factors);
+            // (Pairs of independent products, one per core on large problems.)
+            let both = |x: &(dyn Fn() -> Mat<f64> + Sync), y: &(dyn Fn() -> Mat<f64> + Sync)| {
+                if n >= PARALLEL_MIN {
+                    rayon::join(x, y)
+                } else {
+                    (x(), y())
+                }
+            };
+            // W's eigenvectors and Q's blocks are not needed past these products (at 2000
+            // states 128 MB between them).
+            drop(eigen);
+            let (p1, p2) = both(&|| &q1 * &bv, &|| &q2 * &bv);
+            drop((bv, q1, q2));
+            let (mut x1, mut x2) = both(
+                &|| {
+                    let mut x1 = f * &p1;
+                    matmul(&mut x1, Accum::Add, &gh.0, &gh.1 * &p2, -1.0, Par::Seq);
+                    x1
+                },
+                &|| {
+                    let mut x2 = f.transpose() * &p2;
+                    matmul(&mut x2, Accum::Add, &qh.0, &qh.1 * &p1, -1.0, Par::Seq);
+                    x2
+                },
+            );
             for k in (0..n).filter(|&k| !grouped[k]) {
                 // (the coefficient of S b on this column, of S b on the partner's column)
                 let (own, other, partner) = match slots[k] {
@@ -403,7 +424,7 @@ pub fn verify_decomposed(
                 }
             }
             let gamma = out.gamma;
-            match check_graph(blocks, x1, x2, out) {
+            match check_graph(&blocks, x1, x2, out) {
                 Ok(checked) if checked.ok => Ok(checked),
                 Ok(checked) => fallback(sys, gamma, checked.reason.unwrap_or_default()),
                 Err(e) => fallback(sys, gamma, e.to_string()),
@@ -475,7 +496,7 @@ fn check_graph(
     }
     // F^T X + X F + X G X + Q = Z + Zᵀ + (X G_l)(G_r X) + Q with Z = X F (X symmetric).
     let (gl, gr) = &hb.g_factors;
-    let mut res = &xs * &hb.f;
+    let mut res = &xs * &*hb.f;
     for j in 0..n {
         for i in 0..=j {
             let s = res[(i, j)] + res[(j, i)];

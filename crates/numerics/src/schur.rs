@@ -137,13 +137,66 @@ fn hessenberg_part(h: &Mat<f64>) -> Mat<f64> {
 }
 
 fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
-    let e = a.eigen().map_err(|_| not_converged())?;
-    let mut vectors = crate::dense::copy_of(e.U());
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::evd::{evd_real, evd_scratch, ComputeEigenvectors};
+    let n = a.nrows();
+    let par = crate::parallel::dense(n);
+    let (mut re, mut im) = (
+        faer::diag::Diag::<f64>::zeros(n),
+        faer::diag::Diag::<f64>::zeros(n),
+    );
+    let mut u = Mat::<f64>::zeros(n, n);
+    {
+        // faer's work space (three n×n matrices), released before the complex vectors are
+        // allocated.
+        let req = evd_scratch::<f64>(
+            n,
+            ComputeEigenvectors::No,
+            ComputeEigenvectors::Yes,
+            par,
+            Default::default(),
+        );
+        let mut mem = MemBuffer::try_new(req)
+            .map_err(|_| NumericsError::OutOfMemory("eigendecomposition work space"))?;
+        evd_real(
+            a.as_ref(),
+            re.as_mut(),
+            im.as_mut(),
+            None,
+            Some(u.as_mut()),
+            par,
+            MemStack::new(&mut mem),
+            Default::default(),
+        )
+        .map_err(|_| not_converged())?;
+    }
+    // LAPACK's real form: a real eigenvalue's vector is its column; a pair a ± ib (b > 0 in
+    // the first column) has the vectors u_k ± i u_{k+1}.
+    let (re, im) = (re.column_vector(), im.column_vector());
+    let mut values = Vec::with_capacity(n);
+    let mut vectors = Mat::<c64>::zeros(n, n);
+    let mut k = 0;
+    while k < n {
+        if im[k] == 0.0 || k + 1 == n {
+            values.push(c64::new(re[k], im[k]));
+            for i in 0..n {
+                vectors[(i, k)] = c64::new(u[(i, k)], 0.0);
+            }
+            k += 1;
+        } else {
+            values.push(c64::new(re[k], im[k]));
+            values.push(c64::new(re[k], -im[k]));
+            for i in 0..n {
+                let (x, y) = (u[(i, k)], u[(i, k + 1)]);
+                vectors[(i, k)] = c64::new(x, y);
+                vectors[(i, k + 1)] = c64::new(x, -y);
+            }
+            k += 2;
+        }
+    }
+    drop(u);
     normalise_columns(&mut vectors)?;
-    Ok(Eigen {
-        values: e.S().column_vector().iter().copied().collect(),
-        vectors,
-    })
+    Ok(Eigen { values, vectors })
 }
 
 /// Scales every column to unit 2-norm; a zero or non-finite column is a failure.

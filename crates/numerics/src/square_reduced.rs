@@ -51,6 +51,7 @@
 
 use crate::dense::Square;
 use crate::hamiltonian::HamiltonianBlocks;
+use crate::parallel::PARALLEL_MIN;
 use crate::scalar::{cdiv, norm2};
 use faer::linalg::matmul::matmul;
 use faer::{c64, Accum, Mat, Par};
@@ -67,13 +68,6 @@ pub struct SquareReduced {
     /// $(Q_1, Q_2)$ of $\mathcal Q$, when asked for (always computed: $W$ is formed from it).
     pub q: Option<(Mat<f64>, Mat<f64>)>,
 }
-
-/// Order from which the reduction runs its two halves ($A$ and $B$) on two threads (rayon),
-/// and its matrix products with faer's parallelism: below it a fork per step costs more than
-/// it saves (`scripts/bench_peer.py` on the 2-core machine: at 200 states a threshold of 128
-/// made the certified norm slower, at 400 states 256 made the reduction ~1.3× faster;
-/// `docs/performance.md`).
-pub const PARALLEL_MIN: usize = 256;
 
 /// Reflectors per block of the accumulation of $U$.
 const BLOCK: usize = 32;
@@ -116,7 +110,7 @@ impl Reflector {
 /// the low-rank factors of $G$ and $Q$ ($GQ = G_l(G_rQ_l)Q_r$, $FG = (FG_l)G_r$,
 /// $QF = Q_l(Q_rF)$), the skew parts formed in place.
 fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
-    let f = &hb.f;
+    let f: &Mat<f64> = &hb.f;
     let (gl, gr) = &hb.g_factors;
     let (ql, qr) = &hb.q_factors;
     let n = f.nrows();

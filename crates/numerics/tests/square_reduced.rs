@@ -182,13 +182,13 @@ fn lcg(seed: &mut u64) -> f64 {
     ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
 }
 
-fn random_blocks(n: usize, seed: u64) -> HamiltonianBlocks {
+fn random_blocks(n: usize, seed: u64) -> HamiltonianBlocks<'static> {
     let mut s = seed;
     let f = sei_numerics::dense::from_fn(n, n, |_, _| lcg(&mut s));
     let b = sei_numerics::dense::from_fn(n, 2, |_, _| lcg(&mut s));
     let c = sei_numerics::dense::from_fn(2, n, |_, _| lcg(&mut s));
     HamiltonianBlocks {
-        f,
+        f: std::borrow::Cow::Owned(f),
         g_factors: (b.clone(), b.transpose().to_owned()),
         q_factors: (c.transpose().to_owned(), c.clone()),
     }
@@ -242,7 +242,7 @@ fn check_pvl(hb: &HamiltonianBlocks, label: &str) {
 /// two-thread path (300 ≥ `PARALLEL_MIN`).
 #[test]
 fn pvl_form_and_orthogonality() {
-    const { assert!(300 >= sei_numerics::square_reduced::PARALLEL_MIN) };
+    const { assert!(300 >= sei_numerics::parallel::PARALLEL_MIN) };
     for (n, seed) in [
         (1, 1),
         (2, 2),
@@ -279,7 +279,7 @@ fn identity_steps_are_skipped() {
         let b = sei_numerics::dense::from_fn(n, 2, |i, _| if i < k { lcg(&mut s) } else { 0.0 });
         let c = sei_numerics::dense::from_fn(2, n, |_, j| if j < k { lcg(&mut s) } else { 0.0 });
         let hb = HamiltonianBlocks {
-            f,
+            f: std::borrow::Cow::Owned(f),
             g_factors: (b.clone(), b.transpose().to_owned()),
             q_factors: (c.transpose().to_owned(), c.clone()),
         };
@@ -349,4 +349,61 @@ fn assert_square_roots(hb: &HamiltonianBlocks, label: &str) {
         }
     }
     assert!(ev.is_empty());
+}
+
+/// The large-model paths (from `PARALLEL_MIN` states: the computation on a pool thread, the
+/// refinement's two factorisations and the Riccati products on two threads, F borrowed from
+/// A or owned, A balanced or borrowed) give the bracket the general-only solver gives: a
+/// random stable 300-state system, with D = 0 and D ≠ 0, as built (balanced to within powers
+/// of two already: A borrowed) and under a diagonal similarity by powers of two (the same
+/// G, a balanced copy).
+#[test]
+fn large_models_agree_with_the_general_solver() {
+    let n = 300;
+    const { assert!(300 >= sei_numerics::parallel::PARALLEL_MIN) };
+    let mut s = 7;
+    // Entries uniform in ±1/2: the spectral radius is about √(n/12) = 5; the shift makes A
+    // Hurwitz with room.
+    let a = sei_numerics::dense::from_fn(n, n, |i, j| lcg(&mut s) - if i == j { 6.0 } else { 0.0 });
+    let b = sei_numerics::dense::from_fn(n, 2, |_, _| lcg(&mut s));
+    let c = sei_numerics::dense::from_fn(2, n, |_, _| lcg(&mut s));
+    let d = sei_numerics::dense::from_fn(2, 2, |_, _| 0.1 * lcg(&mut s));
+    let scale = |i: usize| 2f64.powi((i % 7) as i32 - 3);
+    for d in [faer::Mat::<f64>::zeros(2, 2), d] {
+        let plain = StateSpace::new(a.clone(), b.clone(), c.clone(), d.clone()).unwrap();
+        let scaled = StateSpace::new(
+            sei_numerics::dense::from_fn(n, n, |i, j| a[(i, j)] * scale(i) / scale(j)),
+            sei_numerics::dense::from_fn(n, 2, |i, j| b[(i, j)] * scale(i)),
+            sei_numerics::dense::from_fn(2, n, |i, j| c[(i, j)] / scale(j)),
+            d.clone(),
+        )
+        .unwrap();
+        use std::borrow::Cow;
+        let balance = sei_numerics::balance::balance;
+        assert!(matches!(balance(&plain), Cow::Borrowed(_)));
+        assert!(matches!(balance(&scaled), Cow::Owned(_)));
+        let general = hinf_norm(
+            &plain,
+            &HinfOptions {
+                solver: LevelSolver::General,
+                ..HinfOptions::default()
+            },
+        )
+        .unwrap();
+        assert!(general.upper_check.as_ref().is_some_and(|c| c.ok));
+        for (label, sys) in [("as built", &plain), ("scaled", &scaled)] {
+            let h = hinf_norm(sys, &HinfOptions::default()).unwrap();
+            assert!(h.upper_check.as_ref().is_some_and(|c| c.ok), "{label}");
+            assert_eq!(h.method, LevelMethod::SquareReduced, "{label}");
+            let rel = (h.gamma_upper - general.gamma_upper).abs() / general.gamma_upper;
+            assert!(
+                rel <= 1e-8,
+                "{label}: [{}, {}] vs [{}, {}]",
+                h.gamma_lower,
+                h.gamma_upper,
+                general.gamma_lower,
+                general.gamma_upper
+            );
+        }
+    }
 }
