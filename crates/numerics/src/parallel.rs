@@ -15,7 +15,7 @@ pub const PARALLEL_MIN: usize = 256;
 /// and the refinement's two factorisations ([`crate::refine`]) use two threads:
 /// in `examples/eig_bench.rs` ("ours vectors" against faer's sequential solver, this
 /// threshold set to 0 for the smaller sizes) two threads took 1.3–2.2× longer at 300 and 600
-/// states, about as long at 1000, and 10–20 % less at 2000.
+/// states, about as long at 1000, and 8–14 % less at 2000 (`docs/performance.md`).
 pub const DENSE_PARALLEL_MIN: usize = 1500;
 
 /// faer's parallelism for a dense factorisation of order `n`.
