@@ -175,8 +175,8 @@ fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
 /// Computes $\lVert G\rVert_\infty$ with a certified bracket (see the module docs).
 ///
 /// From [`PARALLEL_MIN`] states the computation runs on a thread of rayon's pool, so the
-/// calling thread does not keep a third copy of the matrix-product kernel's per-thread
-/// packing buffer (67 MB on the reference machine) beside the pool's two.
+/// calling thread does not hold one more copy of the matrix-product kernel's per-thread
+/// packing buffer (67 MB on the reference machine) beside those of the pool's workers.
 pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     if sys.nstates() >= PARALLEL_MIN {
         rayon::join(|| norm(sys, opts), || ()).0

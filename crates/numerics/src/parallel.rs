@@ -1,27 +1,45 @@
-//! When this crate uses the second core: the orders from which a computation is split over
-//! threads (rayon, faer's `Par::rayon`). The binaries run faer sequentially
+//! When this crate uses more than one thread: the orders from which a computation is split
+//! (rayon, faer's `Par::rayon`). The binaries run faer sequentially
 //! ([`crate::prefer_sequential`]); these thresholds opt large problems back in, measured on
 //! the 2-core reference machine (`docs/performance.md`).
+//!
+//! faer's parallel products split some sums into one partial sum per task, so the rounding
+//! of a result depends on the number of tasks: it is fixed at [`THREADS`] (not the machine's
+//! core count), and results are the same on every machine whatever its cores.
 
 use faer::Par;
 
-/// Order from which the square-reduced reduction runs its two halves on two threads and its
-/// matrix products in parallel ([`crate::square_reduced`]): below it a fork per step costs
-/// more than it saves (at 200 states a threshold of 128 made the certified norm slower, at
-/// 400 states 256 made the reduction ~1.3× faster; `scripts/bench_peer.py`).
+/// Tasks of every parallel faer call (the reference machine's cores).
+pub const THREADS: usize = 2;
+
+/// Order from which the square-reduced reduction runs its two halves side by side and its
+/// matrix products in parallel ([`crate::square_reduced`]), `hinf_norm` runs on a pool thread,
+/// and the refinement's factorisations and the Riccati check's product pairs are forked
+/// (`rayon::join`): below it a fork per step costs more than it saves (at 200 states a
+/// threshold of 128 made the certified norm slower, at 400 states 256 made the reduction
+/// ~1.3× faster; `scripts/bench_peer.py`).
 pub const PARALLEL_MIN: usize = 256;
 
-/// Order from which faer's dense eigendecomposition ([`crate::schur`] above its own range)
-/// and the refinement's two factorisations ([`crate::refine`]) use two threads:
-/// in `examples/eig_bench.rs` ("ours vectors" against faer's sequential solver, this
-/// threshold set to 0 for the smaller sizes) two threads took 1.3–2.2× longer at 300 and 600
-/// states, about as long at 1000, and 8–14 % less at 2000 (`docs/performance.md`).
+/// Matrix order from which faer's dense eigendecomposition ([`crate::schur`] above its own
+/// range) uses [`THREADS`] tasks — A's from 1500 states, the general solver's $2n\times 2n$
+/// $H$ from 750: in `examples/eig_bench.rs` ("ours vectors" against faer's sequential
+/// solver, this threshold set to 0 for the smaller sizes) two threads took 1.3–2.2× longer
+/// at 300 and 600, about as long at 1000, and 8–14 % less at 2000 (`docs/performance.md`).
 pub const DENSE_PARALLEL_MIN: usize = 1500;
 
-/// faer's parallelism for a dense factorisation of order `n`.
+/// faer's parallelism for products on a problem of order `n` ([`PARALLEL_MIN`]).
+pub fn products(n: usize) -> Par {
+    if n >= PARALLEL_MIN {
+        Par::rayon(THREADS)
+    } else {
+        Par::Seq
+    }
+}
+
+/// faer's parallelism for a dense factorisation of order `n` ([`DENSE_PARALLEL_MIN`]).
 pub fn dense(n: usize) -> Par {
     if n >= DENSE_PARALLEL_MIN {
-        Par::rayon(0)
+        Par::rayon(THREADS)
     } else {
         Par::Seq
     }

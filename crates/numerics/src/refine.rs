@@ -6,11 +6,11 @@
 //! $U = \operatorname{diag}(G_l, -Q_l)$, $V^\top = [0, G_r; Q_r, 0]$ (rank $m+p$), so each solve
 //! is two $n\times n$ LU factorisations and the Woodbury identity — a quarter of the work and
 //! memory of a $2n\times 2n$ factorisation, the two on two threads from
-//! [`PARALLEL_MIN`] states. At $\omega_c = 0$ the shift is real and the whole
+//! [`PARALLEL_MIN`] to [`DENSE_PARALLEL_MIN`] states. At $\omega_c = 0$ the shift is real and the whole
 //! iteration runs in real arithmetic (a real LU costs a quarter of a complex one).
 
 use crate::hamiltonian::HamiltonianBlocks;
-use crate::parallel::PARALLEL_MIN;
+use crate::parallel::{DENSE_PARALLEL_MIN, PARALLEL_MIN};
 use faer::linalg::solvers::{PartialPivLu, Solve};
 use faer::traits::ComplexField;
 use faer::{c64, Mat, MatRef};
@@ -198,8 +198,10 @@ impl<T: Field> ShiftedSolve<T> {
             crate::dense::from_fn(n, n, |i, j| T::of(-hb.f[(j, i)], 0.0) - diag(i, j))
                 .partial_piv_lu()
         };
-        // The two factorisations are independent: one per core on large problems.
-        let (top, bot) = if n >= PARALLEL_MIN {
+        // The two factorisations are independent: one per core on large problems — but not
+        // from `DENSE_PARALLEL_MIN` on, where side by side they would hold one more n×n
+        // matrix at the peak (64 MB complex at 2000 states).
+        let (top, bot) = if (PARALLEL_MIN..DENSE_PARALLEL_MIN).contains(&n) {
             rayon::join(top, bot)
         } else {
             (top(), bot())

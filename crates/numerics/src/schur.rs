@@ -177,13 +177,18 @@ fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
     let mut vectors = Mat::<c64>::zeros(n, n);
     let mut k = 0;
     while k < n {
-        if im[k] == 0.0 || k + 1 == n {
-            values.push(c64::new(re[k], im[k]));
+        if im[k] == 0.0 {
+            values.push(c64::new(re[k], 0.0));
             for i in 0..n {
                 vectors[(i, k)] = c64::new(u[(i, k)], 0.0);
             }
             k += 1;
         } else {
+            // A complex value must start a conjugate pair (b > 0, then a − ib): anything else
+            // is a malformed decomposition, not something to pass on.
+            if !(k + 1 < n && im[k] > 0.0 && re[k + 1] == re[k] && im[k + 1] == -im[k]) {
+                return Err(not_converged());
+            }
             values.push(c64::new(re[k], im[k]));
             values.push(c64::new(re[k], -im[k]));
             for i in 0..n {

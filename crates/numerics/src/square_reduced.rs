@@ -144,11 +144,7 @@ fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
 /// indices $> j+1$ and cannot refill it.
 pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced {
     let n = hb.f.nrows();
-    let par = if n >= PARALLEL_MIN {
-        Par::rayon(0)
-    } else {
-        Par::Seq
-    };
+    let par = crate::parallel::products(n);
     let (w0, x0, y0) = square(hb, par);
     let norm_n = (2.0 * crate::eig::fro(&w0).powi(2)
         + crate::eig::fro(&x0).powi(2)
@@ -167,8 +163,9 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
         )
     });
     let reflectors = if n >= PARALLEL_MIN {
-        // On a pool thread, so each step's join forks to the one other worker instead of
-        // parking this thread while two workers spin.
+        // On a pool thread (inline when called from `hinf_norm`, which already is on one),
+        // so each step's join forks to the one other worker instead of parking this thread
+        // while two workers spin.
         rayon::join(|| reduce(&mut a, &mut b), || ()).0
     } else {
         reduce(&mut a, &mut b)

@@ -393,7 +393,11 @@ fn large_models_agree_with_the_general_solver() {
         assert!(general.upper_check.as_ref().is_some_and(|c| c.ok));
         for (label, sys) in [("as built", &plain), ("scaled", &scaled)] {
             let h = hinf_norm(sys, &HinfOptions::default()).unwrap();
-            assert!(h.upper_check.as_ref().is_some_and(|c| c.ok), "{label}");
+            // Confirmed by the square-reduced subspace itself (not by the general fallback,
+            // which would hide a broken product pair in the check).
+            let check = h.upper_check.as_ref().expect("checked");
+            assert!(check.ok, "{label}");
+            assert_eq!(check.method, "riccati_square_reduced", "{label}");
             assert_eq!(h.method, LevelMethod::SquareReduced, "{label}");
             let rel = (h.gamma_upper - general.gamma_upper).abs() / general.gamma_upper;
             assert!(
