@@ -276,158 +276,165 @@ pub fn verify_decomposed(
             norm_n,
             groups,
         } => {
-            out.method = "riccati_square_reduced";
-            let mu = &eigen.values;
-            let mut grouped = vec![false; n];
-            for g in &groups {
-                for &k in &g.members {
-                    grouped[k] = true;
+            let gamma = out.gamma;
+            // In a closure that owns the decomposition, so W's vectors, (Q₁, Q₂) and the
+            // blocks are dropped before a fallback builds the general one.
+            let square_reduced = move || -> std::result::Result<UpperBoundCheck, String> {
+                let mut out = out;
+                out.method = "riccati_square_reduced";
+                let mu = &eigen.values;
+                let mut grouped = vec![false; n];
+                for g in &groups {
+                    for &k in &g.members {
+                        grouped[k] = true;
+                    }
                 }
-            }
-            // λ_i = −√μ_i, the stable member of each pair; a cluster's stable Ritz values.
-            let mut lam: Vec<c64> = mu.iter().map(|m| -m.sqrt()).collect();
-            // The key the columns are paired by: μ (exact conjugates from the solver), or
-            // for a refined column its Ritz value.
-            let mut key = mu.clone();
-            // A cluster's stable eigenvalues: the refined ones left of the axis near +jω_c and
-            // their conjugates near −jω_c, one per member.
-            let mut cluster_vectors = Vec::new();
-            for g in &groups {
-                let stable: Vec<usize> = (0..g.refined.values.len())
-                    .filter(|&c| g.refined.values[c].re < 0.0)
-                    .collect();
-                // Near the origin all 2k are refined (k stable); near +jω_c the k there
-                // (k/2 stable, their conjugates the other k/2).
-                let per = if g.at_zero { 1 } else { 2 };
-                if per * stable.len() != g.members.len() {
-                    let reason = format!(
-                        "a refined cluster of {} has {} stable Ritz values",
-                        g.members.len(),
-                        stable.len()
-                    );
-                    return fallback(sys, out.gamma, reason);
-                }
-                // Near the origin rounding leaves the refined values of a real H only nearly
-                // closed under conjugation; make them exactly so (the pairing of the real
-                // basis needs it). Near +jω_c the conjugates are added below.
-                let raw: Vec<c64> = stable.iter().map(|&c| g.refined.values[c]).collect();
-                let snapped = if g.at_zero {
-                    conjugate_closed(&raw)
-                } else {
-                    raw
-                };
-                let mut slots = g.members.iter();
-                for (&c, &z) in stable.iter().zip(&snapped) {
-                    for conj in [false, true].into_iter().take(per) {
-                        if let Some(&k) = slots.next() {
-                            lam[k] = if conj { z.conj() } else { z };
-                            key[k] = lam[k];
-                            cluster_vectors.push((k, c, conj, g));
+                // λ_i = −√μ_i, the stable member of each pair; a cluster's stable Ritz values.
+                let mut lam: Vec<c64> = mu.iter().map(|m| -m.sqrt()).collect();
+                // The key the columns are paired by: μ (exact conjugates from the solver), or
+                // for a refined column its Ritz value.
+                let mut key = mu.clone();
+                // A cluster's stable eigenvalues: the refined ones left of the axis near +jω_c and
+                // their conjugates near −jω_c, one per member.
+                let mut cluster_vectors = Vec::new();
+                for g in &groups {
+                    let stable: Vec<usize> = (0..g.refined.values.len())
+                        .filter(|&c| g.refined.values[c].re < 0.0)
+                        .collect();
+                    // Near the origin all 2k are refined (k stable); near +jω_c the k there
+                    // (k/2 stable, their conjugates the other k/2).
+                    let per = if g.at_zero { 1 } else { 2 };
+                    if per * stable.len() != g.members.len() {
+                        let reason = format!(
+                            "a refined cluster of {} has {} stable Ritz values",
+                            g.members.len(),
+                            stable.len()
+                        );
+                        return Err(reason);
+                    }
+                    // Near the origin rounding leaves the refined values of a real H only nearly
+                    // closed under conjugation; make them exactly so (the pairing of the real
+                    // basis needs it). Near +jω_c the conjugates are added below.
+                    let raw: Vec<c64> = stable.iter().map(|&c| g.refined.values[c]).collect();
+                    let snapped = if g.at_zero {
+                        conjugate_closed(&raw)
+                    } else {
+                        raw
+                    };
+                    let mut slots = g.members.iter();
+                    for (&c, &z) in stable.iter().zip(&snapped) {
+                        for conj in [false, true].into_iter().take(per) {
+                            if let Some(&k) = slots.next() {
+                                lam[k] = if conj { z.conj() } else { z };
+                                key[k] = lam[k];
+                                cluster_vectors.push((k, c, conj, g));
+                            }
                         }
                     }
                 }
-            }
-            if let Some(z) = lam.iter().find(|z| !(z.re < 0.0)) {
-                // A (numerically) tangent pair left on the axis: the general subspace,
-                // which sees the pair split, decides.
-                let reason = format!("H(γ) has the eigenvalue {z} on the imaginary axis");
-                return fallback(sys, out.gamma, reason);
-            }
-            let slots = match pair(&key, &grouped) {
-                Ok(slots) => slots,
-                Err(reason) => return fallback(sys, out.gamma, reason),
-            };
-            drop(key);
-            let min_re = lam.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
-            let min_abs = (0..n)
-                .filter(|&k| !grouped[k])
-                .map(|k| lam[k].norm())
-                .fold(f64::INFINITY, f64::min);
-            // The square-root loss ε‖H²‖/|λ| adds to the subspace error (module docs of
-            // square_reduced); refined clusters carry the general error.
-            let loss = if min_abs.is_finite() {
-                norm_n / (2.0 * min_abs)
-            } else {
-                0.0
-            };
-            out.tol = (1e2 * f64::EPSILON * (norm_h + loss) / min_re).clamp(RICCATI_TOL, 1e-2);
-            let v = &eigen.vectors;
-            let mut bv = Mat::<f64>::zeros(n, n);
-            for k in (0..n).filter(|&k| !grouped[k]) {
-                let col = real_column(&slots, k, n, |i, j| v[(i, j)]);
-                for (i, x) in col.into_iter().enumerate() {
-                    bv[(i, k)] = x;
+                if let Some(z) = lam.iter().find(|z| !(z.re < 0.0)) {
+                    // A (numerically) tangent pair left on the axis: the general subspace,
+                    // which sees the pair split, decides.
+                    let reason = format!("H(γ) has the eigenvalue {z} on the imaginary axis");
+                    return Err(reason);
                 }
-            }
-            // S B_v = [P1; −P2] with P_i = Q_i B_v, and HS B_v = [F P1 − G P2; −Q P1 + Fᵀ P2]
-            // (G, Q by their low-rank factors): four n×n products, each temporary dropped as
-            // soon as it is used (at 2000 states one n×n matrix is 32 MB).
-            let (f, gh, qh) = (&*blocks.f, &blocks.g_factors, &blocks.q_factors);
-            // (Pairs of independent products, one per core on large problems.)
-            let both = |x: &(dyn Fn() -> Mat<f64> + Sync), y: &(dyn Fn() -> Mat<f64> + Sync)| {
-                if n >= PARALLEL_MIN {
-                    rayon::join(x, y)
+                let slots = pair(&key, &grouped)?;
+                drop(key);
+                let min_re = lam.iter().map(|z| z.re.abs()).fold(f64::INFINITY, f64::min);
+                let min_abs = (0..n)
+                    .filter(|&k| !grouped[k])
+                    .map(|k| lam[k].norm())
+                    .fold(f64::INFINITY, f64::min);
+                // The square-root loss ε‖H²‖/|λ| adds to the subspace error (module docs of
+                // square_reduced); refined clusters carry the general error.
+                let loss = if min_abs.is_finite() {
+                    norm_n / (2.0 * min_abs)
                 } else {
-                    (x(), y())
+                    0.0
+                };
+                out.tol = (1e2 * f64::EPSILON * (norm_h + loss) / min_re).clamp(RICCATI_TOL, 1e-2);
+                let v = &eigen.vectors;
+                let mut bv = Mat::<f64>::zeros(n, n);
+                for k in (0..n).filter(|&k| !grouped[k]) {
+                    let col = real_column(&slots, k, n, |i, j| v[(i, j)]);
+                    for (i, x) in col.into_iter().enumerate() {
+                        bv[(i, k)] = x;
+                    }
+                }
+                // S B_v = [P1; −P2] with P_i = Q_i B_v, and HS B_v = [F P1 − G P2; −Q P1 + Fᵀ P2]
+                // (G, Q by their low-rank factors): four n×n products, each temporary dropped as
+                // soon as it is used (at 2000 states one n×n matrix is 32 MB).
+                let (f, gh, qh) = (&*blocks.f, &blocks.g_factors, &blocks.q_factors);
+                // (Pairs of independent products, one per core on large problems.)
+                let both = |x: &(dyn Fn() -> Mat<f64> + Sync),
+                            y: &(dyn Fn() -> Mat<f64> + Sync)| {
+                    if n >= PARALLEL_MIN {
+                        rayon::join(x, y)
+                    } else {
+                        (x(), y())
+                    }
+                };
+                // W's eigenvectors and Q's blocks are not needed past these products (at 2000
+                // states 128 MB between them).
+                drop(eigen);
+                let (p1, p2) = both(&|| &q1 * &bv, &|| &q2 * &bv);
+                drop((bv, q1, q2));
+                let (mut x1, mut x2) = both(
+                    &|| {
+                        let mut x1 = f * &p1;
+                        matmul(&mut x1, Accum::Add, &gh.0, &gh.1 * &p2, -1.0, Par::Seq);
+                        x1
+                    },
+                    &|| {
+                        let mut x2 = f.transpose() * &p2;
+                        matmul(&mut x2, Accum::Add, &qh.0, &qh.1 * &p1, -1.0, Par::Seq);
+                        x2
+                    },
+                );
+                for k in (0..n).filter(|&k| !grouped[k]) {
+                    // (the coefficient of S b on this column, of S b on the partner's column)
+                    let (own, other, partner) = match slots[k] {
+                        Slot::Real => (lam[k].re, 0.0, k),
+                        Slot::Re(p) => (lam[k].re, -lam[k].im, p),
+                        Slot::Im(j) => (lam[j].re, lam[j].im, j),
+                    };
+                    for i in 0..n {
+                        x1[(i, k)] += own * p1[(i, k)] + other * p1[(i, partner)];
+                        x2[(i, k)] -= own * p2[(i, k)] + other * p2[(i, partner)];
+                    }
+                }
+                drop((p1, p2));
+                // Refined columns: their Ritz vectors of H (and conjugates), in the same basis.
+                let mut refined: Vec<Option<Vec<c64>>> = vec![None; n];
+                for &(k, c, conj, g) in &cluster_vectors {
+                    let col = (0..2 * n).map(|i| {
+                        let z = g.refined.vectors[(i, c)];
+                        if conj {
+                            z.conj()
+                        } else {
+                            z
+                        }
+                    });
+                    refined[k] = Some(col.collect());
+                }
+                for &(k, ..) in &cluster_vectors {
+                    let col = real_column(&slots, k, 2 * n, |i, j| {
+                        refined[j].as_ref().map_or(c64::new(0.0, 0.0), |v| v[i])
+                    });
+                    for i in 0..n {
+                        x1[(i, k)] = col[i];
+                        x2[(i, k)] = col[n + i];
+                    }
+                }
+                match check_graph(&blocks, x1, x2, out) {
+                    Ok(checked) if checked.ok => Ok(checked),
+                    Ok(checked) => Err(checked.reason.unwrap_or_default()),
+                    Err(e) => Err(e.to_string()),
                 }
             };
-            // W's eigenvectors and Q's blocks are not needed past these products (at 2000
-            // states 128 MB between them).
-            drop(eigen);
-            let (p1, p2) = both(&|| &q1 * &bv, &|| &q2 * &bv);
-            drop((bv, q1, q2));
-            let (mut x1, mut x2) = both(
-                &|| {
-                    let mut x1 = f * &p1;
-                    matmul(&mut x1, Accum::Add, &gh.0, &gh.1 * &p2, -1.0, Par::Seq);
-                    x1
-                },
-                &|| {
-                    let mut x2 = f.transpose() * &p2;
-                    matmul(&mut x2, Accum::Add, &qh.0, &qh.1 * &p1, -1.0, Par::Seq);
-                    x2
-                },
-            );
-            for k in (0..n).filter(|&k| !grouped[k]) {
-                // (the coefficient of S b on this column, of S b on the partner's column)
-                let (own, other, partner) = match slots[k] {
-                    Slot::Real => (lam[k].re, 0.0, k),
-                    Slot::Re(p) => (lam[k].re, -lam[k].im, p),
-                    Slot::Im(j) => (lam[j].re, lam[j].im, j),
-                };
-                for i in 0..n {
-                    x1[(i, k)] += own * p1[(i, k)] + other * p1[(i, partner)];
-                    x2[(i, k)] -= own * p2[(i, k)] + other * p2[(i, partner)];
-                }
-            }
-            drop((p1, p2));
-            // Refined columns: their Ritz vectors of H (and conjugates), in the same basis.
-            let mut refined: Vec<Option<Vec<c64>>> = vec![None; n];
-            for &(k, c, conj, g) in &cluster_vectors {
-                let col = (0..2 * n).map(|i| {
-                    let z = g.refined.vectors[(i, c)];
-                    if conj {
-                        z.conj()
-                    } else {
-                        z
-                    }
-                });
-                refined[k] = Some(col.collect());
-            }
-            for &(k, ..) in &cluster_vectors {
-                let col = real_column(&slots, k, 2 * n, |i, j| {
-                    refined[j].as_ref().map_or(c64::new(0.0, 0.0), |v| v[i])
-                });
-                for i in 0..n {
-                    x1[(i, k)] = col[i];
-                    x2[(i, k)] = col[n + i];
-                }
-            }
-            let gamma = out.gamma;
-            match check_graph(&blocks, x1, x2, out) {
-                Ok(checked) if checked.ok => Ok(checked),
-                Ok(checked) => fallback(sys, gamma, checked.reason.unwrap_or_default()),
-                Err(e) => fallback(sys, gamma, e.to_string()),
+            match square_reduced() {
+                Ok(checked) => Ok(checked),
+                Err(why) => fallback(sys, gamma, why),
             }
         }
     }

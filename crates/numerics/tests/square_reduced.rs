@@ -81,20 +81,22 @@ fn crossings_agree_with_the_general_solver() {
     );
 }
 
+/// The norm by the general 2n×2n solver only (the cross-check).
+fn general_norm(sys: &StateSpace) -> sei_numerics::HinfNorm {
+    let opts = HinfOptions {
+        solver: LevelSolver::General,
+        ..HinfOptions::default()
+    };
+    hinf_norm(sys, &opts).unwrap()
+}
+
 /// The default (square-reduced) and the general-only solver give the same certified
 /// bracket (to 1e-8) on every battery member, each confirmed by its Riccati check.
 #[test]
 fn norms_agree_with_the_general_solver() {
     for (name, sys, _) in battery() {
         let s = hinf_norm(&sys, &HinfOptions::default()).unwrap();
-        let g = hinf_norm(
-            &sys,
-            &HinfOptions {
-                solver: LevelSolver::General,
-                ..HinfOptions::default()
-            },
-        )
-        .unwrap();
+        let g = general_norm(&sys);
         assert!(s.upper_check.as_ref().is_some_and(|c| c.ok), "{name}");
         assert!(g.upper_check.as_ref().is_some_and(|c| c.ok), "{name}");
         assert_ne!(g.method, LevelMethod::SquareReduced, "{name}");
@@ -382,14 +384,7 @@ fn large_models_agree_with_the_general_solver() {
         let balance = sei_numerics::balance::balance;
         assert!(matches!(balance(&plain), Cow::Borrowed(_)));
         assert!(matches!(balance(&scaled), Cow::Owned(_)));
-        let general = hinf_norm(
-            &plain,
-            &HinfOptions {
-                solver: LevelSolver::General,
-                ..HinfOptions::default()
-            },
-        )
-        .unwrap();
+        let general = general_norm(&plain);
         assert!(general.upper_check.as_ref().is_some_and(|c| c.ok));
         for (label, sys) in [("as built", &plain), ("scaled", &scaled)] {
             let h = hinf_norm(sys, &HinfOptions::default()).unwrap();
