@@ -92,15 +92,28 @@ fn midpoint(lo: f64, hi: f64) -> f64 {
     }
 }
 
+/// The fraction of [`refine_peak`]'s band to which the bracket shrinks against an end of
+/// the band before that end is tried as the maximum.
+const EDGE_FRACTION: f64 = 1e-2;
+
 /// A local maximum of `f` on `[lo, hi]`, searched in log-frequency by Brent's method
 /// (parabolic interpolation safeguarded by golden sections; Brent 1973, *Algorithms for
 /// Minimization without Derivatives*, ch. 5). Near a peak σ_max is flat to second order, so
 /// locating it to 1e-8 of the search band puts the value within ~1e-15 of the maximum: the
 /// stopping tolerance. The result only seeds the lower bound; the level tests certify it.
+///
+/// When $f$ keeps rising towards an end of the band (the peak lies beyond it), the search
+/// would creep to that end by golden sections, about 35 evaluations to reach the
+/// tolerance. Instead, once the bracket still touches the band's end and has shrunk to
+/// [`EDGE_FRACTION`] of the band, $f$ is evaluated at the end itself, and if it is at least
+/// the best value found the end is returned (what the search would converge to); otherwise
+/// the search goes on.
 fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
     let g = |x: f64| -f(x.exp());
     let golden = 0.5 * (3.0 - 5f64.sqrt());
-    let (mut a, mut b) = (lo.ln(), hi.ln());
+    let (lo_log, hi_log) = (lo.ln(), hi.ln());
+    let (mut a, mut b) = (lo_log, hi_log);
+    let mut edge_checked = false;
     let mut x = a + golden * (b - a);
     let (mut w, mut v) = (x, x);
     let mut fx = g(x);
@@ -114,6 +127,21 @@ fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
         let tol = 1e-8 * width + 4.0 * f64::EPSILON * x.abs();
         if (x - m).abs() <= 2.0 * tol - 0.5 * (b - a) {
             break;
+        }
+        if !edge_checked && b - a <= EDGE_FRACTION * width {
+            let end = if a == lo_log {
+                Some(lo_log)
+            } else if b == hi_log {
+                Some(hi_log)
+            } else {
+                None
+            };
+            if let Some(end) = end {
+                edge_checked = true;
+                if g(end) <= fx {
+                    return end.exp();
+                }
+            }
         }
         let mut parabolic = false;
         if e.abs() > tol {
@@ -409,4 +437,66 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
         spectral_abscissa: abscissa,
         poles,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::refine_peak;
+    use std::cell::Cell;
+
+    /// `f` with a counter of its evaluations.
+    fn counted(f: impl Fn(f64) -> f64) -> (impl Fn(f64) -> f64, std::rc::Rc<Cell<usize>>) {
+        let n = std::rc::Rc::new(Cell::new(0));
+        let m = n.clone();
+        (
+            move |w| {
+                m.set(m.get() + 1);
+                f(w)
+            },
+            n,
+        )
+    }
+
+    /// An interior peak (a second-order resonance at 2 rad/s, ζ = 0.1, |G| = 1/(2ζ) there)
+    /// is located to 1e-7 relative, the value to 1e-13: the edge rule does not fire.
+    #[test]
+    fn interior_peak_is_located() {
+        let zeta = 0.1;
+        let g = |w: f64| {
+            let u = w / 2.0;
+            1.0 / ((1.0 - u * u).powi(2) + (2.0 * zeta * u).powi(2)).sqrt()
+        };
+        let peak = 2.0 * (1.0 - 2.0 * zeta * zeta).sqrt();
+        let (f, evals) = counted(g);
+        let w = refine_peak(&f, 1.3, 3.0);
+        assert!((w - peak).abs() <= 1e-7 * peak, "{w} vs {peak}");
+        assert!((g(w) - g(peak)).abs() <= 1e-13 * g(peak));
+        assert!(evals.get() < 30, "{} evaluations", evals.get());
+    }
+
+    /// A response that rises towards the band's lower end (the peak is below the band)
+    /// returns that end exactly after a few golden sections and one evaluation there —
+    /// not the ~37 evaluations of creeping to it at the tolerance.
+    #[test]
+    fn rising_towards_an_end_returns_the_end() {
+        for (lo, hi) in [(0.5, 1.125), (3.0, 9.0)] {
+            let (f, evals) = counted(|w: f64| 1.0 / (1.0 + w * w).sqrt());
+            let w = refine_peak(&f, lo, hi);
+            assert!((w - lo).abs() <= 1e-14 * lo, "{w} vs {lo}");
+            assert!(evals.get() <= 14, "{} evaluations", evals.get());
+            let (f, evals) = counted(|w: f64| w / (1.0 + w));
+            let w = refine_peak(&f, lo, hi);
+            assert!((w - hi).abs() <= 1e-14 * hi, "{w} vs {hi}");
+            assert!(evals.get() <= 14, "{} evaluations", evals.get());
+        }
+    }
+
+    /// A peak inside the last hundredth of the band, higher than the end, is still found.
+    #[test]
+    fn a_peak_next_to_the_end_beats_the_end() {
+        // Peak at ω = 1.004 on [1, 2]: log-distance 0.004, within 1 % of the band's 0.69.
+        let g = |w: f64| 1.0 - (w.ln() - 1.004f64.ln()).powi(2);
+        let w = refine_peak(&g, 1.0, 2.0);
+        assert!((w - 1.004).abs() <= 1e-6, "{w}");
+    }
 }
