@@ -15,7 +15,8 @@ What it does
 3. Right after each size's AB13DD timing, runs the Rust bench binary
    ``target/release/examples/hinf_bench`` on that size's file (if it exists;
    otherwise prints how to build it), so a change in the shared machine's load
-   between sizes hits both sides of a row alike.
+   between sizes hits both sides of a row alike; ``--rounds R`` (default 3)
+   pairs per size, the speed-up being the median of the per-round ratios.
    It prints one JSON object per line:
    ``{"file", "n", "gamma", "gamma_lower", "median_s", "repeats"}``.
 4. Prints a markdown table (n | AB13DD median (ms) | ours median (ms) |
@@ -211,6 +212,22 @@ def run_rust(files, binary):
     return out
 
 
+def combine_rounds(peer_meds, recs):
+    """Our records of one size's rounds as one: the medians over rounds of our times and
+    of the per-round speed-ups (AB13DD's median / ours in the same round), with the
+    certified speed-up's range."""
+    out = dict(recs[-1])
+    for key in ("median_s", "median_unverified_s"):
+        out[key] = statistics.median(r[key] for r in recs)
+    pairs = list(zip(peer_meds, recs))
+    out["speedup"] = statistics.median(p / r["median_unverified_s"] for p, r in pairs)
+    cert = [p / r["median_s"] for p, r in pairs]
+    out["speedup_certified"] = statistics.median(cert)
+    out["speedup_certified_range"] = (min(cert), max(cert))
+    out["rounds"] = len(recs)
+    return out
+
+
 def fmt(x, spec):
     return "-" if x is None else format(x, spec)
 
@@ -225,6 +242,10 @@ def main():
     ap.add_argument("--family", choices=sorted(FAMILIES), default="modal",
                     help="modal: damped modes mixed by a similarity (default); "
                     "shifted: standard-normal A shifted to abscissa -0.5")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="rounds of (AB13DD, ours) per size, back to back; the table "
+                    "gives medians over rounds and the certified speed-up's range "
+                    "(default 3)")
     ap.add_argument("--no-rust", action="store_true",
                     help="only generate the systems and time AB13DD")
     args = ap.parse_args()
@@ -245,6 +266,9 @@ def main():
         "- AB13DD via control.linfnorm(sys, tol=%g) (EQUIL='S', JOBE='I'); "
         "median of 21 (n <= 60) / 5 (n = 200) / 3 (n = 400) repeats after "
         "one warm-up; m = p = 2, D = 0, seed %d, family %s" % (TOL, SEED, args.family),
+        "- %d rounds of (AB13DD, ours) back to back per size: times are medians over "
+        "rounds, speed-ups the median of the per-round ratios (certified: with their "
+        "range)" % args.rounds,
     ]
     print("\n".join(header), flush=True)
 
@@ -266,19 +290,30 @@ def main():
         write_system(path, "bench_n%d_m%d_p%d" % (n, M, P), a, b, c, d)
         files.append(path)
         reps = repeats_for(n)
-        gamma, fpeak, med, ts = time_ab13dd(a, b, c, d, reps)
+        # Rounds of (AB13DD, ours) back to back: the per-round ratio compares the two in
+        # the same seconds, and its median over rounds is robust to the shared machine's
+        # changes of speed (seen: 2x within a minute).
+        peer_meds, mine_recs = [], []
+        for _ in range(args.rounds):
+            gamma, fpeak, med, ts = time_ab13dd(a, b, c, d, reps)
+            peer_meds.append(med)
+            print("AB13DD n=%-4d gamma=%-22r peak=%-12.6g rad/s median %10.3f ms"
+                  " (min %.3f, max %.3f, %d repeats)"
+                  % (n, gamma, fpeak, med * 1e3, min(ts) * 1e3, max(ts) * 1e3, reps),
+                  flush=True)
+            if ours is not None:
+                mine = run_rust([path], args.bin)
+                if mine is None:
+                    ours = None
+                else:
+                    rec = mine.get(os.path.basename(path)) or mine.get("n=%d" % n)
+                    if rec is not None:
+                        mine_recs.append(rec)
         results[n] = {"file": path, "gamma": gamma, "fpeak": fpeak,
-                      "median_s": med, "repeats": reps}
-        print("AB13DD n=%-4d gamma=%-22r peak=%-12.6g rad/s median %10.3f ms"
-              " (min %.3f, max %.3f, %d repeats)"
-              % (n, gamma, fpeak, med * 1e3, min(ts) * 1e3, max(ts) * 1e3, reps),
-              flush=True)
-        if ours is not None:
-            mine = run_rust([path], args.bin)
-            if mine is None:
-                ours = None
-            else:
-                ours.update(mine)
+                      "median_s": statistics.median(peer_meds), "repeats": reps,
+                      "peer_rounds": peer_meds}
+        if ours is not None and mine_recs:
+            ours[os.path.basename(path)] = combine_rounds(peer_meds, mine_recs)
 
     # "ours, bracket only" is the like-for-like comparison with AB13DD (both stop at a
     # level with no imaginary-axis eigenvalue); "ours, certified" adds the independent
@@ -294,15 +329,17 @@ def main():
         o_cert = o.get("median_s") if o else None
         o_med = o.get("median_unverified_s") if o else None
         o_gam = o.get("gamma") if o else None
-        speed = r["median_s"] / o_med if o_med else None
-        speed_c = r["median_s"] / o_cert if o_cert else None
+        speed = o.get("speedup") if o else None
+        speed_c = o.get("speedup_certified") if o else None
+        lo_hi = o.get("speedup_certified_range") if o else None
         rel = abs(o_gam - r["gamma"]) / r["gamma"] if o_gam is not None else None
         rows.append("| %d | %s | %s | %s | %s | %s | %s | %s | %s |" % (
             n, fmt(r["median_s"] * 1e3, ".3f"),
             fmt(o_med * 1e3 if o_med is not None else None, ".3f"),
             fmt(speed, ".2f") + ("x" if speed else ""),
             fmt(o_cert * 1e3 if o_cert is not None else None, ".3f"),
-            fmt(speed_c, ".2f") + ("x" if speed_c else ""),
+            fmt(speed_c, ".2f") + ("x" if speed_c else "")
+            + (" (%.2f-%.2f)" % lo_hi if lo_hi and len(results[n]["peer_rounds"]) > 1 else ""),
             fmt(r["gamma"], ".12g"), fmt(o_gam, ".12g"), fmt(rel, ".2e")))
     if ours is None:
         rows.append("")

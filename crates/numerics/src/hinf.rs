@@ -29,7 +29,6 @@ use crate::eig::{check_hurwitz, require_hurwitz, spectral_abscissa};
 use crate::error::{NumericsError, Result};
 use crate::freq::{sigma_max_at, sigma_max_real, HessenbergResponse, Modal};
 use crate::hamiltonian::{level_test_keep, AxisTest, LevelMethod, LevelSolver};
-use crate::parallel::PARALLEL_MIN;
 use crate::riccati::{verify_decomposed, verify_upper_bound, UpperBoundCheck};
 use crate::ss::StateSpace;
 
@@ -202,15 +201,11 @@ fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
 
 /// Computes $\lVert G\rVert_\infty$ with a certified bracket (see the module docs).
 ///
-/// From [`PARALLEL_MIN`] states the computation runs on a thread of rayon's pool, so the
+/// From [`crate::parallel::PARALLEL_MIN`] states the computation runs on a thread of rayon's pool, so the
 /// calling thread does not hold one more copy of the matrix-product kernel's per-thread
 /// packing buffer (67 MB on the reference machine) beside those of the pool's workers.
 pub fn hinf_norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
-    if sys.nstates() >= PARALLEL_MIN {
-        rayon::join(|| norm(sys, opts), || ()).0
-    } else {
-        norm(sys, opts)
-    }
+    crate::parallel::on_pool(sys.nstates(), || norm(sys, opts))
 }
 
 /// [`hinf_norm`] on the calling thread.

@@ -77,8 +77,15 @@ fn feasible(sys: &StateSpace, rho: f64, slack: f64) -> Result<bool> {
     Ok(true)
 }
 
-/// The OFP index of a stable square system, as a bracket.
+/// The OFP index of a stable square system, as a bracket. From
+/// [`crate::parallel::PARALLEL_MIN`] states on a thread of rayon's pool
+/// ([`crate::parallel::on_pool`]).
 pub fn ofp_index(sys: &StateSpace, opts: &OfpOptions) -> Result<OfpIndex> {
+    crate::parallel::on_pool(sys.nstates(), || index(sys, opts))
+}
+
+/// [`ofp_index`] on the calling thread.
+fn index(sys: &StateSpace, opts: &OfpOptions) -> Result<OfpIndex> {
     let (m, p) = (sys.ninputs(), sys.noutputs());
     if m != p {
         return Err(NumericsError::NotSquare("the OFP index", m, p));

@@ -162,14 +162,10 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
             0.5 * (y0[(i, j)] + x0[(i, j)]),
         )
     });
-    let reflectors = if n >= PARALLEL_MIN {
-        // On a pool thread (inline when called from `hinf_norm`, which already is on one),
-        // so each step's join forks to the one other worker instead of parking this thread
-        // while two workers spin.
-        rayon::join(|| reduce(&mut a, &mut b), || ()).0
-    } else {
-        reduce(&mut a, &mut b)
-    };
+    // On a pool thread (inline when called from `hinf_norm`, which already is on one), so
+    // each step's join forks to the one other worker instead of parking this thread while
+    // two workers spin.
+    let reflectors = crate::parallel::on_pool(n, || reduce(&mut a, &mut b));
     drop((a, b));
     let u = unitary(n, &reflectors, par);
     let q1 = crate::dense::from_fn(n, n, |i, j| u[(i, j)].re);

@@ -90,6 +90,19 @@ fn general_norm(sys: &StateSpace) -> sei_numerics::HinfNorm {
     hinf_norm(sys, &opts).unwrap()
 }
 
+/// The upper bounds of two brackets agree to 1e-8 relative.
+fn assert_same_bracket(a: &sei_numerics::HinfNorm, b: &sei_numerics::HinfNorm, label: &str) {
+    let rel = (a.gamma_upper - b.gamma_upper).abs() / b.gamma_upper;
+    assert!(
+        rel <= 1e-8,
+        "{label}: [{}, {}] vs [{}, {}]",
+        a.gamma_lower,
+        a.gamma_upper,
+        b.gamma_lower,
+        b.gamma_upper
+    );
+}
+
 /// The default (square-reduced) and the general-only solver give the same certified
 /// bracket (to 1e-8) on every battery member, each confirmed by its Riccati check.
 #[test]
@@ -103,15 +116,7 @@ fn norms_agree_with_the_general_solver() {
         // Both brackets are 1e-9 wide around the norm; on the battery's ill-conditioned
         // members (ζ = 1e-6 resonances under a similarity, where float64 resolves σ_max to
         // ~1e-8, see ab13dd_battery.rs) they may sit apart by that much.
-        let rel = (s.gamma_upper - g.gamma_upper).abs() / g.gamma_upper;
-        assert!(
-            rel <= 1e-8,
-            "{name}: [{}, {}] vs [{}, {}]",
-            s.gamma_lower,
-            s.gamma_upper,
-            g.gamma_lower,
-            g.gamma_upper
-        );
+        assert_same_bracket(&s, &g, &name);
     }
 }
 
@@ -394,15 +399,7 @@ fn large_models_agree_with_the_general_solver() {
             assert!(check.ok, "{label}");
             assert_eq!(check.method, "riccati_square_reduced", "{label}");
             assert_eq!(h.method, LevelMethod::SquareReduced, "{label}");
-            let rel = (h.gamma_upper - general.gamma_upper).abs() / general.gamma_upper;
-            assert!(
-                rel <= 1e-8,
-                "{label}: [{}, {}] vs [{}, {}]",
-                h.gamma_lower,
-                h.gamma_upper,
-                general.gamma_lower,
-                general.gamma_upper
-            );
+            assert_same_bracket(&h, &general, label);
         }
     }
 }
