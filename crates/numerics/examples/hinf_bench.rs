@@ -1,7 +1,8 @@
 //! Bench binary: times `hinf_norm` on model files, for side-by-side runs with SLICOT AB13DD
 //! (`scripts/bench_peer.py` runs both). Prints one JSON object per line:
 //! `{"file", "n", "gamma", "gamma_lower", "median_s", "median_unverified_s", "repeats"}`
-//! (medians after one untimed warm-up call, as the peer's timing makes).
+//! (medians after one untimed warm-up call, as the peer's timing makes). `HINF_TOL` sets the
+//! tolerance (default 1e-10), `HINF_REPEATS` the repeats per model.
 //!
 //! `cargo build --release -p sei-numerics --example hinf_bench`
 //! `target/release/examples/hinf_bench FILE...`
@@ -21,6 +22,12 @@ fn main() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(1e-10);
+    // Repeats per model (default 21 up to 60 states, 5 up to 200, 3 above): more make the
+    // median robust to the shared machine's changes of speed in A/B runs of two builds.
+    let repeats: Option<usize> = std::env::var("HINF_REPEATS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .filter(|&r| r > 0);
     for path in std::env::args().skip(1) {
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
@@ -38,13 +45,13 @@ fn main() {
         };
         for m in models {
             let n = m.sys.nstates();
-            let repeats = if n <= 60 {
+            let repeats = repeats.unwrap_or(if n <= 60 {
                 21
             } else if n <= 200 {
                 5
             } else {
                 3
-            };
+            });
             // One untimed warm-up call, as the peer's timing makes (first-touch page faults,
             // the CPU's frequency ramp).
             let _ = hinf_norm(
