@@ -9,6 +9,22 @@
 //! 1996-state model (`docs/performance.md`): the two calls, with the leaner numerics of the
 //! same session, took the peak from 1.02 GB to 553 MB. Elsewhere (other C libraries) both
 //! are no-ops. `gain-cert` (the tool that takes models of thousands of states) calls them.
+//!
+//! Since the binaries allocate through mimalloc ([`Allocator`]), which hands freed pages back
+//! to the system by itself, the two glibc calls govern only what still goes through glibc in
+//! the process (C code: an FMU's native code in the worker). With mimalloc the 1996-state run
+//! peaks at about 400 MB, as it did with glibc and the two calls (`docs/performance.md`).
+
+/// The binaries' global allocator: mimalloc (Microsoft's allocator, through the `mimalloc`
+/// crate). The numerics allocate many small matrices per H∞ norm (about 190 blocks for an
+/// 8-state model), most of them through faer with a 64-byte alignment, which glibc serves by
+/// its slow `memalign` path (splitting and consolidating chunks); with mimalloc the certified
+/// 8-state norm took about 20 % less in alternation with glibc (`docs/performance.md`).
+/// Each binary declares `#[global_allocator] static ALLOCATOR: Allocator = ALLOCATOR;`.
+pub type Allocator = mimalloc::MiMalloc;
+
+/// The value of [`Allocator`] for a `#[global_allocator]` static.
+pub const ALLOCATOR: Allocator = mimalloc::MiMalloc;
 
 /// Serves every allocation of 1 MiB or more by its own mapping, returned to the system when
 /// freed (glibc `mallopt(M_MMAP_THRESHOLD)`, which also stops the threshold's rise). Called

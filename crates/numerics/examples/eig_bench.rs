@@ -10,6 +10,10 @@ use faer::Mat;
 use sei_numerics::schur;
 use std::time::Instant;
 
+// The allocator of the binaries (`gain-cert`), so the bench times what a user runs.
+#[global_allocator]
+static ALLOCATOR: sei_io::memory::Allocator = sei_io::memory::ALLOCATOR;
+
 fn mean_us(reps: usize, mut f: impl FnMut()) -> f64 {
     let t = Instant::now();
     for _ in 0..reps {

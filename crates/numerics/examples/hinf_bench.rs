@@ -11,6 +11,10 @@ use sei_numerics::model_file::parse_models;
 use sei_numerics::{hinf_norm, HinfOptions};
 use std::time::Instant;
 
+// The allocator of the binaries (`gain-cert`), so the bench times what a user runs.
+#[global_allocator]
+static ALLOCATOR: sei_io::memory::Allocator = sei_io::memory::ALLOCATOR;
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]

@@ -13,6 +13,10 @@ use sei_numerics::refine::refine_cluster;
 use sei_numerics::square_reduced::square_reduce;
 use std::time::Instant;
 
+// The allocator of the binaries (`gain-cert`), so the bench times what a user runs.
+#[global_allocator]
+static ALLOCATOR: sei_io::memory::Allocator = sei_io::memory::ALLOCATOR;
+
 fn timed<R>(what: &str, f: impl FnOnce() -> R) -> R {
     let t = Instant::now();
     let r = f();

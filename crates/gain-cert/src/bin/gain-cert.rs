@@ -4,6 +4,9 @@
 use clap::Parser;
 use std::process::ExitCode;
 
+#[global_allocator]
+static ALLOCATOR: sei_io::memory::Allocator = sei_io::memory::ALLOCATOR;
+
 fn main() -> ExitCode {
     sei_io::memory::return_large_blocks();
     // Started again as the worker that runs an FMU's native code (`--fmu`), it serves and exits.

@@ -4,6 +4,9 @@
 use clap::Parser;
 use std::process::ExitCode;
 
+#[global_allocator]
+static ALLOCATOR: sei_io::memory::Allocator = sei_io::memory::ALLOCATOR;
+
 fn main() -> ExitCode {
     sei_io::output::clean_up_on_interrupt();
     if let Err(e) = sei_io::text::check_args(std::env::args_os()) {
