@@ -212,19 +212,19 @@ def run_rust(files, binary):
     return out
 
 
-def combine_rounds(peer_meds, recs):
-    """Our records of one size's rounds as one: the medians over rounds of our times and
-    of the per-round speed-ups (AB13DD's median / ours in the same round), with the
-    certified speed-up's range."""
+def combine_rounds(pairs):
+    """Our records of one size's rounds, each paired with AB13DD's median of the same round,
+    as one: the medians over rounds of our times and of the per-round speed-ups (AB13DD's
+    median / ours), with the certified speed-up's range."""
+    recs = [r for _, r in pairs]
     out = dict(recs[-1])
     for key in ("median_s", "median_unverified_s"):
         out[key] = statistics.median(r[key] for r in recs)
-    pairs = list(zip(peer_meds, recs))
     out["speedup"] = statistics.median(p / r["median_unverified_s"] for p, r in pairs)
     cert = [p / r["median_s"] for p, r in pairs]
     out["speedup_certified"] = statistics.median(cert)
     out["speedup_certified_range"] = (min(cert), max(cert))
-    out["rounds"] = len(recs)
+    out["rounds"] = len(pairs)
     return out
 
 
@@ -249,6 +249,8 @@ def main():
     ap.add_argument("--no-rust", action="store_true",
                     help="only generate the systems and time AB13DD")
     args = ap.parse_args()
+    if args.rounds < 1:
+        ap.error("--rounds must be at least 1")
 
     os.makedirs(OUTDIR, exist_ok=True)
     header = [
@@ -293,7 +295,7 @@ def main():
         # Rounds of (AB13DD, ours) back to back: the per-round ratio compares the two in
         # the same seconds, and its median over rounds is robust to the shared machine's
         # changes of speed (seen: 2x within a minute).
-        peer_meds, mine_recs = [], []
+        peer_meds, pairs = [], []
         for _ in range(args.rounds):
             gamma, fpeak, med, ts = time_ab13dd(a, b, c, d, reps)
             peer_meds.append(med)
@@ -308,12 +310,12 @@ def main():
                 else:
                     rec = mine.get(os.path.basename(path)) or mine.get("n=%d" % n)
                     if rec is not None:
-                        mine_recs.append(rec)
+                        pairs.append((med, rec))
         results[n] = {"file": path, "gamma": gamma, "fpeak": fpeak,
                       "median_s": statistics.median(peer_meds), "repeats": reps,
                       "peer_rounds": peer_meds}
-        if ours is not None and mine_recs:
-            ours[os.path.basename(path)] = combine_rounds(peer_meds, mine_recs)
+        if ours is not None and pairs:
+            ours[os.path.basename(path)] = combine_rounds(pairs)
 
     # "ours, bracket only" is the like-for-like comparison with AB13DD (both stop at a
     # level with no imaginary-axis eigenvalue); "ours, certified" adds the independent
@@ -339,7 +341,7 @@ def main():
             fmt(speed, ".2f") + ("x" if speed else ""),
             fmt(o_cert * 1e3 if o_cert is not None else None, ".3f"),
             fmt(speed_c, ".2f") + ("x" if speed_c else "")
-            + (" (%.2f-%.2f)" % lo_hi if lo_hi and len(results[n]["peer_rounds"]) > 1 else ""),
+            + (" (%.2f-%.2f)" % lo_hi if lo_hi and o.get("rounds", 1) > 1 else ""),
             fmt(r["gamma"], ".12g"), fmt(o_gam, ".12g"), fmt(rel, ".2e")))
     if ours is None:
         rows.append("")

@@ -16,11 +16,6 @@ use serde::Serialize;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::{Path, PathBuf};
 
-// The tools' allocator for the extension's own (Rust) allocations: the numerics allocate many
-// small matrices per call (`sei_io::memory::Allocator`).
-#[global_allocator]
-static ALLOCATOR: sei_io::memory::Allocator = sei_io::memory::ALLOCATOR;
-
 create_exception!(
     sei,
     SeiError,

@@ -20,7 +20,9 @@
 /// 8-state model), most of them through faer with a 64-byte alignment, which glibc serves by
 /// its slow `memalign` path (splitting and consolidating chunks); with mimalloc the certified
 /// 8-state norm took about 20 % less in alternation with glibc (`docs/performance.md`).
-/// Each binary declares `#[global_allocator] static ALLOCATOR: Allocator = ALLOCATOR;`.
+/// Each binary declares `#[global_allocator] static ALLOCATOR: Allocator = ALLOCATOR;`. The
+/// Python extension does not: mimalloc is built with the initial-exec TLS model, which a
+/// library loaded by `dlopen` may not get room for (the extension keeps the system allocator).
 pub type Allocator = mimalloc::MiMalloc;
 
 /// The value of [`Allocator`] for a `#[global_allocator]` static.

@@ -104,9 +104,10 @@ const EDGE_FRACTION: f64 = 1e-2;
 /// When $f$ keeps rising towards an end of the band (the peak lies beyond it), the search
 /// would creep to that end by golden sections, about 35 evaluations to reach the
 /// tolerance. Instead, once the bracket still touches the band's end and has shrunk to
-/// [`EDGE_FRACTION`] of the band, $f$ is evaluated at the end itself, and if it is at least
-/// the best value found the end is returned (what the search would converge to); otherwise
-/// the search goes on.
+/// [`EDGE_FRACTION`] of the band, $f$ is evaluated at the end and one search tolerance
+/// inside it: if the end is at least the best value found and $f$ falls away from it, the
+/// maximum of the bracket is at the end (under the unimodality the search itself assumes)
+/// and the end is returned; otherwise the search goes on (a peak just inside the end).
 fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
     let g = |x: f64| -f(x.exp());
     let golden = 0.5 * (3.0 - 5f64.sqrt());
@@ -137,7 +138,13 @@ fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
             };
             if let Some(end) = end {
                 edge_checked = true;
-                if g(end) <= fx {
+                let inside = if end == lo_log {
+                    end + 2.0 * tol
+                } else {
+                    end - 2.0 * tol
+                };
+                let f_end = g(end);
+                if f_end <= fx && f_end <= g(inside) {
                     return end.exp();
                 }
             }
@@ -470,28 +477,47 @@ mod tests {
     }
 
     /// A response that rises towards the band's lower end (the peak is below the band)
-    /// returns that end exactly after a few golden sections and one evaluation there —
-    /// not the ~37 evaluations of creeping to it at the tolerance.
+    /// returns that end exactly after a few golden sections and two evaluations there (the
+    /// end and one tolerance inside) — not the ~36 of creeping to it at the tolerance.
     #[test]
     fn rising_towards_an_end_returns_the_end() {
         for (lo, hi) in [(0.5, 1.125), (3.0, 9.0)] {
             let (f, evals) = counted(|w: f64| 1.0 / (1.0 + w * w).sqrt());
             let w = refine_peak(&f, lo, hi);
             assert!((w - lo).abs() <= 1e-14 * lo, "{w} vs {lo}");
-            assert!(evals.get() <= 14, "{} evaluations", evals.get());
+            assert!(evals.get() <= 15, "{} evaluations", evals.get());
             let (f, evals) = counted(|w: f64| w / (1.0 + w));
             let w = refine_peak(&f, lo, hi);
             assert!((w - hi).abs() <= 1e-14 * hi, "{w} vs {hi}");
-            assert!(evals.get() <= 14, "{} evaluations", evals.get());
+            assert!(evals.get() <= 15, "{} evaluations", evals.get());
         }
     }
 
-    /// A peak inside the last hundredth of the band, higher than the end, is still found.
+    /// A peak inside the last hundredth of the band, higher than the end, is still found —
+    /// also when the end beats every point the search has seen when the rule is tried (a
+    /// peak 0.3 % of the band from the end, falling off linearly: the end is within 0.003 of
+    /// the peak, a point 0.007 away is not).
     #[test]
     fn a_peak_next_to_the_end_beats_the_end() {
-        // Peak at ω = 1.004 on [1, 2]: log-distance 0.004, within 1 % of the band's 0.69.
-        let g = |w: f64| 1.0 - (w.ln() - 1.004f64.ln()).powi(2);
-        let w = refine_peak(&g, 1.0, 2.0);
-        assert!((w - 1.004).abs() <= 1e-6, "{w}");
+        let band = 2f64.ln();
+        for (d, smooth) in [(0.006, true), (0.003, false), (0.001, false)] {
+            let p = (d * band).exp();
+            let f = |w: f64| {
+                let x = (w.ln() - p.ln()).abs();
+                if smooth {
+                    1.0 - x * x
+                } else {
+                    1.0 - x
+                }
+            };
+            let w = refine_peak(&f, 1.0, 2.0);
+            assert!((w - p).abs() <= 1e-6 * p, "d = {d}: {w} vs {p}");
+            let w = refine_peak(&|w: f64| f(2.0 / w), 1.0, 2.0);
+            assert!(
+                (w - 2.0 / p).abs() <= 1e-6 * p,
+                "upper, d = {d}: {w} vs {}",
+                2.0 / p
+            );
+        }
     }
 }

@@ -48,7 +48,7 @@ pub fn dense(n: usize) -> Par {
 /// Runs `f` on a thread of rayon's pool from [`PARALLEL_MIN`] states (`n`), inline below
 /// (and inline when already on one). The calling thread then holds no copy of the
 /// matrix-product kernel's per-thread packing buffer (2 × L3, 67 MB on the reference
-/// machine) beside those of the pool's two workers: `hinf_norm`, `ofp_index`.
+/// machine) beside those of the pool's workers: `hinf_norm`, `ofp_index`.
 pub fn on_pool<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
     if n >= PARALLEL_MIN {
         rayon::join(f, || ()).0
