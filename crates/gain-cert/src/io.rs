@@ -17,7 +17,9 @@ pub fn read_text(path: &Path) -> Result<String> {
 pub fn read_models(path: &Path, max_states: usize) -> Result<Vec<NamedModel>> {
     let text = read_text(path)?;
     let models = parse_models(&text, max_states);
-    // The text and the document tree of a large model leave the heap fragmented once freed.
+    // The text and the document tree of a large model leave glibc's heap fragmented once
+    // freed; the `gain-cert` binary allocates through mimalloc, which returns the pages
+    // itself, so there the trim only touches what C code left in glibc's heap.
     drop(text);
     sei_io::memory::trim();
     let models = models.map_err(|e| match e {

@@ -12,7 +12,8 @@
 //!
 //! Since the binaries allocate through mimalloc ([`Allocator`]), which hands freed pages back
 //! to the system by itself, the two glibc calls govern only what still goes through glibc in
-//! the process (C code: an FMU's native code in the worker). With mimalloc the 1996-state run
+//! the process (C code: an FMU's native code in `gain-cert`'s worker) and for library users
+//! who keep glibc. With mimalloc the 1996-state run
 //! peaks at about 400 MB, as it did with glibc and the two calls (`docs/performance.md`).
 
 /// The binaries' global allocator: mimalloc (Microsoft's allocator, through the `mimalloc`

@@ -15,6 +15,19 @@ use std::time::Instant;
 #[global_allocator]
 static ALLOCATOR: sei_io::memory::Allocator = sei_io::memory::ALLOCATOR;
 
+/// The environment variable `name` parsed, `None` when unset; a value that does not parse or
+/// fails `ok` ends the program with exit 2 (usage), never a silent default.
+fn env_or_exit<T: std::str::FromStr>(name: &str, ok: impl Fn(&T) -> bool) -> Option<T> {
+    let s = std::env::var(name).ok()?;
+    match s.parse::<T>() {
+        Ok(v) if ok(&v) => Some(v),
+        _ => {
+            eprintln!("hinf_bench: {name}={s:?} is not a valid value");
+            std::process::exit(2);
+        }
+    }
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -22,16 +35,10 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn main() {
     sei_numerics::prefer_sequential();
-    let tol: f64 = std::env::var("HINF_TOL")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(1e-10);
+    let tol: f64 = env_or_exit("HINF_TOL", |t: &f64| *t > 0.0 && *t < 1.0).unwrap_or(1e-10);
     // Repeats per model (default 21 up to 60 states, 5 up to 200, 3 above): more make the
     // median robust to the shared machine's changes of speed in A/B runs of two builds.
-    let repeats: Option<usize> = std::env::var("HINF_REPEATS")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .filter(|&r| r > 0);
+    let repeats: Option<usize> = env_or_exit("HINF_REPEATS", |r: &usize| *r > 0);
     for path in std::env::args().skip(1) {
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
