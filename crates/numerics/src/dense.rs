@@ -101,3 +101,28 @@ impl Square {
         &mut self.data[j * self.n..(j + 1) * self.n]
     }
 }
+
+/// Solves $MX = R$ in place (`rhs` ← $X$) by Gaussian elimination with partial pivoting,
+/// factoring `m` in its own storage: `Mat::partial_piv_lu` copies $M$ first, one more
+/// $n\times n$ matrix at the peak (64 MB complex at 2000 states).
+pub fn lu_solve<T: ComplexField>(mut m: Mat<T>, rhs: faer::MatMut<'_, T>, par: faer::Par) {
+    use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+    use faer::linalg::lu::partial_pivoting::{factor, solve};
+    let n = m.nrows();
+    let mut perm = vec![0usize; n];
+    let mut perm_inv = vec![0usize; n];
+    let mut mem = MemBuffer::new(StackReq::any_of(&[
+        factor::lu_in_place_scratch::<usize, T>(n, n, par, Default::default()),
+        solve::solve_in_place_scratch::<usize, T>(n, rhs.ncols(), par),
+    ]));
+    let stack = MemStack::new(&mut mem);
+    let (_, p) = factor::lu_in_place(
+        m.as_mut(),
+        &mut perm,
+        &mut perm_inv,
+        par,
+        stack,
+        Default::default(),
+    );
+    solve::solve_in_place(m.as_ref(), m.as_ref(), p, rhs, par, stack);
+}

@@ -58,13 +58,24 @@ pub fn freq_response(sys: &StateSpace, omega: f64) -> Result<Mat<c64>> {
         return Ok(d);
     }
     let a = sys.a();
-    let lhs = crate::dense::from_fn(n, n, |i, j| {
-        c64::new(-a[(i, j)], if i == j { omega } else { 0.0 })
-    });
-    let rhs = to_complex(sys.b());
-    let x = lhs.partial_piv_lu().solve(&rhs);
-    let c = to_complex(sys.c());
-    let g = &c * &x + &d;
+    let g = if omega == 0.0 {
+        // G(0) = D − CA⁻¹B in real arithmetic: a quarter of the complex LU's work (its
+        // imaginary parts would stay zero).
+        let mut x = crate::dense::copy(sys.b());
+        crate::dense::lu_solve(
+            crate::dense::from_fn(n, n, |i, j| -a[(i, j)]),
+            x.as_mut(),
+            faer::get_global_parallelism(),
+        );
+        to_complex(&(sys.c() * &x)) + &d
+    } else {
+        let lhs = crate::dense::from_fn(n, n, |i, j| {
+            c64::new(-a[(i, j)], if i == j { omega } else { 0.0 })
+        });
+        let mut x = to_complex(sys.b());
+        crate::dense::lu_solve(lhs, x.as_mut(), faer::get_global_parallelism());
+        &to_complex(sys.c()) * &x + &d
+    };
     for j in 0..m {
         for i in 0..p {
             if !(g[(i, j)].re.is_finite() && g[(i, j)].im.is_finite()) {

@@ -223,6 +223,16 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             detail: "must be in (0, 1)".into(),
         });
     }
+    let started = std::time::Instant::now();
+    // With `SEI_HINF_DEBUG` set, the time since the start at the end of each stage.
+    let stage = |what: &str| {
+        if std::env::var_os("SEI_HINF_DEBUG").is_some() {
+            eprintln!(
+                "hinf: {what} done at {:.3} s",
+                started.elapsed().as_secs_f64()
+            );
+        }
+    };
     let sys = balance(sys);
     let sigma_d = sigma_max_real(sys.d())?;
     // Up to `schur::VECTORS_MAX` states one Hessenberg form of A serves the modal form (the
@@ -252,6 +262,7 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
         None => require_hurwitz(sys.a())?,
     };
     let abscissa = spectral_abscissa(&poles);
+    stage("modal form");
 
     // Starting frequencies: 0, ∞ and each mode's peak estimate; ranked cheaply in modal
     // form, then the best are refined locally and evaluated directly.
@@ -273,7 +284,8 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             cands.get(1).map_or(1.0, |c| c.0),
             cands.last().map_or(1.0, |c| c.0),
         ];
-        ws.iter().all(|&w| match rank(w) {
+        let direct = crate::parallel::map(sys.nstates(), &ws, rank);
+        ws.iter().zip(direct).all(|(&w, d)| match d {
             Ok(d) => (m.sigma_max(w) - d).abs() <= 1e-6 * d.max(f64::MIN_POSITIVE),
             Err(_) => false,
         })
@@ -305,13 +317,20 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
         })
         .collect();
     let top = refined.iter().fold(f64::NEG_INFINITY, |m, r| m.max(r.0));
+    // (A non-finite modal value is never a reason to skip: it is evaluated directly.)
+    let contenders: Vec<f64> = refined
+        .iter()
+        .filter(|&&(v, _)| {
+            !(modal_ok.is_some() && v.is_finite() && top.is_finite() && v < top * (1.0 - 1e-4))
+        })
+        .map(|&(_, w)| w)
+        .collect();
     let mut best: Option<(f64, f64)> = None; // (σ_max, ω)
-    for &(v, w) in &refined {
-        // (A non-finite modal value is never a reason to skip: it is evaluated directly.)
-        if modal_ok.is_some() && v.is_finite() && top.is_finite() && v < top * (1.0 - 1e-4) {
-            continue;
-        }
-        let s = rank(w)?;
+    for (&w, s) in contenders
+        .iter()
+        .zip(crate::parallel::map(sys.nstates(), &contenders, rank))
+    {
+        let s = s?;
         if best.is_none_or(|(b, _)| s > b) {
             best = Some((s, w));
         }
@@ -329,6 +348,7 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             peak = w;
         }
     }
+    stage("ranking");
     if !(lb > 0.0) {
         // G ≡ 0 to working precision.
         return Ok(HinfNorm {
@@ -370,6 +390,7 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             let (lvl, kept) =
                 level_test_keep(&sys, level, sigma_d, &axis, opts.verify_upper, opts.solver)?;
             method = Some(lvl.method);
+            stage("level test");
             if std::env::var_os("SEI_HINF_DEBUG").is_some() {
                 eprintln!(
                     "hinf: level {level:.15e} {:?} crossings {:?}",
@@ -405,6 +426,7 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             Some(dec) => verify_decomposed(&sys, dec, UpperBoundCheck::new(level))?,
             None => verify_upper_bound(&sys, level, sigma_d)?,
         };
+        stage("upper-bound check");
         if std::env::var_os("SEI_HINF_DEBUG").is_some() {
             eprintln!(
                 "hinf: check {} ok {} tol {:e} sym {:e} res {:e} {:?}",

@@ -56,3 +56,15 @@ pub fn on_pool<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
         f()
     }
 }
+
+/// `f` at each of `points`, side by side on rayon's pool from [`PARALLEL_MIN`] states (`n`),
+/// in order below; the results in the order of `points` either way. For independent
+/// $O(n^3)$ evaluations (an LU each) that would otherwise leave the second core idle.
+pub fn map<T: Send>(n: usize, points: &[f64], f: impl Fn(f64) -> T + Sync) -> Vec<T> {
+    if n >= PARALLEL_MIN {
+        use rayon::prelude::*;
+        points.par_iter().map(|&x| f(x)).collect()
+    } else {
+        points.iter().map(|&x| f(x)).collect()
+    }
+}

@@ -27,7 +27,6 @@ use crate::hamiltonian::{
 use crate::parallel::PARALLEL_MIN;
 use crate::ss::StateSpace;
 use faer::linalg::matmul::matmul;
-use faer::linalg::solvers::Solve;
 use faer::{c64, Accum, Mat, Par, Side};
 
 /// Smallest relative tolerance of the symmetry, definiteness and residual checks.
@@ -465,13 +464,15 @@ fn check_graph(
 ) -> Result<UpperBoundCheck> {
     let n = x1.nrows();
     let tol = out.tol;
+    // The products and the solve on both cores on large problems (the parallel sums'
+    // rounding is fixed by `parallel::THREADS`, not by the machine).
+    let par = crate::parallel::products(n);
     // X = X2 X1^{-1}  <=>  X1^T X^T = X2^T: `xt` holds Xᵀ.
-    let lu = x1.transpose().partial_piv_lu();
+    let x1t = crate::dense::copy_of(x1.transpose());
     drop(x1);
     let mut xt = crate::dense::copy_of(x2.transpose());
     drop(x2);
-    lu.solve_in_place(xt.as_mut());
-    drop(lu);
+    crate::dense::lu_solve(x1t, xt.as_mut(), par);
     let xnorm = fro(&xt);
     // NaN would pass every `>` test below: refuse a non-finite X first.
     if !xnorm.is_finite() {
@@ -503,7 +504,8 @@ fn check_graph(
     }
     // F^T X + X F + X G X + Q = Z + Zᵀ + (X G_l)(G_r X) + Q with Z = X F (X symmetric).
     let (gl, gr) = &hb.g_factors;
-    let mut res = &xs * &*hb.f;
+    let mut res = Mat::<f64>::zeros(n, n);
+    matmul(&mut res, Accum::Replace, &xs, &*hb.f, 1.0, par);
     for j in 0..n {
         for i in 0..=j {
             let s = res[(i, j)] + res[(j, i)];

@@ -106,10 +106,49 @@ impl Reflector {
     }
 }
 
+/// A skew-symmetric matrix of low rank by its factors: $X = LR^\top - RL^\top$ ($L$, $R$ of
+/// $n\times k$). $X_0$ and $Y_0$ have this form with $k = m$ and $k = p$, so neither is
+/// stored ($2\times 32$ MB at 2000 states) nor multiplied as a dense matrix.
+struct Skew {
+    l: Mat<f64>,
+    r: Mat<f64>,
+}
+
+impl Skew {
+    /// $X_{ij}$.
+    fn at(&self, i: usize, j: usize) -> f64 {
+        (0..self.l.ncols())
+            .map(|k| self.l[(i, k)] * self.r[(j, k)] - self.r[(i, k)] * self.l[(j, k)])
+            .sum()
+    }
+
+    /// $\lVert X\rVert_F$, entry by entry ($O(n^2k)$; no cancellation of a Gram formula).
+    fn fro(&self) -> f64 {
+        let n = self.l.nrows();
+        let mut s = 0.0;
+        for j in 0..n {
+            for i in 0..j {
+                s += 2.0 * self.at(i, j).powi(2);
+            }
+        }
+        s.sqrt()
+    }
+
+    /// $\text{acc} \mathrel{+}= \alpha XM = \alpha\big(L(R^\top M) - R(L^\top M)\big)$.
+    fn times_into(&self, acc: &mut Mat<f64>, m: &Mat<f64>, alpha: f64, par: Par) {
+        let rm = self.r.transpose() * m;
+        matmul(&mut *acc, Accum::Add, &self.l, &rm, alpha, par);
+        drop(rm);
+        let lm = self.l.transpose() * m;
+        matmul(&mut *acc, Accum::Add, &self.r, &lm, -alpha, par);
+    }
+}
+
 /// $N = H^2$ in blocks $(W_0, X_0, Y_0)$: one $n\times n$ product ($F^2$), the rest through
-/// the low-rank factors of $G$ and $Q$ ($GQ = G_l(G_rQ_l)Q_r$, $FG = (FG_l)G_r$,
-/// $QF = Q_l(Q_rF)$), the skew parts formed in place.
-fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
+/// the low-rank factors of $G$ and $Q$ ($GQ = G_l(G_rQ_l)Q_r$;
+/// $X_0 = (FG_l)G_r - G_r^\top(FG_l)^\top$ and $Y_0 = (Q_rF)^\top Q_l^\top - Q_l(Q_rF)$ as
+/// [`Skew`] factors).
+fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Skew, Skew) {
     let f: &Mat<f64> = &hb.f;
     let (gl, gr) = &hb.g_factors;
     let (ql, qr) = &hb.q_factors;
@@ -118,22 +157,14 @@ fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Mat<f64>, Mat<f64>) {
     matmul(&mut w0, Accum::Replace, f, f, 1.0, par);
     let gq = gr * ql;
     matmul(&mut w0, Accum::Add, gl * &gq, qr, -1.0, par);
-    // X₀ = FG − (FG)ᵀ, Y₀ = (QF)ᵀ − QF.
-    let skew = |m: &mut Mat<f64>, sign: f64| {
-        for j in 0..n {
-            for i in 0..=j {
-                let d = sign * (m[(i, j)] - m[(j, i)]);
-                m[(i, j)] = d;
-                m[(j, i)] = -d;
-            }
-        }
+    let x0 = Skew {
+        l: f * gl,
+        r: crate::dense::copy_of(gr.transpose()),
     };
-    let mut x0 = Mat::<f64>::zeros(n, n);
-    matmul(&mut x0, Accum::Replace, f * gl, gr, 1.0, par);
-    skew(&mut x0, 1.0);
-    let mut y0 = Mat::<f64>::zeros(n, n);
-    matmul(&mut y0, Accum::Replace, ql, qr * f, 1.0, par);
-    skew(&mut y0, -1.0);
+    let y0 = Skew {
+        l: crate::dense::copy_of((qr * f).transpose()),
+        r: crate::dense::copy(ql),
+    };
     (w0, x0, y0)
 }
 
@@ -146,20 +177,17 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
     let n = hb.f.nrows();
     let par = crate::parallel::products(n);
     let (w0, x0, y0) = square(hb, par);
-    let norm_n = (2.0 * crate::eig::fro(&w0).powi(2)
-        + crate::eig::fro(&x0).powi(2)
-        + crate::eig::fro(&y0).powi(2))
-    .sqrt();
+    let norm_n = (2.0 * crate::eig::fro(&w0).powi(2) + x0.fro().powi(2) + y0.fro().powi(2)).sqrt();
     let mut a = Half::new(n, false, |i, j| {
         (
             0.5 * (w0[(i, j)] + w0[(j, i)]),
-            0.5 * (y0[(i, j)] - x0[(i, j)]),
+            0.5 * (y0.at(i, j) - x0.at(i, j)),
         )
     });
     let mut b = Half::new(n, true, |i, j| {
         (
             0.5 * (w0[(i, j)] - w0[(j, i)]),
-            0.5 * (y0[(i, j)] + x0[(i, j)]),
+            0.5 * (y0.at(i, j) + x0.at(i, j)),
         )
     });
     // On a pool thread (inline when called from `hinf_norm`, which already is on one), so
@@ -168,6 +196,7 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
     let reflectors = crate::parallel::on_pool(n, || reduce(&mut a, &mut b));
     drop((a, b));
     let u = unitary(n, &reflectors, par);
+    drop(reflectors);
     let q1 = crate::dense::from_fn(n, n, |i, j| u[(i, j)].re);
     let q2 = crate::dense::from_fn(n, n, |i, j| -u[(i, j)].im);
     drop(u);
@@ -182,10 +211,11 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
 
 /// $W = S^\top N_0 S = Q_1^\top(W_0Q_1 - X_0Q_2) - Q_2^\top(Y_0Q_1 - W_0^\top Q_2)$, with exact
 /// zeros below the subdiagonal (where it holds rounding residue of order $\varepsilon\lVert N\rVert$);
-/// one $n\times n$ temporary, $N_0$'s blocks dropped once used. Also returns the largest
-/// $|W_{ij}|$ set to zero.
+/// four $n\times n$ products ($X_0Q_2$ and $Y_0Q_1$ through their factors) and one
+/// $n\times n$ temporary, $W_0$ dropped once used. Also returns the largest $|W_{ij}|$ set to
+/// zero.
 fn hessenberg(
-    (w0, x0, y0): (Mat<f64>, Mat<f64>, Mat<f64>),
+    (w0, x0, y0): (Mat<f64>, Skew, Skew),
     q1: &Mat<f64>,
     q2: &Mat<f64>,
     par: Par,
@@ -193,12 +223,11 @@ fn hessenberg(
     let n = w0.nrows();
     let mut t = Mat::<f64>::zeros(n, n);
     matmul(&mut t, Accum::Replace, &w0, q1, 1.0, par);
-    matmul(&mut t, Accum::Add, &x0, q2, -1.0, par);
-    drop(x0);
+    x0.times_into(&mut t, q2, -1.0, par);
     let mut w = Mat::<f64>::zeros(n, n);
     matmul(&mut w, Accum::Replace, q1.transpose(), &t, 1.0, par);
-    matmul(&mut t, Accum::Replace, &y0, q1, 1.0, par);
-    drop(y0);
+    t.fill(0.0);
+    y0.times_into(&mut t, q1, 1.0, par);
     matmul(&mut t, Accum::Add, w0.transpose(), q2, -1.0, par);
     drop(w0);
     matmul(&mut w, Accum::Add, q2.transpose(), &t, -1.0, par);
