@@ -30,6 +30,7 @@ How to run (from anywhere; paths are relative to the repository root)
     python3 scripts/bench_peer.py
     python3 scripts/bench_peer.py --sizes 8 60      # subset
     python3 scripts/bench_peer.py --no-rust         # AB13DD side only
+    python3 scripts/bench_peer.py --sizes 2000 --write-only  # files only
     python3 scripts/bench_peer.py --family shifted  # standard-normal A, shifted
 
 Threads: by default the script runs AB13DD with ONE BLAS thread
@@ -248,6 +249,9 @@ def main():
                     "(default 3)")
     ap.add_argument("--no-rust", action="store_true",
                     help="only generate the systems and time AB13DD")
+    ap.add_argument("--write-only", action="store_true",
+                    help="only write the systems of --sizes (no timing), e.g. the "
+                    "2000-state files for `gain-cert gain`")
     args = ap.parse_args()
     if args.rounds < 1:
         ap.error("--rounds must be at least 1")
@@ -280,6 +284,14 @@ def main():
     systems = {}
     for n in SIZES:  # always generate all sizes so each file is reproducible
         systems[n] = make(n, rng)
+    if args.write_only:
+        for n in args.sizes:
+            if n not in systems:
+                systems[n] = make(n, np.random.default_rng(SEED + n))
+            path = os.path.join(OUTDIR, "n%d%s.json" % (n, suffix))
+            write_system(path, "bench_n%d_m%d_p%d" % (n, M, P), *systems[n])
+            print("wrote", path)
+        return
     # Each size's AB13DD timing is followed at once by ours on the same file, so a change in
     # the shared machine's background load hits both sides of a row alike.
     files, results = [], {}

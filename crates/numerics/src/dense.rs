@@ -102,27 +102,106 @@ impl Square {
     }
 }
 
-/// Solves $MX = R$ in place (`rhs` ← $X$) by Gaussian elimination with partial pivoting,
-/// factoring `m` in its own storage: `Mat::partial_piv_lu` copies $M$ first, one more
-/// $n\times n$ matrix at the peak (64 MB complex at 2000 states).
-pub fn lu_solve<T: ComplexField>(mut m: Mat<T>, rhs: faer::MatMut<'_, T>, par: faer::Par) {
-    use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
-    use faer::linalg::lu::partial_pivoting::{factor, solve};
-    let n = m.nrows();
-    let mut perm = vec![0usize; n];
-    let mut perm_inv = vec![0usize; n];
-    let mut mem = MemBuffer::new(StackReq::any_of(&[
-        factor::lu_in_place_scratch::<usize, T>(n, n, par, Default::default()),
-        solve::solve_in_place_scratch::<usize, T>(n, rhs.ncols(), par),
-    ]));
-    let stack = MemStack::new(&mut mem);
-    let (_, p) = factor::lu_in_place(
-        m.as_mut(),
-        &mut perm,
-        &mut perm_inv,
-        par,
-        stack,
-        Default::default(),
-    );
-    solve::solve_in_place(m.as_ref(), m.as_ref(), p, rhs, par, stack);
+/// $M = P^\top LU$ by Gaussian elimination with partial pivoting, the factors in $M$'s own
+/// storage ($L$ strictly below the diagonal, unit diagonal implied). faer's `PartialPivLu`
+/// copies $M$ and keeps $L$ and $U$ as two separate $n\times n$ matrices: at 2000 states,
+/// complex, 192 MB at its peak and 128 MB held, against 64 MB here.
+pub struct Lu<T: ComplexField> {
+    factors: Mat<T>,
+    forward: Vec<usize>,
+    inverse: Vec<usize>,
+}
+
+impl<T: ComplexField> Lu<T> {
+    /// Factors `m` (consumed) at the parallelism `par`.
+    pub fn new(mut m: Mat<T>, par: faer::Par) -> Self {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::lu::partial_pivoting::factor;
+        let n = m.nrows();
+        let mut forward = vec![0usize; n];
+        let mut inverse = vec![0usize; n];
+        let mut mem = MemBuffer::new(factor::lu_in_place_scratch::<usize, T>(
+            n,
+            n,
+            par,
+            Default::default(),
+        ));
+        factor::lu_in_place(
+            m.as_mut(),
+            &mut forward,
+            &mut inverse,
+            par,
+            MemStack::new(&mut mem),
+            Default::default(),
+        );
+        Self {
+            factors: m,
+            forward,
+            inverse,
+        }
+    }
+
+    /// `rhs` ← $M^{-1}$`rhs`.
+    pub fn solve_in_place(&self, rhs: faer::MatMut<'_, T>, par: faer::Par) {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::lu::partial_pivoting::solve;
+        let n = self.factors.nrows();
+        let perm = faer::perm::PermRef::new_checked(&self.forward, &self.inverse, n);
+        let mut mem = MemBuffer::new(solve::solve_in_place_scratch::<usize, T>(
+            n,
+            rhs.ncols(),
+            par,
+        ));
+        let lu = self.factors.as_ref();
+        solve::solve_in_place(lu, lu, perm, rhs, par, MemStack::new(&mut mem));
+    }
+
+    /// $M^{-1}R$.
+    pub fn solve(&self, rhs: faer::MatRef<'_, T>, par: faer::Par) -> Mat<T> {
+        let mut x = copy_of(rhs);
+        self.solve_in_place(x.as_mut(), par);
+        x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{from_fn, Lu};
+    use faer::{c64, Par};
+
+    /// A seeded uniform stream in [−0.5, 0.5).
+    fn stream(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        }
+    }
+
+    /// The backward error ‖MX − R‖/(‖M‖‖X‖ + ‖R‖) of the solve is at rounding level
+    /// (≤ 10 n ε: Gaussian elimination with partial pivoting on a random matrix, growth
+    /// factor O(1)), real and complex, sequential and on two threads, and the factors are
+    /// those of `partial_piv_lu` (same pivots: same solution to rounding).
+    #[test]
+    fn solves_to_rounding_level() {
+        let n = 120;
+        let mut u = stream(7);
+        let m = from_fn(n, n, |_, _| u());
+        let r = from_fn(n, 3, |_, _| u());
+        let mc = from_fn(n, n, |_, _| c64::new(u(), u()));
+        let rc = from_fn(n, 3, |_, _| c64::new(u(), u()));
+        let bound = 10.0 * n as f64 * f64::EPSILON;
+        for par in [Par::Seq, Par::rayon(2)] {
+            let x = Lu::new(m.clone(), par).solve(r.as_ref(), par);
+            let res = (&m * &x - &r).norm_l2() / (m.norm_l2() * x.norm_l2() + r.norm_l2());
+            assert!(res <= bound, "real: {res:e}");
+            use faer::linalg::solvers::Solve;
+            let y = m.partial_piv_lu().solve(&r);
+            assert!((&x - &y).norm_l2() <= 1e3 * f64::EPSILON * y.norm_l2());
+            let x = Lu::new(mc.clone(), par).solve(rc.as_ref(), par);
+            let res = (&mc * &x - &rc).norm_l2() / (mc.norm_l2() * x.norm_l2() + rc.norm_l2());
+            assert!(res <= bound, "complex: {res:e}");
+        }
+    }
 }

@@ -2,7 +2,6 @@
 
 use crate::error::{NumericsError, Result};
 use crate::ss::StateSpace;
-use faer::linalg::solvers::Solve;
 use faer::{c64, Mat};
 
 /// Converts a real matrix to complex.
@@ -58,22 +57,20 @@ pub fn freq_response(sys: &StateSpace, omega: f64) -> Result<Mat<c64>> {
         return Ok(d);
     }
     let a = sys.a();
+    let par = faer::get_global_parallelism();
     let g = if omega == 0.0 {
         // G(0) = D − CA⁻¹B in real arithmetic: a quarter of the complex LU's work (its
         // imaginary parts would stay zero).
         let mut x = crate::dense::copy(sys.b());
-        crate::dense::lu_solve(
-            crate::dense::from_fn(n, n, |i, j| -a[(i, j)]),
-            x.as_mut(),
-            faer::get_global_parallelism(),
-        );
+        crate::dense::Lu::new(crate::dense::from_fn(n, n, |i, j| -a[(i, j)]), par)
+            .solve_in_place(x.as_mut(), par);
         to_complex(&(sys.c() * &x)) + &d
     } else {
         let lhs = crate::dense::from_fn(n, n, |i, j| {
             c64::new(-a[(i, j)], if i == j { omega } else { 0.0 })
         });
         let mut x = to_complex(sys.b());
-        crate::dense::lu_solve(lhs, x.as_mut(), faer::get_global_parallelism());
+        crate::dense::Lu::new(lhs, par).solve_in_place(x.as_mut(), par);
         &to_complex(sys.c()) * &x + &d
     };
     for j in 0..m {
@@ -235,8 +232,9 @@ impl Modal {
             values: poles,
             vectors: v,
         } = crate::schur::eigen(sys.a()).ok()?;
-        let bt = v.partial_piv_lu().solve(&to_complex(sys.b()));
+        let par = faer::get_global_parallelism();
         let ct = &to_complex(sys.c()) * &v;
+        let bt = crate::dense::Lu::new(v, par).solve(to_complex(sys.b()).as_ref(), par);
         Some(Self {
             poles,
             ct,

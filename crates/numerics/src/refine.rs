@@ -5,13 +5,13 @@
 //! $H - \sigma I = \operatorname{diag}(F - \sigma I, -F^\top - \sigma I) + UV^\top$ with
 //! $U = \operatorname{diag}(G_l, -Q_l)$, $V^\top = [0, G_r; Q_r, 0]$ (rank $m+p$), so each solve
 //! is two $n\times n$ LU factorisations and the Woodbury identity — a quarter of the work and
-//! memory of a $2n\times 2n$ factorisation, the two on two threads from
-//! [`PARALLEL_MIN`] to [`DENSE_PARALLEL_MIN`] states. At $\omega_c = 0$ the shift is real and the whole
+//! memory of a $2n\times 2n$ factorisation, the two on two threads from [`PARALLEL_MIN`]
+//! states. At $\omega_c = 0$ the shift is real and the whole
 //! iteration runs in real arithmetic (a real LU costs a quarter of a complex one).
 
+use crate::dense::Lu;
 use crate::hamiltonian::HamiltonianBlocks;
-use crate::parallel::{DENSE_PARALLEL_MIN, PARALLEL_MIN};
-use faer::linalg::solvers::{PartialPivLu, Solve};
+use crate::parallel::PARALLEL_MIN;
 use faer::traits::ComplexField;
 use faer::{c64, Mat, MatRef};
 use std::ops::{Add, AddAssign, Mul, MulAssign, Neg, Sub, SubAssign};
@@ -172,12 +172,12 @@ fn apply_h<T: Field>(hb: &HamiltonianBlocks, v: &Mat<T>) -> Mat<T> {
 
 /// $(H - \sigma I)^{-1}$ by the Woodbury identity (module docs).
 struct ShiftedSolve<T: Field> {
-    top: PartialPivLu<T>,
-    bot: PartialPivLu<T>,
+    top: Lu<T>,
+    bot: Lu<T>,
     /// $D_\sigma^{-1}U$: its two nonzero blocks.
     zt: Mat<T>,
     zb: Mat<T>,
-    cap: PartialPivLu<T>,
+    cap: Lu<T>,
     gr: Mat<T>,
     qr: Mat<T>,
 }
@@ -190,32 +190,33 @@ impl<T: Field> ShiftedSolve<T> {
         let (m, p) = (gl.ncols(), ql.ncols());
         let zero = T::of(0.0, 0.0);
         let diag = |i: usize, j: usize| if i == j { sigma } else { zero };
+        let par = faer::get_global_parallelism();
         let top = || {
-            crate::dense::from_fn(n, n, |i, j| T::of(hb.f[(i, j)], 0.0) - diag(i, j))
-                .partial_piv_lu()
+            let m = crate::dense::from_fn(n, n, |i, j| T::of(hb.f[(i, j)], 0.0) - diag(i, j));
+            Lu::new(m, par)
         };
         let bot = || {
-            crate::dense::from_fn(n, n, |i, j| T::of(-hb.f[(j, i)], 0.0) - diag(i, j))
-                .partial_piv_lu()
+            let m = crate::dense::from_fn(n, n, |i, j| T::of(-hb.f[(j, i)], 0.0) - diag(i, j));
+            Lu::new(m, par)
         };
-        // The two factorisations are independent: one per core on large problems — but not
-        // from `DENSE_PARALLEL_MIN` on, where side by side they would hold one more n×n
-        // matrix at the peak (64 MB complex at 2000 states).
-        let (top, bot) = if (PARALLEL_MIN..DENSE_PARALLEL_MIN).contains(&n) {
+        // The two factorisations are independent: one per core on large problems (each is
+        // factored in its own storage, so side by side they hold no more than the two
+        // factors kept).
+        let (top, bot) = if n >= PARALLEL_MIN {
             rayon::join(top, bot)
         } else {
             (top(), bot())
         };
-        let zt = top.solve(&gl);
-        let zb = bot.solve(-&ql);
+        let zt = top.solve(gl.as_ref(), par);
+        let zb = bot.solve((-&ql).as_ref(), par);
         // I + VᵀZ = [I, G_r Z_b; Q_r Z_t, I].
         let (gz, qz) = (&gr * &zb, &qr * &zt);
         let cap = crate::dense::from_fn(m + p, m + p, |i, j| match (i < m, j < m) {
             (true, false) => gz[(i, j - m)],
             (false, true) => qz[(i - m, j)],
             _ => T::of(if i == j { 1.0 } else { 0.0 }, 0.0),
-        })
-        .partial_piv_lu();
+        });
+        let cap = Lu::new(cap, par);
         let ok = zt.as_ref().is_all_finite() && zb.as_ref().is_all_finite();
         ok.then_some(Self {
             top,
@@ -232,8 +233,9 @@ impl<T: Field> ShiftedSolve<T> {
     fn solve(&self, b: &Mat<T>) -> Mat<T> {
         let n = self.zt.nrows();
         let m = self.zt.ncols();
-        let yt = || self.top.solve(b.subrows(0, n));
-        let yb = || self.bot.solve(b.subrows(n, n));
+        let par = faer::get_global_parallelism();
+        let yt = || self.top.solve(b.subrows(0, n), par);
+        let yb = || self.bot.solve(b.subrows(n, n), par);
         let (yt, yb) = if n >= PARALLEL_MIN {
             rayon::join(yt, yb)
         } else {
@@ -241,7 +243,7 @@ impl<T: Field> ShiftedSolve<T> {
         };
         // Vᵀy = [G_r y_b; Q_r y_t]; x = y − Z (I + VᵀZ)⁻¹ Vᵀy.
         let vy = stack(&(&self.gr * &yb), &(&self.qr * &yt));
-        let w = self.cap.solve(&vy);
+        let w = self.cap.solve(vy.as_ref(), par);
         let xt = &yt - &self.zt * w.subrows(0, m);
         let xb = &yb - &self.zb * w.subrows(m, w.nrows() - m);
         stack(&xt, &xb)

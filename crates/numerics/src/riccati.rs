@@ -472,7 +472,7 @@ fn check_graph(
     drop(x1);
     let mut xt = crate::dense::copy_of(x2.transpose());
     drop(x2);
-    crate::dense::lu_solve(x1t, xt.as_mut(), par);
+    crate::dense::Lu::new(x1t, par).solve_in_place(xt.as_mut(), par);
     let xnorm = fro(&xt);
     // NaN would pass every `>` test below: refuse a non-finite X first.
     if !xnorm.is_finite() {

@@ -529,3 +529,34 @@ fn reduce(a: &mut Half, b: &mut Half) -> Vec<Option<Reflector>> {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Skew;
+    use faer::{Mat, Par};
+
+    /// [`Skew`]'s entries, norm and product are those of the dense $LR^\top - RL^\top$, to
+    /// rounding (a few ε relative; entries O(1), inner dimension 3).
+    #[test]
+    fn skew_factors_match_the_dense_matrix() {
+        let (n, k) = (9, 3);
+        let l = Mat::from_fn(n, k, |i, j| {
+            ((i * 7 + j * 3) % 5) as f64 - 2.0 + 0.1 * i as f64
+        });
+        let r = Mat::from_fn(n, k, |i, j| ((i * 2 + j * 5) % 7) as f64 * 0.3 - 1.0);
+        let dense = &l * r.transpose() - &r * l.transpose();
+        let x = Skew { l, r };
+        let tol = 1e-14 * dense.norm_l2();
+        for j in 0..n {
+            for i in 0..n {
+                assert!((x.at(i, j) - dense[(i, j)]).abs() <= tol);
+            }
+        }
+        assert!((x.fro() - dense.norm_l2()).abs() <= tol);
+        let m = Mat::from_fn(n, 4, |i, j| (i as f64 - j as f64).sin());
+        let mut acc = Mat::from_fn(n, 4, |i, j| (i + j) as f64);
+        let expected = &acc - 2.0 * &dense * &m;
+        x.times_into(&mut acc, &m, -2.0, Par::Seq);
+        assert!((&acc - &expected).norm_l2() <= 1e-13 * expected.norm_l2());
+    }
+}
