@@ -226,15 +226,49 @@ pub struct Modal {
 }
 
 impl Modal {
-    /// The eigendecomposition $A = V \Lambda V^{-1}$; `None` if it fails.
+    /// The eigendecomposition $A = V \Lambda V^{-1}$ by faer's blocked solver (the form
+    /// `hinf_norm` uses above [`crate::schur::VECTORS_MAX`] states; below,
+    /// [`Modal::from_hessenberg`]), in the real form $V = UP$ of
+    /// [`crate::schur::RealEigen`]: $P$ is the identity on a real pole and
+    /// $\begin{bmatrix}1 & 1\\ i & -i\end{bmatrix}$ on a pair, so
+    /// $\tilde C = (CU)P$ and $\tilde B = P^{-1}(U^{-1}B)$ with
+    /// $P^{-1} = \tfrac12\begin{bmatrix}1 & -i\\ 1 & i\end{bmatrix}$ — one real LU of $U$
+    /// (a quarter of the complex one's work), $V$ never formed. `None` if it fails.
     pub fn new(sys: &StateSpace) -> Option<Self> {
-        let crate::schur::Eigen {
+        let crate::schur::RealEigen {
             values: poles,
-            vectors: v,
-        } = crate::schur::eigen(sys.a()).ok()?;
+            vectors: u,
+        } = crate::schur::eigen_real(sys.a()).ok()?;
         let par = faer::get_global_parallelism();
-        let ct = &to_complex(sys.c()) * &v;
-        let bt = crate::dense::Lu::new(v, par).solve(to_complex(sys.b()).as_ref(), par);
+        let cu = sys.c() * &u;
+        let y = crate::dense::Lu::new(u, par).solve(sys.b().as_ref(), par);
+        let (n, m, p) = (sys.nstates(), sys.ninputs(), sys.noutputs());
+        let mut ct = Mat::<c64>::zeros(p, n);
+        let mut bt = Mat::<c64>::zeros(n, m);
+        let mut k = 0;
+        while k < n {
+            if poles[k].im == 0.0 {
+                for i in 0..p {
+                    ct[(i, k)] = c64::new(cu[(i, k)], 0.0);
+                }
+                for j in 0..m {
+                    bt[(k, j)] = c64::new(y[(k, j)], 0.0);
+                }
+                k += 1;
+            } else {
+                for i in 0..p {
+                    let (x, z) = (cu[(i, k)], cu[(i, k + 1)]);
+                    ct[(i, k)] = c64::new(x, z);
+                    ct[(i, k + 1)] = c64::new(x, -z);
+                }
+                for j in 0..m {
+                    let (x, z) = (0.5 * y[(k, j)], 0.5 * y[(k + 1, j)]);
+                    bt[(k, j)] = c64::new(x, -z);
+                    bt[(k + 1, j)] = c64::new(x, z);
+                }
+                k += 2;
+            }
+        }
         Some(Self {
             poles,
             ct,

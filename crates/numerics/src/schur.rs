@@ -136,9 +136,20 @@ fn hessenberg_part(h: &Mat<f64>) -> Mat<f64> {
     })
 }
 
-fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
+/// Eigenvalues and right eigenvectors in LAPACK's real form, by faer's blocked solver at any
+/// order: column $k$ of `vectors` is $v_k$ for a real $\lambda_k$; a pair
+/// $\lambda_{k,k+1} = a \pm ib$ ($b > 0$ first) has $v_{k,k+1} = u_k \pm iu_{k+1}$. Half the
+/// memory of the complex vectors, and a real matrix to factor ([`crate::freq::Modal`]).
+pub struct RealEigen {
+    pub values: Vec<c64>,
+    pub vectors: Mat<f64>,
+}
+
+/// [`RealEigen`] of `a` (faer; meant for orders above [`VECTORS_MAX`]).
+pub fn eigen_real(a: &Mat<f64>) -> Result<RealEigen> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::evd::{evd_real, evd_scratch, ComputeEigenvectors};
+    check_square(a)?;
     let n = a.nrows();
     let par = crate::parallel::dense(n);
     let (mut re, mut im) = (
@@ -147,8 +158,8 @@ fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
     );
     let mut u = Mat::<f64>::zeros(n, n);
     {
-        // faer's work space (three n×n matrices), released before the complex vectors are
-        // allocated.
+        // faer's work space (three n×n matrices), released before the caller builds on the
+        // vectors.
         let req = evd_scratch::<f64>(
             n,
             ComputeEigenvectors::No,
@@ -170,18 +181,12 @@ fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
         )
         .map_err(|_| not_converged())?;
     }
-    // LAPACK's real form: a real eigenvalue's vector is its column; a pair a ± ib (b > 0 in
-    // the first column) has the vectors u_k ± i u_{k+1}.
     let (re, im) = (re.column_vector(), im.column_vector());
     let mut values = Vec::with_capacity(n);
-    let mut vectors = Mat::<c64>::zeros(n, n);
     let mut k = 0;
     while k < n {
         if im[k] == 0.0 {
             values.push(c64::new(re[k], 0.0));
-            for i in 0..n {
-                vectors[(i, k)] = c64::new(u[(i, k)], 0.0);
-            }
             k += 1;
         } else {
             // A complex value must start a conjugate pair (b > 0, then a − ib): anything else
@@ -191,6 +196,27 @@ fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
             }
             values.push(c64::new(re[k], im[k]));
             values.push(c64::new(re[k], -im[k]));
+            k += 2;
+        }
+    }
+    if !u.as_ref().is_all_finite() {
+        return Err(not_converged());
+    }
+    Ok(RealEigen { values, vectors: u })
+}
+
+fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
+    let RealEigen { values, vectors: u } = eigen_real(a)?;
+    let n = a.nrows();
+    let mut vectors = Mat::<c64>::zeros(n, n);
+    let mut k = 0;
+    while k < n {
+        if values[k].im == 0.0 {
+            for i in 0..n {
+                vectors[(i, k)] = c64::new(u[(i, k)], 0.0);
+            }
+            k += 1;
+        } else {
             for i in 0..n {
                 let (x, y) = (u[(i, k)], u[(i, k + 1)]);
                 vectors[(i, k)] = c64::new(x, y);

@@ -78,3 +78,21 @@ fn a_pole_on_the_axis_is_an_error() {
     assert!(r.response(1.0).is_err());
     assert!(r.response(2.0).is_ok());
 }
+
+/// The modal form from faer's real-form eigendecomposition (`Modal::new`, real and complex
+/// poles, p, m ≤ 2 and above) reproduces the dense solve: both are accurate to ε times the
+/// eigenvector matrix's condition number (here ≲ 1e3) times ‖G‖.
+#[test]
+fn modal_form_agrees_with_the_dense_solve() {
+    for (n, m, p, seed) in [(9, 2, 2, 5), (120, 2, 2, 6), (101, 3, 4, 7)] {
+        let sys = system(n, m, p, seed);
+        let modal = Modal::new(&sys).unwrap();
+        let poles = modal.poles();
+        assert!(poles.iter().any(|z| z.im == 0.0) && poles.iter().any(|z| z.im != 0.0));
+        for w in [0.0, 0.05, 0.5, 3.0, 40.0] {
+            let a = modal.sigma_max(w);
+            let b = sei_numerics::freq::sigma_max_at(&sys, w).unwrap();
+            assert!((a - b).abs() <= 1e-10 * b, "n = {n}, ω = {w}: {a} vs {b}");
+        }
+    }
+}
