@@ -47,7 +47,8 @@
 //! Since the step acts on indices $> j$ only, the reduction keeps just the trailing blocks
 //! $A_{j:n,j:n}$, $B_{j:n,j:n}$; $U$ is accumulated afterwards from the stored reflectors
 //! in blocks (compact WY, $I - VTV^*$, LAPACK `zlarft`), and $W = S^\top N_0 S$ from
-//! $S = [Q_1; -Q_2]$ by six matrix products, entries below the subdiagonal set to zero.
+//! $S = [Q_1; -Q_2]$ by four $n\times n$ matrix products ($X_0$, $Y_0$ enter through their
+//! low-rank factors, `Skew`), entries below the subdiagonal set to zero.
 
 use crate::dense::Square;
 use crate::hamiltonian::HamiltonianBlocks;
