@@ -202,6 +202,8 @@ mod tests {
             let x = Lu::new(mc.clone(), par).solve(rc.as_ref(), par);
             let res = (&mc * &x - &rc).norm_l2() / (mc.norm_l2() * x.norm_l2() + rc.norm_l2());
             assert!(res <= bound, "complex: {res:e}");
+            let y = mc.partial_piv_lu().solve(&rc);
+            assert!((&x - &y).norm_l2() <= 1e3 * f64::EPSILON * y.norm_l2());
         }
     }
 }

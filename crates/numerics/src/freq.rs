@@ -48,7 +48,8 @@ pub fn sigma_max_real(m: &Mat<f64>) -> Result<f64> {
     Ok(s.first().copied().unwrap_or(0.0))
 }
 
-/// $G(j\omega)$ by a dense complex LU solve of $(j\omega I - A) X = B$.
+/// $G(j\omega)$ by a dense complex LU solve of $(j\omega I - A) X = B$ (a real one at
+/// $\omega = 0$).
 /// `omega = f64::INFINITY` gives $D$.
 pub fn freq_response(sys: &StateSpace, omega: f64) -> Result<Mat<c64>> {
     let (n, m, p) = (sys.nstates(), sys.ninputs(), sys.noutputs());
@@ -268,6 +269,10 @@ impl Modal {
                 }
                 k += 2;
             }
+        }
+        // A singular U (a defective A to rounding) leaves non-finite residues.
+        if !(ct.as_ref().is_all_finite() && bt.as_ref().is_all_finite()) {
+            return None;
         }
         Some(Self {
             poles,

@@ -14,8 +14,9 @@ pub const THREADS: usize = 2;
 
 /// Order from which the square-reduced reduction runs its two halves side by side and its
 /// matrix products in parallel ([`crate::square_reduced`]), `hinf_norm` runs on a pool thread,
-/// and the refinement's factorisations and the Riccati check's product pairs are forked
-/// (`rayon::join`): below it a fork per step costs more than it saves (at 200 states a
+/// the ranking's independent LU evaluations run side by side ([`map`]), the refinement's
+/// factorisations and the Riccati check's product pairs are forked (`rayon::join`) and its
+/// solve for X and residual product run on [`THREADS`] tasks: below it a fork per step costs more than it saves (at 200 states a
 /// threshold of 128 made the certified norm slower, at 400 states 256 made the reduction
 /// ~1.3× faster; `scripts/bench_peer.py`).
 pub const PARALLEL_MIN: usize = 256;
@@ -36,7 +37,7 @@ pub fn products(n: usize) -> Par {
     }
 }
 
-/// faer's parallelism for a dense factorisation of order `n` ([`DENSE_PARALLEL_MIN`]).
+/// faer's parallelism for a dense eigendecomposition of order `n` ([`DENSE_PARALLEL_MIN`]).
 pub fn dense(n: usize) -> Par {
     if n >= DENSE_PARALLEL_MIN {
         Par::rayon(THREADS)
@@ -57,14 +58,41 @@ pub fn on_pool<T: Send>(n: usize, f: impl FnOnce() -> T + Send) -> T {
     }
 }
 
-/// `f` at each of `points`, side by side on rayon's pool from [`PARALLEL_MIN`] states (`n`),
-/// in order below; the results in the order of `points` either way. For independent
-/// $O(n^3)$ evaluations (an LU each) that would otherwise leave the second core idle.
+/// `f` at each of `points`, in at most [`THREADS`] tasks side by side on rayon's pool from
+/// [`PARALLEL_MIN`] states (`n`), in order below; the results in the order of `points`
+/// either way. For independent $O(n^3)$ evaluations (an LU each) that would otherwise leave
+/// the second core idle; the task count, not the machine's cores, bounds how many n×n
+/// matrices are alive at once.
 pub fn map<T: Send>(n: usize, points: &[f64], f: impl Fn(f64) -> T + Sync) -> Vec<T> {
     if n >= PARALLEL_MIN {
         use rayon::prelude::*;
-        points.par_iter().map(|&x| f(x)).collect()
+        points
+            .par_iter()
+            .with_min_len(points.len().div_ceil(THREADS))
+            .map(|&x| f(x))
+            .collect()
     } else {
         points.iter().map(|&x| f(x)).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{map, PARALLEL_MIN};
+
+    /// Side by side or in order, the results keep the points' order, and `?` over them
+    /// returns the first error in that order.
+    #[test]
+    fn map_keeps_the_order() {
+        let points: Vec<f64> = (0..7).map(f64::from).collect();
+        for n in [1, PARALLEL_MIN] {
+            let r = map(n, &points, |x| x * x);
+            assert_eq!(r, points.iter().map(|x| x * x).collect::<Vec<_>>());
+            let r: Result<Vec<f64>, f64> =
+                map(n, &points, |x| if x >= 3.0 { Err(x) } else { Ok(x) })
+                    .into_iter()
+                    .collect();
+            assert_eq!(r, Err(3.0));
+        }
     }
 }

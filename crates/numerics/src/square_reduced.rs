@@ -137,11 +137,12 @@ impl Skew {
 
     /// $\text{acc} \mathrel{+}= \alpha XM = \alpha\big(L(R^\top M) - R(L^\top M)\big)$.
     fn times_into(&self, acc: &mut Mat<f64>, m: &Mat<f64>, alpha: f64, par: Par) {
-        let rm = self.r.transpose() * m;
-        matmul(&mut *acc, Accum::Add, &self.l, &rm, alpha, par);
-        drop(rm);
-        let lm = self.l.transpose() * m;
-        matmul(&mut *acc, Accum::Add, &self.r, &lm, -alpha, par);
+        let (k, n) = (self.l.ncols(), m.ncols());
+        let mut t = Mat::<f64>::zeros(k, n);
+        matmul(&mut t, Accum::Replace, self.r.transpose(), m, 1.0, par);
+        matmul(&mut *acc, Accum::Add, &self.l, &t, alpha, par);
+        matmul(&mut t, Accum::Replace, self.l.transpose(), m, 1.0, par);
+        matmul(&mut *acc, Accum::Add, &self.r, &t, -alpha, par);
     }
 }
 
@@ -156,14 +157,29 @@ fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Skew, Skew) {
     let n = f.nrows();
     let mut w0 = Mat::<f64>::zeros(n, n);
     matmul(&mut w0, Accum::Replace, f, f, 1.0, par);
-    let gq = gr * ql;
-    matmul(&mut w0, Accum::Add, gl * &gq, qr, -1.0, par);
+    // (The thin products at `par` too: the rounding must not follow faer's global setting.)
+    let mut gq = Mat::<f64>::zeros(gr.nrows(), ql.ncols());
+    matmul(&mut gq, Accum::Replace, gr, ql, 1.0, par);
+    let mut glgq = Mat::<f64>::zeros(n, ql.ncols());
+    matmul(&mut glgq, Accum::Replace, gl, &gq, 1.0, par);
+    matmul(&mut w0, Accum::Add, &glgq, qr, -1.0, par);
+    let mut fgl = Mat::<f64>::zeros(n, gl.ncols());
+    matmul(&mut fgl, Accum::Replace, f, gl, 1.0, par);
     let x0 = Skew {
-        l: f * gl,
+        l: fgl,
         r: crate::dense::copy_of(gr.transpose()),
     };
+    let mut qrf_t = Mat::<f64>::zeros(n, qr.nrows());
+    matmul(
+        &mut qrf_t,
+        Accum::Replace,
+        f.transpose(),
+        qr.transpose(),
+        1.0,
+        par,
+    );
     let y0 = Skew {
-        l: crate::dense::copy_of((qr * f).transpose()),
+        l: qrf_t,
         r: crate::dense::copy(ql),
     };
     (w0, x0, y0)

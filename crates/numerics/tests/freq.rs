@@ -77,6 +77,22 @@ fn a_pole_on_the_axis_is_an_error() {
     let r = HessenbergResponse::new(&sys).unwrap();
     assert!(r.response(1.0).is_err());
     assert!(r.response(2.0).is_ok());
+    assert!(freq_response(&sys, 1.0).is_err());
+    // A pole at 0 (A = [0 1; 0 −1]): the real LU of G(0) refuses it too.
+    let a = Mat::from_fn(2, 2, |i, j| match (i, j) {
+        (0, 1) => 1.0,
+        (1, 1) => -1.0,
+        _ => 0.0,
+    });
+    let sys = StateSpace::new(
+        a,
+        Mat::from_fn(2, 1, |i, _| (i + 1) as f64),
+        Mat::from_fn(1, 2, |_, j| (j + 1) as f64),
+        Mat::zeros(1, 1),
+    )
+    .unwrap();
+    assert!(freq_response(&sys, 0.0).is_err());
+    assert!(freq_response(&sys, 0.5).is_ok());
 }
 
 /// The modal form from faer's real-form eigendecomposition (`Modal::new`, real and complex

@@ -264,6 +264,32 @@ fn pvl_form_and_orthogonality() {
     }
 }
 
+/// The same with factors that are not each other's transposes and m ≠ p: G = (BM)(M⁻¹Bᵀ)
+/// with B of n×3, Q = (CᵀK)(K⁻¹C) with C of 2×n (M, K diagonal, far from I), so a
+/// reduction that took G_rᵀ for G_l or Q_l for Q_rᵀ (in N = H² or its skew blocks) fails.
+#[test]
+fn pvl_form_with_unbalanced_factors() {
+    for (n, seed) in [(7, 21), (40, 22), (300, 23)] {
+        let mut s = seed;
+        let f = sei_numerics::dense::from_fn(n, n, |_, _| lcg(&mut s));
+        let b = sei_numerics::dense::from_fn(n, 3, |_, _| lcg(&mut s));
+        let c = sei_numerics::dense::from_fn(2, n, |_, _| lcg(&mut s));
+        let (m, k) = ([4.0, 0.25, 2.0], [3.0, 0.5]);
+        let hb = HamiltonianBlocks {
+            f: std::borrow::Cow::Owned(f),
+            g_factors: (
+                sei_numerics::dense::from_fn(n, 3, |i, j| b[(i, j)] * m[j]),
+                sei_numerics::dense::from_fn(3, n, |i, j| b[(j, i)] / m[i]),
+            ),
+            q_factors: (
+                sei_numerics::dense::from_fn(n, 2, |i, j| c[(j, i)] * k[j]),
+                sei_numerics::dense::from_fn(2, n, |i, j| c[(i, j)] / k[i]),
+            ),
+        };
+        check_pvl(&hb, &format!("unbalanced n={n}"));
+    }
+}
+
 /// A column that is already reduced takes no reflector, and the step after it computes its
 /// product afresh: F = diag(F₁, F₂) with B and C on the first block only, so N is
 /// block-diagonal and the steps at the block boundary are identities.
@@ -400,6 +426,22 @@ fn large_models_agree_with_the_general_solver() {
             assert_eq!(check.method, "riccati_square_reduced", "{label}");
             assert_eq!(h.method, LevelMethod::SquareReduced, "{label}");
             assert_same_bracket(&h, &general, label);
+            // The two-thread paths (the ranking's LUs side by side, the parallel products)
+            // are deterministic: a second run gives the same bits.
+            let again = hinf_norm(sys, &HinfOptions::default()).unwrap();
+            assert_eq!(
+                (
+                    h.gamma_lower.to_bits(),
+                    h.gamma_upper.to_bits(),
+                    h.peak_rad_s.to_bits()
+                ),
+                (
+                    again.gamma_lower.to_bits(),
+                    again.gamma_upper.to_bits(),
+                    again.peak_rad_s.to_bits()
+                ),
+                "{label}"
+            );
         }
     }
 }
