@@ -59,38 +59,34 @@ fn agrees_with_the_dense_solve() {
     }
 }
 
-#[test]
-fn a_pole_on_the_axis_is_an_error() {
-    // A = [0 1; −1 0]: poles ±j, so G(j·1) does not exist.
+/// The 2-state SISO system with `a` (the entries at (0,1), (1,0), (1,1)), B = [1; 2],
+/// C = [1 2], D = 0.
+fn two_states(a01: f64, a10: f64, a11: f64) -> StateSpace {
     let a = Mat::from_fn(2, 2, |i, j| match (i, j) {
-        (0, 1) => 1.0,
-        (1, 0) => -1.0,
+        (0, 1) => a01,
+        (1, 0) => a10,
+        (1, 1) => a11,
         _ => 0.0,
     });
-    let sys = StateSpace::new(
+    StateSpace::new(
         a,
         Mat::from_fn(2, 1, |i, _| (i + 1) as f64),
         Mat::from_fn(1, 2, |_, j| (j + 1) as f64),
         Mat::zeros(1, 1),
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn a_pole_on_the_axis_is_an_error() {
+    // A = [0 1; −1 0]: poles ±j, so G(j·1) does not exist.
+    let sys = two_states(1.0, -1.0, 0.0);
     let r = HessenbergResponse::new(&sys).unwrap();
     assert!(r.response(1.0).is_err());
     assert!(r.response(2.0).is_ok());
     assert!(freq_response(&sys, 1.0).is_err());
     // A pole at 0 (A = [0 1; 0 −1]): the real LU of G(0) refuses it too.
-    let a = Mat::from_fn(2, 2, |i, j| match (i, j) {
-        (0, 1) => 1.0,
-        (1, 1) => -1.0,
-        _ => 0.0,
-    });
-    let sys = StateSpace::new(
-        a,
-        Mat::from_fn(2, 1, |i, _| (i + 1) as f64),
-        Mat::from_fn(1, 2, |_, j| (j + 1) as f64),
-        Mat::zeros(1, 1),
-    )
-    .unwrap();
+    let sys = two_states(1.0, 0.0, -1.0);
     assert!(freq_response(&sys, 0.0).is_err());
     assert!(freq_response(&sys, 0.5).is_ok());
 }
