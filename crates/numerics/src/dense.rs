@@ -2,14 +2,34 @@
 //! column-major slice the crate's own level-2 kernels work on.
 //!
 //! faer pads each column to a SIMD multiple and its matrix-product kernels compute on the
-//! padding rows too (the results are discarded). `Mat::from_fn` and `clone` leave that
-//! padding as whatever the allocator returned; when it holds subnormal numbers every
-//! product pays the CPU's microcode assist and runs many times slower (seen on the 60-state
-//! benchmark system while profiling; not a pinned figure). Every matrix this crate
-//! multiplies is built here instead.
+//! padding rows too (the results are discarded). faer 0.24's `Mat::zeros` writes only the
+//! rows `0..nrows` (it is `Mat::from_fn`), so that padding — in `Mat::zeros`,
+//! `Mat::from_fn`, `clone` and the results of faer's operator products — is whatever the
+//! allocator returned; when it holds subnormal numbers every product pays the CPU's
+//! microcode assist and runs many times slower (seen on the 60-state benchmark system while
+//! profiling; not a pinned figure). The matrices this crate builds come from [`zeros`],
+//! [`from_fn`] and [`copy`] instead, which write the padding too.
 
 use faer::traits::ComplexField;
 use faer::Mat;
+
+/// A zero matrix, its column padding included: `Mat::zeros`, then the padding rows written
+/// by growing the matrix into its own capacity (no reallocation) and truncating it back.
+pub fn zeros<T: ComplexField>(nrows: usize, ncols: usize) -> Mat<T> {
+    let mut m = Mat::<T>::zeros(nrows, ncols);
+    zero_padding(&mut m);
+    m
+}
+
+/// Writes zeros into rows `nrows..capacity` of every column of `m`.
+fn zero_padding<T: ComplexField>(m: &mut Mat<T>) {
+    let (nrows, ncols) = m.shape();
+    let capacity = m.col_stride().unsigned_abs();
+    if ncols > 0 && capacity > nrows {
+        m.resize_with(capacity, ncols, |_, _| T::zero_impl());
+        m.truncate(nrows, ncols);
+    }
+}
 
 /// `Mat::from_fn` with the padding zeroed.
 pub fn from_fn<T: ComplexField>(
@@ -17,7 +37,7 @@ pub fn from_fn<T: ComplexField>(
     ncols: usize,
     mut f: impl FnMut(usize, usize) -> T,
 ) -> Mat<T> {
-    let mut m = Mat::<T>::zeros(nrows, ncols);
+    let mut m = zeros::<T>(nrows, ncols);
     for j in 0..ncols {
         for i in 0..nrows {
             m[(i, j)] = f(i, j);
@@ -34,7 +54,7 @@ pub fn copy<T: ComplexField>(m: &Mat<T>) -> Mat<T> {
 /// A copy of the view `m` (a transpose, a factor inside a decomposition) with the padding
 /// zeroed, without an intermediate owned copy.
 pub fn copy_of<T: ComplexField>(m: faer::MatRef<'_, T>) -> Mat<T> {
-    let mut out = Mat::<T>::zeros(m.nrows(), m.ncols());
+    let mut out = zeros::<T>(m.nrows(), m.ncols());
     out.copy_from(m);
     out
 }
@@ -166,8 +186,40 @@ impl<T: ComplexField> Lu<T> {
 
 #[cfg(test)]
 mod tests {
-    use super::{from_fn, Lu};
+    use super::{from_fn, zero_padding, zeros, Lu};
     use faer::{c64, Par};
+
+    /// The padding rows of a matrix are written by `zero_padding`: a 16×9 matrix of
+    /// subnormals truncated to 13 rows keeps them in rows 13..16 (its capacity), and
+    /// `zero_padding` replaces them by zeros without touching the 13 rows. `zeros` and
+    /// `from_fn` call it on every matrix they return.
+    #[test]
+    fn padding_is_zero() {
+        let mut m =
+            faer::Mat::<f64>::from_fn(16, 9, |i, j| if i < 13 { (i + j) as f64 } else { 1e-310 });
+        m.truncate(13, 9);
+        let stride = m.col_stride().unsigned_abs();
+        assert_eq!(stride, 16);
+        // SAFETY: rows 13..16 of every column lie inside the allocation (the column stride
+        // is the row capacity) and were initialised above.
+        let pad =
+            |m: &faer::Mat<f64>, i: usize, j: usize| unsafe { *m.as_ptr().add(j * stride + i) };
+        assert_eq!(pad(&m, 14, 3), 1e-310);
+        zero_padding(&mut m);
+        assert_eq!(m.col_stride().unsigned_abs(), 16);
+        for j in 0..9 {
+            for i in 0..16 {
+                let want = if i < 13 { (i + j) as f64 } else { 0.0 };
+                let got = if i < 13 { m[(i, j)] } else { pad(&m, i, j) };
+                assert_eq!(got, want, "({i}, {j})");
+            }
+        }
+        let z = zeros::<f64>(13, 9);
+        assert_eq!(z.col_stride().unsigned_abs(), 16);
+        assert!((0..9).all(|j| (13..16).all(|i| pad(&z, i, j) == 0.0)));
+        let f = from_fn(13, 9, |i, j| (i * j) as f64);
+        assert!((0..9).all(|j| (13..16).all(|i| pad(&f, i, j) == 0.0)));
+    }
 
     /// A seeded uniform stream in [−0.5, 0.5).
     fn stream(mut seed: u64) -> impl FnMut() -> f64 {

@@ -261,13 +261,13 @@ struct Krylov {
 impl Krylov {
     fn new(n: usize, mmax: usize) -> Krylov {
         let s = start(n);
-        let mut v = Mat::<c64>::zeros(n, mmax + 1);
+        let mut v = crate::dense::zeros::<c64>(n, mmax + 1);
         for (i, z) in s.into_iter().enumerate() {
             v[(i, 0)] = z;
         }
         Krylov {
             v,
-            h: Mat::<c64>::zeros(mmax + 1, mmax),
+            h: crate::dense::zeros::<c64>(mmax + 1, mmax),
             steps: 0,
             solves: 0,
             invariant: false,

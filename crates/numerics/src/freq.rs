@@ -244,8 +244,8 @@ impl Modal {
         let cu = sys.c() * &u;
         let y = crate::dense::Lu::new(u, par).solve(sys.b().as_ref(), par);
         let (n, m, p) = (sys.nstates(), sys.ninputs(), sys.noutputs());
-        let mut ct = Mat::<c64>::zeros(p, n);
-        let mut bt = Mat::<c64>::zeros(n, m);
+        let mut ct = crate::dense::zeros::<c64>(p, n);
+        let mut bt = crate::dense::zeros::<c64>(n, m);
         let mut k = 0;
         while k < n {
             if poles[k].im == 0.0 {

@@ -9,7 +9,6 @@
 
 use crate::error::{NumericsError, Result};
 use crate::ss::{mat_from_rows, StateSpace};
-use faer::Mat;
 use serde_json::Value;
 
 /// One model of a model file.
@@ -149,7 +148,7 @@ pub fn model_from_value(v: &Value, max_states: usize) -> Result<NamedModel> {
     let c = mat_from_rows("c", &c, a.ncols())?;
     let d = match parse_matrix(obj, "d")? {
         Some(d) => mat_from_rows("d", &d, b.ncols())?,
-        None => Mat::zeros(c.nrows(), b.ncols()),
+        None => crate::dense::zeros(c.nrows(), b.ncols()),
     };
     let sys = StateSpace::new(a, b, c, d)?;
     let fmu_sha256 = match obj.get("fmu") {

@@ -27,7 +27,7 @@ use crate::hamiltonian::{
 use crate::parallel::PARALLEL_MIN;
 use crate::ss::StateSpace;
 use faer::linalg::matmul::matmul;
-use faer::{c64, Accum, Mat, Par, Side};
+use faer::{c64, Accum, Mat, Par};
 
 /// Smallest relative tolerance of the symmetry, definiteness and residual checks.
 pub const RICCATI_TOL: f64 = 1e-6;
@@ -254,8 +254,8 @@ pub fn verify_decomposed(
                 }
             };
             let u = &eigen.vectors;
-            let mut x1 = Mat::<f64>::zeros(n, n);
-            let mut x2 = Mat::<f64>::zeros(n, n);
+            let mut x1 = crate::dense::zeros::<f64>(n, n);
+            let mut x2 = crate::dense::zeros::<f64>(n, n);
             for k in 0..n {
                 let col = real_column(&slots, k, 2 * n, |i, j| u[(i, stable[j])]);
                 for i in 0..n {
@@ -353,7 +353,7 @@ pub fn verify_decomposed(
                 };
                 out.tol = (1e2 * f64::EPSILON * (norm_h + loss) / min_re).clamp(RICCATI_TOL, 1e-2);
                 let v = &eigen.vectors;
-                let mut bv = Mat::<f64>::zeros(n, n);
+                let mut bv = crate::dense::zeros::<f64>(n, n);
                 for k in (0..n).filter(|&k| !grouped[k]) {
                     let col = real_column(&slots, k, n, |i, j| v[(i, j)]);
                     for (i, x) in col.into_iter().enumerate() {
@@ -498,13 +498,27 @@ fn check_graph(
     for i in 0..n {
         xs[(i, i)] += tol * xnorm;
     }
-    out.semidefinite = xs.llt(Side::Lower).is_ok();
+    out.semidefinite = {
+        use faer::dyn_stack::{MemBuffer, MemStack};
+        use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+        let mut l = crate::dense::copy(&xs);
+        let mut mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(n, par, Default::default()));
+        let stack = MemStack::new(&mut mem);
+        cholesky_in_place(
+            l.as_mut(),
+            Default::default(),
+            par,
+            stack,
+            Default::default(),
+        )
+        .is_ok()
+    };
     for (i, d) in diagonal.into_iter().enumerate() {
         xs[(i, i)] = d;
     }
     // F^T X + X F + X G X + Q = Z + Zᵀ + (X G_l)(G_r X) + Q with Z = X F (X symmetric).
     let (gl, gr) = &hb.g_factors;
-    let mut res = Mat::<f64>::zeros(n, n);
+    let mut res = crate::dense::zeros::<f64>(n, n);
     matmul(&mut res, Accum::Replace, &xs, &*hb.f, 1.0, par);
     for j in 0..n {
         for i in 0..=j {

@@ -156,7 +156,7 @@ pub fn eigen_real(a: &Mat<f64>) -> Result<RealEigen> {
         faer::diag::Diag::<f64>::zeros(n),
         faer::diag::Diag::<f64>::zeros(n),
     );
-    let mut u = Mat::<f64>::zeros(n, n);
+    let mut u = crate::dense::zeros::<f64>(n, n);
     {
         // faer's work space (three n×n matrices), released before the caller builds on the
         // vectors.
@@ -208,7 +208,7 @@ pub fn eigen_real(a: &Mat<f64>) -> Result<RealEigen> {
 fn faer_eigen(a: &Mat<f64>) -> Result<Eigen> {
     let RealEigen { values, vectors: u } = eigen_real(a)?;
     let n = a.nrows();
-    let mut vectors = Mat::<c64>::zeros(n, n);
+    let mut vectors = crate::dense::zeros::<c64>(n, n);
     let mut k = 0;
     while k < n {
         if values[k].im == 0.0 {
@@ -719,7 +719,7 @@ fn triangular(mut h: Square, mut z: Square) -> Result<Triangular> {
     let tcols: Vec<Vec<c64>> = (0..n)
         .map(|j| (0..=j).map(|i| t[(i, j)]).collect())
         .collect();
-    let mut x = Mat::<c64>::zeros(n, n);
+    let mut x = crate::dense::zeros::<c64>(n, n);
     let mut rhs = vec![zero; n];
     for k in 0..n {
         let lam = values[k];

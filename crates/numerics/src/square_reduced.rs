@@ -138,7 +138,7 @@ impl Skew {
     /// $\text{acc} \mathrel{+}= \alpha XM = \alpha\big(L(R^\top M) - R(L^\top M)\big)$.
     fn times_into(&self, acc: &mut Mat<f64>, m: &Mat<f64>, alpha: f64, par: Par) {
         let (k, n) = (self.l.ncols(), m.ncols());
-        let mut t = Mat::<f64>::zeros(k, n);
+        let mut t = crate::dense::zeros::<f64>(k, n);
         matmul(&mut t, Accum::Replace, self.r.transpose(), m, 1.0, par);
         matmul(&mut *acc, Accum::Add, &self.l, &t, alpha, par);
         matmul(&mut t, Accum::Replace, self.l.transpose(), m, 1.0, par);
@@ -155,21 +155,21 @@ fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Skew, Skew) {
     let (gl, gr) = &hb.g_factors;
     let (ql, qr) = &hb.q_factors;
     let n = f.nrows();
-    let mut w0 = Mat::<f64>::zeros(n, n);
+    let mut w0 = crate::dense::zeros::<f64>(n, n);
     matmul(&mut w0, Accum::Replace, f, f, 1.0, par);
     // (The thin products at `par` too: the rounding must not follow faer's global setting.)
-    let mut gq = Mat::<f64>::zeros(gr.nrows(), ql.ncols());
+    let mut gq = crate::dense::zeros::<f64>(gr.nrows(), ql.ncols());
     matmul(&mut gq, Accum::Replace, gr, ql, 1.0, par);
-    let mut glgq = Mat::<f64>::zeros(n, ql.ncols());
+    let mut glgq = crate::dense::zeros::<f64>(n, ql.ncols());
     matmul(&mut glgq, Accum::Replace, gl, &gq, 1.0, par);
     matmul(&mut w0, Accum::Add, &glgq, qr, -1.0, par);
-    let mut fgl = Mat::<f64>::zeros(n, gl.ncols());
+    let mut fgl = crate::dense::zeros::<f64>(n, gl.ncols());
     matmul(&mut fgl, Accum::Replace, f, gl, 1.0, par);
     let x0 = Skew {
         l: fgl,
         r: crate::dense::copy_of(gr.transpose()),
     };
-    let mut qrf_t = Mat::<f64>::zeros(n, qr.nrows());
+    let mut qrf_t = crate::dense::zeros::<f64>(n, qr.nrows());
     matmul(
         &mut qrf_t,
         Accum::Replace,
@@ -238,10 +238,10 @@ fn hessenberg(
     par: Par,
 ) -> (Mat<f64>, f64) {
     let n = w0.nrows();
-    let mut t = Mat::<f64>::zeros(n, n);
+    let mut t = crate::dense::zeros::<f64>(n, n);
     matmul(&mut t, Accum::Replace, &w0, q1, 1.0, par);
     x0.times_into(&mut t, q2, -1.0, par);
-    let mut w = Mat::<f64>::zeros(n, n);
+    let mut w = crate::dense::zeros::<f64>(n, n);
     matmul(&mut w, Accum::Replace, q1.transpose(), &t, 1.0, par);
     t.fill(0.0);
     y0.times_into(&mut t, q1, 1.0, par);
@@ -266,14 +266,14 @@ fn hessenberg(
 /// [`BLOCK`]: $P_s\cdots P_e = I - VTV^*$ (LAPACK `zlarft`, forward, columnwise), applied to
 /// the trailing block of $U$ by three matrix products.
 fn unitary(n: usize, reflectors: &[Option<Reflector>], par: Par) -> Mat<c64> {
-    let mut u = Mat::<c64>::identity(n, n);
+    let mut u = crate::dense::from_fn(n, n, |i, j| c64::new(if i == j { 1.0 } else { 0.0 }, 0.0));
     let mut end = reflectors.len();
     while end > 0 {
         let start = end.saturating_sub(BLOCK);
         let (k0, b) = (start + 1, end - start);
         let m = n - k0;
-        let mut v = Mat::<c64>::zeros(m, b);
-        let mut t = Mat::<c64>::zeros(b, b);
+        let mut v = crate::dense::zeros::<c64>(m, b);
+        let mut t = crate::dense::zeros::<c64>(b, b);
         for (c, p) in reflectors[start..end].iter().enumerate() {
             let Some(p) = p else { continue };
             for (l, (&re, &im)) in p.vr.iter().zip(&p.vi).enumerate() {
@@ -290,7 +290,7 @@ fn unitary(n: usize, reflectors: &[Option<Reflector>], par: Par) -> Mat<c64> {
             t[(c, c)] = p.tau;
         }
         let mut sub = u.as_mut().submatrix_mut(k0, k0, m, m);
-        let mut w1 = Mat::<c64>::zeros(b, m);
+        let mut w1 = crate::dense::zeros::<c64>(b, m);
         matmul(
             &mut w1,
             Accum::Replace,
@@ -299,7 +299,7 @@ fn unitary(n: usize, reflectors: &[Option<Reflector>], par: Par) -> Mat<c64> {
             c64::new(1.0, 0.0),
             par,
         );
-        let mut w2 = Mat::<c64>::zeros(b, m);
+        let mut w2 = crate::dense::zeros::<c64>(b, m);
         matmul(&mut w2, Accum::Replace, &t, &w1, c64::new(1.0, 0.0), par);
         matmul(&mut sub, Accum::Add, &v, &w2, c64::new(-1.0, 0.0), par);
         end = start;

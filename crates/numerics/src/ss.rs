@@ -99,7 +99,7 @@ impl StateSpace {
 
     /// Builds a strictly proper system (D = 0).
     pub fn strictly_proper(a: Mat<f64>, b: Mat<f64>, c: Mat<f64>) -> Result<Self> {
-        let d = Mat::zeros(c.nrows(), b.ncols());
+        let d = crate::dense::zeros(c.nrows(), b.ncols());
         Self::new(a, b, c, d)
     }
 
