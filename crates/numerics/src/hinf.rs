@@ -19,7 +19,9 @@
 //!
 //! Frequencies are ranked in modal form (or, when its eigenvectors are ill-conditioned, and
 //! to choose among the best three, from the orthogonal Hessenberg form of $A$,
-//! [`crate::freq::HessenbergResponse`], one $O(n^2)$ solve per frequency, on small systems);
+//! [`crate::freq::HessenbergResponse`], one $O(n^2)$ solve per frequency, on small systems;
+//! on larger ones without a trusted modal form, $\omega = 0$ and the few best candidates by
+//! direct LU evaluations, [`RANK_DIRECT_MAX`]);
 //! every value that enters $\gamma_{lb}$ is a direct LU
 //! evaluation of $\sigma_{\max}(G(j\omega))$ ([`crate::freq::sigma_max_at`]), the most
 //! accurate on graded systems, so $\gamma_{lb}$ is witnessed by `peak_rad_s`.
@@ -206,6 +208,49 @@ fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
     x.exp()
 }
 
+/// Most LU evaluations of the ranking when neither a trusted modal form nor the Hessenberg
+/// form is at hand (above [`crate::schur::VECTORS_MAX`] states, when the eigenvectors of $A$
+/// fail the modal check: a defective or nearly defective $A$, such as cascaded identical
+/// lags), beside the one at $\omega = 0$. Each is an $O(n^3)$ solve; evaluating all $2n + 1$
+/// candidates took 75 s at 1000 states (chains of three identical poles) where the work
+/// estimate said 3 s.
+pub const RANK_DIRECT_MAX: usize = 8;
+
+/// The ranking by direct LU evaluations ([`RANK_DIRECT_MAX`]): $\omega = 0$ (the first
+/// candidate) and the candidates the untrusted modal estimate ranks first — finite estimates
+/// before the others, then the lightest damping; repeated frequencies (repeated poles) once.
+/// A worse start than the modal ranking's costs level tests, never the bracket.
+fn direct_ranking(
+    sys: &StateSpace,
+    cands: &[(f64, f64)],
+    modal: Option<&Modal>,
+) -> Result<Vec<(f64, f64, f64)>> {
+    let estimate = |w: f64| modal.map_or(f64::NAN, |m| m.sigma_max(w));
+    let key = |v: f64| if v.is_finite() { v } else { f64::NEG_INFINITY };
+    let mut order: Vec<(f64, f64, f64)> = cands
+        .iter()
+        .skip(1)
+        .map(|&(w, z)| (key(estimate(w)), w, z))
+        .collect();
+    order.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.2.total_cmp(&y.2)));
+    let mut points: Vec<(f64, f64)> = cands.first().copied().into_iter().collect();
+    for &(_, w, z) in &order {
+        if points.len() > RANK_DIRECT_MAX {
+            break;
+        }
+        if !points.iter().any(|p| p.0 == w) {
+            points.push((w, z));
+        }
+    }
+    let ws: Vec<f64> = points.iter().map(|p| p.0).collect();
+    let values = crate::parallel::map(sys.nstates(), &ws, |w| sigma_max_at(sys, w));
+    points
+        .iter()
+        .zip(values)
+        .map(|(&(w, z), v)| Ok((v?, w, z)))
+        .collect()
+}
+
 /// Computes $\lVert G\rVert_\infty$ with a certified bracket (see the module docs).
 ///
 /// From [`crate::parallel::PARALLEL_MIN`] states the computation runs on a thread of rayon's pool, so the
@@ -296,7 +341,14 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             None => rank(w).unwrap_or(0.0),
         }
     };
-    let mut ranked: Vec<(f64, f64, f64)> = cands.iter().map(|&(w, z)| (eval(w), w, z)).collect();
+    // Without a trusted modal form or the Hessenberg form every ranking value is an LU
+    // evaluation: only a few are made ([`direct_ranking`]), and they are final.
+    let direct = modal_ok.is_none() && resp.is_none();
+    let mut ranked: Vec<(f64, f64, f64)> = if direct {
+        direct_ranking(&sys, &cands, modal.as_ref())?
+    } else {
+        cands.iter().map(|&(w, z)| (eval(w), w, z)).collect()
+    };
     ranked.sort_by(|x, y| y.0.total_cmp(&x.0));
     // The best three, refined, are compared by the ranking evaluator — only those whose
     // trusted modal value is within 1e-4 of the best one (the modal form matched direct
@@ -321,11 +373,17 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     let contenders: Vec<f64> = refined
         .iter()
         .filter(|&&(v, _)| {
-            !(modal_ok.is_some() && v.is_finite() && top.is_finite() && v < top * (1.0 - 1e-4))
+            !(direct
+                || modal_ok.is_some() && v.is_finite() && top.is_finite() && v < top * (1.0 - 1e-4))
         })
         .map(|&(_, w)| w)
         .collect();
-    let mut best: Option<(f64, f64)> = None; // (σ_max, ω)
+    // (σ_max, ω); the direct ranking's values are LU evaluations already.
+    let mut best: Option<(f64, f64)> = if direct {
+        refined.first().copied()
+    } else {
+        None
+    };
     for (&w, s) in contenders
         .iter()
         .zip(crate::parallel::map(sys.nstates(), &contenders, rank))
@@ -465,8 +523,68 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
 
 #[cfg(test)]
 mod tests {
-    use super::refine_peak;
+    use super::{direct_ranking, refine_peak, RANK_DIRECT_MAX};
+    use crate::freq::{sigma_max_at, Modal};
+    use crate::ss::StateSpace;
+    use faer::Mat;
     use std::cell::Cell;
+
+    /// Chains of three identical lags, `n` states, 2 inputs and outputs (seeded entries):
+    /// a defective $A$ whose eigenvectors fail the modal check.
+    fn chains(n: usize) -> StateSpace {
+        let a = Mat::from_fn(n, n, |i, j| {
+            if i == j {
+                -1.0 - 0.01 * (i / 3) as f64
+            } else if j + 1 == i && i % 3 != 0 {
+                1.0
+            } else {
+                0.0
+            }
+        });
+        let b = Mat::from_fn(n, 2, |i, j| ((i * 7 + j * 3) % 11) as f64 / 5.0 - 1.0);
+        let c = Mat::from_fn(2, n, |i, j| ((i * 5 + j * 2) % 13) as f64 / 6.0 - 1.0);
+        StateSpace::new(a, b, c, Mat::zeros(2, 2)).unwrap()
+    }
+
+    /// Above `VECTORS_MAX` states with an untrusted modal form, the ranking evaluates ω = 0
+    /// and at most [`RANK_DIRECT_MAX`] distinct candidates, each by the direct LU solve
+    /// (the same value), not all 2n + 1; and the norm is still certified, the same as the
+    /// general solver's to the bracket.
+    #[test]
+    fn untrusted_modal_form_ranks_a_few_candidates_directly() {
+        let n = 3 * (crate::schur::VECTORS_MAX / 3 + 10);
+        let sys = chains(n);
+        let sys = crate::balance::balance(&sys);
+        let modal = Modal::new(&sys);
+        // The model exercises the path: the modal form misses a direct value by > 1e-6.
+        let m = modal.as_ref().unwrap();
+        let w = 1.0;
+        let d = sigma_max_at(&sys, w).unwrap();
+        assert!((m.sigma_max(w) - d).abs() > 1e-6 * d);
+        let mut cands = vec![(0.0, 0.0)];
+        for z in m.poles() {
+            cands.push((z.norm(), 1.0));
+        }
+        assert!(cands.len() > 2 * RANK_DIRECT_MAX);
+        let ranked = direct_ranking(&sys, &cands, modal.as_ref()).unwrap();
+        assert!(ranked.len() <= RANK_DIRECT_MAX + 1);
+        assert_eq!(ranked[0].1, 0.0);
+        for (i, r) in ranked.iter().enumerate() {
+            assert_eq!(r.0, sigma_max_at(&sys, r.1).unwrap());
+            assert!(ranked[..i].iter().all(|q| q.1 != r.1));
+        }
+        let g = crate::hinf_norm(&sys, &Default::default()).unwrap();
+        let general = crate::hinf_norm(
+            &sys,
+            &crate::HinfOptions {
+                solver: crate::hamiltonian::LevelSolver::General,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(g.upper_check.as_ref().is_some_and(|c| c.ok));
+        assert!(g.gamma_lower <= general.gamma_upper && general.gamma_lower <= g.gamma_upper);
+    }
 
     /// `f` with a counter of its evaluations.
     fn counted(f: impl Fn(f64) -> f64) -> (impl Fn(f64) -> f64, std::rc::Rc<Cell<usize>>) {
