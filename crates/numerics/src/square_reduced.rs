@@ -49,6 +49,13 @@
 //! in blocks (compact WY, $I - VTV^*$, LAPACK `zlarft`), and $W = S^\top N_0 S$ from
 //! $S = [Q_1; -Q_2]$ by four $n\times n$ matrix products ($X_0$, $Y_0$ enter through their
 //! low-rank factors, `Skew`), entries below the subdiagonal set to zero.
+//!
+//! Each step reads the trailing blocks for its product $Av$, $B\bar v$. Unblocked, it also
+//! writes them (the rank-2 updates, fused with the next product); from [`BLOCKED_MIN`]
+//! states, where they outgrow the cache and the steps are bound by memory traffic, panels
+//! of [`PANEL`] steps correct their columns and products for the panel's pending updates
+//! through thin matrices and apply them at the panel's end by matrix products
+//! ([`Steps`]).
 
 use crate::dense::Square;
 use crate::hamiltonian::HamiltonianBlocks;
@@ -191,6 +198,40 @@ fn square(hb: &HamiltonianBlocks, par: Par) -> (Mat<f64>, Skew, Skew) {
 /// that $W$'s column $j$ is zero below $j+1$ and $Y$'s column $j$ zero — later steps act on
 /// indices $> j+1$ and cannot refill it.
 pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced {
+    square_reduce_with(hb, accumulate, Steps::for_order(hb.f.nrows()))
+}
+
+/// How the reduction's steps are organised; both give the same reflectors to rounding.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Steps {
+    /// Each step updates the stored blocks by its reflector, fused with the next step's
+    /// product: one pass over them per step, reading and writing.
+    Unblocked,
+    /// Panels of [`PANEL`] steps that only read the stored blocks, whose updates are applied
+    /// by matrix products at each panel's end (LAPACK `zlatrd`'s scheme): half the memory
+    /// traffic, for blocks larger than the cache.
+    Blocked,
+}
+
+/// Order from which [`Steps::Blocked`] is used. The certified norm on random models
+/// (`scripts/make_big_model.py`, `hinf_bench`, both forms in one build, 2026-12-21): at 400
+/// states the blocked form took 5–17 % longer, at 596 as long, at 796 3 % less, and the
+/// reduction of a 1996-state model took 4.8–5.1 s against 5.6 s (`hinf_stages`).
+pub const BLOCKED_MIN: usize = 600;
+
+impl Steps {
+    /// The faster form at order `n` ([`BLOCKED_MIN`]).
+    pub fn for_order(n: usize) -> Self {
+        if n >= BLOCKED_MIN {
+            Self::Blocked
+        } else {
+            Self::Unblocked
+        }
+    }
+}
+
+/// [`square_reduce`] with the steps organised as `steps`.
+pub fn square_reduce_with(hb: &HamiltonianBlocks, accumulate: bool, steps: Steps) -> SquareReduced {
     let n = hb.f.nrows();
     let par = crate::parallel::products(n);
     let (w0, x0, y0) = square(hb, par);
@@ -210,7 +251,10 @@ pub fn square_reduce(hb: &HamiltonianBlocks, accumulate: bool) -> SquareReduced 
     // On a pool thread (inline when called from `hinf_norm`, which already is on one), so
     // each step's join forks to the one other worker instead of parking this thread while
     // two workers spin.
-    let reflectors = crate::parallel::on_pool(n, || reduce(&mut a, &mut b));
+    let reflectors = crate::parallel::on_pool(n, || match steps {
+        Steps::Blocked => reduce(&mut a, &mut b),
+        Steps::Unblocked => reduce_unblocked(&mut a, &mut b),
+    });
     drop((a, b));
     let u = unitary(n, &reflectors, par);
     drop(reflectors);
@@ -307,24 +351,104 @@ fn unitary(n: usize, reflectors: &[Option<Reflector>], par: Par) -> Mat<c64> {
     u
 }
 
-/// One of the two matrices the reduction transforms, in split parts `re` + i`im`: the
-/// Hermitian $A$ ($P^*AP$) or the complex skew-symmetric $B$ ($P^*B\bar P$), with its work
-/// vectors.
+/// Reflectors per panel of the blocked reduction ([`Steps::Blocked`]). At 1996 states 16,
+/// 32 and 64 all took 4.8–5.7 s for the reduction in alternated runs (`hinf_stages`,
+/// 2026-12-21): within the machine's variation.
+pub const PANEL: usize = 32;
+
+/// $n_r\times$ [`PANEL`] complex vectors in split parts, column-major: a panel's reflector
+/// vectors $V$ (shared by $A$ and $B$) or one half's update vectors $U$. Row $r$ is the
+/// global index `start + r`; column $c$ is zero above row $c$.
+struct Thin {
+    rows: usize,
+    re: Vec<f64>,
+    im: Vec<f64>,
+}
+
+impl Thin {
+    fn new(rows: usize) -> Self {
+        Self {
+            rows,
+            re: vec![0.0; rows * PANEL],
+            im: vec![0.0; rows * PANEL],
+        }
+    }
+
+    /// Column `c` from row `from` on.
+    fn col(&self, c: usize, from: usize) -> (&[f64], &[f64]) {
+        let r = c * self.rows;
+        (
+            &self.re[r + from..r + self.rows],
+            &self.im[r + from..r + self.rows],
+        )
+    }
+
+    /// Column `c` := 0 above row `from`, (`re`, `im`) from it on.
+    fn set(&mut self, c: usize, from: usize, re: &[f64], im: &[f64]) {
+        let r = c * self.rows;
+        self.re[r..r + from].fill(0.0);
+        self.im[r..r + from].fill(0.0);
+        self.re[r + from..r + self.rows].copy_from_slice(re);
+        self.im[r + from..r + self.rows].copy_from_slice(im);
+    }
+
+    /// Row `r` of the first `count` columns.
+    fn row(&self, r: usize, count: usize) -> Vec<c64> {
+        (0..count)
+            .map(|c| c64::new(self.re[c * self.rows + r], self.im[c * self.rows + r]))
+            .collect()
+    }
+
+    /// $T^*x$ over the first `count` columns, rows `from..` ($x$ = `xr` + i`xi`).
+    fn adjoint_times(&self, count: usize, from: usize, xr: &[f64], xi: &[f64]) -> Vec<c64> {
+        (0..count)
+            .map(|c| {
+                let (tr, ti) = self.col(c, from);
+                let (mut re, mut im) = (0.0, 0.0);
+                for i in 0..xr.len() {
+                    re += tr[i] * xr[i] + ti[i] * xi[i];
+                    im += tr[i] * xi[i] - ti[i] * xr[i];
+                }
+                c64::new(re, im)
+            })
+            .collect()
+    }
+
+    /// $y \mathrel{-}= Tk$ over rows `from..` ($y$ = `yr` + i`yi`, $k$ one coefficient per
+    /// column).
+    fn subtract(&self, k: &[c64], from: usize, yr: &mut [f64], yi: &mut [f64]) {
+        for (c, k) in k.iter().enumerate() {
+            let (tr, ti) = self.col(c, from);
+            for i in 0..yr.len() {
+                yr[i] -= tr[i] * k.re - ti[i] * k.im;
+                yi[i] -= tr[i] * k.im + ti[i] * k.re;
+            }
+        }
+    }
+}
+
+/// One of the two matrices the reduction transforms, in split parts `re` + i`im`, only on
+/// and below the diagonal (the rest follows from the symmetry): the Hermitian $A$
+/// ($P^*AP = A - wv^* - vw^*$) or the complex skew-symmetric $B$
+/// ($P^*B\bar P = B - qv^\top + vq^\top$), with the update vectors $U$ ($w$ or $q$) of the
+/// current panel, not yet applied to the stored matrix.
 struct Half {
     re: Square,
     im: Square,
     skew: bool,
-    /// The product $Av$ (or $B\bar v$) of the pending reflector, then its update vector.
+    /// The product $Av$ (or $B\bar v$) of the current reflector, then its update vector.
     w: (Vec<f64>, Vec<f64>),
-    /// The product of the next reflector, accumulated during the sweep.
+    /// Unblocked: the product of the next reflector, accumulated during the sweep.
     y: (Vec<f64>, Vec<f64>),
+    /// Blocked: the update vectors of the current panel.
+    u: Thin,
 }
 
 impl Half {
     fn new(n: usize, skew: bool, f: impl Fn(usize, usize) -> (f64, f64)) -> Self {
         let (mut re, mut im) = (Square::zeros(n), Square::zeros(n));
         for j in 0..n {
-            for i in 0..n {
+            for i in j..n {
                 let (a, b) = f(i, j);
                 re.set(i, j, a);
                 im.set(i, j, b);
@@ -336,32 +460,103 @@ impl Half {
             skew,
             w: (Vec::new(), Vec::new()),
             y: (Vec::new(), Vec::new()),
+            u: Thin::new(0),
         }
     }
 
-    /// The update vector from the product $y$ in `w`: $w = \tau y - \tfrac12
-    /// \operatorname{Re}(\bar\tau v^*\tau y)\,v$ for $A$ (so $P^*AP = A - wv^* - vw^*$, LAPACK
-    /// `zhetd2`), $q = \bar\tau y$ for $B$ (so $P^*B\bar P = B - qv^\top + vq^\top$, as
-    /// $v^*B\bar v = 0$).
-    fn coefficients(&mut self, p: &Reflector) {
-        let (tr, ti) = (p.tau.re, p.tau.im);
-        let (yr, yi) = (&mut self.w.0, &mut self.w.1);
-        if self.skew {
-            for (a, b) in yr.iter_mut().zip(yi.iter_mut()) {
-                (*a, *b) = (tr * *a + ti * *b, tr * *b - ti * *a);
+    /// The current matrix's column $j$ on global rows `from..` ($j$ the panel's step `c`,
+    /// `from` $= j + 1$): the stored column less the panel's pending updates,
+    /// $-(Ua + Vb)$ with $a = \bar V_{j,:}$, $b = \bar U_{j,:}$ for $A$ and
+    /// $a = V_{j,:}$, $b = -U_{j,:}$ for $B$ (`start` the panel's first global row).
+    fn column(&self, v: &Thin, c: usize, start: usize) -> (Vec<f64>, Vec<f64>) {
+        let j = start + c - 1;
+        let mut yr = self.re.col(j)[j + 1..].to_vec();
+        let mut yi = self.im.col(j)[j + 1..].to_vec();
+        if c > 0 {
+            let (mut a, mut b) = (v.row(c - 1, c), self.u.row(c - 1, c));
+            if self.skew {
+                b.iter_mut().for_each(|x| *x = -*x);
+            } else {
+                a.iter_mut().for_each(|x| *x = x.conj());
+                b.iter_mut().for_each(|x| *x = x.conj());
             }
-            return;
+            self.u.subtract(&a, c, &mut yr, &mut yi);
+            v.subtract(&b, c, &mut yr, &mut yi);
         }
-        let (mut sr, mut si) = (0.0, 0.0);
-        for ((a, b), (&vr, &vi)) in yr.iter_mut().zip(yi.iter_mut()).zip(p.vr.iter().zip(&p.vi)) {
-            (*a, *b) = (tr * *a - ti * *b, tr * *b + ti * *a);
-            sr += vr * *a + vi * *b;
-            si += vr * *b - vi * *a;
+        (yr, yi)
+    }
+
+    /// Step `c` of the panel: `w` ← the current matrix times $v$ ($Av$, or $B\bar v$) — the
+    /// stored block's product less the pending updates' $Ua + Vb$ with $a = V^*v$,
+    /// $b = U^*v$ for $A$ and $a = \overline{V^*v}$, $b = -\overline{U^*v}$ for $B$ — then the
+    /// update vector from it, kept as column `c` of $U$.
+    fn step(&mut self, p: &Reflector, v: &Thin, c: usize) {
+        product(self, p);
+        if c > 0 {
+            let mut a = v.adjoint_times(c, c, &p.vr, &p.vi);
+            let mut b = self.u.adjoint_times(c, c, &p.vr, &p.vi);
+            if self.skew {
+                a.iter_mut().for_each(|x| *x = x.conj());
+                b.iter_mut().for_each(|x| *x = -x.conj());
+            }
+            let (yr, yi) = (&mut self.w.0, &mut self.w.1);
+            self.u.subtract(&a, c, yr, yi);
+            v.subtract(&b, c, yr, yi);
         }
-        let c = 0.5 * (tr * sr + ti * si);
-        for ((a, b), (&vr, &vi)) in yr.iter_mut().zip(yi.iter_mut()).zip(p.vr.iter().zip(&p.vi)) {
-            *a -= c * vr;
-            *b -= c * vi;
+        self.coefficients(p);
+        self.u.set(c, c, &self.w.0, &self.w.1);
+    }
+
+    /// The panel's `count` updates applied to the stored trailing block from global index
+    /// `e` on ($U$, $V$ from their row `r` on): re $-= L_{\mathrm{re}}R^\top$,
+    /// im $-= L_{\mathrm{im}}R^\top$ with $R = [V_r, V_i, U_r, U_i]$ and, from the two update
+    /// formulas in split parts, $L_{\mathrm{re}} = [U_r, U_i, V_r, V_i]$,
+    /// $L_{\mathrm{im}} = [U_i, -U_r, V_i, -V_r]$ for $A$, and
+    /// $L_{\mathrm{re}} = [U_r, -U_i, -V_r, V_i]$, $L_{\mathrm{im}} = [U_i, U_r, -V_i, -V_r]$
+    /// for $B$: two products with a lower triangular result.
+    fn apply(&mut self, v: &Thin, count: usize, r: usize, e: usize) {
+        use faer::linalg::matmul::triangular::{matmul, BlockStructure};
+        let n = self.re.n;
+        let m = n - e;
+        let u = &self.u;
+        // Columns of V_r, V_i, U_r, U_i by number, each with a sign.
+        let parts = [&v.re, &v.im, &u.re, &u.im];
+        let thin = |order: [(usize, f64); 4]| {
+            crate::dense::from_fn(m, 4 * count, |i, k| {
+                let (which, sign) = order[k / count];
+                sign * parts[which][(k % count) * v.rows + r + i]
+            })
+        };
+        let rhs = thin([(0, 1.0), (1, 1.0), (2, 1.0), (3, 1.0)]);
+        let (l_re, l_im) = if self.skew {
+            (
+                thin([(2, 1.0), (3, -1.0), (0, -1.0), (1, 1.0)]),
+                thin([(3, 1.0), (2, 1.0), (1, -1.0), (0, -1.0)]),
+            )
+        } else {
+            (
+                thin([(2, 1.0), (3, 1.0), (0, 1.0), (1, 1.0)]),
+                thin([(3, 1.0), (2, -1.0), (1, 1.0), (0, -1.0)]),
+            )
+        };
+        for (dst, lhs) in [(&mut self.re, &l_re), (&mut self.im, &l_im)] {
+            let block = faer::MatMut::from_column_major_slice_with_stride_mut(
+                &mut dst.data[e * n + e..],
+                m,
+                m,
+                n,
+            );
+            matmul(
+                block,
+                BlockStructure::TriangularLower,
+                Accum::Add,
+                lhs,
+                BlockStructure::Rectangular,
+                rhs.transpose(),
+                BlockStructure::Rectangular,
+                -1.0,
+                Par::Seq,
+            );
         }
     }
 
@@ -388,6 +583,32 @@ impl Half {
         let im = &mut self.im.col_mut(k + l)[k + l..k + m];
         for (i, r) in im.iter_mut().enumerate() {
             *r -= wr[i] * b[0] + wi[i] * b[1] + vr[i] * b[2] + vi[i] * b[3];
+        }
+    }
+
+    /// The update vector from the product $y$ in `w`: $w = \tau y - \tfrac12
+    /// \operatorname{Re}(\bar\tau v^*\tau y)\,v$ for $A$ (so $P^*AP = A - wv^* - vw^*$, LAPACK
+    /// `zhetd2`), $q = \bar\tau y$ for $B$ (so $P^*B\bar P = B - qv^\top + vq^\top$, as
+    /// $v^*B\bar v = 0$).
+    fn coefficients(&mut self, p: &Reflector) {
+        let (tr, ti) = (p.tau.re, p.tau.im);
+        let (yr, yi) = (&mut self.w.0, &mut self.w.1);
+        if self.skew {
+            for (a, b) in yr.iter_mut().zip(yi.iter_mut()) {
+                (*a, *b) = (tr * *a + ti * *b, tr * *b - ti * *a);
+            }
+            return;
+        }
+        let (mut sr, mut si) = (0.0, 0.0);
+        for ((a, b), (&vr, &vi)) in yr.iter_mut().zip(yi.iter_mut()).zip(p.vr.iter().zip(&p.vi)) {
+            (*a, *b) = (tr * *a - ti * *b, tr * *b + ti * *a);
+            sr += vr * *a + vi * *b;
+            si += vr * *b - vi * *a;
+        }
+        let c = 0.5 * (tr * sr + ti * si);
+        for ((a, b), (&vr, &vi)) in yr.iter_mut().zip(yi.iter_mut()).zip(p.vr.iter().zip(&p.vi)) {
+            *a -= c * vr;
+            *b -= c * vi;
         }
     }
 }
@@ -447,8 +668,8 @@ fn product_column(
     }
 }
 
-/// The product of reflector `p` with the block (`w` ← $Av$ or $B\bar v$), on its own sweep:
-/// for the first reflector and one after an identity step.
+/// The product of reflector `p` with the stored block (`w` ← $Av$ or $B\bar v$): one pass
+/// over its stored half, read only.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx2+fma", "x86_64+avx2+fma"))]
 fn product(h: &mut Half, p: &Reflector) {
     let (k, m) = (p.r0, p.vr.len());
@@ -487,9 +708,10 @@ fn sweep(h: &mut Half, p: &Reflector, next: Option<&Reflector>) {
     h.y = std::mem::replace(&mut h.w, y);
 }
 
-/// The reduction's steps on the trailing blocks of $A$ and $B$ (module docs); returns the
-/// reflectors, one per column $0..n-1$.
-fn reduce(a: &mut Half, b: &mut Half) -> Vec<Option<Reflector>> {
+/// The reduction's steps unblocked ([`Steps::Unblocked`]): each step updates the
+/// stored trailing blocks of $A$ and $B$ by its reflector, fused with the next step's
+/// product. Returns the reflectors, one per column $0..n-1$.
+fn reduce_unblocked(a: &mut Half, b: &mut Half) -> Vec<Option<Reflector>> {
     let n = a.re.n;
     let mut out = Vec::with_capacity(n.saturating_sub(1));
     if n < 2 {
@@ -543,6 +765,57 @@ fn reduce(a: &mut Half, b: &mut Half) -> Vec<Option<Reflector>> {
             }
         };
         out.push(std::mem::replace(&mut p, next));
+    }
+    out
+}
+
+/// The reduction's steps blocked ([`Steps::Blocked`]), as LAPACK's `zhetrd`/`zlatrd` block the
+/// Hermitian tridiagonal reduction: within a panel of [`PANEL`] steps the stored matrices
+/// stay as they were at its start and each step corrects its column and its product for
+/// the panel's pending updates through the thin $V$ and $U$ ([`Half::column`],
+/// [`Half::step`]); at the panel's end the updates are applied to the trailing blocks at
+/// once by matrix products ([`Half::apply`]). Each step thus reads the stored halves once
+/// and writes nothing (the unblocked form read and wrote them: twice the memory traffic,
+/// the bound at 2000 states). Returns the reflectors, one per column $0..n-1$.
+fn reduce(a: &mut Half, b: &mut Half) -> Vec<Option<Reflector>> {
+    let n = a.re.n;
+    let mut out = Vec::with_capacity(n.saturating_sub(1));
+    let two = n >= PARALLEL_MIN;
+    let both = |a: &mut Half, b: &mut Half, f: &(dyn Fn(&mut Half) + Sync)| {
+        if two {
+            rayon::join(|| f(a), || f(b));
+        } else {
+            f(a);
+            f(b);
+        }
+    };
+    let mut s = 0;
+    while s + 1 < n {
+        let count = PANEL.min(n - 1 - s);
+        let start = s + 1;
+        let mut v = Thin::new(n - start);
+        a.u = Thin::new(n - start);
+        b.u = Thin::new(n - start);
+        for c in 0..count {
+            // The reflector of column j = s + c of A + B, rows j+1..n.
+            let (mut cr, mut ci) = a.column(&v, c, start);
+            let (br, bi) = b.column(&v, c, start);
+            cr.iter_mut().zip(&br).for_each(|(x, y)| *x += y);
+            ci.iter_mut().zip(&bi).for_each(|(x, y)| *x += y);
+            let p = Reflector::new(start + c, &cr, &ci);
+            if let Some(p) = &p {
+                v.set(c, c, &p.vr, &p.vi);
+                let v = &v;
+                both(a, b, &|h| h.step(p, v, c));
+            }
+            out.push(p);
+        }
+        let e = s + count;
+        if e + 1 < n {
+            let v = &v;
+            both(a, b, &|h| h.apply(v, count, count - 1, e));
+        }
+        s = e;
     }
     out
 }

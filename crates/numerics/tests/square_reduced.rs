@@ -9,7 +9,7 @@ use sei_numerics::hamiltonian::{
     assemble, blocks, level_test_keep, AxisTest, HamiltonianBlocks, LevelMethod, LevelSolver,
 };
 use sei_numerics::model_file::model_from_value;
-use sei_numerics::square_reduced::square_reduce;
+use sei_numerics::square_reduced::{square_reduce, square_reduce_with, Steps, PANEL};
 use sei_numerics::{hinf_norm, HinfOptions, StateSpace};
 
 fn battery() -> Vec<(String, StateSpace, f64)> {
@@ -206,10 +206,16 @@ fn random_blocks(n: usize, seed: u64) -> HamiltonianBlocks<'static> {
 /// (2,1) block and the part below $W$'s subdiagonal test the reduction; $W$ itself is
 /// formed as $S^\top NS$ from the same factor, so its comparison checks the assembly.
 fn check_pvl(hb: &HamiltonianBlocks, label: &str) {
+    for steps in [Steps::Unblocked, Steps::Blocked] {
+        check_pvl_with(hb, steps, &format!("{label} {steps:?}"));
+    }
+}
+
+fn check_pvl_with(hb: &HamiltonianBlocks, steps: Steps, label: &str) {
     let n = hb.f.nrows();
     let h = assemble(hb);
     let nmat = &h * &h;
-    let sr = square_reduce(hb, true);
+    let sr = square_reduce_with(hb, true, steps);
     let (q1, q2) = sr.q.as_ref().unwrap();
     let qs = sei_numerics::dense::from_fn(2 * n, 2 * n, |i, j| match (i < n, j < n) {
         (true, true) => q1[(i, j)],
@@ -245,11 +251,13 @@ fn check_pvl(hb: &HamiltonianBlocks, label: &str) {
     assert!((fro_n - sr.norm_n).abs() <= 1e-12 * fro_n, "{label}: ‖N‖");
 }
 
-/// The PVL form from one reflector to several blocks of the accumulation (33, 97) and the
-/// two-thread path (300 ≥ `PARALLEL_MIN`).
+/// The PVL form from one reflector to several blocks of the accumulation and panels of the
+/// blocked steps (33, 97: a panel boundary, three panels and a partial one) and the
+/// two-thread path (300 ≥ `PARALLEL_MIN`), each with both organisations of the steps.
 #[test]
 fn pvl_form_and_orthogonality() {
     const { assert!(300 >= sei_numerics::parallel::PARALLEL_MIN) };
+    const { assert!(33 == PANEL + 1 && 97 > 3 * PANEL) };
     for (n, seed) in [
         (1, 1),
         (2, 2),
@@ -295,7 +303,8 @@ fn pvl_form_with_unbalanced_factors() {
 /// block-diagonal and the steps at the block boundary are identities.
 #[test]
 fn identity_steps_are_skipped() {
-    for (k, n, seed) in [(4, 9, 21), (1, 6, 22), (20, 45, 23)] {
+    // (The block boundary inside the second panel of the blocked steps at 45.)
+    for (k, n, seed) in [(4, 9, 21), (1, 6, 22), (40, 45, 23)] {
         let mut s = seed;
         let f =
             sei_numerics::dense::from_fn(
