@@ -9,7 +9,9 @@
 //!    of every pole), ranked in modal coordinates; the best three are refined by Brent's
 //!    search over the mode's half-power band, those within 1e-4 of the best refined modal
 //!    value evaluated directly and the largest kept, so the first level test usually
-//!    already confirms the bound;
+//!    already confirms the bound. Where a direct evaluation is an LU solve (above 80
+//!    states) the best goes first and the others only if its value and the modal form's
+//!    largest error seen leave them a chance ([`MODAL_ERROR_MARGIN`]);
 //! 4. at the level $\gamma = (1 + \epsilon)\gamma_{lb}$ the imaginary-axis eigenvalues
 //!    $j\omega_i$ of $H(\gamma)$ ([`crate::hamiltonian`], a scale-free test, pencil fallback) give
 //!    the intervals where $\sigma_{\max} > \gamma$; $\sigma_{\max}$ at their geometric midpoints
@@ -208,6 +210,13 @@ fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
     x.exp()
 }
 
+/// A contender of the ranking is evaluated by LU after the best one only if its modal value
+/// is within this many times the modal form's largest relative error seen (at the check
+/// frequencies and the best contender) of the best one's direct value. Each such evaluation
+/// is an $O(n^3)$ solve (0.65 s at 2000 states); a wrong skip costs a level test, never the
+/// bracket.
+pub const MODAL_ERROR_MARGIN: f64 = 10.0;
+
 /// Most LU evaluations of the ranking when neither a trusted modal form nor the Hessenberg
 /// form is at hand (above [`crate::schur::VECTORS_MAX`] states, when the eigenvectors of $A$
 /// fail the modal check: a defective or nearly defective $A$, such as cascaded identical
@@ -324,17 +333,25 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     // The modal form is trusted for ranking only if it reproduces a direct evaluation at
     // the candidates' slowest and fastest frequencies (an ill-conditioned eigenvector matrix
     // would not); otherwise candidates are evaluated directly (Hessenberg form or LU).
-    let modal_ok = modal.as_ref().filter(|m| {
+    // (With the largest relative error seen there.)
+    let checked = modal.as_ref().and_then(|m| {
         let ws = [
             cands.get(1).map_or(1.0, |c| c.0),
             cands.last().map_or(1.0, |c| c.0),
         ];
         let direct = crate::parallel::map(sys.nstates(), &ws, rank);
-        ws.iter().zip(direct).all(|(&w, d)| match d {
-            Ok(d) => (m.sigma_max(w) - d).abs() <= 1e-6 * d.max(f64::MIN_POSITIVE),
-            Err(_) => false,
-        })
+        let mut worst = 0.0f64;
+        for (&w, d) in ws.iter().zip(direct) {
+            let d = d.ok()?;
+            let e = (m.sigma_max(w) - d).abs() / d.max(f64::MIN_POSITIVE);
+            if !(e <= 1e-6) {
+                return None;
+            }
+            worst = worst.max(e);
+        }
+        Some((m, worst))
     });
+    let modal_ok = checked.map(|(m, _)| m);
     let eval = |w: f64| -> f64 {
         match modal_ok {
             Some(m) => m.sigma_max(w),
@@ -370,13 +387,13 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
         .collect();
     let top = refined.iter().fold(f64::NEG_INFINITY, |m, r| m.max(r.0));
     // (A non-finite modal value is never a reason to skip: it is evaluated directly.)
-    let contenders: Vec<f64> = refined
+    let mut contenders: Vec<(f64, f64)> = refined
         .iter()
         .filter(|&&(v, _)| {
             !(direct
                 || modal_ok.is_some() && v.is_finite() && top.is_finite() && v < top * (1.0 - 1e-4))
         })
-        .map(|&(_, w)| w)
+        .copied()
         .collect();
     // (σ_max, ω); the direct ranking's values are LU evaluations already.
     let mut best: Option<(f64, f64)> = if direct {
@@ -384,6 +401,22 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
     } else {
         None
     };
+    // When the direct evaluations are LU solves, the best contender goes first; the others
+    // only if the modal form's errors seen so far leave them a chance (module docs).
+    if let (Some((_, checked_error)), None) = (checked, &resp) {
+        let first = contenders
+            .iter()
+            .copied()
+            .filter(|c| c.0.is_finite())
+            .max_by(|x, y| x.0.total_cmp(&y.0));
+        if let Some((v, w)) = first {
+            let s = sigma_max_at(&sys, w)?;
+            let error = checked_error.max((s - v).abs() / s.max(f64::MIN_POSITIVE));
+            contenders.retain(|&(u, x)| x != w && !(u < s * (1.0 - MODAL_ERROR_MARGIN * error)));
+            best = Some((s, w));
+        }
+    }
+    let contenders: Vec<f64> = contenders.iter().map(|c| c.1).collect();
     for (&w, s) in contenders
         .iter()
         .zip(crate::parallel::map(sys.nstates(), &contenders, rank))
