@@ -7,7 +7,8 @@
 //!
 //! [`parse`] makes two passes over the text: the first refuses duplicate names anywhere in
 //! the document, the second deserialises the typed value and reports a failure with the
-//! path of the field (`ibrs[0].kiv`), the line and the column.
+//! path of the field (`ibrs[0].kiv`), the line and the column. [`value`] does both in one
+//! pass (a model file of 2000 states is 87 MB of text).
 
 use serde::de::{self, DeserializeOwned, DeserializeSeed, MapAccess, SeqAccess, Visitor};
 use std::cell::RefCell;
@@ -75,74 +76,94 @@ fn render(path: &[Step]) -> String {
     s
 }
 
-/// Walks a document and fails at the first repeated member name, recording its path.
+/// Walks a document and fails at the first repeated member name, recording its path; with
+/// `build`, also returns the document as a [`serde_json::Value`] (the same numbers: they come
+/// from the same deserializer), so [`value`] parses the text once.
 struct Unique<'a> {
     path: &'a RefCell<Vec<Step>>,
     duplicate: &'a RefCell<Option<String>>,
+    build: bool,
+}
+
+type Built = Option<serde_json::Value>;
+
+impl Unique<'_> {
+    fn child(&self) -> Self {
+        Unique {
+            path: self.path,
+            duplicate: self.duplicate,
+            build: self.build,
+        }
+    }
+
+    fn keep(&self, v: impl FnOnce() -> serde_json::Value) -> Built {
+        self.build.then(v)
+    }
 }
 
 impl<'de> DeserializeSeed<'de> for Unique<'_> {
-    type Value = ();
-    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<(), D::Error> {
+    type Value = Built;
+    fn deserialize<D: de::Deserializer<'de>>(self, d: D) -> Result<Built, D::Error> {
         d.deserialize_any(self)
     }
 }
 
 impl<'de> Visitor<'de> for Unique<'_> {
-    type Value = ();
+    type Value = Built;
     fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str("any JSON value")
     }
-    fn visit_bool<E>(self, _: bool) -> Result<(), E> {
-        Ok(())
+    fn visit_bool<E>(self, b: bool) -> Result<Built, E> {
+        Ok(self.keep(|| b.into()))
     }
-    fn visit_i64<E>(self, _: i64) -> Result<(), E> {
-        Ok(())
+    fn visit_i64<E>(self, x: i64) -> Result<Built, E> {
+        Ok(self.keep(|| x.into()))
     }
-    fn visit_u64<E>(self, _: u64) -> Result<(), E> {
-        Ok(())
+    fn visit_u64<E>(self, x: u64) -> Result<Built, E> {
+        Ok(self.keep(|| x.into()))
     }
-    fn visit_f64<E>(self, _: f64) -> Result<(), E> {
-        Ok(())
+    fn visit_f64<E>(self, x: f64) -> Result<Built, E> {
+        // (JSON has no non-finite number, so `from_f64` always gives one.)
+        Ok(self
+            .keep(|| serde_json::Number::from_f64(x).map_or(serde_json::Value::Null, Into::into)))
     }
-    fn visit_str<E>(self, _: &str) -> Result<(), E> {
-        Ok(())
+    fn visit_str<E>(self, x: &str) -> Result<Built, E> {
+        Ok(self.keep(|| x.into()))
     }
-    fn visit_unit<E>(self) -> Result<(), E> {
-        Ok(())
+    fn visit_string<E>(self, x: String) -> Result<Built, E> {
+        Ok(self.keep(|| x.into()))
     }
-    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<(), A::Error> {
-        let mut i = 0;
+    fn visit_unit<E>(self) -> Result<Built, E> {
+        Ok(self.keep(|| serde_json::Value::Null))
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Built, A::Error> {
+        let mut items = Vec::new();
         loop {
-            self.path.borrow_mut().push(Step::Index(i));
-            let more = seq
-                .next_element_seed(Unique {
-                    path: self.path,
-                    duplicate: self.duplicate,
-                })?
-                .is_some();
+            self.path.borrow_mut().push(Step::Index(items.len()));
+            let item = seq.next_element_seed(self.child())?;
             self.path.borrow_mut().pop();
-            if !more {
-                return Ok(());
+            match item {
+                Some(v) => items.extend(v),
+                None => return Ok(self.keep(|| items.into())),
             }
-            i += 1;
         }
     }
-    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<(), A::Error> {
+    fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Built, A::Error> {
         let mut seen = HashSet::new();
+        let mut members = serde_json::Map::new();
         while let Some(k) = map.next_key::<String>()? {
             self.path.borrow_mut().push(Step::Key(k.clone()));
-            if !seen.insert(k) {
+            if !seen.insert(k.clone()) {
                 *self.duplicate.borrow_mut() = Some(render(&self.path.borrow()));
                 return Err(de::Error::custom("duplicate member name"));
             }
-            map.next_value_seed(Unique {
-                path: self.path,
-                duplicate: self.duplicate,
-            })?;
+            let v = map.next_value_seed(self.child())?;
             self.path.borrow_mut().pop();
+            if let Some(v) = v {
+                members.insert(k, v);
+            }
         }
-        Ok(())
+        Ok(self.keep(|| members.into()))
     }
 }
 
@@ -155,15 +176,21 @@ fn bare(e: &serde_json::Error) -> String {
 
 /// Refuses a text that is not one JSON value, or that repeats a member name in any object.
 pub fn check_unique_names(text: &str) -> Result<(), JsonError> {
+    walk(text, false).map(|_| ())
+}
+
+/// [`check_unique_names`], returning the document with `build`.
+fn walk(text: &str, build: bool) -> Result<Built, JsonError> {
     let path = RefCell::new(Vec::new());
     let duplicate = RefCell::new(None);
     let mut de = serde_json::Deserializer::from_str(text);
     let r = Unique {
         path: &path,
         duplicate: &duplicate,
+        build,
     }
     .deserialize(&mut de)
-    .and_then(|()| de.end());
+    .and_then(|v| de.end().map(|()| v));
     r.map_err(|e| match duplicate.into_inner() {
         Some(field) => JsonError {
             detail: "duplicate member name: a name may appear only once in an object".into(),
@@ -252,9 +279,10 @@ pub fn require_objects(
     Ok(())
 }
 
-/// Parses `text` strictly into a [`serde_json::Value`] (no duplicate names).
+/// Parses `text` strictly into a [`serde_json::Value`] (no duplicate names), in one pass.
 pub fn value(text: &str) -> Result<serde_json::Value, JsonError> {
-    parse(text)
+    // (With `build` the walk returns a value for every document it accepts.)
+    walk(text, true).map(Option::unwrap_or_default)
 }
 
 #[cfg(test)]
