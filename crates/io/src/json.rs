@@ -312,6 +312,23 @@ mod tests {
         check_unique_names(r#"{"a": {"x": 1}, "b": {"x": 1}}"#).unwrap();
     }
 
+    /// The one-pass [`value`] is serde_json's own value of the document (every kind of
+    /// member, escapes, integers at the ends of their ranges, floats to the last bit), and
+    /// refuses duplicates and trailing text as [`check_unique_names`] does.
+    #[test]
+    fn one_pass_value_is_serde_json_s_value() {
+        let text = r#"{"a": [[1.5e-300, -0.1, 0.30000000000000004, 2], [18446744073709551615,
+            -9223372036854775808, 1e300]], "s": "x\"\u00e9\n", "t": true, "f": false,
+            "n": null, "o": {"e": {}, "l": []}, "m": -0.0}"#;
+        let ours = value(text).unwrap();
+        let theirs: serde_json::Value = serde_json::from_str(text).unwrap();
+        assert_eq!(ours, theirs);
+        assert_eq!(ours.to_string(), theirs.to_string());
+        assert_eq!(value(r#"{"a": 1, "a": 1}"#).unwrap_err().field, "a");
+        assert!(value("[1] 2").is_err());
+        assert_eq!(value("3").unwrap(), serde_json::json!(3));
+    }
+
     #[test]
     fn type_errors_name_the_field_line_and_column() {
         let e = parse::<Sc>("{\"ibrs\": [{\"kiv\": 1}, {\"kiv\": \"390\"}]}").unwrap_err();
