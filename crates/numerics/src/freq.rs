@@ -224,6 +224,10 @@ pub struct Modal {
     ct: Mat<c64>,
     bt: Mat<c64>,
     d: Mat<c64>,
+    /// From [`Modal::new`]: the largest normwise backward error of the modal solve
+    /// $x = V(j\omega I - \Lambda)^{-1}V^{-1}B$ of $(j\omega I - A)x = B$ at the slowest and
+    /// the fastest pole's natural frequency ([`Modal::backward_error`]).
+    backward_error: Option<f64>,
 }
 
 impl Modal {
@@ -242,7 +246,8 @@ impl Modal {
         } = crate::schur::eigen_real(sys.a()).ok()?;
         let par = faer::get_global_parallelism();
         let cu = sys.c() * &u;
-        let y = crate::dense::Lu::new(u, par).solve(sys.b().as_ref(), par);
+        // (U is kept for the backward-error check below: 32 MB at 2000 states.)
+        let y = crate::dense::Lu::new(crate::dense::copy(&u), par).solve(sys.b().as_ref(), par);
         let (n, m, p) = (sys.nstates(), sys.ninputs(), sys.noutputs());
         let mut ct = crate::dense::zeros::<c64>(p, n);
         let mut bt = crate::dense::zeros::<c64>(n, m);
@@ -274,12 +279,77 @@ impl Modal {
         if !(ct.as_ref().is_all_finite() && bt.as_ref().is_all_finite()) {
             return None;
         }
-        Some(Self {
+        let mut modal = Self {
             poles,
             ct,
             bt,
             d: to_complex(sys.d()),
-        })
+            backward_error: None,
+        };
+        let natural = modal.poles.iter().map(|z| z.norm());
+        let (slow, fast) = natural.fold((f64::INFINITY, 0.0f64), |(s, f), w| (s.min(w), f.max(w)));
+        let worst = [slow, fast]
+            .iter()
+            .map(|&w| modal.solve_backward_error(sys, &u, w))
+            .fold(0.0f64, |e, x| if x <= e { e } else { x });
+        modal.backward_error = Some(worst);
+        Some(modal)
+    }
+
+    /// The normwise backward error (Rigal–Gaches) of the modal solve of $(j\omega I - A)x = B$,
+    /// $x = UP(j\omega I - \Lambda)^{-1}\tilde B$, largest over $B$'s columns:
+    /// $\lVert b - (j\omega I - A)x\rVert / (\lVert j\omega I - A\rVert_F\lVert x\rVert + \lVert b\rVert)$
+    /// with $\lVert j\omega I - A\rVert_F^2 = \lVert A\rVert_F^2 + n\omega^2$: $O(n^2 m)$, where a
+    /// direct LU evaluation to compare with costs $O(n^3)$. NaN if anything is not finite.
+    fn solve_backward_error(&self, sys: &StateSpace, u: &Mat<f64>, omega: f64) -> f64 {
+        let (n, m) = (sys.nstates(), sys.ninputs());
+        let a = sys.a();
+        let norm_m = (crate::eig::fro(a).powi(2) + n as f64 * omega * omega).sqrt();
+        let mut worst = 0.0f64;
+        for j in 0..m {
+            // w = P z, z = (jω − Λ)⁻¹ b̃ in modal coordinates (P of `Modal::new`).
+            let z: Vec<c64> = (0..n)
+                .map(|k| self.bt[(k, j)] / c64::new(-self.poles[k].re, omega - self.poles[k].im))
+                .collect();
+            let (mut wr, mut wi) = (vec![0.0; n], vec![0.0; n]);
+            let mut k = 0;
+            while k < n {
+                if self.poles[k].im == 0.0 {
+                    (wr[k], wi[k]) = (z[k].re, z[k].im);
+                    k += 1;
+                } else {
+                    let (s, d) = (z[k] + z[k + 1], z[k] - z[k + 1]);
+                    (wr[k], wi[k]) = (s.re, s.im);
+                    (wr[k + 1], wi[k + 1]) = (-d.im, d.re);
+                    k += 2;
+                }
+            }
+            let w = crate::dense::from_fn(n, 2, |i, c| if c == 0 { wr[i] } else { wi[i] });
+            let x = u * &w;
+            let ax = a * &x;
+            let (mut r2, mut x2, mut b2) = (0.0, 0.0, 0.0);
+            for i in 0..n {
+                let b = sys.b()[(i, j)];
+                // r = b − (jω x − A x), real and imaginary parts.
+                let rr = b + omega * x[(i, 1)] + ax[(i, 0)];
+                let ri = -omega * x[(i, 0)] + ax[(i, 1)];
+                r2 += rr * rr + ri * ri;
+                x2 += x[(i, 0)].powi(2) + x[(i, 1)].powi(2);
+                b2 += b * b;
+            }
+            let e = r2.sqrt() / (norm_m * x2.sqrt() + b2.sqrt());
+            if !(e <= worst) {
+                worst = e;
+            }
+        }
+        worst
+    }
+
+    /// [`Modal::new`]'s backward error of the modal solve at the slowest and fastest pole's
+    /// natural frequency (`None` for [`Modal::from_hessenberg`], which `hinf_norm` checks
+    /// against that Hessenberg form's own evaluations).
+    pub fn backward_error(&self) -> Option<f64> {
+        self.backward_error
     }
 
     /// The eigendecomposition $H = V_H \Lambda V_H^{-1}$ of the Hessenberg form
@@ -299,6 +369,7 @@ impl Modal {
             ct,
             bt,
             d: to_complex(&r.d),
+            backward_error: None,
         })
     }
 

@@ -210,9 +210,17 @@ fn refine_peak(f: &dyn Fn(f64) -> f64, lo: f64, hi: f64) -> f64 {
     x.exp()
 }
 
+/// Largest normwise backward error of [`crate::freq::Modal::new`]'s solve at which the modal
+/// form ranks the candidates (about ε times the condition number of the eigenvector matrix).
+/// Measured 2e-16 to 2e-15 on the peer benchmark's systems at 200 and 400 states (both
+/// families) and on 996- and 1996-state random models, 0.03 to 0.05 on chains of three
+/// identical lags at 400 and 1000 states (2026-12-21). It replaced a comparison with two
+/// direct LU evaluations (0.7 s at 2000 states).
+pub const MODAL_BACKWARD_MAX: f64 = 1e-8;
+
 /// A contender of the ranking is evaluated by LU after the best one only if its modal value
-/// is within this many times the modal form's largest relative error seen (at the check
-/// frequencies and the best contender) of the best one's direct value. Each such evaluation
+/// is within this many times the modal form's largest error seen (its backward error, the
+/// best contender's relative error) of the best one's direct value. Each such evaluation
 /// is an $O(n^3)$ solve (0.65 s at 2000 states); a wrong skip costs a level test, never the
 /// bracket.
 pub const MODAL_ERROR_MARGIN: f64 = 10.0;
@@ -330,11 +338,16 @@ fn norm(sys: &StateSpace, opts: &HinfOptions) -> Result<HinfNorm> {
             cands.push((z.norm(), 1.0));
         }
     }
-    // The modal form is trusted for ranking only if it reproduces a direct evaluation at
-    // the candidates' slowest and fastest frequencies (an ill-conditioned eigenvector matrix
-    // would not); otherwise candidates are evaluated directly (Hessenberg form or LU).
-    // (With the largest relative error seen there.)
+    // The modal form is trusted for ranking only if its solve is backward stable at the
+    // slowest and fastest pole's frequency ([`MODAL_BACKWARD_MAX`]; `Modal::new`, O(n²)), or
+    // — built from the Hessenberg form — reproduces that form's evaluation at the first and
+    // last candidate frequency to 1e-6; an ill-conditioned eigenvector matrix does neither.
+    // Otherwise candidates are evaluated directly (Hessenberg form or LU). (With the
+    // largest error seen: backward, or relative.)
     let checked = modal.as_ref().and_then(|m| {
+        if let Some(e) = m.backward_error() {
+            return (e <= MODAL_BACKWARD_MAX).then_some((m, e));
+        }
         let ws = [
             cands.get(1).map_or(1.0, |c| c.0),
             cands.last().map_or(1.0, |c| c.0),
@@ -589,11 +602,13 @@ mod tests {
         let sys = chains(n);
         let sys = crate::balance::balance(&sys);
         let modal = Modal::new(&sys);
-        // The model exercises the path: the modal form misses a direct value by > 1e-6.
+        // The model exercises the path: the modal form misses a direct value by > 1e-6,
+        // and its solve's backward error is far above the trusted level.
         let m = modal.as_ref().unwrap();
         let w = 1.0;
         let d = sigma_max_at(&sys, w).unwrap();
         assert!((m.sigma_max(w) - d).abs() > 1e-6 * d);
+        assert!(m.backward_error().unwrap() > 1e3 * super::MODAL_BACKWARD_MAX);
         let mut cands = vec![(0.0, 0.0)];
         for z in m.poles() {
             cands.push((z.norm(), 1.0));

@@ -106,5 +106,8 @@ fn modal_form_agrees_with_the_dense_solve() {
             let b = sei_numerics::freq::sigma_max_at(&sys, w).unwrap();
             assert!((a - b).abs() <= 1e-10 * b, "n = {n}, ω = {w}: {a} vs {b}");
         }
+        // Its solve is backward stable (a few hundred ε on these well-conditioned bases).
+        let e = modal.backward_error().unwrap();
+        assert!(e <= 1e3 * f64::EPSILON, "n = {n}: backward error {e:e}");
     }
 }
