@@ -708,6 +708,16 @@ fn sweep(h: &mut Half, p: &Reflector, next: Option<&Reflector>) {
     h.y = std::mem::replace(&mut h.w, y);
 }
 
+/// `f` on both halves, side by side from [`PARALLEL_MIN`] states (order `n`).
+fn both(n: usize, a: &mut Half, b: &mut Half, f: &(dyn Fn(&mut Half) + Sync)) {
+    if n >= PARALLEL_MIN {
+        rayon::join(|| f(a), || f(b));
+    } else {
+        f(a);
+        f(b);
+    }
+}
+
 /// The reduction's steps unblocked ([`Steps::Unblocked`]): each step updates the
 /// stored trailing blocks of $A$ and $B$ by its reflector, fused with the next step's
 /// product. Returns the reflectors, one per column $0..n-1$.
@@ -717,15 +727,7 @@ fn reduce_unblocked(a: &mut Half, b: &mut Half) -> Vec<Option<Reflector>> {
     if n < 2 {
         return out;
     }
-    let two = n >= PARALLEL_MIN;
-    let both = |a: &mut Half, b: &mut Half, f: &(dyn Fn(&mut Half) + Sync)| {
-        if two {
-            rayon::join(|| f(a), || f(b));
-        } else {
-            f(a);
-            f(b);
-        }
-    };
+    let both = |a: &mut Half, b: &mut Half, f: &(dyn Fn(&mut Half) + Sync)| both(n, a, b, f);
     // The reflector of column j of A + B, rows j+1..n.
     let column = |a: &Half, b: &Half, j: usize| {
         let k = j + 1;
@@ -780,15 +782,7 @@ fn reduce_unblocked(a: &mut Half, b: &mut Half) -> Vec<Option<Reflector>> {
 fn reduce(a: &mut Half, b: &mut Half) -> Vec<Option<Reflector>> {
     let n = a.re.n;
     let mut out = Vec::with_capacity(n.saturating_sub(1));
-    let two = n >= PARALLEL_MIN;
-    let both = |a: &mut Half, b: &mut Half, f: &(dyn Fn(&mut Half) + Sync)| {
-        if two {
-            rayon::join(|| f(a), || f(b));
-        } else {
-            f(a);
-            f(b);
-        }
-    };
+    let both = |a: &mut Half, b: &mut Half, f: &(dyn Fn(&mut Half) + Sync)| both(n, a, b, f);
     let mut s = 0;
     while s + 1 < n {
         let count = PANEL.min(n - 1 - s);
