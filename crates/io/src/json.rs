@@ -138,15 +138,17 @@ impl<'de> Visitor<'de> for Unique<'_> {
     }
     fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Built, A::Error> {
         let mut items = Vec::new();
-        loop {
-            self.path.borrow_mut().push(Step::Index(items.len()));
+        // (Its own count: without `build`, `items` stays empty.)
+        for i in 0.. {
+            self.path.borrow_mut().push(Step::Index(i));
             let item = seq.next_element_seed(self.child())?;
             self.path.borrow_mut().pop();
             match item {
                 Some(v) => items.extend(v),
-                None => return Ok(self.keep(|| items.into())),
+                None => break,
             }
         }
+        Ok(self.keep(|| items.into()))
     }
     fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Built, A::Error> {
         let mut seen = HashSet::new();
@@ -310,6 +312,11 @@ mod tests {
         let e = check_unique_names("{\"payload\": 1,\n \"payload\": 2}").unwrap_err();
         assert_eq!((e.field.as_str(), e.line), ("payload", 2));
         check_unique_names(r#"{"a": {"x": 1}, "b": {"x": 1}}"#).unwrap();
+        // The element's index, in both walks (found in review: it once stayed 0 in the
+        // checking walk).
+        let text = r#"{"ibrs": [{"kiv": 1}, {"kiv": 1, "kiv": 2}]}"#;
+        assert_eq!(check_unique_names(text).unwrap_err().field, "ibrs[1].kiv");
+        assert_eq!(value(text).unwrap_err().field, "ibrs[1].kiv");
     }
 
     /// The one-pass [`value`] is serde_json's own value of the document (every kind of

@@ -337,6 +337,10 @@ impl Modal {
                 x2 += x[(i, 0)].powi(2) + x[(i, 1)].powi(2);
                 b2 += b * b;
             }
+            // (A zero column of B, an input that only reaches D, is solved exactly by x = 0.)
+            if b2 == 0.0 {
+                continue;
+            }
             let e = r2.sqrt() / (norm_m * x2.sqrt() + b2.sqrt());
             if !(e <= worst) {
                 worst = e;

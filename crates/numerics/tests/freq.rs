@@ -109,5 +109,21 @@ fn modal_form_agrees_with_the_dense_solve() {
         // Its solve is backward stable (a few hundred ε on these well-conditioned bases).
         let e = modal.backward_error().unwrap();
         assert!(e <= 1e3 * f64::EPSILON, "n = {n}: backward error {e:e}");
+        // Also with an input that only reaches D (a zero column of B, solved by x = 0; it
+        // once made the error 0/0 and the modal form untrusted — found in review).
+        let mut b = sei_numerics::dense::copy(sys.b());
+        b.col_mut(m - 1).fill(0.0);
+        let cut = StateSpace::new(
+            sei_numerics::dense::copy(sys.a()),
+            b,
+            sei_numerics::dense::copy(sys.c()),
+            sei_numerics::dense::copy(sys.d()),
+        )
+        .unwrap();
+        let e = Modal::new(&cut).unwrap().backward_error().unwrap();
+        assert!(
+            e <= 1e3 * f64::EPSILON,
+            "n = {n}, zero column: backward error {e:e}"
+        );
     }
 }
