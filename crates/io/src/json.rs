@@ -283,8 +283,9 @@ pub fn require_objects(
 
 /// Parses `text` strictly into a [`serde_json::Value`] (no duplicate names), in one pass.
 pub fn value(text: &str) -> Result<serde_json::Value, JsonError> {
-    // (With `build` the walk returns a value for every document it accepts.)
-    walk(text, true).map(Option::unwrap_or_default)
+    // With `build` the walk returns a value for every document it accepts; should it not,
+    // that is an error, never a silent `null`.
+    walk(text, true)?.ok_or_else(|| JsonError::field("", "the document produced no value"))
 }
 
 #[cfg(test)]
