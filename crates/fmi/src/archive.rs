@@ -42,10 +42,22 @@ pub struct Unpacked {
 }
 
 impl Unpacked {
-    /// The directory the archive was unpacked to (removed when this value is dropped).
-    pub fn root(&self) -> &Path {
-        self.dir.path()
+    /// The directory the archive was unpacked to (removed when this value is dropped):
+    /// `fmu/` inside a private temporary directory (mode 0700), itself world-readable, so
+    /// that a worker confined as `nobody` reads it through a descriptor the tool's user
+    /// opened, and no other user reaches it.
+    pub fn root(&self) -> PathBuf {
+        self.dir.path().join("fmu")
     }
+}
+
+/// Directories 0755, files 0644 (`set_permissions`; the umask does not apply).
+fn readable(path: &Path, dir: bool) -> std::io::Result<()> {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(
+        path,
+        std::fs::Permissions::from_mode(if dir { 0o755 } else { 0o644 }),
+    )
 }
 
 fn archive_error(fmu: &Path, detail: impl Into<String>) -> FmiError {
@@ -114,7 +126,13 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
         .map_err(|e| archive_error(fmu, format!("temporary directory: {e}")))?;
     // Up to 2 GiB: removed on Ctrl-C too, not only on return.
     let interrupt = sei_io::output::RemovedOnInterrupt::new(dir.path());
+    let root = dir.path().join("fmu");
+    std::fs::create_dir(&root)
+        .and_then(|()| readable(&root, true))
+        .map_err(|e| archive_error(fmu, format!("temporary directory: {e}")))?;
     let mut total: u64 = 0;
+    let mut names = std::collections::BTreeSet::new();
+    let mut model_description = None;
     for i in 0..zip.len() {
         let mut entry = zip
             .by_index(i)
@@ -132,17 +150,38 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
                 format!("entry {raw_name:?}: symbolic links are not accepted in an FMU"),
             ));
         }
-        let target = dir.path().join(&rel);
+        // Two entries of one name: which one an importer runs would be its choice.
+        let key: PathBuf = rel.components().collect();
+        if !names.insert(key) {
+            return Err(archive_error(
+                fmu,
+                format!("entry {raw_name:?}: the archive holds two entries of this name"),
+            ));
+        }
+        let target = root.join(&rel);
+        let mkdirs = |d: &Path| -> Result<()> {
+            let mut at = root.clone();
+            for c in d.strip_prefix(&root).unwrap_or(d).components() {
+                at.push(c);
+                if !at.is_dir() {
+                    std::fs::create_dir(&at)
+                        .and_then(|()| readable(&at, true))
+                        .map_err(|e| archive_error(fmu, e.to_string()))?;
+                }
+            }
+            Ok(())
+        };
         if entry.is_dir() {
-            std::fs::create_dir_all(&target).map_err(|e| archive_error(fmu, e.to_string()))?;
+            mkdirs(&target)?;
             continue;
         }
         if let Some(parent) = target.parent() {
-            std::fs::create_dir_all(parent).map_err(|e| archive_error(fmu, e.to_string()))?;
+            mkdirs(parent)?;
         }
         let budget = limits.max_unpacked_bytes - total;
-        let mut out =
-            std::fs::File::create(&target).map_err(|e| archive_error(fmu, e.to_string()))?;
+        let mut out = std::fs::File::create_new(&target)
+            .and_then(|f| readable(&target, false).map(|()| f))
+            .map_err(|e| archive_error(fmu, format!("entry {raw_name:?}: {e}")))?;
         // Read one byte past the budget: the declared size of an entry is not trusted.
         let copied = std::io::copy(&mut (&mut entry).take(budget + 1), &mut out)
             .map_err(|e| archive_error(fmu, format!("entry {raw_name:?}: {e}")))?;
@@ -156,8 +195,11 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
             ));
         }
         total += copied;
+        if rel == Path::new("modelDescription.xml") {
+            model_description = Some(target.clone());
+        }
     }
-    let md_path = dir.path().join("modelDescription.xml");
+    let md_path = model_description.unwrap_or_else(|| root.join("modelDescription.xml"));
     if std::fs::metadata(&md_path).is_ok_and(|m| m.len() > MAX_MODEL_DESCRIPTION) {
         return Err(archive_error(
             fmu,

@@ -67,6 +67,21 @@ pub enum FmiError {
         call: String,
         seconds: f64,
     },
+    /// The command's deadline for its FMUs (`--fmu-deadline`) passed during a call; the
+    /// FMU's process was killed.
+    #[error(
+        "{}: {call} was still running at the command's FMU deadline (--fmu-deadline; the FMU's process was killed)",
+        sei_io::text::path(fmu)
+    )]
+    Deadline { fmu: PathBuf, call: String },
+    /// A layer of the worker's confinement could not be set up, and running unconfined was
+    /// not allowed: the FMU's code was not loaded.
+    #[error(
+        "{}: refusing to run the FMU's native code without its confinement: {} (--allow-unconfined-fmu runs it with the layers that could be set up)",
+        sei_io::text::path(fmu),
+        sei_io::text::line(&missing.join("; "))
+    )]
+    Unconfined { fmu: PathBuf, missing: Vec<String> },
     /// The worker process could not be started or spoke out of protocol.
     #[error("FMU worker: {detail}")]
     Worker { detail: String },
@@ -107,6 +122,8 @@ impl FmiError {
             FmiError::Call { .. }
             | FmiError::Crashed { .. }
             | FmiError::Timeout { .. }
+            | FmiError::Deadline { .. }
+            | FmiError::Unconfined { .. }
             | FmiError::Worker { .. }
             | FmiError::Computation { .. } => Exit::Computation,
         }

@@ -69,6 +69,12 @@ impl Worker {
         }
     }
 
+    /// A worker program started through a wrapper: `program` run with `args`, to which the
+    /// worker's own arguments are appended (the last of `args` names the worker).
+    pub fn wrapped(program: PathBuf, args: Vec<OsString>) -> Worker {
+        Worker { program, args }
+    }
+
     /// One of the toolkit's tools (`grid-sim`, `gain-cert`), started with [`WORKER_FLAG`].
     pub fn tool(path: PathBuf) -> Worker {
         Worker {
@@ -113,19 +119,88 @@ impl Worker {
 pub struct Options {
     /// Longest any single FMI call may take.
     pub timeout: Duration,
-    /// Largest address space of the worker process (bytes), `None` for no limit.
+    /// Largest address space of the worker process (bytes), `None` for no limit; a hard
+    /// limit set before the worker's `exec`.
     pub memory_limit: Option<u64>,
+    /// When every call to every FMU of this command must have returned, counted across
+    /// calls (`--fmu-deadline`); `None` for none.
+    pub deadline: Option<std::time::Instant>,
+    /// Load the FMU although a layer of the worker's confinement could not be set up
+    /// (`--allow-unconfined-fmu`).
+    pub allow_unconfined: bool,
+}
+
+/// What a command sets once for all its FMUs (the tools' `--fmu-deadline` and
+/// `--allow-unconfined-fmu`): [`Options::default`] takes it.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Policy {
+    /// See [`Options::deadline`].
+    pub deadline: Option<std::time::Instant>,
+    /// See [`Options::allow_unconfined`].
+    pub allow_unconfined: bool,
+}
+
+static POLICY: std::sync::OnceLock<Policy> = std::sync::OnceLock::new();
+
+/// The default of every FMU's deadline, from the command's start (seconds): one hour.
+pub const DEFAULT_DEADLINE_SECONDS: f64 = 3600.0;
+
+/// Set the command's policy (the first call wins; a command sets it once, on parsing its
+/// flags).
+pub fn set_policy(p: Policy) {
+    let _ = POLICY.set(p);
+}
+
+/// The command's policy: as set, else a deadline of [`DEFAULT_DEADLINE_SECONDS`] from the
+/// first FMU started, and confinement required.
+pub fn policy() -> Policy {
+    *POLICY.get_or_init(|| Policy {
+        deadline: std::time::Instant::now()
+            .checked_add(Duration::from_secs_f64(DEFAULT_DEADLINE_SECONDS)),
+        allow_unconfined: false,
+    })
 }
 
 impl Default for Options {
-    /// 30 s a call (an inverter model's call takes micro- to milliseconds) and a 4 GiB
-    /// address space.
+    /// 30 s a call (an inverter model's call takes micro- to milliseconds), a 4 GiB
+    /// address space, and the command's [`Policy`].
     fn default() -> Self {
+        let p = policy();
         Options {
             timeout: Duration::from_secs(30),
             memory_limit: Some(4 << 30),
+            deadline: p.deadline,
+            allow_unconfined: p.allow_unconfined,
         }
     }
+}
+
+/// Limits set on the worker between `fork` and `exec`: hard, so that it cannot raise them.
+fn limits_before_exec(memory: Option<u64>) -> std::io::Result<()> {
+    let set = |res, v: u64| {
+        let l = libc::rlimit {
+            rlim_cur: v as libc::rlim_t,
+            rlim_max: v as libc::rlim_t,
+        };
+        // SAFETY: setrlimit on the (forked, not yet exec'd) child.
+        if unsafe { libc::setrlimit(res, &l) } != 0 {
+            Err(std::io::Error::last_os_error())
+        } else {
+            Ok(())
+        }
+    };
+    if let Some(b) = memory {
+        set(libc::RLIMIT_AS, b)?;
+    }
+    set(libc::RLIMIT_CORE, 0)?;
+    set(libc::RLIMIT_NOFILE, 1024)?;
+    // Every descriptor the tool holds but the three standard ones is closed by `exec`
+    // (the standard library's own error pipe among them, as it expects).
+    // SAFETY: close_range with CLOSE_RANGE_CLOEXEC on the child's descriptors.
+    unsafe {
+        libc::syscall(libc::SYS_close_range, 3u32, u32::MAX, 4u32);
+    }
+    Ok(())
 }
 
 /// An unpacked FMU with its model description.
@@ -223,9 +298,23 @@ impl Fmu {
         options: Options,
     ) -> Result<Instance> {
         let library = self.library(interface)?;
+        let root = self.unpacked.root();
+        let library = library.strip_prefix(&root).unwrap_or(&library).to_path_buf();
         use std::os::unix::process::CommandExt;
-        let mut child = Command::new(&worker.program)
-            .args(&worker.args)
+        let mut cmd = Command::new(&worker.program);
+        cmd.args(&worker.args)
+            .arg(crate::worker::ROOT_FLAG)
+            .arg(&root);
+        if options.allow_unconfined {
+            cmd.arg(crate::worker::ALLOW_UNCONFINED_FLAG);
+        }
+        let memory = options.memory_limit;
+        // SAFETY: the closure makes only async-signal-safe calls (setrlimit, close_range).
+        unsafe {
+            cmd.pre_exec(move || limits_before_exec(memory));
+        }
+        let mut child = cmd
+            .env_clear()
             // Its own process group: a process the FMU starts is killed with it.
             .process_group(0)
             .stdin(Stdio::piped())
@@ -281,19 +370,33 @@ impl Fmu {
             log,
             options,
             alive: true,
+            confinement: crate::confine::Confinement::default(),
         };
-        let resources = self.unpacked.root().join("resources");
-        let _ = std::fs::create_dir_all(&resources);
-        inst.done(Request::Load {
+        let resources = root.join("resources");
+        if !resources.is_dir() {
+            use std::os::unix::fs::DirBuilderExt;
+            let _ = std::fs::DirBuilder::new().mode(0o755).create(&resources);
+        }
+        let load = Request::Load {
             library,
-            resources,
+            resources: PathBuf::from("resources"),
             version: self.description.version,
             interface,
             token: self.description.token.clone(),
             instance: self.description.model_name.clone(),
-            memory_limit: options.memory_limit,
-        })?;
-        Ok(inst)
+        };
+        let call = load.call(self.description.version);
+        match inst.call(load)? {
+            Reply::Loaded { confinement } => {
+                inst.confinement = confinement;
+                Ok(inst)
+            }
+            Reply::Unconfined { confinement } => Err(FmiError::Unconfined {
+                fmu: self.path().to_path_buf(),
+                missing: confinement.missing,
+            }),
+            other => Err(inst.out_of_protocol(call, other)),
+        }
     }
 }
 
@@ -320,7 +423,10 @@ pub struct Sent {
 
 /// Why no reply line came.
 enum ReplyError {
+    /// The call's own time limit passed.
     Timeout,
+    /// The command's deadline passed.
+    Deadline,
     Closed,
 }
 
@@ -334,9 +440,16 @@ pub struct Instance {
     log: Arc<Mutex<String>>,
     options: Options,
     alive: bool,
+    confinement: crate::confine::Confinement,
 }
 
 impl Instance {
+    /// The layers of confinement the FMU runs in (and those missing, when it was allowed
+    /// to run without them).
+    pub fn confinement(&self) -> &crate::confine::Confinement {
+        &self.confinement
+    }
+
     /// The FMU this instance runs.
     pub fn fmu(&self) -> &Fmu {
         &self.fmu
@@ -467,6 +580,14 @@ impl Instance {
                     seconds: self.options.timeout.as_secs_f64(),
                 })
             }
+            Err(ReplyError::Deadline) => {
+                kill_group(&mut self.child);
+                self.alive = false;
+                Err(FmiError::Deadline {
+                    fmu: self.path(),
+                    call,
+                })
+            }
             Err(ReplyError::Closed) => Err(self.died(call)),
         }
     }
@@ -494,7 +615,14 @@ impl Instance {
     /// or the end of the stream is `Closed` (the worker is then killed).
     fn read_reply(&mut self) -> std::result::Result<String, ReplyError> {
         use std::os::fd::AsRawFd;
-        let deadline = std::time::Instant::now() + self.options.timeout;
+        let now = std::time::Instant::now();
+        let call_end = now.checked_add(self.options.timeout);
+        let (deadline, why) = match (call_end, self.options.deadline) {
+            (Some(c), Some(d)) if d < c => (d, ReplyError::Deadline),
+            (Some(c), _) => (c, ReplyError::Timeout),
+            (None, Some(d)) => (d, ReplyError::Deadline),
+            (None, None) => (now + Duration::from_secs(86_400 * 365), ReplyError::Timeout),
+        };
         let mut line = Vec::new();
         loop {
             let avail = self.stdout.buffer();
@@ -511,7 +639,7 @@ impl Instance {
             }
             let left = deadline.saturating_duration_since(std::time::Instant::now());
             if left.is_zero() {
-                return Err(ReplyError::Timeout);
+                return Err(why);
             }
             let mut fd = libc::pollfd {
                 fd: self.stdout.get_ref().as_raw_fd(),

@@ -11,6 +11,7 @@
 
 pub mod archive;
 pub mod block;
+pub mod confine;
 pub mod description;
 pub mod error;
 mod ffi;

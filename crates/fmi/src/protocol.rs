@@ -11,9 +11,9 @@ use std::path::PathBuf;
 pub enum Request {
     /// Load the shared library and instantiate it.
     Load {
-        /// The shared library.
+        /// The shared library, relative to the unpacked FMU's directory.
         library: PathBuf,
-        /// The unpacked `resources/` directory.
+        /// The `resources/` directory, relative to the unpacked FMU's directory.
         resources: PathBuf,
         /// FMI version.
         version: Version,
@@ -23,8 +23,6 @@ pub enum Request {
         token: String,
         /// Instance name.
         instance: String,
-        /// Limit on the worker's address space, bytes (`RLIMIT_AS`).
-        memory_limit: Option<u64>,
     },
     /// Start time, stop time and tolerance of the experiment (2.0: `fmi2SetupExperiment`;
     /// 3.0: kept for `fmi3EnterInitializationMode`).
@@ -320,6 +318,17 @@ pub enum Reply {
     Refused {
         /// Why.
         detail: String,
+    },
+    /// The FMU is loaded and instantiated, in this confinement.
+    Loaded {
+        /// The confinement's layers.
+        confinement: crate::confine::Confinement,
+    },
+    /// `Load` refused: a layer of the confinement is missing and the worker was not
+    /// allowed to run unconfined.
+    Unconfined {
+        /// The confinement's layers, those missing among them.
+        confinement: crate::confine::Confinement,
     },
     /// Call `index` of a [`Request::Batch`] failed with `reply` (`Failed` or `Refused`);
     /// the calls after it were not made.

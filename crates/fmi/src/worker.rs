@@ -6,9 +6,15 @@
 //! The FMU's own writes to standard output would corrupt the protocol, so the protocol
 //! moves to a duplicate of the original standard output and file descriptor 1 is pointed
 //! at standard error, where the FMU's log also goes.
+//!
+//! Before it reads its first request the worker confines itself ([`crate::confine`]); the
+//! `Load` request is refused, naming the layers that could not be set up, unless the tool
+//! started it with [`ALLOW_UNCONFINED_FLAG`]. Its command line is
+//! `[--sei-fmu-worker] --root DIR [--allow-unconfined]`, `DIR` the unpacked FMU.
 
 #![allow(unsafe_code)]
 
+use crate::confine::Confinement;
 use crate::ffi::{CallError, Loaded};
 use crate::protocol::{from_bits, to_bits, Reply, Request};
 use std::io::{BufRead, Write};
@@ -17,6 +23,39 @@ use std::os::fd::FromRawFd;
 
 /// The argument that turns one of the toolkit's programs into an FMU worker.
 pub const WORKER_FLAG: &str = "--sei-fmu-worker";
+
+/// The argument before the unpacked FMU's directory.
+pub const ROOT_FLAG: &str = "--root";
+
+/// The argument that lets the worker load an FMU although a confinement layer is missing.
+pub const ALLOW_UNCONFINED_FLAG: &str = "--allow-unconfined";
+
+/// The worker's command line (after [`WORKER_FLAG`], if present).
+struct Args {
+    root: Option<std::path::PathBuf>,
+    allow_unconfined: bool,
+}
+
+fn args() -> Result<Args, String> {
+    let mut it = std::env::args_os().skip(1).peekable();
+    if it.peek().is_some_and(|a| a == WORKER_FLAG) {
+        it.next();
+    }
+    let mut a = Args {
+        root: None,
+        allow_unconfined: false,
+    };
+    while let Some(x) = it.next() {
+        if x == ROOT_FLAG {
+            a.root = Some(it.next().ok_or("--root needs a directory")?.into());
+        } else if x == ALLOW_UNCONFINED_FLAG {
+            a.allow_unconfined = true;
+        } else {
+            return Err(format!("unknown argument {:?}", x));
+        }
+    }
+    Ok(a)
+}
 
 /// If this process was started as an FMU worker (its first argument is [`WORKER_FLAG`]),
 /// serve and exit; otherwise return. The toolkit's programs call it first thing in `main`.
@@ -28,10 +67,13 @@ pub fn serve_if_asked() {
 
 /// The protocol's descriptors, moved where the FMU does not reach them: requests and
 /// replies on close-on-exec duplicates (a process the FMU starts inherits neither), fd 0
-/// on /dev/null, fd 1 on standard error. Also: the worker dies with its parent.
+/// on /dev/null, fd 1 on standard error; every other descriptor closed. Also: the worker
+/// dies with its parent.
 fn protocol_streams() -> std::io::Result<(std::fs::File, std::fs::File)> {
     // SAFETY: descriptor duplication and prctl on this process's own descriptors.
     unsafe {
+        #[cfg(target_os = "linux")]
+        libc::syscall(libc::SYS_close_range, 3u32, u32::MAX, 0u32);
         let input = libc::fcntl(0, libc::F_DUPFD_CLOEXEC, 3);
         let output = libc::fcntl(1, libc::F_DUPFD_CLOEXEC, 3);
         if input < 0 || output < 0 || libc::dup2(2, 1) < 0 {
@@ -51,17 +93,6 @@ fn protocol_streams() -> std::io::Result<(std::fs::File, std::fs::File)> {
     }
 }
 
-fn limit_memory(bytes: u64) {
-    let lim = libc::rlimit {
-        rlim_cur: bytes as libc::rlim_t,
-        rlim_max: bytes as libc::rlim_t,
-    };
-    // SAFETY: setrlimit on this process; failure leaves the limit unset (reported on stderr).
-    if unsafe { libc::setrlimit(libc::RLIMIT_AS, &lim) } != 0 {
-        eprintln!("sei-fmu-worker: could not limit the address space to {bytes} bytes");
-    }
-}
-
 fn reply_of<T>(r: Result<T, CallError>, ok: impl FnOnce(T) -> Reply) -> Reply {
     match r {
         Ok(v) => ok(v),
@@ -70,7 +101,23 @@ fn reply_of<T>(r: Result<T, CallError>, ok: impl FnOnce(T) -> Reply) -> Reply {
     }
 }
 
-fn handle(fmu: &mut Option<Loaded>, req: Request) -> Reply {
+/// What the worker knows of its own setting.
+struct Setting {
+    /// The unpacked FMU's directory as this process sees it.
+    root: Option<std::path::PathBuf>,
+    confinement: Confinement,
+    allow_unconfined: bool,
+}
+
+/// `rel` inside `root`: relative, without `..`.
+fn inside(root: &std::path::Path, rel: &std::path::Path) -> Option<std::path::PathBuf> {
+    use std::path::Component;
+    rel.components()
+        .all(|c| matches!(c, Component::Normal(_)))
+        .then(|| root.join(rel))
+}
+
+fn handle(fmu: &mut Option<Loaded>, setting: &Setting, req: Request) -> Reply {
     if let Request::Load {
         library,
         resources,
@@ -78,7 +125,6 @@ fn handle(fmu: &mut Option<Loaded>, req: Request) -> Reply {
         interface,
         token,
         instance,
-        memory_limit,
     } = req
     {
         if fmu.is_some() {
@@ -86,14 +132,29 @@ fn handle(fmu: &mut Option<Loaded>, req: Request) -> Reply {
                 detail: "an FMU is already loaded in this worker".into(),
             };
         }
-        if let Some(b) = memory_limit {
-            limit_memory(b);
+        if !setting.confinement.complete() && !setting.allow_unconfined {
+            return Reply::Unconfined {
+                confinement: setting.confinement.clone(),
+            };
         }
+        let Some(root) = &setting.root else {
+            return Reply::Refused {
+                detail: "the worker was started without --root".into(),
+            };
+        };
+        let (Some(library), Some(resources)) = (inside(root, &library), inside(root, &resources))
+        else {
+            return Reply::Refused {
+                detail: "the library and resources must be relative paths inside the FMU".into(),
+            };
+        };
         return reply_of(
             Loaded::load(&library, &resources, version, interface, &token, &instance),
             |l| {
                 *fmu = Some(l);
-                Reply::Done
+                Reply::Loaded {
+                    confinement: setting.confinement.clone(),
+                }
             },
         );
     }
@@ -178,7 +239,7 @@ fn handle(fmu: &mut Option<Loaded>, req: Request) -> Reply {
             f.directional_derivative(&unknowns, &knowns, &from_bits(&seed)),
             reals,
         ),
-        Request::Batch(calls) => batch(fmu, calls),
+        Request::Batch(calls) => batch(fmu, setting, calls),
         Request::Terminate => reply_of(f.terminate(), done),
         Request::Free => {
             f.free();
@@ -188,7 +249,7 @@ fn handle(fmu: &mut Option<Loaded>, req: Request) -> Reply {
 }
 
 /// A [`Request::Batch`]: its calls in order, their reals concatenated.
-fn batch(fmu: &mut Option<Loaded>, calls: Vec<Request>) -> Reply {
+fn batch(fmu: &mut Option<Loaded>, setting: &Setting, calls: Vec<Request>) -> Reply {
     let mut reals = Vec::new();
     for (index, call) in calls.into_iter().enumerate() {
         if matches!(
@@ -202,7 +263,7 @@ fn batch(fmu: &mut Option<Loaded>, calls: Vec<Request>) -> Reply {
                 }),
             };
         }
-        match handle(fmu, call) {
+        match handle(fmu, setting, call) {
             Reply::Done | Reply::Step { terminate: false } => {}
             Reply::Reals(v) => reals.extend(v),
             Reply::Step { terminate: true } => {
@@ -264,6 +325,28 @@ pub fn serve() -> i32 {
             return 70;
         }
     };
+    let args = match args() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("sei-fmu-worker: {e}");
+            return 64;
+        }
+    };
+    let setting = match &args.root {
+        Some(root) => {
+            let (confinement, root) = crate::confine::confine(root);
+            Setting {
+                root: Some(root),
+                confinement,
+                allow_unconfined: args.allow_unconfined,
+            }
+        }
+        None => Setting {
+            root: None,
+            confinement: Confinement::default(),
+            allow_unconfined: false,
+        },
+    };
     let mut out = std::io::BufWriter::new(output);
     let mut fmu: Option<Loaded> = None;
     for line in std::io::BufReader::new(input).lines() {
@@ -271,7 +354,7 @@ pub fn serve() -> i32 {
         let (reply, last) = match serde_json::from_str::<Request>(&line) {
             Ok(req) => {
                 let last = matches!(req, Request::Free);
-                (handle(&mut fmu, req), last)
+                (handle(&mut fmu, &setting, req), last)
             }
             Err(e) => (
                 Reply::Refused {

@@ -137,6 +137,46 @@ pub fn block_fmu(dir: &Path) -> PathBuf {
     fmu
 }
 
+/// What the hostile FMU (`c/hostile.c`) is told at build time: a secret file to read, a
+/// file to create, a process (the tool) to signal and trace.
+#[derive(Clone, Debug, Default)]
+pub struct Targets {
+    /// A file it tries to read (`SECRET`).
+    pub secret: Option<PathBuf>,
+    /// A file it tries to create (`PLANT`).
+    pub plant: Option<PathBuf>,
+    /// A process it tries to signal and trace (`TOOL_PID`).
+    pub tool_pid: Option<u32>,
+}
+
+/// Build the toolkit's hostile FMU (`c/hostile.c`, FMI 2.0 co-simulation with the d-q
+/// port) in `dir`, aimed at `targets`.
+pub fn hostile_fmu(dir: &Path, targets: &Targets) -> PathBuf {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR")).join("c");
+    let lib = dir.join("hostile.so");
+    let mut args: Vec<std::ffi::OsString> = vec![here.join("hostile.c").into()];
+    let quoted = |p: &Path| format!("\"{}\"", p.display());
+    if let Some(p) = &targets.secret {
+        args.push(format!("-DSECRET={}", quoted(p)).into());
+    }
+    if let Some(p) = &targets.plant {
+        args.push(format!("-DPLANT={}", quoted(p)).into());
+    }
+    if let Some(pid) = targets.tool_pid {
+        args.push(format!("-DTOOL_PID={pid}").into());
+    }
+    compile(&lib, &args);
+    let fmu = dir.join("hostile.fmu");
+    pack(
+        &fmu,
+        &[
+            ("modelDescription.xml".into(), here.join("hostile.xml")),
+            ("binaries/linux64/hostile.so".into(), lib),
+        ],
+    );
+    fmu
+}
+
 fn faulty_with(description: &str, name: &str, dir: &Path) -> PathBuf {
     let here = Path::new(env!("CARGO_MANIFEST_DIR")).join("c");
     let lib = dir.join(format!("{name}.so"));
