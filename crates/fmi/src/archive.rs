@@ -99,17 +99,68 @@ fn sha256_of(f: &mut std::fs::File) -> std::io::Result<String> {
     Ok(hex::encode(h.finalize()))
 }
 
+/// The number of entries the archive's end-of-central-directory record declares (the
+/// zip64 record's when the classic one says 0xFFFF), or `None` when none is found.
+fn declared_entries(f: &mut std::fs::File) -> std::io::Result<Option<u64>> {
+    use std::io::{Seek, SeekFrom};
+    let len = f.seek(SeekFrom::End(0))?;
+    let tail_len = len.min(65_535 + 22);
+    f.seek(SeekFrom::Start(len - tail_len))?;
+    let mut tail = vec![0u8; tail_len as usize];
+    f.read_exact(&mut tail)?;
+    let Some(eocd) = (0..tail.len().saturating_sub(21))
+        .rev()
+        .find(|&i| tail[i..i + 4] == [0x50, 0x4b, 0x05, 0x06])
+    else {
+        return Ok(None);
+    };
+    let u16_at = |b: &[u8], i: usize| u16::from_le_bytes([b[i], b[i + 1]]) as u64;
+    let total = u16_at(&tail, eocd + 10);
+    if total != 0xFFFF {
+        return Ok(Some(total));
+    }
+    // Zip64: the locator (20 bytes before) gives the zip64 record's offset.
+    if eocd < 20 || tail[eocd - 20..eocd - 16] != [0x50, 0x4b, 0x06, 0x07] {
+        return Ok(None);
+    }
+    let mut off = [0u8; 8];
+    off.copy_from_slice(&tail[eocd - 12..eocd - 4]);
+    f.seek(SeekFrom::Start(u64::from_le_bytes(off)))?;
+    let mut rec = [0u8; 56];
+    f.read_exact(&mut rec)?;
+    if rec[..4] != [0x50, 0x4b, 0x06, 0x06] {
+        return Ok(None);
+    }
+    let mut n = [0u8; 8];
+    n.copy_from_slice(&rec[32..40]);
+    Ok(Some(u64::from_le_bytes(n)))
+}
+
 /// Unpack `fmu` into a new temporary directory.
 pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
     regular(fmu).map_err(|e| archive_error(fmu, e.to_string()))?;
     // One handle for the digest and the unpacking: the bytes hashed are the bytes run.
     let mut file = std::fs::File::open(fmu).map_err(|e| archive_error(fmu, e.to_string()))?;
     let sha256 = sha256_of(&mut file).map_err(|e| archive_error(fmu, e.to_string()))?;
+    let declared = declared_entries(&mut file).map_err(|e| archive_error(fmu, e.to_string()))?;
     use std::io::Seek;
     file.rewind()
         .map_err(|e| archive_error(fmu, e.to_string()))?;
     let mut zip = zip::ZipArchive::new(file)
         .map_err(|e| archive_error(fmu, format!("not a zip archive (an FMU is one): {e}")))?;
+    // The zip reader keeps the last of two entries of one name: its count of distinct names
+    // falls short of the directory's count.
+    if let Some(n) = declared {
+        if n != zip.len() as u64 {
+            return Err(archive_error(
+                fmu,
+                format!(
+                    "the archive's directory lists {n} entries but {} distinct names: two entries share a name (which one an importer runs would be its choice)",
+                    zip.len()
+                ),
+            ));
+        }
+    }
     if zip.len() > limits.max_entries {
         return Err(archive_error(
             fmu,

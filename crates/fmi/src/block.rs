@@ -67,6 +67,7 @@ impl DqBlock {
                 lacks.push(format!("{n:?} is not a scalar real"));
             }
         }
+        options.check_states(path, d.derivatives.len(), "modelDescription.xml declares")?;
         let states: Vec<u32> = d
             .derivatives
             .iter()

@@ -115,8 +115,9 @@ fn report_inherited(c: &mut Confinement) {
     if env == 0 {
         c.layers.push("environment: empty".into());
     } else {
-        c.missing
-            .push(format!("environment: {env} variables inherited (not cleared)"));
+        c.missing.push(format!(
+            "environment: {env} variables inherited (not cleared)"
+        ));
     }
     let (soft, hard) = limit(libc::RLIMIT_AS);
     if hard != libc::RLIM_INFINITY {
@@ -160,7 +161,9 @@ fn namespaces(root: &Path) -> Result<Vec<String>, String> {
     } else {
         // SAFETY: unshare of this (single-threaded) process.
         if unsafe { libc::unshare(flags) } != 0 {
-            return Err(os_error("unshare(user, PID, mount, network, IPC, UTS, cgroup)"));
+            return Err(os_error(
+                "unshare(user, PID, mount, network, IPC, UTS, cgroup)",
+            ));
         }
         write_file("/proc/self/setgroups", "deny")?;
         write_file("/proc/self/uid_map", &format!("0 {uid} 1"))?;
@@ -170,8 +173,7 @@ fn namespaces(root: &Path) -> Result<Vec<String>, String> {
         ));
     }
     lines.push(
-        "namespaces: user, PID, mount, network (no interface), IPC, UTS, cgroup of its own"
-            .into(),
+        "namespaces: user, PID, mount, network (no interface), IPC, UTS, cgroup of its own".into(),
     );
     // The reaper: the namespace's first process. The server is its child.
     reaper_fork()?;
@@ -246,7 +248,9 @@ fn exit_as(pid: libc::pid_t, status_pipe: Option<libc::c_int>) -> ! {
     // SAFETY: waitpid on our own child, retried on EINTR.
     loop {
         let r = unsafe { libc::waitpid(pid, &mut status, 0) };
-        if r == pid || (r < 0 && std::io::Error::last_os_error().raw_os_error() != Some(libc::EINTR)) {
+        if r == pid
+            || (r < 0 && std::io::Error::last_os_error().raw_os_error() != Some(libc::EINTR))
+        {
             break;
         }
     }
@@ -380,8 +384,7 @@ fn server_fork() -> Result<(), String> {
                 if r == pid {
                     break;
                 }
-                if r < 0 && std::io::Error::last_os_error().raw_os_error() != Some(libc::EINTR)
-                {
+                if r < 0 && std::io::Error::last_os_error().raw_os_error() != Some(libc::EINTR) {
                     libc::_exit(70);
                 }
             }
@@ -410,15 +413,7 @@ fn mount(
     let (src_c, dst_c, ty_c, data_c) = (c(src), c(Some(dst)), c(fstype), c(data));
     let p = |s: &Option<CString>| s.as_ref().map_or(std::ptr::null(), |s| s.as_ptr());
     // SAFETY: mount with valid (or null) C strings.
-    let r = unsafe {
-        libc::mount(
-            p(&src_c),
-            p(&dst_c),
-            p(&ty_c),
-            flags,
-            p(&data_c).cast(),
-        )
-    };
+    let r = unsafe { libc::mount(p(&src_c), p(&dst_c), p(&ty_c), flags, p(&data_c).cast()) };
     if r != 0 {
         return Err(os_error(&format!("mount {} on {dst}", src.unwrap_or("-"))));
     }
@@ -481,13 +476,16 @@ fn build_root(root: &Path) -> Result<String, String> {
     let mk = |p: &str| {
         std::fs::create_dir_all(format!("{new}{p}")).map_err(|e| format!("{new}{p}: {e}"))
     };
-    let touch = |p: &str| {
-        std::fs::write(format!("{new}{p}"), b"").map_err(|e| format!("{new}{p}: {e}"))
-    };
+    let touch =
+        |p: &str| std::fs::write(format!("{new}{p}"), b"").map_err(|e| format!("{new}{p}: {e}"));
     for d in ["/work/fmu", "/work/scratch", "/dev", "/etc", "/.old"] {
         mk(d)?;
     }
-    bind_ro(&format!("/proc/self/fd/{fmu_fd}"), &format!("{new}{FMU_DIR}"), false)?;
+    bind_ro(
+        &format!("/proc/self/fd/{fmu_fd}"),
+        &format!("{new}{FMU_DIR}"),
+        false,
+    )?;
     // SAFETY: closing our own descriptor.
     unsafe { libc::close(fmu_fd) };
     mount(
@@ -612,11 +610,11 @@ fn privileges(c: &mut Confinement) {
 
 fn seccomp() -> Result<(), String> {
     use seccompiler::{
-        SeccompAction, SeccompCmpArgLen, SeccompCmpOp, SeccompCondition, SeccompFilter,
-        SeccompRule,
+        SeccompAction, SeccompCmpArgLen, SeccompCmpOp, SeccompCondition, SeccompFilter, SeccompRule,
     };
     use std::collections::BTreeMap;
-    let arch = seccompiler::TargetArch::try_from(std::env::consts::ARCH).map_err(|e| e.to_string())?;
+    let arch =
+        seccompiler::TargetArch::try_from(std::env::consts::ARCH).map_err(|e| e.to_string())?;
     let mut deny: BTreeMap<i64, Vec<SeccompRule>> = BTreeMap::new();
     #[cfg(target_arch = "x86_64")]
     for s in [libc::SYS_fork, libc::SYS_vfork] {
@@ -687,7 +685,9 @@ fn seccomp() -> Result<(), String> {
     )
     .map_err(|e| e.to_string())?;
     for f in [main, clone3] {
-        let prog: seccompiler::BpfProgram = f.try_into().map_err(|e: seccompiler::BackendError| e.to_string())?;
+        let prog: seccompiler::BpfProgram = f
+            .try_into()
+            .map_err(|e: seccompiler::BackendError| e.to_string())?;
         seccompiler::apply_filter(&prog).map_err(|e| e.to_string())?;
     }
     Ok(())

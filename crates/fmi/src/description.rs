@@ -56,7 +56,7 @@ pub struct InterfaceInfo {
 }
 
 /// A variable's type, reduced to what the importer reads and writes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Type {
     /// Real (2.0), Float64 or Float32 (3.0).
     Real,
@@ -136,6 +136,26 @@ pub struct Description {
     pub event_indicators: usize,
     /// `<DefaultExperiment>`.
     pub default_experiment: DefaultExperiment,
+    /// The variables by name and by (value reference, type): lookups in constant time
+    /// (a description of 80 000 states is looked up once a state).
+    index: Index,
+}
+
+#[derive(Clone, Debug, Default)]
+struct Index {
+    by_name: HashMap<String, usize>,
+    by_vr: HashMap<(u32, Type), Vec<usize>>,
+}
+
+impl Index {
+    fn of(variables: &[Variable]) -> Index {
+        let mut ix = Index::default();
+        for (i, v) in variables.iter().enumerate() {
+            ix.by_name.entry(v.name.clone()).or_insert(i);
+            ix.by_vr.entry((v.vr, v.ty)).or_default().push(i);
+        }
+        ix
+    }
 }
 
 struct Ctx<'a> {
@@ -205,9 +225,74 @@ fn child<'a, 'i>(n: Node<'a, 'i>, name: &str) -> Option<Node<'a, 'i>> {
     elements(n).find(|c| c.has_tag_name(name))
 }
 
+/// Deepest nesting of elements accepted in `modelDescription.xml` (FMI's own structure is
+/// five deep; vendor annotations add a few).
+pub const MAX_DEPTH: usize = 128;
+
+/// The byte offset at which elements nest deeper than `max`, if they do. An iterative scan
+/// run before the XML parser, which recurses once per nested element (a 4 KB file of
+/// 20 000 nested elements would overflow the stack): element starts count up and end tags
+/// down, outside comments, CDATA sections, processing instructions and declarations;
+/// quoted attribute values may hold `>`. For a well-formed prefix it counts what the
+/// parser would, and the parser stops at the first ill-formed byte.
+pub fn too_deep(text: &str, max: usize) -> Option<usize> {
+    let b = text.as_bytes();
+    let find = |from: usize, pat: &[u8]| {
+        b.get(from..)
+            .and_then(|t| t.windows(pat.len()).position(|w| w == pat))
+            .map(|k| from + k + pat.len())
+    };
+    let (mut i, mut depth) = (0usize, 0usize);
+    while let Some(k) = b.get(i..).and_then(|t| t.iter().position(|&c| c == b'<')) {
+        let at = i + k;
+        let rest = &b[at..];
+        i = if rest.starts_with(b"<!--") {
+            find(at + 4, b"-->")?
+        } else if rest.starts_with(b"<![CDATA[") {
+            find(at + 9, b"]]>")?
+        } else if rest.starts_with(b"<?") {
+            find(at + 2, b"?>")?
+        } else if rest.starts_with(b"<!") {
+            find(at + 2, b">")?
+        } else if rest.starts_with(b"</") {
+            depth = depth.saturating_sub(1);
+            find(at + 2, b">")?
+        } else {
+            // An element start: to its `>` outside quotes.
+            let mut j = at + 1;
+            let mut quote = None;
+            loop {
+                let c = *b.get(j)?;
+                match quote {
+                    Some(q) if c == q => quote = None,
+                    Some(_) => {}
+                    None if c == b'"' || c == b'\'' => quote = Some(c),
+                    None if c == b'>' => break,
+                    None => {}
+                }
+                j += 1;
+            }
+            if b[j - 1] != b'/' {
+                depth += 1;
+                if depth > max {
+                    return Some(at);
+                }
+            }
+            j + 1
+        };
+    }
+    None
+}
+
 /// Parse the text of `modelDescription.xml`; `fmu` names the file in errors.
 pub fn parse(fmu: &Path, text: &str) -> Result<Description> {
     let cx = Ctx { fmu };
+    if let Some(at) = too_deep(text, MAX_DEPTH) {
+        return Err(cx.err(
+            "(document)",
+            format!("elements nest deeper than {MAX_DEPTH} levels (at byte {at})"),
+        ));
+    }
     let doc = roxmltree::Document::parse(text)
         .map_err(|e| cx.err("(document)", format!("not well-formed XML: {e}")))?;
     let root = doc.root_element();
@@ -358,6 +443,7 @@ pub fn parse(fmu: &Path, text: &str) -> Result<Description> {
             (refs("ContinuousStateDerivative")?, refs("Output")?, ei)
         }
     };
+    let index = Index::of(&variables);
     let d = Description {
         version,
         model_name,
@@ -369,6 +455,7 @@ pub fn parse(fmu: &Path, text: &str) -> Result<Description> {
         outputs,
         event_indicators,
         default_experiment,
+        index,
     };
     for (k, vr) in d.derivatives.iter().enumerate() {
         let v = d.derivative(*vr).ok_or_else(|| {
@@ -547,22 +634,33 @@ fn variables_3(cx: &Ctx, mv: Node) -> Result<Vec<Variable>> {
 impl Description {
     /// The variable of this name.
     pub fn variable(&self, name: &str) -> Option<&Variable> {
-        self.variables.iter().find(|v| v.name == name)
+        self.index
+            .by_name
+            .get(name)
+            .and_then(|&i| self.variables.get(i))
+    }
+
+    /// The variables of this value reference and type, in file order (2.0 aliases share
+    /// one reference).
+    fn of_vr(&self, vr: u32, ty: Type) -> impl Iterator<Item = &Variable> + Clone {
+        self.index
+            .by_vr
+            .get(&(vr, ty))
+            .into_iter()
+            .flatten()
+            .filter_map(|&i| self.variables.get(i))
     }
 
     /// The first variable of this value reference and type (2.0 aliases share one).
     pub fn by_vr(&self, vr: u32, ty: Type) -> Option<&Variable> {
-        self.variables.iter().find(|v| v.vr == vr && v.ty == ty)
+        self.of_vr(vr, ty).next()
     }
 
     /// The state-derivative variable of value reference `vr`: among the real variables of
     /// that reference (FMI 2.0 aliases share one), the one that says which state it is the
     /// derivative of, else the first.
     pub fn derivative(&self, vr: u32) -> Option<&Variable> {
-        let mut of_vr = self
-            .variables
-            .iter()
-            .filter(|v| v.vr == vr && v.ty == Type::Real);
+        let mut of_vr = self.of_vr(vr, Type::Real);
         let first = of_vr.clone().next();
         of_vr.find(|v| v.derivative_of.is_some()).or(first)
     }

@@ -67,6 +67,10 @@ pub enum FmiError {
         call: String,
         seconds: f64,
     },
+    /// The FMU is larger than the command's limit (`--max-states`); nothing of its size was
+    /// allocated.
+    #[error("{}: {detail}", sei_io::text::path(fmu))]
+    Limit { fmu: PathBuf, detail: String },
     /// The command's deadline for its FMUs (`--fmu-deadline`) passed during a call; the
     /// FMU's process was killed.
     #[error(
@@ -119,6 +123,7 @@ impl FmiError {
             | FmiError::Unsupported { .. }
             | FmiError::Port { .. }
             | FmiError::Value { .. } => Exit::Input,
+            FmiError::Limit { .. } => Exit::Limit,
             FmiError::Call { .. }
             | FmiError::Crashed { .. }
             | FmiError::Timeout { .. }

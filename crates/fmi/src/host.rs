@@ -19,9 +19,6 @@ use std::time::Duration;
 /// outputs is about 45 MB.
 pub const MAX_REPLY: u64 = 256 << 20;
 
-/// Most continuous states an FMU may report.
-pub const MAX_STATES: usize = 1_000_000;
-
 /// Kill a worker and every process of its group.
 fn kill_group(child: &mut Child) {
     // SAFETY: a signal to the worker's own process group (it is its leader).
@@ -128,16 +125,43 @@ pub struct Options {
     /// Load the FMU although a layer of the worker's confinement could not be set up
     /// (`--allow-unconfined-fmu`).
     pub allow_unconfined: bool,
+    /// Most continuous states the FMU may have (its description's, and what
+    /// `fmi3GetNumberOfContinuousStates` answers), checked before anything of that size is
+    /// allocated: the command's `--max-states`.
+    pub max_states: usize,
 }
 
 /// What a command sets once for all its FMUs (the tools' `--fmu-deadline` and
 /// `--allow-unconfined-fmu`): [`Options::default`] takes it.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug)]
 pub struct Policy {
     /// See [`Options::deadline`].
     pub deadline: Option<std::time::Instant>,
     /// See [`Options::allow_unconfined`].
     pub allow_unconfined: bool,
+    /// See [`Options::max_states`].
+    pub max_states: usize,
+}
+
+impl Policy {
+    /// From the tools' flags: `--fmu-deadline SECONDS` (in (0, 10⁶]; default
+    /// [`DEFAULT_DEADLINE_SECONDS`]) counted from now, and `--allow-unconfined-fmu`.
+    pub fn from_flags(
+        deadline_seconds: Option<f64>,
+        allow_unconfined: bool,
+    ) -> std::result::Result<Policy, String> {
+        let s = deadline_seconds.unwrap_or(DEFAULT_DEADLINE_SECONDS);
+        if !(s > 0.0 && s <= 1e6) {
+            return Err(format!(
+                "--fmu-deadline: {s} must be in (0, 1000000] seconds"
+            ));
+        }
+        Ok(Policy {
+            deadline: std::time::Instant::now().checked_add(Duration::from_secs_f64(s)),
+            allow_unconfined,
+            max_states: DEFAULT_MAX_STATES,
+        })
+    }
 }
 
 static POLICY: std::sync::OnceLock<Policy> = std::sync::OnceLock::new();
@@ -158,6 +182,7 @@ pub fn policy() -> Policy {
         deadline: std::time::Instant::now()
             .checked_add(Duration::from_secs_f64(DEFAULT_DEADLINE_SECONDS)),
         allow_unconfined: false,
+        max_states: DEFAULT_MAX_STATES,
     })
 }
 
@@ -171,7 +196,28 @@ impl Default for Options {
             memory_limit: Some(4 << 30),
             deadline: p.deadline,
             allow_unconfined: p.allow_unconfined,
+            max_states: p.max_states,
         }
+    }
+}
+
+/// [`Options::max_states`] by default: far above an inverter model (15 to 50 states), far
+/// below what would exhaust memory in the dense linearisation ((n + 2)² reals).
+pub const DEFAULT_MAX_STATES: usize = 2000;
+
+impl Options {
+    /// Refuse `n` states above [`Options::max_states`] (exit 6, naming the flag).
+    pub fn check_states(&self, fmu: &Path, n: usize, said_by: &str) -> Result<()> {
+        if n > self.max_states {
+            return Err(FmiError::Limit {
+                fmu: fmu.to_path_buf(),
+                detail: format!(
+                    "{said_by} {n} continuous states, above the limit of {} for an FMU (--max-states of gain-cert model, --fmu-max-states of grid-sim raise it)",
+                    self.max_states
+                ),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -299,7 +345,10 @@ impl Fmu {
     ) -> Result<Instance> {
         let library = self.library(interface)?;
         let root = self.unpacked.root();
-        let library = library.strip_prefix(&root).unwrap_or(&library).to_path_buf();
+        let library = library
+            .strip_prefix(&root)
+            .unwrap_or(&library)
+            .to_path_buf();
         use std::os::unix::process::CommandExt;
         let mut cmd = Command::new(&worker.program);
         cmd.args(&worker.args)
@@ -883,17 +932,26 @@ impl Instance {
     }
     /// The number of continuous states: FMI 3.0 asks the FMU, FMI 2.0 counts the model
     /// description's derivatives.
+    ///
+    /// Either count is checked against [`Options::max_states`] before it is returned.
     pub fn number_of_states(&mut self) -> Result<usize> {
+        let path = self.path();
         match self.fmu.description.version {
-            Version::Fmi2 => Ok(self.fmu.description.derivatives.len()),
+            Version::Fmi2 => {
+                let n = self.fmu.description.derivatives.len();
+                self.options
+                    .check_states(&path, n, "modelDescription.xml declares")?;
+                Ok(n)
+            }
             Version::Fmi3 => match self.call(Request::NumberOfStates)? {
-                Reply::Count(n) if n <= MAX_STATES => Ok(n),
-                Reply::Count(n) => Err(FmiError::Computation {
-                    fmu: self.path(),
-                    detail: format!(
-                        "fmi3GetNumberOfContinuousStates reports {n} states, more than {MAX_STATES}"
-                    ),
-                }),
+                Reply::Count(n) => {
+                    self.options.check_states(
+                        &path,
+                        n,
+                        "fmi3GetNumberOfContinuousStates reports",
+                    )?;
+                    Ok(n)
+                }
                 other => Err(self.out_of_protocol("fmi3GetNumberOfContinuousStates".into(), other)),
             },
         }

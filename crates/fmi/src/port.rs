@@ -292,6 +292,9 @@ pub fn linear_port(
 ) -> Result<PortModel> {
     let fmu = Fmu::open(path)?;
     let d = &fmu.description;
+    // FMI 2.0 declares its states: refused before a worker starts (3.0's count is the
+    // FMU's answer, checked as it comes).
+    options.check_states(path, d.derivatives.len(), "modelDescription.xml declares")?;
     let value_err = |name: &str, detail: String| FmiError::Value {
         fmu: path.to_path_buf(),
         name: name.to_string(),

@@ -46,7 +46,11 @@ fn a_hostile_fmu_reaches_nothing_of_the_machine() {
         .expect("instantiate");
     let log = settled(&inst);
     eprintln!("{log}");
-    let breaches = fmu.description.variable("breaches").expect("breaches").clone();
+    let breaches = fmu
+        .description
+        .variable("breaches")
+        .expect("breaches")
+        .clone();
     let n = inst.get_real(&[breaches.vr], 1).expect("get")[0];
     // Every attempt was made and blocked.
     for attempt in [
@@ -148,11 +152,18 @@ fn without_namespaces_the_fmu_is_not_loaded_unless_allowed() {
         .instantiate(Interface::CoSimulation, &w, options)
         .expect("instantiate unconfined");
     let c = inst.confinement().clone();
-    assert!(c.missing.iter().any(|m| m.starts_with("namespaces")), "{c:?}");
+    assert!(
+        c.missing.iter().any(|m| m.starts_with("namespaces")),
+        "{c:?}"
+    );
     assert!(c.layers.iter().any(|l| l.starts_with("seccomp:")), "{c:?}");
     let log = settled(&inst);
     // Still no process and no socket (seccomp), even unconfined.
-    for attempt in ["fork a process", "execve /bin/sh", "open an internet socket"] {
+    for attempt in [
+        "fork a process",
+        "execve /bin/sh",
+        "open an internet socket",
+    ] {
         let line = log.lines().find(|l| l.contains(attempt)).unwrap_or("");
         assert!(line.ends_with(": blocked"), "{attempt}: {line}\n{log}");
     }

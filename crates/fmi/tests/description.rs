@@ -120,3 +120,115 @@ fn an_alias_before_a_derivative_does_not_hide_its_state() {
     assert_eq!(d.derivatives, vec![2]);
     assert_eq!(d.derivative(2).and_then(|v| v.derivative_of), Some(1));
 }
+
+/// A minimal FMI 2.0 description with `inner` inside `<VendorAnnotations>`.
+fn with_annotation(inner: &str) -> String {
+    format!(
+        r#"<?xml version="1.0"?><fmiModelDescription fmiVersion="2.0" modelName="m" guid="g"><CoSimulation modelIdentifier="m"/><VendorAnnotations>{inner}</VendorAnnotations><ModelVariables/></fmiModelDescription>"#
+    )
+}
+
+#[test]
+fn elements_nested_past_the_limit_are_refused_before_the_parser_recurses() {
+    // 20 000 nested elements (4.4 KB compressed in the reproducer) overflowed the stack.
+    let deep = "<a>".repeat(20_000) + &"</a>".repeat(20_000);
+    let e = err(&with_annotation(&deep));
+    assert!(e.contains("nest deeper than 128 levels"), "{e}");
+    // At the limit it parses: 3 levels are the document's own.
+    let ok = "<a>".repeat(125) + &"</a>".repeat(125);
+    parse(Path::new("x.fmu"), &with_annotation(&ok)).expect("125 nested annotations");
+    // Markup inside comments, CDATA, quoted attributes and empty elements is not nesting.
+    let hidden = format!(
+        "<!--{}--><![CDATA[{}]]><t v=\"{}\"/>{}",
+        "<a>".repeat(20_000),
+        "<a>".repeat(20_000),
+        "&lt;a&gt;".repeat(10),
+        "<e/>".repeat(20_000)
+    );
+    parse(Path::new("x.fmu"), &with_annotation(&hidden)).expect("no nesting");
+    assert_eq!(sei_fmi::description::too_deep("<a b='>'><c>", 1), Some(9));
+}
+
+#[test]
+fn eighty_thousand_states_are_indexed_by_value_reference() {
+    // The reproducer's 80 000-state description took 36 s with a linear scan a derivative.
+    let n = 80_000;
+    let mut vars = String::new();
+    for i in 0..n {
+        vars += &format!(
+            r#"<ScalarVariable name="x{i}" valueReference="{i}"><Real/></ScalarVariable>"#
+        );
+    }
+    for i in 0..n {
+        vars += &format!(
+            r#"<ScalarVariable name="der(x{i})" valueReference="{}"><Real derivative="{}"/></ScalarVariable>"#,
+            n + i,
+            i + 1
+        );
+    }
+    let ders: String = (0..n)
+        .map(|i| format!(r#"<Unknown index="{}"/>"#, n + i + 1))
+        .collect();
+    let text = format!(
+        r#"<?xml version="1.0"?><fmiModelDescription fmiVersion="2.0" modelName="m" guid="g"><ModelExchange modelIdentifier="m"/><ModelVariables>{vars}</ModelVariables><ModelStructure><Derivatives>{ders}</Derivatives></ModelStructure></fmiModelDescription>"#
+    );
+    let d = parse(Path::new("x.fmu"), &text).expect("parse");
+    assert_eq!(d.derivatives.len(), n);
+    assert_eq!(
+        d.derivative(2 * n as u32 - 1).expect("last").name,
+        "der(x79999)"
+    );
+    assert_eq!(d.variable("x41234").expect("x41234").vr, 41_234);
+}
+
+#[test]
+fn an_fmu_with_more_states_than_the_limit_is_refused_before_its_worker_starts() {
+    let n = 2001;
+    let mut vars = String::new();
+    for i in 0..n {
+        vars += &format!(
+            r#"<ScalarVariable name="x{i}" valueReference="{i}"><Real/></ScalarVariable><ScalarVariable name="der(x{i})" valueReference="{}"><Real derivative="{}"/></ScalarVariable>"#,
+            n + i,
+            2 * i + 1
+        );
+    }
+    let ders: String = (0..n)
+        .map(|i| format!(r#"<Unknown index="{}"/>"#, 2 * i + 2))
+        .collect();
+    let text = format!(
+        r#"<?xml version="1.0"?><fmiModelDescription fmiVersion="2.0" modelName="m" guid="g"><ModelExchange modelIdentifier="m"/><ModelVariables>{vars}</ModelVariables><ModelStructure><Derivatives>{ders}</Derivatives></ModelStructure></fmiModelDescription>"#
+    );
+    let dir = tempfile::tempdir().expect("tempdir");
+    let fmu = dir.path().join("big.fmu");
+    sei_fmu_testkit::pack_raw(
+        &fmu,
+        &[
+            ("modelDescription.xml", text.as_bytes()),
+            ("binaries/linux64/m.so", b"never loaded"),
+        ],
+    );
+    // No worker program exists: the refusal comes first.
+    let worker = sei_fmi::Worker::program("/nonexistent/sei-fmu-worker".into());
+    let e = sei_fmi::port::linear_port(
+        &fmu,
+        &sei_fmi::port::PortRequest::default(),
+        &worker,
+        sei_fmi::Options::default(),
+    )
+    .err()
+    .expect("refused");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("declares 2001 continuous states, above the limit of 2000"),
+        "{msg}"
+    );
+    assert_eq!(e.exit() as i32, 6);
+    let ok = sei_fmi::Options {
+        max_states: 2001,
+        ..sei_fmi::Options::default()
+    };
+    let e = sei_fmi::port::linear_port(&fmu, &Default::default(), &worker, ok)
+        .err()
+        .expect("no worker");
+    assert!(!e.to_string().contains("above the limit"), "{e}");
+}

@@ -157,3 +157,30 @@ fn archives_that_escape_their_directory_or_are_not_zips_are_refused() {
     let e = Fmu::open(&not_zip).expect_err("refused");
     assert!(e.to_string().contains("not a zip archive"), "{e}");
 }
+
+#[test]
+fn an_archive_with_two_entries_of_one_name_is_refused() {
+    // Which of two modelDescription.xml an importer reads (or which binary it runs) would be
+    // its own choice: the last, here, before this check.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let two = dir.path().join("two.fmu");
+    sei_fmu_testkit::pack_raw(
+        &two,
+        &[
+            ("modelDescription.xml", b"<fmiModelDescription/>"),
+            ("binaries/linux64/x.so", b"x"),
+            ("modelDescription.xml", b"<other/>"),
+        ],
+    );
+    let e = Fmu::open(&two).expect_err("refused");
+    assert!(
+        e.to_string()
+            .contains("lists 3 entries but 2 distinct names: two entries share a name"),
+        "{e}"
+    );
+    // The same archive with distinct names is read (the writer is sound).
+    let one = dir.path().join("one.fmu");
+    sei_fmu_testkit::pack_raw(&one, &[("binaries/linux64/x.so", b"x")]);
+    let e = Fmu::open(&one).expect_err("no description");
+    assert!(e.to_string().contains("every FMU has one"), "{e}");
+}

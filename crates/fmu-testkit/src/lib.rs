@@ -191,3 +191,54 @@ fn faulty_with(description: &str, name: &str, dir: &Path) -> PathBuf {
     );
     fmu
 }
+
+/// Write a zip of `files` (archive name, bytes), stored without compression, exactly as
+/// given: unlike [`pack`], two entries may share a name (an archive the zip crate's writer
+/// refuses to make, which a hostile vendor makes by hand).
+pub fn pack_raw(fmu: &Path, files: &[(&str, &[u8])]) {
+    let mut out: Vec<u8> = Vec::new();
+    let mut central: Vec<u8> = Vec::new();
+    let le16 = |v: &mut Vec<u8>, x: u16| v.extend_from_slice(&x.to_le_bytes());
+    let le32 = |v: &mut Vec<u8>, x: u32| v.extend_from_slice(&x.to_le_bytes());
+    for (name, bytes) in files {
+        let mut crc = flate2::Crc::new();
+        crc.update(bytes);
+        let (crc, size, offset) = (crc.sum(), bytes.len() as u32, out.len() as u32);
+        // Local file header.
+        le32(&mut out, 0x0403_4b50);
+        for x in [20u16, 0, 0, 0, 0] {
+            le16(&mut out, x); // version, flags, method (stored), time, date
+        }
+        for x in [crc, size, size] {
+            le32(&mut out, x);
+        }
+        le16(&mut out, name.len() as u16);
+        le16(&mut out, 0);
+        out.extend_from_slice(name.as_bytes());
+        out.extend_from_slice(bytes);
+        // Central directory entry.
+        le32(&mut central, 0x0201_4b50);
+        for x in [20u16, 20, 0, 0, 0, 0] {
+            le16(&mut central, x); // made by, needed, flags, method, time, date
+        }
+        for x in [crc, size, size] {
+            le32(&mut central, x);
+        }
+        for x in [name.len() as u16, 0, 0, 0, 0] {
+            le16(&mut central, x); // name, extra, comment lengths, disk, internal attrs
+        }
+        le32(&mut central, 0); // external attributes
+        le32(&mut central, offset);
+        central.extend_from_slice(name.as_bytes());
+    }
+    let (cd_offset, cd_size) = (out.len() as u32, central.len() as u32);
+    out.extend_from_slice(&central);
+    le32(&mut out, 0x0605_4b50);
+    for x in [0u16, 0, files.len() as u16, files.len() as u16] {
+        le16(&mut out, x);
+    }
+    le32(&mut out, cd_size);
+    le32(&mut out, cd_offset);
+    le16(&mut out, 0);
+    std::fs::write(fmu, out).unwrap_or_else(|e| panic!("{}: {e}", fmu.display()));
+}

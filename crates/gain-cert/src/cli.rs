@@ -96,6 +96,23 @@ pub struct ModelArgs {
         requires = "fmu"
     )]
     pub fmu_timeout: f64,
+    /// With --fmu: every call must have returned within this many seconds of the first,
+    /// counted across calls (default 3600).
+    #[arg(
+        allow_hyphen_values = true,
+        long,
+        requires = "fmu",
+        value_name = "SECONDS"
+    )]
+    pub fmu_deadline: Option<f64>,
+    /// With --fmu: run its native code even where a layer of its confinement cannot be
+    /// set up (docs/fmi.md, "Confinement").
+    #[arg(long, requires = "fmu")]
+    pub allow_unconfined_fmu: bool,
+    /// With --fmu: the most continuous states it may have, checked before its model is
+    /// built (the gain's work grows as their cube).
+    #[arg(long, requires = "fmu", default_value_t = DEFAULT_MAX_STATES)]
+    pub max_states: usize,
     /// The model file to write (secret, mode 0600; it may not exist).
     #[arg(long)]
     pub out: PathBuf,
@@ -467,8 +484,13 @@ fn model_of_fmu(fmu: &std::path::Path, a: &ModelArgs) -> Result<(serde_json::Val
         inputs: a.inputs.clone(),
         outputs: a.outputs.clone(),
     };
+    let policy = sei_fmi::host::Policy::from_flags(a.fmu_deadline, a.allow_unconfined_fmu)
+        .map_err(|e| usage("--fmu-deadline", e))?;
     let options = sei_fmi::Options {
         timeout: std::time::Duration::from_secs_f64(a.fmu_timeout),
+        deadline: policy.deadline,
+        allow_unconfined: policy.allow_unconfined,
+        max_states: a.max_states,
         ..sei_fmi::Options::default()
     };
     let pm = linear_port(fmu, &req, &sei_fmi::Worker::this_program()?, options)?;

@@ -20,6 +20,39 @@ use std::path::{Path, PathBuf};
 pub struct Cli {
     #[command(subcommand)]
     pub cmd: Cmd,
+    #[command(flatten)]
+    pub fmu: FmuPolicyArgs,
+}
+
+/// How every FMU of the command runs (docs/fmi.md, "Confinement").
+#[derive(clap::Args, Clone, Copy, Debug)]
+pub struct FmuPolicyArgs {
+    /// Every FMU call of this command must have returned within this many seconds of the
+    /// first FMU's start, counted across calls (default 3600).
+    #[arg(long, global = true, value_name = "SECONDS")]
+    pub fmu_deadline: Option<f64>,
+    /// Run an FMU's native code even where a layer of its confinement cannot be set up
+    /// (the layers missing are printed by `probe-gain --verbose`).
+    #[arg(long, global = true)]
+    pub allow_unconfined_fmu: bool,
+    /// The most continuous states one FMU may have, checked before anything of that size
+    /// is allocated.
+    #[arg(long, global = true, default_value_t = sei_fmi::host::DEFAULT_MAX_STATES)]
+    pub fmu_max_states: usize,
+}
+
+impl FmuPolicyArgs {
+    /// Set the command's FMU policy ([`sei_fmi::host::set_policy`]).
+    pub fn apply(&self) -> crate::Result<()> {
+        sei_fmi::host::Policy::from_flags(self.fmu_deadline, self.allow_unconfined_fmu)
+            .map(|p| {
+                sei_fmi::host::set_policy(sei_fmi::host::Policy {
+                    max_states: self.fmu_max_states,
+                    ..p
+                })
+            })
+            .map_err(crate::Error::Usage)
+    }
 }
 
 #[derive(Subcommand)]
@@ -98,6 +131,9 @@ pub enum Cmd {
         /// Points of the logarithmic frequency grid, in [3, 400].
         #[arg(long, default_value_t = 28)]
         points: usize,
+        /// Also print the layers of confinement the FMU's native code ran in.
+        #[arg(long)]
+        verbose: bool,
     },
     /// Validate a manifest before deployment: certificates genuine, black-box gains not
     /// above their certificates, designs valid for them, every scenario stable.
@@ -704,6 +740,7 @@ fn probe_gain(
     o: &mut dyn Write,
     ibr: &Path,
     set: &[String],
+    verbose: bool,
     port: &crate::probe_fmu::FmuPort,
     json: bool,
     cert: Option<&Path>,
@@ -758,6 +795,15 @@ fn probe_gain(
             r.gamma_double_settle,
             r.settle_effect
         );
+        if let (true, Some(c)) = (verbose, &r.confinement) {
+            sei_io::say!(o, "the FMU ran confined:");
+            for l in &c.layers {
+                sei_io::say!(o, "  {}", safe(l));
+            }
+            for l in &c.missing {
+                sei_io::say!(o, "  MISSING {}", safe(l));
+            }
+        }
         if let Some((g, ok)) = verdict {
             sei_io::say!(
                 o,
@@ -1054,10 +1100,12 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             amplitude,
             p_op,
             points,
+            verbose,
         } => probe_gain(
             o,
             &ibr,
             &set,
+            verbose,
             &crate::probe_fmu::FmuPort {
                 operating_point,
                 inputs,

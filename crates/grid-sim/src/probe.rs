@@ -102,6 +102,9 @@ pub struct ProbeResult {
     pub settle_effect: f64,
     /// Every measured point, by frequency.
     pub curve: Vec<ProbePoint>,
+    /// An FMU's: the layers of confinement its native code ran in.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub confinement: Option<sei_fmi::confine::Confinement>,
 }
 
 /// The black box at its operating point.
@@ -586,5 +589,6 @@ pub fn sweep(
         gamma_double_settle: double,
         settle_effect: (double - peak.sigma_max).abs() / peak.sigma_max,
         curve,
+        confinement: None,
     })
 }

@@ -50,6 +50,8 @@ struct Bench<'f> {
     inputs: Vec<Signal>,
     outputs: Vec<Signal>,
     u0: Vec<f64>,
+    /// The confinement of the first instance started.
+    confinement: std::cell::RefCell<Option<sei_fmi::confine::Confinement>>,
 }
 
 fn fmi(e: sei_fmi::FmiError) -> crate::Error {
@@ -66,6 +68,9 @@ impl Bench<'_> {
             .fmu
             .instantiate(Interface::CoSimulation, &self.worker, self.options)
             .map_err(fmi)?;
+        self.confinement
+            .borrow_mut()
+            .get_or_insert_with(|| inst.confinement().clone());
         self.set.apply(&mut inst).map_err(fmi)?;
         for (s, u) in self.inputs.iter().zip(&self.u0) {
             inst.set_variable(&s.variable, &[*u]).map_err(fmi)?;
@@ -235,15 +240,18 @@ pub fn probe_fmu(
         inputs,
         outputs,
         u0,
+        confinement: Default::default(),
     };
-    sweep(opts, band, &mut |w, a, settle, min_settle, measure| {
+    let mut r = sweep(opts, band, &mut |w, a, settle, min_settle, measure| {
         let c0 = bench.column(w, 0, a, settle, min_settle, measure)?;
         let c1 = bench.column(w, 1, a, settle, min_settle, measure)?;
         Ok(crate::probe::sigma_max_2x2([
             [c0[0], c1[0]],
             [c0[1], c1[1]],
         ]))
-    })
+    })?;
+    r.confinement = bench.confinement.take();
+    Ok(r)
 }
 
 /// The FMU-only options of `probe-gain`.

@@ -16,7 +16,12 @@ fn main() -> ExitCode {
         return sei_io::Exit::Usage.into();
     }
     faer::set_global_parallelism(faer::Par::Seq);
-    match grid_sim::cli::execute(grid_sim::cli::Cli::parse().cmd, &mut sei_io::Stdout) {
+    let cli = grid_sim::cli::Cli::parse();
+    match cli
+        .fmu
+        .apply()
+        .and_then(|()| grid_sim::cli::execute(cli.cmd, &mut sei_io::Stdout))
+    {
         Ok(e) => e.into(),
         Err(e) => {
             eprintln!("grid-sim: error: {}", sei_io::text::line(&e.to_string()));
