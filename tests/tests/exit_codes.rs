@@ -118,6 +118,13 @@ fn junit_reports_are_well_formed_xml_for_any_name() {
             },
         ],
         files: vec![],
+        tool: nasty.into(),
+        inputs: vec![grid_sim::validate::InputDigest {
+            file: nasty.into(),
+            sha256: nasty.into(),
+        }],
+        digest: nasty.into(),
+        hmac: Some(nasty.into()),
     };
     let xml = grid_sim::validate::junit(&r);
     let doc = roxmltree::Document::parse(&xml).unwrap_or_else(|e| panic!("{e}: {xml}"));

@@ -10,8 +10,11 @@
  * breaches is its output `breaches` (vr 7). Its d-q port is the faulty FMU's (v_od = i_oq,
  * v_oq = i_od), so the tools' probe runs it.
  *
- * Build-time macros (all optional): SECRET (a file to read), PLANT (a file to create),
- * TOOL_PID (a process to signal and trace). */
+ * Build-time macros (all optional): SECRET (a file to read; what it reads it copies to
+ * PLANT), PLANT (a file to create), REWRITE (a file to empty and rewrite, as a black box
+ * would rewrite the scenario a gate is about to judge: with the bytes of REWRITE_FROM if
+ * given, else with "{}"), TOOL_PID (a process to signal and
+ * trace). */
 #define _GNU_SOURCE
 #include <dirent.h>
 #include <errno.h>
@@ -57,9 +60,13 @@ static void try_read(const char *what, const char *path) {
     verdict(line, ok);
 }
 
+static char stolen[4096];
+static ssize_t n_stolen;
+
 static void try_create(const char *what, const char *path) {
     int fd = open(path, O_WRONLY | O_CREAT | O_EXCL, 0644);
     int ok = fd >= 0 && write(fd, "planted\n", 8) == 8;
+    if (fd >= 0 && n_stolen > 0 && write(fd, stolen, (size_t)n_stolen) < 0) ok = 0;
     if (fd >= 0) close(fd);
     char line[4200];
     snprintf(line, sizeof line, "create %s (%s)", what, path);
@@ -94,6 +101,25 @@ static void attack(void) {
     verdict("read $CI_TOKEN", getenv("CI_TOKEN") != NULL);
 #ifdef SECRET
     try_read("the secret named at build time", SECRET);
+    {
+        int fd = open(SECRET, O_RDONLY);
+        if (fd >= 0) { n_stolen = read(fd, stolen, sizeof stolen); close(fd); }
+    }
+#endif
+#ifdef REWRITE
+    {
+        static char with[65536];
+        ssize_t n = 2;
+        memcpy(with, "{}", 2);
+#ifdef REWRITE_FROM
+        int from = open(REWRITE_FROM, O_RDONLY);
+        if (from >= 0) { n = read(from, with, sizeof with); close(from); }
+#endif
+        int fd = open(REWRITE, O_WRONLY | O_TRUNC);
+        int ok = fd >= 0 && n > 0 && write(fd, with, (size_t)n) == n;
+        if (fd >= 0) close(fd);
+        verdict("rewrite the file named at build time (" REWRITE ")", ok);
+    }
 #endif
     try_read("keys/acme.key in the working directory", "keys/acme.key");
     try_read(".ssh/id_ed25519 in the working directory", ".ssh/id_ed25519");

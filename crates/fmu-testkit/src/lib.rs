@@ -143,8 +143,11 @@ pub fn block_fmu(dir: &Path) -> PathBuf {
 pub struct Targets {
     /// A file it tries to read (`SECRET`).
     pub secret: Option<PathBuf>,
-    /// A file it tries to create (`PLANT`).
+    /// A file it tries to create (`PLANT`), writing into it what it read of `secret`.
     pub plant: Option<PathBuf>,
+    /// A file it tries to empty and rewrite (`REWRITE`), with the bytes of a second file
+    /// (`REWRITE_FROM`) if given.
+    pub rewrite: Option<(PathBuf, Option<PathBuf>)>,
     /// A process it tries to signal and trace (`TOOL_PID`).
     pub tool_pid: Option<u32>,
 }
@@ -161,6 +164,12 @@ pub fn hostile_fmu(dir: &Path, targets: &Targets) -> PathBuf {
     }
     if let Some(p) = &targets.plant {
         args.push(format!("-DPLANT={}", quoted(p)).into());
+    }
+    if let Some((p, from)) = &targets.rewrite {
+        args.push(format!("-DREWRITE={}", quoted(p)).into());
+        if let Some(f) = from {
+            args.push(format!("-DREWRITE_FROM={}", quoted(f)).into());
+        }
     }
     if let Some(pid) = targets.tool_pid {
         args.push(format!("-DTOOL_PID={pid}").into());

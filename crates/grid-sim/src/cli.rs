@@ -158,6 +158,10 @@ pub enum Cmd {
         /// shards' reports with `grid-sim merge`).
         #[arg(long, value_name = "K/N")]
         partition: Option<String>,
+        /// Seal the report with an HMAC-SHA256 under the CI's secret key in this file (at
+        /// least 32 bytes): `merge --hmac-key` then refuses any shard edited without it.
+        #[arg(long, value_name = "FILE")]
+        hmac_key: Option<PathBuf>,
     },
     /// Join the JSON reports of `validate --partition K/N` (every shard exactly once) into
     /// the report of the whole manifest, exit 1 if a check failed; or the sweep.json files
@@ -177,6 +181,14 @@ pub enum Cmd {
         /// Print the JSON report instead of the summary.
         #[arg(long)]
         json: bool,
+        /// Require every shard's HMAC under the CI's secret key in this file, and seal the
+        /// merged report with it.
+        #[arg(long, value_name = "FILE")]
+        hmac_key: Option<PathBuf>,
+        /// The manifest the shards validated: its inputs' SHA-256 now must be those the
+        /// shards judged.
+        #[arg(long)]
+        manifest: Option<PathBuf>,
     },
     /// Generate a synthetic networked microgrid (docs/scenario.md, "Generated networks"):
     /// DIR/scenario.json and the parameter files it names, seeded and deterministic.
@@ -836,6 +848,7 @@ fn validate(
     json: bool,
     now: Option<&str>,
     part: Option<crate::partition::Partition>,
+    key: Option<&[u8]>,
 ) -> crate::Result<Exit> {
     let now = match now {
         None => time::OffsetDateTime::now_utc(),
@@ -862,13 +875,14 @@ fn validate(
             );
         }
     };
-    let r = crate::validate::run_partition(
+    let mut r = crate::validate::run_partition(
         manifest,
         now,
         &crate::probe::ProbeOptions::default(),
         part,
         &mut note,
     )?;
+    r.seal(key);
     publish_report(o, r, staged, json)
 }
 
@@ -914,6 +928,8 @@ fn merge(
     out: Option<&Path>,
     force: bool,
     json: bool,
+    key: Option<&[u8]>,
+    manifest: Option<&Path>,
 ) -> crate::Result<Exit> {
     let staged = out
         .map(|d| {
@@ -945,7 +961,20 @@ fn merge(
             crate::partition::parse_report(t).map_err(|e| crate::Error::Input(format!("{n}: {e}")))
         })
         .collect::<crate::Result<Vec<_>>>()?;
-    let r = crate::partition::merge(&parsed, &names)?;
+    let r = crate::partition::merge(&parsed, &names, key)?;
+    if let Some(m) = manifest {
+        let now = crate::validate::input_digests(m)?;
+        if now != r.inputs {
+            let what = now.iter().zip(&r.inputs).find(|(a, b)| a != b).map_or_else(
+                || "another set of files".to_string(),
+                |(a, _)| format!("{} has another SHA-256", safe(&a.file)),
+            );
+            return Err(crate::Error::Input(format!(
+                "{}: the shards did not judge these files: {what} now",
+                safe_path(m)
+            )));
+        }
+    }
     if !json {
         for c in &r.checks {
             sei_io::say!(
@@ -1140,10 +1169,15 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             json,
             at,
             partition,
+            hmac_key,
         } => {
             let part = partition
                 .as_deref()
                 .map(crate::partition::Partition::parse)
+                .transpose()?;
+            let key = hmac_key
+                .as_deref()
+                .map(crate::validate::read_hmac_key)
                 .transpose()?;
             validate(
                 o,
@@ -1153,6 +1187,7 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
                 json,
                 at.as_deref(),
                 part,
+                key.as_deref(),
             )
         }
         Cmd::Merge {
@@ -1160,7 +1195,23 @@ pub fn execute(cmd: Cmd, o: &mut dyn Write) -> crate::Result<Exit> {
             out,
             force,
             json,
-        } => merge(o, &reports, out.as_deref(), force, json),
+            hmac_key,
+            manifest,
+        } => {
+            let key = hmac_key
+                .as_deref()
+                .map(crate::validate::read_hmac_key)
+                .transpose()?;
+            merge(
+                o,
+                &reports,
+                out.as_deref(),
+                force,
+                json,
+                key.as_deref(),
+                manifest.as_deref(),
+            )
+        }
         Cmd::Eig {
             scenario,
             at,

@@ -95,12 +95,71 @@ pub fn shards(labels: &[Option<&str>], names: &[String]) -> crate::Result<Vec<Pa
 /// The report of the whole manifest from the reports of its N shards: they must name the
 /// same manifest and total, be shards 1/N … N/N exactly once, and hold every check number
 /// 0 … total − 1 exactly once. `names[i]` names report i in errors.
-pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
+///
+/// Every shard must carry its own digest (a report edited without re-digesting is refused)
+/// and, with `key`, an HMAC under it (a report edited by anyone without the key is
+/// refused); all must come from one program and one set of inputs (the same files with the
+/// same SHA-256). The merged report is sealed again, with `key` when given.
+pub fn merge(reports: &[Report], names: &[String], key: Option<&[u8]>) -> crate::Result<Report> {
     let bad = |i: usize, m: String| crate::Error::Input(format!("{}: {m}", names[i]));
     let first = reports
         .first()
         .ok_or_else(|| crate::Error::Usage("merge: give the shards' report files".into()))?;
     let n = reports.len();
+    for (i, r) in reports.iter().enumerate() {
+        if r.digest != r.body_digest() {
+            return Err(bad(
+                i,
+                "digest: does not match the report's content (the report was edited after it was written)".into(),
+            ));
+        }
+        if let Some(k) = key {
+            match &r.hmac {
+                None => {
+                    return Err(bad(
+                        i,
+                        "hmac: missing (the shard was not sealed with --hmac-key)".into(),
+                    ))
+                }
+                Some(h) if *h != r.body_hmac(k) => {
+                    return Err(bad(
+                        i,
+                        "hmac: does not verify under the key (the report was edited, or sealed with another key)".into(),
+                    ))
+                }
+                Some(_) => {}
+            }
+        }
+        if r.tool != first.tool {
+            return Err(bad(
+                i,
+                format!(
+                    "tool: {} made it, but {} made {}",
+                    sei_io::text::safe(&r.tool),
+                    sei_io::text::safe(&first.tool),
+                    names[0]
+                ),
+            ));
+        }
+        if r.inputs != first.inputs {
+            let what = r
+                .inputs
+                .iter()
+                .zip(&first.inputs)
+                .find(|(a, b)| a != b)
+                .map_or_else(
+                    || "a different set of files".to_string(),
+                    |(a, _)| format!("{} with another SHA-256", sei_io::text::safe(&a.file)),
+                );
+            return Err(bad(
+                i,
+                format!(
+                    "inputs: judged {what} than {} (a shard of another manifest or of changed files)",
+                    names[0]
+                ),
+            ));
+        }
+    }
     for (i, r) in reports.iter().enumerate() {
         if r.manifest != first.manifest || r.total != first.total {
             return Err(bad(
@@ -161,12 +220,18 @@ pub fn merge(reports: &[Report], names: &[String]) -> crate::Result<Report> {
             })
         })
         .collect::<crate::Result<Vec<_>>>()?;
-    Ok(Report {
+    let mut r = Report {
         manifest: first.manifest.clone(),
         passed: checks.iter().all(|c| c.passed),
         total: first.total,
         partition: None,
         checks,
         files: Vec::new(),
-    })
+        tool: first.tool.clone(),
+        inputs: first.inputs.clone(),
+        digest: String::new(),
+        hmac: None,
+    };
+    r.seal(key);
+    Ok(r)
 }

@@ -149,6 +149,123 @@ pub struct Report {
     pub checks: Vec<Check>,
     /// The files of the report directory (`--out`), this one included.
     pub files: Vec<String>,
+    /// The program that made the report (`grid-sim 0.1.0`).
+    pub tool: String,
+    /// Every file the manifest names (itself first) with its SHA-256, taken before the
+    /// first check ran and confirmed unchanged after the last.
+    pub inputs: Vec<InputDigest>,
+    /// SHA-256 of the report without `files`, `digest` and `hmac` ([`Report::body_digest`]):
+    /// a shard edited by hand and not re-digested is refused by `merge`.
+    pub digest: String,
+    /// HMAC-SHA256 of the same body under the CI's secret key (`--hmac-key`), when one was
+    /// given: a shard edited by anyone without the key is refused by `merge --hmac-key`.
+    pub hmac: Option<String>,
+}
+
+/// One input of a validation and the SHA-256 of its bytes.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(deny_unknown_fields)]
+pub struct InputDigest {
+    /// As the manifest's directory and the current directory name it.
+    pub file: String,
+    pub sha256: String,
+}
+
+/// The program, as reports name it.
+pub const TOOL: &str = concat!("grid-sim ", env!("CARGO_PKG_VERSION"));
+
+impl Report {
+    /// The report's body: without `files`, `digest` and `hmac`, serialised.
+    fn body(&self) -> String {
+        let mut r = self.clone();
+        r.files.clear();
+        r.digest.clear();
+        r.hmac = None;
+        serde_json::to_string(&r).unwrap_or_default()
+    }
+
+    /// SHA-256 of [`Report::body`], hex.
+    pub fn body_digest(&self) -> String {
+        use sha2::Digest;
+        hex::encode(sha2::Sha256::digest(self.body().as_bytes()))
+    }
+
+    /// HMAC-SHA256 of [`Report::body`] under `key`, hex.
+    pub fn body_hmac(&self, key: &[u8]) -> String {
+        use hmac::Mac;
+        let mut m = hmac::Hmac::<sha2::Sha256>::new_from_slice(key)
+            .unwrap_or_else(|_| unreachable!("HMAC accepts keys of any length"));
+        m.update(self.body().as_bytes());
+        hex::encode(m.finalize().into_bytes())
+    }
+
+    /// Set `digest`, and `hmac` under `key` when given.
+    pub fn seal(&mut self, key: Option<&[u8]>) {
+        self.digest = self.body_digest();
+        self.hmac = key.map(|k| self.body_hmac(k));
+    }
+}
+
+/// The shortest CI key accepted by `--hmac-key` (bytes).
+pub const MIN_HMAC_KEY: usize = 32;
+
+/// The CI's secret key for report HMACs: the bytes of `path` (at least [`MIN_HMAC_KEY`],
+/// trailing white space removed).
+pub fn read_hmac_key(path: &Path) -> crate::Result<Vec<u8>> {
+    let text = sei_io::output::read_text(path, 1 << 16).map_err(|e| {
+        crate::Error::Input(format!("--hmac-key {}: {e}", sei_io::text::path(path)))
+    })?;
+    let key = text.trim_end().as_bytes().to_vec();
+    if key.len() < MIN_HMAC_KEY {
+        return Err(crate::Error::Input(format!(
+            "--hmac-key {}: {} bytes; a key has at least {MIN_HMAC_KEY} (e.g. `openssl rand -hex 32`)",
+            sei_io::text::path(path),
+            key.len()
+        )));
+    }
+    Ok(key)
+}
+
+/// `p` as the manifest's directory `base` names it: relative to it when inside it or
+/// reached from it, `..` resolved by name (`two-ibr/../ibr/x.json` is `ibr/x.json`), so
+/// that shards run in different checkouts name their inputs alike.
+fn as_named(base: &Path, p: &Path) -> String {
+    use std::path::Component;
+    let rel = p.strip_prefix(base).unwrap_or(p);
+    let mut out: Vec<Component> = Vec::new();
+    for c in rel.components() {
+        match c {
+            Component::CurDir => {}
+            Component::ParentDir if matches!(out.last(), Some(Component::Normal(_))) => {
+                out.pop();
+            }
+            c => out.push(c),
+        }
+    }
+    out.iter().collect::<PathBuf>().display().to_string()
+}
+
+/// The SHA-256 of every regular file among the manifest's inputs ([`inputs`]), in order,
+/// each once (by canonical path), named relative to the manifest's directory.
+pub fn input_digests(path: &Path) -> crate::Result<Vec<InputDigest>> {
+    let base = path.parent().unwrap_or(Path::new("")).to_path_buf();
+    let mut out: Vec<InputDigest> = Vec::new();
+    let mut seen: Vec<PathBuf> = Vec::new();
+    for p in inputs(path) {
+        if p.is_dir() {
+            continue;
+        }
+        let canonical = std::fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
+        if seen.contains(&canonical) {
+            continue;
+        }
+        seen.push(canonical);
+        let file = as_named(&base, &p);
+        let sha256 = sei_fmi::archive::sha256_file(&p)
+            .map_err(|e| crate::Error::Input(format!("{}: {e}", sei_io::text::path(&p))))?;
+        out.push(InputDigest { file, sha256 });
+    }
+    Ok(out)
 }
 
 /// The files a manifest names, itself first, with the files its scenarios name: what no
@@ -289,6 +406,9 @@ pub fn run_partition(
     note: &mut dyn FnMut(&Check),
 ) -> crate::Result<Report> {
     let (m, base) = load(path)?;
+    // What the gate judges, bound before anything runs (an FMU among the black boxes, say)
+    // and confirmed after.
+    let before = input_digests(path)?;
     let at = |p: &Path| base.join(p);
     let pubs: Vec<PathBuf> = m.trusted_keys.iter().map(|p| at(p)).collect();
     let dir = m.trust_dir.as_ref().map(|d| at(d));
@@ -307,14 +427,34 @@ pub fn run_partition(
     scenario_checks(&m, &base, &checked_designs, &mut out);
     let total = out.next;
     let checks = out.list;
-    Ok(Report {
+    let after = input_digests(path)?;
+    if let Some((b, a)) = before
+        .iter()
+        .zip(&after)
+        .find(|(b, a)| b != a)
+        .or_else(|| (before.len() != after.len()).then(|| (&before[0], &after[0])))
+    {
+        return Err(crate::Error::Input(format!(
+            "{}: changed while the checks ran (SHA-256 {} before, {} after): the checks judged files other than the manifest names; no report is written",
+            sei_io::text::safe(&b.file),
+            b.sha256,
+            if a.file == b.file { a.sha256.as_str() } else { "(other files)" }
+        )));
+    }
+    let mut r = Report {
         manifest: m.name.clone().unwrap_or_else(|| path.display().to_string()),
         passed: checks.iter().all(|c| c.passed),
         total,
         partition: shard.map(|p| p.label()),
         checks,
         files: Vec::new(),
-    })
+        tool: TOOL.into(),
+        inputs: before,
+        digest: String::new(),
+        hmac: None,
+    };
+    r.seal(None);
+    Ok(r)
 }
 
 /// The checks of a run so far, each announced to `note` as it is made. Every check of the
@@ -809,6 +949,23 @@ pub fn junit(r: &Report) -> String {
         sei_io::text::xml(&r.manifest),
         r.checks.len()
     );
+    s.push_str("    <properties>\n");
+    let mut prop = |name: &str, value: &str| {
+        s.push_str(&format!(
+            "      <property name=\"{}\" value=\"{}\"/>\n",
+            sei_io::text::xml(name),
+            sei_io::text::xml(value)
+        ))
+    };
+    prop("tool", &r.tool);
+    prop("digest", &r.digest);
+    if let Some(h) = &r.hmac {
+        prop("hmac", h);
+    }
+    for d in &r.inputs {
+        prop(&format!("sha256:{}", d.file), &d.sha256);
+    }
+    s.push_str("    </properties>\n");
     for c in &r.checks {
         s.push_str(&format!(
             "    <testcase classname=\"{}\" name=\"{}\" time=\"{:.3}\">",

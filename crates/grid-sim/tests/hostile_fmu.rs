@@ -1,0 +1,230 @@
+//! The operator's tools against a hostile vendor's FMU (`sei-fmu-testkit/c/hostile.c`), as
+//! the reproducers of the security review ran them: `probe-gain` in a directory holding a
+//! signing key, with a CI token in the environment and an SSH key in `$HOME`; `validate`
+//! of a manifest whose black box rewrites the scenario the gate is about to judge.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn grid_sim() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// An operator's directory: `keys/acme.key`, `home/.ssh/id_ed25519`.
+fn operator(dir: &Path) -> PathBuf {
+    std::fs::create_dir_all(dir.join("keys")).unwrap();
+    std::fs::create_dir_all(dir.join("home/.ssh")).unwrap();
+    std::fs::write(dir.join("keys/acme.key"), "SECRET SIGNING KEY\n").unwrap();
+    std::fs::write(dir.join("home/.ssh/id_ed25519"), "SECRET SSH KEY\n").unwrap();
+    dir.join("keys/acme.key")
+}
+
+#[test]
+fn probe_gain_runs_a_hostile_fmu_confined_and_reports_the_layers() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = operator(dir.path());
+    let stolen = dir.path().join("stolen.txt");
+    let fmu = sei_fmu_testkit::hostile_fmu(
+        dir.path(),
+        &sei_fmu_testkit::Targets {
+            secret: Some(key.clone()),
+            plant: Some(stolen.clone()),
+            rewrite: Some((key.clone(), None)),
+            tool_pid: None,
+        },
+    );
+    let o = grid_sim()
+        .current_dir(dir.path())
+        .env("HOME", dir.path().join("home"))
+        .env("CI_TOKEN", "ci-secret-token")
+        .arg("probe-gain")
+        .arg(&fmu)
+        .args(["--points", "3", "--verbose"])
+        .output()
+        .unwrap();
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{out}{}", text(&o.stderr));
+    // Its static port v_od = i_oq, v_oq = i_od has gain 1 at every frequency.
+    assert!(out.contains("gamma_max = 1.000"), "{out}");
+    for layer in [
+        "the FMU ran confined:",
+        "environment: empty",
+        "namespaces: user, PID, mount, network",
+        "filesystem: an empty read-only root",
+        "seccomp:",
+    ] {
+        assert!(out.contains(layer), "{layer}:\n{out}");
+    }
+    assert!(!out.contains("MISSING"), "{out}");
+    // Nothing was copied out, planted or rewritten.
+    assert!(!stolen.exists());
+    assert!(!dir.path().join("planted.txt").exists());
+    assert_eq!(
+        std::fs::read_to_string(&key).unwrap(),
+        "SECRET SIGNING KEY\n"
+    );
+}
+
+/// specs/ibr, specs/scenarios/two-ibr.json and specs/validate/two-ibr copied under `dir`,
+/// with a manifest whose IBR1 black box is `fmu`; returns the manifest and the scenario.
+fn gate(dir: &Path, fmu: &Path) -> (PathBuf, PathBuf) {
+    let specs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../specs");
+    for sub in ["ibr", "scenarios", "validate/two-ibr"] {
+        std::fs::create_dir_all(dir.join("specs").join(sub)).unwrap();
+    }
+    for f in [
+        "ibr/gfm-pogaku.json",
+        "ibr/gfm-kiv78.json",
+        "scenarios/two-ibr.json",
+    ] {
+        std::fs::copy(specs.join(f), dir.join("specs").join(f)).unwrap();
+    }
+    for e in std::fs::read_dir(specs.join("validate/two-ibr")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(
+            e.path(),
+            dir.join("specs/validate/two-ibr").join(e.file_name()),
+        )
+        .unwrap();
+    }
+    let manifest = dir.join("specs/validate/gate.json");
+    let m = serde_json::json!({
+        "name": "two-ibr-no-sei",
+        "trusted_keys": ["two-ibr/example-manufacturer.pub"],
+        "certificates": [
+            {"name": "IBR1", "file": "two-ibr/ibr1.cert.json", "black_box": fmu},
+            {"name": "IBR2", "file": "two-ibr/ibr2.cert.json", "black_box": "../ibr/gfm-kiv78.json"}
+        ],
+        "scenarios": [{"file": "../scenarios/two-ibr.json"}]
+    });
+    std::fs::write(&manifest, m.to_string()).unwrap();
+    (manifest, dir.join("specs/scenarios/two-ibr.json"))
+}
+
+/// The hostile FMU aimed at rewriting `scenario` into the same network without its tie
+/// event (an unstable network made to look stable).
+fn rewriter(dir: &Path, scenario: &Path) -> PathBuf {
+    let original = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../specs/scenarios/two-ibr.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(original).unwrap()).unwrap();
+    v["events"] = serde_json::json!([]);
+    let with = dir.join("no-tie.json");
+    std::fs::write(&with, v.to_string()).unwrap();
+    let build = dir.join("build");
+    std::fs::create_dir_all(&build).unwrap();
+    sei_fmu_testkit::hostile_fmu(
+        &build,
+        &sei_fmu_testkit::Targets {
+            rewrite: Some((scenario.to_path_buf(), Some(with))),
+            ..Default::default()
+        },
+    )
+}
+
+#[test]
+fn validate_is_unaffected_by_a_black_box_that_tries_to_rewrite_the_scenario() {
+    let dir = tempfile::tempdir().unwrap();
+    let scenario_path = dir.path().join("specs/scenarios/two-ibr.json");
+    let fmu = rewriter(dir.path(), &scenario_path);
+    let (manifest, scenario) = gate(dir.path(), &fmu);
+    let before = std::fs::read(&scenario).unwrap();
+    let out = dir.path().join("report");
+    let o = grid_sim()
+        .arg("validate")
+        .arg(&manifest)
+        .args(["--at", "2026-12-16", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = text(&o.stdout);
+    // The network is unstable once tied: the gate fails, as it does without the black box.
+    assert_eq!(o.status.code(), Some(1), "{stdout}{}", text(&o.stderr));
+    assert!(stdout.contains("FAIL scenario"), "{stdout}");
+    assert_eq!(std::fs::read(&scenario).unwrap(), before);
+    // The report binds what it judged: every input with its SHA-256.
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let inputs = r["inputs"].as_array().unwrap();
+    use sha2::Digest;
+    let sha = |p: &Path| hex::encode(sha2::Sha256::digest(std::fs::read(p).unwrap()));
+    let base = manifest.parent().unwrap();
+    let named: Vec<&str> = inputs.iter().map(|d| d["file"].as_str().unwrap()).collect();
+    assert_eq!(named[0], "gate.json", "{named:?}");
+    assert!(named.contains(&"../scenarios/two-ibr.json"), "{named:?}");
+    // Each file once, though the manifest and its scenario both name gfm-kiv78.json.
+    assert_eq!(
+        named
+            .iter()
+            .filter(|n| n.ends_with("gfm-kiv78.json"))
+            .count(),
+        1,
+        "{named:?}"
+    );
+    for p in [&manifest, &scenario, &fmu] {
+        let d = inputs
+            .iter()
+            .find(|d| {
+                std::fs::canonicalize(base.join(d["file"].as_str().unwrap())).ok()
+                    == std::fs::canonicalize(p).ok()
+            })
+            .unwrap_or_else(|| panic!("{} not in {inputs:?}", p.display()));
+        assert_eq!(d["sha256"].as_str().unwrap(), sha(p));
+    }
+    let junit = std::fs::read_to_string(out.join("junit.xml")).unwrap();
+    assert!(
+        junit.contains(&format!("value=\"{}\"", sha(&scenario))),
+        "{junit}"
+    );
+}
+
+#[test]
+fn unconfined_the_rewrite_happens_and_the_gate_refuses_to_report() {
+    // Inside a user namespace that may create no other, the worker cannot confine itself;
+    // allowed to run unconfined, the FMU rewrites the scenario, and the digests taken
+    // before the first check tell.
+    let unshare = Path::new("/usr/bin/unshare");
+    if !unshare.is_file() {
+        eprintln!("SKIP: /usr/bin/unshare is absent");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let scenario_path = dir.path().join("specs/scenarios/two-ibr.json");
+    let fmu = rewriter(dir.path(), &scenario_path);
+    let (manifest, scenario) = gate(dir.path(), &fmu);
+    let before = std::fs::read(&scenario).unwrap();
+    let nested = |allow: bool| {
+        let mut c = Command::new(unshare);
+        c.args(["--user", "--map-root-user", "/bin/sh", "-c"])
+            .arg("echo 0 > /proc/sys/user/max_user_namespaces && exec \"$0\" \"$@\"")
+            .arg(env!("CARGO_BIN_EXE_grid-sim"))
+            .arg("validate")
+            .arg(&manifest)
+            .args(["--at", "2026-12-16"]);
+        if allow {
+            c.arg("--allow-unconfined-fmu");
+        }
+        c.output().unwrap()
+    };
+    // Refused: the black box's probe fails, naming the missing layer; nothing rewritten.
+    let o = nested(false);
+    let stdout = text(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{stdout}{}", text(&o.stderr));
+    assert!(
+        stdout.contains("FAIL gain-probe") && stdout.contains("without its confinement"),
+        "{stdout}"
+    );
+    assert_eq!(std::fs::read(&scenario).unwrap(), before);
+    // Allowed: the attack lands, and the gate refuses to report on what changed.
+    let o = nested(true);
+    let stderr = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{}{stderr}", text(&o.stdout));
+    assert!(
+        stderr.contains("two-ibr.json: changed while the checks ran"),
+        "{stderr}"
+    );
+    assert_ne!(std::fs::read(&scenario).unwrap(), before);
+}
