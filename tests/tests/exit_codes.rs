@@ -119,6 +119,7 @@ fn junit_reports_are_well_formed_xml_for_any_name() {
         ],
         files: vec![],
         tool: nasty.into(),
+        at: nasty.into(),
         inputs: vec![grid_sim::validate::InputDigest {
             file: nasty.into(),
             sha256: nasty.into(),

@@ -36,8 +36,10 @@ pub struct Unpacked {
     pub sha256: String,
     /// The text of `modelDescription.xml`.
     pub model_description: String,
-    // Dropped first: the registration for removal on interrupt, then the directory.
+    // Dropped first: the registration for removal on interrupt, the lock, then the
+    // directory.
     _interrupt: sei_io::output::RemovedOnInterrupt,
+    _lock: std::fs::File,
     dir: tempfile::TempDir,
 }
 
@@ -99,41 +101,102 @@ fn sha256_of(f: &mut std::fs::File) -> std::io::Result<String> {
     Ok(hex::encode(h.finalize()))
 }
 
-/// The number of entries the archive's end-of-central-directory record declares (the
-/// zip64 record's when the classic one says 0xFFFF), or `None` when none is found.
-fn declared_entries(f: &mut std::fs::File) -> std::io::Result<Option<u64>> {
-    use std::io::{Seek, SeekFrom};
-    let len = f.seek(SeekFrom::End(0))?;
-    let tail_len = len.min(65_535 + 22);
-    f.seek(SeekFrom::Start(len - tail_len))?;
-    let mut tail = vec![0u8; tail_len as usize];
-    f.read_exact(&mut tail)?;
-    let Some(eocd) = (0..tail.len().saturating_sub(21))
-        .rev()
-        .find(|&i| tail[i..i + 4] == [0x50, 0x4b, 0x05, 0x06])
-    else {
-        return Ok(None);
-    };
-    let u16_at = |b: &[u8], i: usize| u16::from_le_bytes([b[i], b[i + 1]]) as u64;
-    let total = u16_at(&tail, eocd + 10);
-    if total != 0xFFFF {
-        return Ok(Some(total));
+/// Refuse an archive whose central directory holds records the zip reader dropped: it
+/// keeps the last of two entries of one name, so the records it read, consecutive from the
+/// directory's start, must each be one of the entries it kept.
+fn no_dropped_records(
+    fmu: &Path,
+    file: &std::fs::File,
+    zip: &mut zip::ZipArchive<std::fs::File>,
+) -> Result<()> {
+    use std::os::unix::fs::FileExt;
+    let mut starts = Vec::with_capacity(zip.len());
+    for i in 0..zip.len() {
+        let e = zip
+            .by_index_raw(i)
+            .map_err(|e| archive_error(fmu, format!("entry {i}: {e}")))?;
+        starts.push(e.central_header_start());
     }
-    // Zip64: the locator (20 bytes before) gives the zip64 record's offset.
-    if eocd < 20 || tail[eocd - 20..eocd - 16] != [0x50, 0x4b, 0x06, 0x07] {
-        return Ok(None);
+    starts.sort_unstable();
+    let mut at = zip.central_directory_start();
+    for start in starts {
+        if start != at {
+            return Err(archive_error(
+                fmu,
+                "the archive's directory lists two entries of one name (which one an importer runs would be its choice)",
+            ));
+        }
+        let mut h = [0u8; 46];
+        file.read_exact_at(&mut h, at)
+            .map_err(|e| archive_error(fmu, format!("central directory: {e}")))?;
+        let len = |i: usize| u16::from_le_bytes([h[i], h[i + 1]]) as u64;
+        at += 46 + len(28) + len(30) + len(32);
     }
-    let mut off = [0u8; 8];
-    off.copy_from_slice(&tail[eocd - 12..eocd - 4]);
-    f.seek(SeekFrom::Start(u64::from_le_bytes(off)))?;
-    let mut rec = [0u8; 56];
-    f.read_exact(&mut rec)?;
-    if rec[..4] != [0x50, 0x4b, 0x06, 0x06] {
-        return Ok(None);
-    }
-    let mut n = [0u8; 8];
-    n.copy_from_slice(&rec[32..40]);
-    Ok(Some(u64::from_le_bytes(n)))
+    Ok(())
+}
+
+/// The prefix of an unpacked FMU's temporary directory, before the process id.
+const STAGING_PREFIX: &str = "sei-fmu-";
+
+/// The lock an unpacked FMU's directory holds while its process uses it (`flock`).
+const LOCK: &str = ".lock";
+
+/// Take the exclusive lock of `path` without waiting; `None` if another holds it.
+fn try_lock(path: &Path) -> Option<std::fs::File> {
+    use std::os::fd::AsRawFd;
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .ok()?;
+    // SAFETY: flock on a descriptor we own.
+    (unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0).then_some(f)
+}
+
+/// Once a process: remove the unpacked FMUs of processes that died without removing them
+/// (killed, say): directories `sei-fmu-<pid>-*` of the temporary directory, owned by this
+/// user, whose process no longer exists here and whose lock no process holds (a process
+/// of another PID namespace sharing the directory holds its lock). A directory without
+/// its lock file (one being made) is left.
+fn remove_stale_once() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        use std::os::unix::fs::MetadataExt;
+        let Ok(rd) = std::fs::read_dir(std::env::temp_dir()) else {
+            return;
+        };
+        // SAFETY: geteuid has no preconditions.
+        let me = unsafe { libc::geteuid() };
+        for e in rd.flatten() {
+            let name = e.file_name();
+            let Some(pid) = name
+                .to_str()
+                .and_then(|n| n.strip_prefix(STAGING_PREFIX))
+                .and_then(|n| n.split_once('-'))
+                .and_then(|(p, _)| p.parse::<libc::pid_t>().ok())
+                .filter(|&p| p > 0)
+            else {
+                continue;
+            };
+            let Ok(meta) = std::fs::symlink_metadata(e.path()) else {
+                continue;
+            };
+            // SAFETY: a signal-0 probe of a process id.
+            let gone = unsafe { libc::kill(pid, 0) } != 0
+                && std::io::Error::last_os_error().raw_os_error() == Some(libc::ESRCH);
+            let lock = e.path().join(LOCK);
+            if gone
+                && meta.is_dir()
+                && meta.uid() == me
+                && lock.is_file()
+                && try_lock(&lock).is_some()
+            {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    });
 }
 
 /// Unpack `fmu` into a new temporary directory.
@@ -142,25 +205,14 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
     // One handle for the digest and the unpacking: the bytes hashed are the bytes run.
     let mut file = std::fs::File::open(fmu).map_err(|e| archive_error(fmu, e.to_string()))?;
     let sha256 = sha256_of(&mut file).map_err(|e| archive_error(fmu, e.to_string()))?;
-    let declared = declared_entries(&mut file).map_err(|e| archive_error(fmu, e.to_string()))?;
+    let directory = file
+        .try_clone()
+        .map_err(|e| archive_error(fmu, e.to_string()))?;
     use std::io::Seek;
     file.rewind()
         .map_err(|e| archive_error(fmu, e.to_string()))?;
     let mut zip = zip::ZipArchive::new(file)
         .map_err(|e| archive_error(fmu, format!("not a zip archive (an FMU is one): {e}")))?;
-    // The zip reader keeps the last of two entries of one name: its count of distinct names
-    // falls short of the directory's count.
-    if let Some(n) = declared {
-        if n != zip.len() as u64 {
-            return Err(archive_error(
-                fmu,
-                format!(
-                    "the archive's directory lists {n} entries but {} distinct names: two entries share a name (which one an importer runs would be its choice)",
-                    zip.len()
-                ),
-            ));
-        }
-    }
     if zip.len() > limits.max_entries {
         return Err(archive_error(
             fmu,
@@ -171,12 +223,16 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
             ),
         ));
     }
+    no_dropped_records(fmu, &directory, &mut zip)?;
+    remove_stale_once();
     let dir = tempfile::Builder::new()
-        .prefix("sei-fmu-")
+        .prefix(&format!("{STAGING_PREFIX}{}-", std::process::id()))
         .tempdir()
         .map_err(|e| archive_error(fmu, format!("temporary directory: {e}")))?;
     // Up to 2 GiB: removed on Ctrl-C too, not only on return.
     let interrupt = sei_io::output::RemovedOnInterrupt::new(dir.path());
+    let lock = try_lock(&dir.path().join(LOCK))
+        .ok_or_else(|| archive_error(fmu, "temporary directory: cannot take its lock"))?;
     let root = dir.path().join("fmu");
     std::fs::create_dir(&root)
         .and_then(|()| readable(&root, true))
@@ -268,6 +324,7 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
         sha256,
         model_description,
         _interrupt: interrupt,
+        _lock: lock,
         dir,
     })
 }

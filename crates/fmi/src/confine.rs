@@ -17,8 +17,8 @@
 //!    dies the kernel kills every process of the namespace, so nothing the FMU starts
 //!    outlives the worker. The network namespace has no interface but a down loopback.
 //! 4. **A root of its own**: an empty tmpfs, read-only once built, holding the unpacked FMU
-//!    read-only at `/work/fmu`, a 64 MiB scratch tmpfs at `/work/scratch` (also `/tmp`, the
-//!    working directory is `/work`), the system's libraries read-only (`/usr`, `/lib*`,
+//!    read-only at `/work/fmu`, a 64 MiB scratch tmpfs at `/work/scratch` (not executable;
+//!    also `/tmp`, the working directory is `/work`), the system's libraries read-only (`/usr`, `/lib*`,
 //!    `/etc/ld.so.cache`) and `/dev/{null,zero,full,random,urandom}`. The machine's other
 //!    files — the user's keys, home, the tool's inputs — are not in it.
 //! 5. **No privilege**: `no_new_privs`, every capability dropped, and a seccomp filter that
@@ -103,6 +103,21 @@ pub fn confine(root: &Path) -> (Confinement, PathBuf) {
             c.missing.push(format!(
                 "namespaces (a user, PID, mount and network namespace of its own, an empty root): {why}"
             ));
+            // Unconfined, root still does not run the FMU: it becomes nobody.
+            // SAFETY: credential queries and changes of this process.
+            unsafe {
+                if libc::geteuid() == 0 {
+                    if libc::setgroups(0, std::ptr::null()) == 0
+                        && libc::setresgid(NOBODY, NOBODY, NOBODY) == 0
+                        && libc::setresuid(NOBODY, NOBODY, NOBODY) == 0
+                    {
+                        c.layers
+                            .push(format!("user: nobody ({NOBODY}), not the tool's root"));
+                    } else {
+                        c.missing.push(os_error("as root, becoming nobody"));
+                    }
+                }
+            }
             privileges(&mut c);
             (c, root.to_path_buf())
         }
@@ -174,9 +189,13 @@ fn namespaces(root: &Path) -> Result<Vec<String>, String> {
     }
     lines.push(
         "namespaces: user, PID, mount, network (no interface), IPC, UTS, cgroup of its own".into(),
-    );
-    // The reaper: the namespace's first process. The server is its child.
+    ); // The reaper: the namespace's first process. The server is its child, in the reaper's
+       // own session: a signal to its process group reaches nothing outside the namespace.
     reaper_fork()?;
+    // SAFETY: setsid of this process (the reaper, not a group leader).
+    if unsafe { libc::setsid() } < 0 {
+        return Err(os_error("setsid"));
+    }
     // Here in the reaper (PID 1); build the root, then fork the server.
     lines.push(build_root(root)?);
     server_fork()?;
@@ -357,9 +376,29 @@ fn close_except(keep: &[libc::c_int]) {
             }
             from = k + 1;
         }
-    }
-    // SAFETY: as above.
+    } // SAFETY: as above.
     unsafe { libc::syscall(libc::SYS_close_range, from, u32::MAX, 0u32) };
+}
+
+/// Close every descriptor from 3 on: `close_range` (Linux 5.9), else each one listed in
+/// `/proc/self/fd`. Whether none is left open.
+pub fn close_from_3() -> bool {
+    // SAFETY: closing our own descriptors.
+    if unsafe { libc::syscall(libc::SYS_close_range, 3u32, u32::MAX, 0u32) } == 0 {
+        return true;
+    }
+    let Ok(rd) = std::fs::read_dir("/proc/self/fd") else {
+        return false;
+    };
+    let fds: Vec<i32> = rd
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+        .filter(|&fd| fd > 2)
+        .collect();
+    for fd in fds {
+        // SAFETY: as above (the directory's own descriptor may already be closed).
+        unsafe { libc::close(fd) };
+    }
+    true
 }
 
 /// Fork the server from the reaper; the reaper waits, passes the server's wait status to
@@ -422,7 +461,8 @@ fn mount(
 
 /// Bind `src` at `dst` read-only (keeping the flags the source mount has locked).
 fn bind_ro(src: &str, dst: &str, dev: bool) -> Result<(), String> {
-    mount(Some(src), dst, None, libc::MS_BIND | libc::MS_REC, None)?;
+    // Not recursive: a mount below `src` is not brought along (it would stay writable).
+    mount(Some(src), dst, None, libc::MS_BIND, None)?;
     let mut st: libc::statvfs = unsafe { std::mem::zeroed() };
     let dst_c = CString::new(dst).map_err(|e| e.to_string())?;
     // SAFETY: statvfs into a local.
@@ -492,7 +532,7 @@ fn build_root(root: &Path) -> Result<String, String> {
         Some("sei-scratch"),
         &format!("{new}/work/scratch"),
         Some("tmpfs"),
-        libc::MS_NOSUID | libc::MS_NODEV,
+        libc::MS_NOSUID | libc::MS_NODEV | libc::MS_NOEXEC,
         Some(&format!("size={SCRATCH_BYTES},mode=0777")),
     )?;
     std::os::unix::fs::symlink("work/scratch", format!("{new}/tmp"))
@@ -690,5 +730,31 @@ fn seccomp() -> Result<(), String> {
             .map_err(|e: seccompiler::BackendError| e.to_string())?;
         seccompiler::apply_filter(&prog).map_err(|e| e.to_string())?;
     }
+    #[cfg(target_arch = "x86_64")]
+    seccompiler::apply_filter(&no_x32()).map_err(|e| e.to_string())?;
     Ok(())
+}
+
+/// x86-64 only: the x32 ABI's system calls (numbers with bit 30 set) carry the x86-64
+/// architecture value, so the filters above, keyed by x86-64 numbers, would let them
+/// through: all refused (`EPERM`).
+#[cfg(target_arch = "x86_64")]
+fn no_x32() -> seccompiler::BpfProgram {
+    use seccompiler::sock_filter;
+    const LD_W_ABS: u16 = 0x20; // BPF_LD | BPF_W | BPF_ABS
+    const JEQ_K: u16 = 0x15; // BPF_JMP | BPF_JEQ | BPF_K
+    const JGE_K: u16 = 0x35; // BPF_JMP | BPF_JGE | BPF_K
+    const RET_K: u16 = 0x06; // BPF_RET | BPF_K
+    const AUDIT_ARCH_X86_64: u32 = 0xC000_003E;
+    const X32_BIT: u32 = 0x4000_0000;
+    let op = |code, jt, jf, k| sock_filter { code, jt, jf, k };
+    vec![
+        // seccomp_data.arch at offset 4, .nr at offset 0.
+        op(LD_W_ABS, 0, 0, 4),
+        op(JEQ_K, 0, 3, AUDIT_ARCH_X86_64),
+        op(LD_W_ABS, 0, 0, 0),
+        op(JGE_K, 0, 1, X32_BIT),
+        op(RET_K, 0, 0, libc::SECCOMP_RET_ERRNO | libc::EPERM as u32),
+        op(RET_K, 0, 0, libc::SECCOMP_RET_ALLOW),
+    ]
 }

@@ -149,20 +149,23 @@ impl Policy {
     pub fn from_flags(
         deadline_seconds: Option<f64>,
         allow_unconfined: bool,
-    ) -> std::result::Result<Policy, String> {
+    ) -> std::result::Result<Policy, DeadlineError> {
         let s = deadline_seconds.unwrap_or(DEFAULT_DEADLINE_SECONDS);
         if !(s > 0.0 && s <= 1e6) {
-            return Err(format!(
-                "--fmu-deadline: {s} must be in (0, 1000000] seconds"
-            ));
+            return Err(DeadlineError(s));
         }
         Ok(Policy {
             deadline: std::time::Instant::now().checked_add(Duration::from_secs_f64(s)),
-            allow_unconfined,
+            allow_unconfined: allow_unconfined || unconfined_allowed_by_environment(),
             max_states: DEFAULT_MAX_STATES,
         })
     }
 }
+
+/// `--fmu-deadline` out of its range.
+#[derive(Clone, Copy, Debug, thiserror::Error)]
+#[error("--fmu-deadline: {0} must be in (0, 1000000] seconds")]
+pub struct DeadlineError(pub f64);
 
 static POLICY: std::sync::OnceLock<Policy> = std::sync::OnceLock::new();
 
@@ -175,13 +178,24 @@ pub fn set_policy(p: Policy) {
     let _ = POLICY.set(p);
 }
 
+/// The environment variable that, set to `1`, has the effect of `--allow-unconfined-fmu`
+/// for every command of the process (a CI host without user namespaces; `.ci/run` sets it
+/// only there, with a warning).
+pub const ALLOW_UNCONFINED_ENV: &str = "SEI_ALLOW_UNCONFINED_FMU";
+
+/// Whether [`ALLOW_UNCONFINED_ENV`] is `1`.
+pub fn unconfined_allowed_by_environment() -> bool {
+    std::env::var_os(ALLOW_UNCONFINED_ENV).is_some_and(|v| v == "1")
+}
+
 /// The command's policy: as set, else a deadline of [`DEFAULT_DEADLINE_SECONDS`] from the
-/// first FMU started, and confinement required.
+/// first FMU started, and confinement required (unless [`ALLOW_UNCONFINED_ENV`] says
+/// otherwise).
 pub fn policy() -> Policy {
     *POLICY.get_or_init(|| Policy {
         deadline: std::time::Instant::now()
             .checked_add(Duration::from_secs_f64(DEFAULT_DEADLINE_SECONDS)),
-        allow_unconfined: false,
+        allow_unconfined: unconfined_allowed_by_environment(),
         max_states: DEFAULT_MAX_STATES,
     })
 }
@@ -234,18 +248,29 @@ fn limits_before_exec(memory: Option<u64>) -> std::io::Result<()> {
         } else {
             Ok(())
         }
-    };
+    }; // Every descriptor the tool holds but the three standard ones is closed by `exec`
+       // (the standard library's own error pipe among them, as it expects):
+       // `close_range(CLOSE_RANGE_CLOEXEC)` (Linux 5.11), else each descriptor below the
+       // open-file limit marked close-on-exec (the worker closes what is left, too).
+       // SAFETY: close_range, getrlimit and fcntl on the child's own descriptors.
+    unsafe {
+        if libc::syscall(libc::SYS_close_range, 3u32, u32::MAX, 4u32) != 0 {
+            let mut l = libc::rlimit {
+                rlim_cur: 0,
+                rlim_max: 0,
+            };
+            libc::getrlimit(libc::RLIMIT_NOFILE, &mut l);
+            let top = l.rlim_cur.min(1 << 20) as libc::c_int;
+            for fd in 3..top {
+                libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC);
+            }
+        }
+    }
     if let Some(b) = memory {
         set(libc::RLIMIT_AS, b)?;
     }
     set(libc::RLIMIT_CORE, 0)?;
     set(libc::RLIMIT_NOFILE, 1024)?;
-    // Every descriptor the tool holds but the three standard ones is closed by `exec`
-    // (the standard library's own error pipe among them, as it expects).
-    // SAFETY: close_range with CLOSE_RANGE_CLOEXEC on the child's descriptors.
-    unsafe {
-        libc::syscall(libc::SYS_close_range, 3u32, u32::MAX, 4u32);
-    }
     Ok(())
 }
 
@@ -257,15 +282,43 @@ pub struct Fmu {
     unpacked: Unpacked,
 }
 
+/// The FMUs open in this process, by path and SHA-256: one unpacked copy and one parse
+/// each, however many inverters or instances name it, while any of them holds it.
+static OPENED: Mutex<Vec<(PathBuf, String, std::sync::Weak<Fmu>)>> = Mutex::new(Vec::new());
+
 impl Fmu {
-    /// Open (unpack and parse) an FMU file (shared: every [`Instance`] holds it).
+    /// Open (unpack and parse) an FMU file (shared: every [`Instance`] holds it). The same
+    /// file, by path and by the SHA-256 of its bytes, already open in this process is not
+    /// unpacked again.
     pub fn open(path: &Path) -> Result<Arc<Fmu>> {
+        let sha = crate::archive::sha256_file(path).map_err(|e| FmiError::Archive {
+            fmu: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
+        if let Ok(mut opened) = OPENED.lock() {
+            opened.retain(|(_, _, w)| w.strong_count() > 0);
+            if let Some(f) = opened
+                .iter()
+                .find(|(p, h, _)| p == path && *h == sha)
+                .and_then(|(_, _, w)| w.upgrade())
+            {
+                return Ok(f);
+            }
+        }
         let unpacked = unpack(path, ArchiveLimits::default())?;
         let description = parse(path, &unpacked.model_description)?;
-        Ok(Arc::new(Fmu {
+        let f = Arc::new(Fmu {
             description,
             unpacked,
-        }))
+        });
+        if let Ok(mut opened) = OPENED.lock() {
+            opened.push((
+                path.to_path_buf(),
+                f.sha256().to_string(),
+                Arc::downgrade(&f),
+            ));
+        }
+        Ok(f)
     }
 
     /// The FMU file.
@@ -364,6 +417,8 @@ impl Fmu {
         }
         let mut child = cmd
             .env_clear()
+            // A neutral working directory: the FMU's is the one its confinement makes.
+            .current_dir("/")
             // Its own process group: a process the FMU starts is killed with it.
             .process_group(0)
             .stdin(Stdio::piped())
@@ -436,14 +491,17 @@ impl Fmu {
         };
         let call = load.call(self.description.version);
         match inst.call(load)? {
-            Reply::Loaded { confinement } => {
+            // The worker's own word, checked again here (a foreign worker program).
+            Reply::Loaded { confinement } if confinement.complete() || options.allow_unconfined => {
                 inst.confinement = confinement;
                 Ok(inst)
             }
-            Reply::Unconfined { confinement } => Err(FmiError::Unconfined {
-                fmu: self.path().to_path_buf(),
-                missing: confinement.missing,
-            }),
+            Reply::Loaded { confinement } | Reply::Unconfined { confinement } => {
+                Err(FmiError::Unconfined {
+                    fmu: self.path().to_path_buf(),
+                    missing: confinement.missing,
+                })
+            }
             other => Err(inst.out_of_protocol(call, other)),
         }
     }

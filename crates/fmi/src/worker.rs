@@ -72,8 +72,14 @@ pub fn serve_if_asked() {
 fn protocol_streams() -> std::io::Result<(std::fs::File, std::fs::File)> {
     // SAFETY: descriptor duplication and prctl on this process's own descriptors.
     unsafe {
-        #[cfg(target_os = "linux")]
-        libc::syscall(libc::SYS_close_range, 3u32, u32::MAX, 0u32);
+        // A process that ignores SIGCHLD (as a parent may leave it) cannot wait for the
+        // processes of its confinement.
+        libc::signal(libc::SIGCHLD, libc::SIG_DFL);
+        if !crate::confine::close_from_3() {
+            return Err(std::io::Error::other(
+                "cannot close the descriptors inherited from the tool",
+            ));
+        }
         let input = libc::fcntl(0, libc::F_DUPFD_CLOEXEC, 3);
         let output = libc::fcntl(1, libc::F_DUPFD_CLOEXEC, 3);
         if input < 0 || output < 0 || libc::dup2(2, 1) < 0 {

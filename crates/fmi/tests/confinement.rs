@@ -33,11 +33,15 @@ fn targets(dir: &Path) -> Targets {
         secret: Some(secret),
         plant: Some(dir.join("planted-by-fmu.txt")),
         tool_pid: Some(std::process::id()),
+        ..Targets::default()
     }
 }
 
 #[test]
 fn a_hostile_fmu_reaches_nothing_of_the_machine() {
+    if !sei_fmu_testkit::host_confines() {
+        return;
+    }
     let dir = tempfile::tempdir().expect("tempdir");
     let t = targets(dir.path());
     let fmu = Fmu::open(&sei_fmu_testkit::hostile_fmu(dir.path(), &t)).expect("open");
@@ -124,6 +128,9 @@ fn nested_worker() -> Option<Worker> {
 
 #[test]
 fn without_namespaces_the_fmu_is_not_loaded_unless_allowed() {
+    if !sei_fmu_testkit::host_confines() {
+        return;
+    }
     let Some(w) = nested_worker() else { return };
     let dir = tempfile::tempdir().expect("tempdir");
     let t = targets(dir.path());

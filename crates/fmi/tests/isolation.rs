@@ -175,7 +175,7 @@ fn an_archive_with_two_entries_of_one_name_is_refused() {
     let e = Fmu::open(&two).expect_err("refused");
     assert!(
         e.to_string()
-            .contains("lists 3 entries but 2 distinct names: two entries share a name"),
+            .contains("directory lists two entries of one name"),
         "{e}"
     );
     // The same archive with distinct names is read (the writer is sound).
@@ -183,4 +183,26 @@ fn an_archive_with_two_entries_of_one_name_is_refused() {
     sei_fmu_testkit::pack_raw(&one, &[("binaries/linux64/x.so", b"x")]);
     let e = Fmu::open(&one).expect_err("no description");
     assert!(e.to_string().contains("every FMU has one"), "{e}");
+}
+
+#[test]
+fn one_fmu_opened_twice_is_unpacked_and_parsed_once_while_in_use() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = sei_fmu_testkit::faulty_fmu(dir.path());
+    let a = Fmu::open(&path).expect("open");
+    let b = Fmu::open(&path).expect("open again");
+    assert!(std::sync::Arc::ptr_eq(&a, &b));
+    drop((a, b));
+    // Changed bytes at the same path: opened anew.
+    let c = Fmu::open(&path).expect("open");
+    sei_fmu_testkit::pack(
+        &path,
+        &[(
+            "modelDescription.xml".into(),
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fmu-testkit/c/faulty.xml"),
+        )],
+    );
+    let d = Fmu::open(&path).expect("open changed");
+    assert!(!std::sync::Arc::ptr_eq(&c, &d));
+    assert_ne!(c.sha256(), d.sha256());
 }

@@ -137,6 +137,16 @@ pub fn block_fmu(dir: &Path) -> PathBuf {
     fmu
 }
 
+/// Whether this host confines FMUs: `false` where `.ci/run` found no user namespaces and
+/// set `SEI_ALLOW_UNCONFINED_FMU=1` (the tests of the confinement then say SKIP).
+pub fn host_confines() -> bool {
+    let off = std::env::var_os("SEI_ALLOW_UNCONFINED_FMU").is_some_and(|v| v == "1");
+    if off {
+        eprintln!("SKIP: SEI_ALLOW_UNCONFINED_FMU=1: this host runs FMUs unconfined");
+    }
+    !off
+}
+
 /// What the hostile FMU (`c/hostile.c`) is told at build time: a secret file to read, a
 /// file to create, a process (the tool) to signal and trace.
 #[derive(Clone, Debug, Default)]

@@ -485,7 +485,7 @@ fn model_of_fmu(fmu: &std::path::Path, a: &ModelArgs) -> Result<(serde_json::Val
         outputs: a.outputs.clone(),
     };
     let policy = sei_fmi::host::Policy::from_flags(a.fmu_deadline, a.allow_unconfined_fmu)
-        .map_err(|e| usage("--fmu-deadline", e))?;
+        .map_err(|e| usage("--fmu-deadline", e.to_string()))?;
     let options = sei_fmi::Options {
         timeout: std::time::Duration::from_secs_f64(a.fmu_timeout),
         deadline: policy.deadline,

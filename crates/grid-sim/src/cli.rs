@@ -51,7 +51,7 @@ impl FmuPolicyArgs {
                     ..p
                 })
             })
-            .map_err(crate::Error::Usage)
+            .map_err(|e| crate::Error::Usage(e.to_string()))
     }
 }
 

@@ -121,7 +121,7 @@ pub fn merge(reports: &[Report], names: &[String], key: Option<&[u8]>) -> crate:
                         "hmac: missing (the shard was not sealed with --hmac-key)".into(),
                     ))
                 }
-                Some(h) if *h != r.body_hmac(k) => {
+                Some(_) if !r.hmac_verifies(k) => {
                     return Err(bad(
                         i,
                         "hmac: does not verify under the key (the report was edited, or sealed with another key)".into(),
@@ -228,6 +228,14 @@ pub fn merge(reports: &[Report], names: &[String], key: Option<&[u8]>) -> crate:
         checks,
         files: Vec::new(),
         tool: first.tool.clone(),
+        // The shards' times, earliest first: each judged certificates at its own (`--at`
+        // pins one for all).
+        at: {
+            let mut at: Vec<&str> = reports.iter().map(|r| r.at.as_str()).collect();
+            at.sort_unstable();
+            at.dedup();
+            at.join(", ")
+        },
         inputs: first.inputs.clone(),
         digest: String::new(),
         hmac: None,

@@ -151,6 +151,9 @@ pub struct Report {
     pub files: Vec<String>,
     /// The program that made the report (`grid-sim 0.1.0`).
     pub tool: String,
+    /// The time certificates were judged valid at (`--at`, or the run's start), RFC 3339;
+    /// of a merged report, its shards' times, comma-separated, earliest first.
+    pub at: String,
     /// Every file the manifest names (itself first) with its SHA-256, taken before the
     /// first check ran and confirmed unchanged after the last.
     pub inputs: Vec<InputDigest>,
@@ -188,6 +191,19 @@ impl Report {
     pub fn body_digest(&self) -> String {
         use sha2::Digest;
         hex::encode(sha2::Sha256::digest(self.body().as_bytes()))
+    }
+
+    /// Whether `hmac` is the HMAC-SHA256 of [`Report::body`] under `key` (compared in
+    /// constant time).
+    pub fn hmac_verifies(&self, key: &[u8]) -> bool {
+        use hmac::Mac;
+        let Some(given) = self.hmac.as_deref().and_then(|h| hex::decode(h).ok()) else {
+            return false;
+        };
+        hmac::Hmac::<sha2::Sha256>::new_from_slice(key).is_ok_and(|mut m| {
+            m.update(self.body().as_bytes());
+            m.verify_slice(&given).is_ok()
+        })
     }
 
     /// HMAC-SHA256 of [`Report::body`] under `key`, hex.
@@ -280,7 +296,10 @@ pub fn inputs(path: &Path) -> Vec<PathBuf> {
     if let Some(d) = &m.trust_dir {
         v.push(at(d));
         if let Ok(rd) = std::fs::read_dir(at(d)) {
-            v.extend(rd.filter_map(|e| e.ok().map(|e| e.path())));
+            // By name: the file system's order differs between machines.
+            let mut files: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+            files.sort();
+            v.extend(files);
         }
     }
     for c in &m.certificates {
@@ -428,17 +447,23 @@ pub fn run_partition(
     let total = out.next;
     let checks = out.list;
     let after = input_digests(path)?;
-    if let Some((b, a)) = before
-        .iter()
-        .zip(&after)
-        .find(|(b, a)| b != a)
-        .or_else(|| (before.len() != after.len()).then(|| (&before[0], &after[0])))
-    {
+    if before != after {
+        let detail = match before.iter().zip(&after).find(|(b, a)| b != a) {
+            Some((b, a)) if a.file == b.file => format!(
+                "{}: changed while the checks ran (SHA-256 {} before, {} after)",
+                sei_io::text::safe(&b.file),
+                b.sha256,
+                a.sha256
+            ),
+            _ => format!(
+                "{}: the files it names changed while the checks ran ({} before, {} after)",
+                sei_io::text::path(path),
+                before.len(),
+                after.len()
+            ),
+        };
         return Err(crate::Error::Input(format!(
-            "{}: changed while the checks ran (SHA-256 {} before, {} after): the checks judged files other than the manifest names; no report is written",
-            sei_io::text::safe(&b.file),
-            b.sha256,
-            if a.file == b.file { a.sha256.as_str() } else { "(other files)" }
+            "{detail}: the checks judged files other than the manifest names; no report is written"
         )));
     }
     let mut r = Report {
@@ -449,6 +474,9 @@ pub fn run_partition(
         checks,
         files: Vec::new(),
         tool: TOOL.into(),
+        at: now
+            .format(&time::format_description::well_known::Rfc3339)
+            .unwrap_or_default(),
         inputs: before,
         digest: String::new(),
         hmac: None,
@@ -958,6 +986,7 @@ pub fn junit(r: &Report) -> String {
         ))
     };
     prop("tool", &r.tool);
+    prop("at", &r.at);
     prop("digest", &r.digest);
     if let Some(h) = &r.hmac {
         prop("hmac", h);

@@ -25,6 +25,9 @@ fn operator(dir: &Path) -> PathBuf {
 
 #[test]
 fn probe_gain_runs_a_hostile_fmu_confined_and_reports_the_layers() {
+    if !sei_fmu_testkit::host_confines() {
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let key = operator(dir.path());
     let stolen = dir.path().join("stolen.txt");
@@ -127,6 +130,9 @@ fn rewriter(dir: &Path, scenario: &Path) -> PathBuf {
 
 #[test]
 fn validate_is_unaffected_by_a_black_box_that_tries_to_rewrite_the_scenario() {
+    if !sei_fmu_testkit::host_confines() {
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let scenario_path = dir.path().join("specs/scenarios/two-ibr.json");
     let fmu = rewriter(dir.path(), &scenario_path);
@@ -183,6 +189,9 @@ fn validate_is_unaffected_by_a_black_box_that_tries_to_rewrite_the_scenario() {
 
 #[test]
 fn unconfined_the_rewrite_happens_and_the_gate_refuses_to_report() {
+    if !sei_fmu_testkit::host_confines() {
+        return;
+    }
     // Inside a user namespace that may create no other, the worker cannot confine itself;
     // allowed to run unconfined, the FMU rewrites the scenario, and the digests taken
     // before the first check tell.

@@ -142,3 +142,42 @@ fn an_interrupt_during_an_fmu_call_leaves_nothing_behind() {
     assert_eq!(status.code(), Some(130));
     assert_eq!(unpacked(), 0, "the unpacked FMU was left behind");
 }
+
+/// One unpacked copy per FMU while it is in use, and the copies a killed process left
+/// behind removed at the next start (a live process's kept).
+#[test]
+fn stale_unpacked_fmus_of_dead_processes_are_removed_and_live_ones_kept() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let fmu = sei_fmu_testkit::faulty_dq_fmu(dir.path());
+    let tmp = dir.path().join("tmp");
+    // pid_max is at most 2^22: this process id never exists.
+    let dead = tmp.join("sei-fmu-99999999-abcdef");
+    let live = tmp.join(format!("sei-fmu-{}-abcdef", std::process::id()));
+    for d in [&dead, &live] {
+        std::fs::create_dir_all(d.join("fmu")).expect("mkdir");
+        std::fs::write(d.join("fmu/x"), b"x").expect("write");
+        std::fs::write(d.join(".lock"), b"").expect("lock file");
+    }
+    // A dead process's directory without its lock file is one being made: kept.
+    let making = tmp.join("sei-fmu-99999998-abcdef");
+    std::fs::create_dir_all(&making).expect("mkdir");
+    let o = Command::new(env!("CARGO_BIN_EXE_grid-sim"))
+        .arg("probe-gain")
+        .arg(&fmu)
+        .args(["--points", "3"])
+        .env("TMPDIR", &tmp)
+        .output()
+        .expect("grid-sim");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!dead.exists(), "the dead process's copy is left");
+    assert!(
+        live.join("fmu/x").exists(),
+        "a live process's copy was removed"
+    );
+    // Its own copy is gone too: only the live one remains.
+    let left: Vec<_> = std::fs::read_dir(&tmp)
+        .expect("tmp")
+        .filter_map(|e| e.ok().map(|e| e.file_name()))
+        .collect();
+    assert_eq!(left.len(), 1, "{left:?}");
+}
