@@ -16,6 +16,33 @@
 //!    `--force`, one that replaced a previous run's directory, never a mix of both. With
 //!    `--force` the old directory must hold only the files its manifest (`summary.json`,
 //!    `report.json`) lists as the tool's own.
+//!
+//! Concurrency: the checks are made when the command starts and the renames at its end,
+//! so another process (a second run of the same command, a user) may create or replace a
+//! target in between. Publication holds the policy anyway:
+//!
+//! - A target that was absent when it was checked, and every secret ([`Kind::Secret`])
+//!   whatever `--force` says, is placed with `renameat2(RENAME_NOREPLACE)` (on a file
+//!   system that does not support it, `link(2)` and `unlink(2)` for a file, and for a
+//!   directory an exclusive `mkdir(2)` that the staged directory then replaces only while it
+//!   is empty). If anything appeared at the target, the command fails with
+//!   [`OutputError::Exists`] (exit 5) and the other file or directory is left as it is.
+//!   Of two commands racing for one output, exactly one succeeds.
+//! - With `--force`, only the file or directory that was checked (its device and inode,
+//!   recorded by the first check) is replaced: the identity is verified again just
+//!   before the swap, which is one `renameat2(RENAME_EXCHANGE)`, and verified once more on
+//!   what the swap took out; anything else at the target is swapped back and the command
+//!   fails with [`OutputError::Exists`]. A replaced run directory is deleted file by
+//!   file, only the files its check accepted; a file that appeared in it since is kept.
+//! - Undoing a partial publication removes or restores only what this process placed
+//!   (device and inode checked before each removal).
+//! - Staging files and directories are named `.sei-` and 8 random characters, in the
+//!   target's directory, so any target name the file system accepts can be published.
+//!
+//! What this does not cover: between the last identity check and the removal in an undo
+//! there is a window of a few system calls, and a process that holds a directory open may
+//! still write into a replaced run directory before it is deleted (the file it writes is
+//! then kept, the directory with it).
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
@@ -183,6 +210,44 @@ fn secret_content(v: &serde_json::Value) -> Option<String> {
     }
 }
 
+/// What a check saw at a target: nothing, or the file or directory (device and inode)
+/// that `--force` may replace.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Seen {
+    Absent,
+    Node(Node),
+}
+
+/// The identity of a file or directory: device and inode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Node {
+    dev: u64,
+    ino: u64,
+}
+
+impl Node {
+    fn of(meta: &std::fs::Metadata) -> Node {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::MetadataExt;
+            Node {
+                dev: meta.dev(),
+                ino: meta.ino(),
+            }
+        }
+        #[cfg(not(unix))]
+        {
+            let _ = meta;
+            Node { dev: 0, ino: 0 }
+        }
+    }
+
+    /// The identity of what is at `p` (not following a symbolic link), if anything.
+    fn at(p: &Path) -> Option<Node> {
+        std::fs::symlink_metadata(p).ok().map(|m| Node::of(&m))
+    }
+}
+
 /// The outputs a command will write, checked against the policy before any work is done
 /// and published together at the end.
 #[derive(Clone, Debug)]
@@ -190,6 +255,8 @@ pub struct Plan {
     force: bool,
     inputs: Vec<PathBuf>,
     outputs: Vec<(PathBuf, Kind)>,
+    /// What the first [`Plan::check`] saw at each output: `--force` replaces only that.
+    seen: std::sync::OnceLock<Vec<Seen>>,
 }
 
 impl Plan {
@@ -199,12 +266,14 @@ impl Plan {
             force,
             inputs: Vec::new(),
             outputs: Vec::new(),
+            seen: std::sync::OnceLock::new(),
         }
     }
 
     /// Declares an input of the command.
     pub fn input(mut self, p: &Path) -> Self {
         self.inputs.push(p.to_path_buf());
+        self.seen = std::sync::OnceLock::new();
         self
     }
 
@@ -215,12 +284,14 @@ impl Plan {
             self.inputs
                 .extend(rd.filter_map(|e| e.ok().map(|e| e.path())));
         }
+        self.seen = std::sync::OnceLock::new();
         self
     }
 
     /// Declares an output of the command.
     pub fn output(mut self, p: &Path, kind: Kind) -> Self {
         self.outputs.push((p.to_path_buf(), kind));
+        self.seen = std::sync::OnceLock::new();
         self
     }
 
@@ -229,15 +300,32 @@ impl Plan {
         self.outputs.iter().map(|(p, _)| p.as_path())
     }
 
-    /// Checks every rule of the policy; writes nothing.
+    /// Checks every rule of the policy; writes nothing. The first check records what is
+    /// at each output (nothing, or the file `--force` will replace); a later check (the
+    /// one [`Plan::publish`] makes) refuses with [`OutputError::Exists`] an output where
+    /// something else has appeared since.
     pub fn check(&self) -> Result<(), OutputError> {
+        self.checked().map(|_| ())
+    }
+
+    /// [`Plan::check`], returning what each output may replace when it is placed.
+    fn checked(&self) -> Result<Vec<Seen>, OutputError> {
         let inputs: Vec<(PathBuf, &PathBuf)> = self
             .inputs
             .iter()
             .filter_map(|p| identity(p).map(|c| (c, p)))
             .collect();
         let mut seen: Vec<PathBuf> = Vec::new();
-        for (p, kind) in &self.outputs {
+        let mut now = Vec::with_capacity(self.outputs.len());
+        let first = self.seen.get();
+        for (i, (p, kind)) in self.outputs.iter().enumerate() {
+            // Something appeared where the first check saw nothing: another process's
+            // output (or a user's file), whatever it is.
+            if first.is_some_and(|f| f.get(i) == Some(&Seen::Absent))
+                && std::fs::symlink_metadata(p).is_ok()
+            {
+                return Err(OutputError::Exists(p.clone()));
+            }
             let id = identity(p).ok_or_else(|| OutputError::Io {
                 path: p.clone(),
                 source: std::io::Error::new(
@@ -255,14 +343,25 @@ impl Plan {
                 return Err(OutputError::Collision(p.clone()));
             }
             seen.push(id);
-            check_target(p, *kind, self.force)?;
+            now.push(check_target(p, *kind, self.force)?);
         }
-        Ok(())
+        let first = self.seen.get_or_init(|| now.clone());
+        now.iter()
+            .zip(first)
+            .zip(&self.outputs)
+            .map(|((now, first), (p, _))| match (now, first) {
+                // Gone since the first check: placed as a new file.
+                (Seen::Absent, _) => Ok(Seen::Absent),
+                (now, first) if now == first => Ok(*now),
+                // Appeared or replaced since the first check: not the file checked.
+                _ => Err(OutputError::Exists(p.clone())),
+            })
+            .collect()
     }
 
     /// Checks the plan again and publishes `contents[i]` at the i-th output, all or none.
     pub fn publish(&self, contents: &[&[u8]]) -> Result<(), OutputError> {
-        self.check()?;
+        let seen = self.checked()?;
         if contents.len() != self.outputs.len() {
             return Err(OutputError::Io {
                 path: self
@@ -280,17 +379,23 @@ impl Plan {
             });
         }
         let mut staged = Vec::with_capacity(contents.len());
-        for ((p, kind), bytes) in self.outputs.iter().zip(contents) {
-            staged.push(stage_file(p, *kind, bytes)?);
+        for (((p, kind), bytes), seen) in self.outputs.iter().zip(contents).zip(seen) {
+            // A secret never replaces anything, whatever the check saw.
+            let seen = if *kind == Kind::Secret {
+                Seen::Absent
+            } else {
+                seen
+            };
+            staged.push(stage_file(p, *kind, bytes, seen)?);
         }
         commit(staged)
     }
 }
 
-/// The checks on one file target.
-fn check_target(p: &Path, kind: Kind, force: bool) -> Result<(), OutputError> {
+/// The checks on one file target; what it may replace.
+fn check_target(p: &Path, kind: Kind, force: bool) -> Result<Seen, OutputError> {
     let Ok(meta) = std::fs::symlink_metadata(p) else {
-        return Ok(());
+        return Ok(Seen::Absent);
     };
     if std::fs::metadata(p).is_ok_and(|m| m.is_dir()) || meta.is_dir() {
         return Err(OutputError::WrongKind {
@@ -319,27 +424,90 @@ fn check_target(p: &Path, kind: Kind, force: bool) -> Result<(), OutputError> {
     if !force {
         return Err(OutputError::Exists(p.into()));
     }
-    Ok(())
+    Ok(Seen::Node(Node::of(&meta)))
+}
+
+/// A path this process created; removed (a file, or an empty directory) when dropped
+/// unless it was disarmed.
+struct Temp(Option<PathBuf>);
+
+impl Temp {
+    fn path(&self) -> &Path {
+        self.0.as_deref().unwrap_or(Path::new(""))
+    }
+
+    fn disarm(mut self) {
+        self.0 = None;
+    }
+}
+
+impl Drop for Temp {
+    fn drop(&mut self) {
+        if let Some(p) = self.0.take() {
+            if std::fs::symlink_metadata(&p).is_ok_and(|m| m.is_dir()) {
+                let _ = std::fs::remove_dir(&p);
+            } else {
+                let _ = std::fs::remove_file(&p);
+            }
+        }
+    }
+}
+
+/// The prefix of every staging name: `.sei-` and 8 random characters, short enough that
+/// any target name the file system accepts can be staged beside.
+const STAGING_PREFIX: &str = ".sei-";
+const STAGING_RANDOM: usize = 8;
+
+/// A fresh name beside `target`, reserved by an empty file (`dir`: an empty directory)
+/// that a rename onto it replaces: something moved aside lands on nobody else's file.
+fn aside_name(target: &Path, dir: bool) -> std::io::Result<Temp> {
+    let parent = parent_dir(target);
+    let mut b = tempfile::Builder::new();
+    b.prefix(STAGING_PREFIX).rand_bytes(STAGING_RANDOM);
+    let p = if dir {
+        b.tempdir_in(&parent)?.keep()
+    } else {
+        b.tempfile_in(&parent)?
+            .into_temp_path()
+            .keep()
+            .map_err(|e| e.error)?
+    };
+    Ok(Temp(Some(p)))
 }
 
 /// A file written beside its target, not yet in place.
 struct Staged {
     target: PathBuf,
-    tmp: tempfile::NamedTempFile,
+    tmp: Temp,
+    /// The staged file's identity (a rename keeps it).
+    node: Node,
+    /// What the target may hold when the file is placed.
+    seen: Seen,
 }
 
-fn stage_file(p: &Path, kind: Kind, bytes: &[u8]) -> Result<Staged, OutputError> {
+fn stage_file(p: &Path, kind: Kind, bytes: &[u8], seen: Seen) -> Result<Staged, OutputError> {
     let dir = parent_dir(p);
     let mut tmp = tempfile::Builder::new()
-        .prefix(".sei-tmp-")
+        .prefix(STAGING_PREFIX)
+        .rand_bytes(STAGING_RANDOM)
         .tempfile_in(&dir)
         .map_err(io_err(p))?;
     tmp.write_all(bytes).map_err(io_err(p))?;
     tmp.as_file().sync_all().map_err(io_err(p))?;
     set_mode(tmp.as_file(), kind.mode()).map_err(io_err(p))?;
+    let node = Node::of(&tmp.as_file().metadata().map_err(io_err(p))?);
+    let path = tmp
+        .into_temp_path()
+        .keep()
+        .map_err(|e| OutputError::Io {
+            path: p.into(),
+            source: e.error,
+        })?;
     Ok(Staged {
         target: p.into(),
-        tmp,
+        tmp: Temp(Some(path)),
+        node,
+        seen,
     })
 }
 
@@ -356,18 +524,234 @@ fn set_mode(f: &std::fs::File, mode: u32) -> std::io::Result<()> {
     }
 }
 
-/// What one rename replaced, to undo it.
-struct Placed {
-    target: PathBuf,
-    backup: Option<tempfile::TempPath>,
+/// The renames publication is made of.
+mod rename {
+    use std::path::Path;
+
+    #[cfg(test)]
+    thread_local! {
+        /// Tests: behave as on a file system without `renameat2` flags.
+        pub static UNSUPPORTED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+
+    fn unsupported() -> std::io::Error {
+        std::io::Error::from(std::io::ErrorKind::Unsupported)
+    }
+
+    /// `renameat2` with `flags`; `Unsupported` when the file system or the kernel does
+    /// not support them.
+    #[cfg(target_os = "linux")]
+    fn renameat2(from: &Path, to: &Path, flags: libc::c_uint) -> std::io::Result<()> {
+        use std::os::unix::ffi::OsStrExt;
+        #[cfg(test)]
+        {
+            if UNSUPPORTED.with(|u| u.get()) {
+                return Err(unsupported());
+            }
+        }
+        let cstr = |p: &Path| {
+            std::ffi::CString::new(p.as_os_str().as_bytes())
+                .map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidInput))
+        };
+        let (f, t) = (cstr(from)?, cstr(to)?);
+        // SAFETY: two valid NUL-terminated paths, relative to the working directory.
+        let r = unsafe {
+            libc::renameat2(libc::AT_FDCWD, f.as_ptr(), libc::AT_FDCWD, t.as_ptr(), flags)
+        };
+        if r == 0 {
+            return Ok(());
+        }
+        let e = std::io::Error::last_os_error();
+        match e.raw_os_error() {
+            Some(libc::EINVAL) | Some(libc::ENOSYS) => Err(unsupported()),
+            _ => Err(e),
+        }
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    fn renameat2(_: &Path, _: &Path, _: u32) -> std::io::Result<()> {
+        Err(unsupported())
+    }
+
+    #[cfg(target_os = "linux")]
+    const NOREPLACE: libc::c_uint = libc::RENAME_NOREPLACE;
+    #[cfg(target_os = "linux")]
+    const EXCHANGE: libc::c_uint = libc::RENAME_EXCHANGE;
+    #[cfg(not(target_os = "linux"))]
+    const NOREPLACE: u32 = 1;
+    #[cfg(not(target_os = "linux"))]
+    const EXCHANGE: u32 = 2;
+
+    /// Renames the file `from` to `to`, which must not exist (`AlreadyExists` otherwise).
+    pub fn file_noreplace(from: &Path, to: &Path) -> std::io::Result<()> {
+        match renameat2(from, to, NOREPLACE) {
+            Err(e) if e.kind() == std::io::ErrorKind::Unsupported => {
+                // link(2) fails if `to` exists: also no-replace.
+                std::fs::hard_link(from, to)?;
+                std::fs::remove_file(from)
+            }
+            r => r,
+        }
+    }
+
+    /// Renames the directory `from` to `to`, which must not exist (`AlreadyExists`
+    /// otherwise; on a file system without `renameat2` flags, an empty directory created
+    /// at `to` in the meantime may be replaced, never one that holds anything).
+    pub fn dir_noreplace(from: &Path, to: &Path) -> std::io::Result<()> {
+        match renameat2(from, to, NOREPLACE) {
+            Err(e) if e.kind() == std::io::ErrorKind::Unsupported => {
+                // mkdir(2) is exclusive; a rename replaces that directory only while it is
+                // empty (ENOTEMPTY or EEXIST otherwise).
+                std::fs::create_dir(to)?;
+                std::fs::rename(from, to).map_err(|e| {
+                    let _ = std::fs::remove_dir(to);
+                    if e.kind() == std::io::ErrorKind::DirectoryNotEmpty {
+                        std::io::Error::from(std::io::ErrorKind::AlreadyExists)
+                    } else {
+                        e
+                    }
+                })
+            }
+            r => r,
+        }
+    }
+
+    /// Swaps `a` and `b` atomically (`Unsupported` where the file system cannot).
+    pub fn exchange(a: &Path, b: &Path) -> std::io::Result<()> {
+        renameat2(a, b, EXCHANGE)
+    }
 }
 
+/// Places a staged file at its target, replacing nothing: `Exists` if anything is there.
+fn place_new(tmp: &Path, target: &Path) -> Result<(), OutputError> {
+    rename::file_noreplace(tmp, target).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::AlreadyExists {
+            OutputError::Exists(target.into())
+        } else {
+            OutputError::Io {
+                path: target.into(),
+                source: e,
+            }
+        }
+    })
+}
+
+/// One placed file, to undo it: the target holds `node` (the staged file); `backup`, if
+/// any, holds the file it replaced.
+struct Placed {
+    target: PathBuf,
+    node: Node,
+    backup: Option<Temp>,
+}
+
+/// Places `s`, replacing at most the file its check saw.
+fn place(s: Staged) -> Result<Placed, OutputError> {
+    let Staged {
+        target,
+        tmp,
+        node,
+        seen,
+    } = s;
+    let Seen::Node(checked) = seen else {
+        place_new(tmp.path(), &target)?;
+        tmp.disarm();
+        return Ok(Placed {
+            target,
+            node,
+            backup: None,
+        });
+    };
+    // --force: verify the identity again right before the swap.
+    match Node::at(&target) {
+        None => {
+            place_new(tmp.path(), &target)?;
+            tmp.disarm();
+            return Ok(Placed {
+                target,
+                node,
+                backup: None,
+            });
+        }
+        Some(n) if n != checked => return Err(OutputError::Exists(target)),
+        Some(_) => {}
+    }
+    match rename::exchange(tmp.path(), &target) {
+        Ok(()) => {
+            // `tmp` holds what the swap took out: the checked file, or it goes back.
+            if Node::at(tmp.path()) != Some(checked) {
+                let _ = rename::exchange(tmp.path(), &target);
+                if Node::at(tmp.path()) != Some(node) {
+                    // Not ours any more either: leave it where it is.
+                    tmp.disarm();
+                }
+                return Err(OutputError::Exists(target));
+            }
+            Ok(Placed {
+                target,
+                node,
+                backup: Some(tmp),
+            })
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound && Node::at(&target).is_none() => {
+            place_new(tmp.path(), &target)?;
+            tmp.disarm();
+            Ok(Placed {
+                target,
+                node,
+                backup: None,
+            })
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::Unsupported => {
+            // Move whatever is at the target aside (nothing is lost), keep it only if it is
+            // the checked file, then place the new one.
+            let aside = aside_name(&target, false).map_err(io_err(&target))?;
+            std::fs::rename(&target, aside.path()).map_err(io_err(&target))?;
+            if Node::at(aside.path()) != Some(checked) {
+                if rename::file_noreplace(aside.path(), &target).is_err() {
+                    aside.disarm();
+                }
+                return Err(OutputError::Exists(target));
+            }
+            if let Err(e) = place_new(tmp.path(), &target) {
+                if rename::file_noreplace(aside.path(), &target).is_err() {
+                    aside.disarm();
+                }
+                return Err(e);
+            }
+            tmp.disarm();
+            Ok(Placed {
+                target,
+                node,
+                backup: Some(aside),
+            })
+        }
+        Err(e) => Err(OutputError::Io {
+            path: target,
+            source: e,
+        }),
+    }
+}
+
+/// Undoes placed files, newest first, touching only a target that still holds the file
+/// this process placed there.
 fn undo(placed: Vec<Placed>) {
     for p in placed.into_iter().rev() {
+        if Node::at(&p.target) != Some(p.node) {
+            // Someone else's file now: left alone (and the replaced file with it).
+            if let Some(b) = p.backup {
+                b.disarm();
+            }
+            continue;
+        }
         match p.backup {
             Some(b) => {
-                let _ = std::fs::rename(&b, &p.target);
-                // The backup path is gone now; dropping it is a no-op.
+                // Put the replaced file back; `b` then holds ours, removed on drop.
+                if rename::exchange(b.path(), &p.target).is_err() {
+                    // Without the swap: a plain rename over our own file, and the replaced
+                    // file is kept where it is if even that fails.
+                    let _ = std::fs::rename(b.path(), &p.target);
+                    b.disarm();
+                }
             }
             None => {
                 let _ = std::fs::remove_file(&p.target);
@@ -379,47 +763,16 @@ fn undo(placed: Vec<Placed>) {
 fn commit(staged: Vec<Staged>) -> Result<(), OutputError> {
     let mut placed: Vec<Placed> = Vec::with_capacity(staged.len());
     for s in staged {
-        let backup = if std::fs::symlink_metadata(&s.target).is_ok() {
-            let moved = tempfile::Builder::new()
-                .prefix(".sei-old-")
-                .tempfile_in(parent_dir(&s.target))
-                .map(|f| f.into_temp_path())
-                .and_then(|b| std::fs::rename(&s.target, &b).map(|()| b));
-            match moved {
-                Ok(b) => Some(b),
-                Err(e) => {
-                    undo(placed);
-                    return Err(OutputError::Io {
-                        path: s.target,
-                        source: e,
-                    });
-                }
+        match place(s) {
+            Ok(p) => placed.push(p),
+            Err(e) => {
+                // The staged files not yet placed are removed when the iterator is dropped.
+                undo(placed);
+                return Err(e);
             }
-        } else {
-            None
-        };
-        let target = s.target.clone();
-        let r = match backup {
-            Some(_) => s.tmp.persist(&target).map(|_| ()).map_err(|e| e.error),
-            None => s
-                .tmp
-                .persist_noclobber(&target)
-                .map(|_| ())
-                .map_err(|e| e.error),
-        };
-        if let Err(e) = r {
-            if let Some(b) = backup {
-                let _ = std::fs::rename(&b, &target);
-            }
-            undo(placed);
-            return Err(OutputError::Io {
-                path: target,
-                source: e,
-            });
         }
-        placed.push(Placed { target, backup });
     }
-    // Success: the backups (the replaced files) are deleted when dropped.
+    // Success: the backups (the replaced files) are removed when dropped.
     drop(placed);
     Ok(())
 }
@@ -445,6 +798,12 @@ fn listed_files(dir: &Path, manifest: &str) -> Option<Vec<String>> {
 pub struct StagedDir {
     target: PathBuf,
     tmp: Option<tempfile::TempDir>,
+    /// The staging directory's identity.
+    node: Node,
+    /// What [`StagedDir::new`] saw at the target: nothing, or the directory it may replace.
+    seen: Seen,
+    /// The names of the files of that directory its check accepted as the tool's own.
+    accepted: Vec<String>,
 }
 
 impl StagedDir {
@@ -455,6 +814,8 @@ impl StagedDir {
     /// files it lists, each of a name `owned` accepts (the tool's own kinds of output:
     /// a crafted list cannot make it delete anything else). `inputs` may not lie inside
     /// the target. The target must be named (not `.` or `..`) and not a symbolic link.
+    /// The directory found here (its device and inode) is the only one
+    /// [`StagedDir::publish`] may replace.
     pub fn new(
         target: &Path,
         force: bool,
@@ -479,13 +840,16 @@ impl StagedDir {
                 detail: "is a symbolic link; name the directory itself".into(),
             });
         }
-        if let Ok(meta) = std::fs::metadata(target) {
+        let mut seen = Seen::Absent;
+        let mut accepted = Vec::new();
+        if let Ok(meta) = std::fs::symlink_metadata(target) {
             if !meta.is_dir() {
                 return Err(OutputError::WrongKind {
                     path: target.into(),
                     detail: "exists and is not a directory".into(),
                 });
             }
+            seen = Seen::Node(Node::of(&meta));
             let tid = identity(target);
             for i in inputs {
                 if let (Some(t), Some(c)) = (&tid, identity(i)) {
@@ -527,17 +891,15 @@ impl StagedDir {
                             why,
                         });
                     }
+                    accepted.extend(name);
                 }
             }
         }
         let parent = parent_dir(target);
         std::fs::create_dir_all(&parent).map_err(io_err(target))?;
-        let name = target
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "out".into());
         let tmp = tempfile::Builder::new()
-            .prefix(&format!(".{name}.sei-tmp-"))
+            .prefix(STAGING_PREFIX)
+            .rand_bytes(STAGING_RANDOM)
             .tempdir_in(&parent)
             .map_err(io_err(target))?;
         #[cfg(unix)]
@@ -545,10 +907,20 @@ impl StagedDir {
             use std::os::unix::fs::PermissionsExt;
             let _ = std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o755));
         }
+        let node = Node::at(tmp.path()).ok_or_else(|| OutputError::Io {
+            path: target.into(),
+            source: std::io::Error::new(
+                std::io::ErrorKind::NotFound,
+                "the staging directory vanished",
+            ),
+        })?;
         live::add(tmp.path());
         Ok(Self {
             target: target.into(),
             tmp: Some(tmp),
+            node,
+            seen,
+            accepted,
         })
     }
 
@@ -562,8 +934,49 @@ impl StagedDir {
         &self.target
     }
 
-    /// Renames the staging directory into place (replacing the previous run's directory,
-    /// which [`StagedDir::new`] checked).
+    /// The files of `old` (the directory taken out of the target) to delete: each one
+    /// [`StagedDir::new`] accepted, still a plain file and not a secret. Anything else
+    /// there is [`OutputError::Foreign`].
+    fn still_own(&self, old: &Path) -> Result<Vec<PathBuf>, OutputError> {
+        let mut files = Vec::new();
+        for e in std::fs::read_dir(old).map_err(io_err(&self.target))? {
+            let e = e.map_err(io_err(&self.target))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            let foreign = || OutputError::Foreign {
+                dir: self.target.clone(),
+                foreign: self.target.join(e.file_name()),
+            };
+            if !self.accepted.contains(&name) {
+                return Err(foreign());
+            }
+            if !std::fs::symlink_metadata(e.path()).is_ok_and(|m| m.is_file()) {
+                return Err(foreign());
+            }
+            if let Some(why) = secret_reason(&e.path()) {
+                return Err(OutputError::Secret {
+                    path: self.target.join(e.file_name()),
+                    why,
+                });
+            }
+            files.push(e.path());
+        }
+        Ok(files)
+    }
+
+    /// Removes the staging directory `staged` after a failed publication, if it is still
+    /// this process's directory.
+    fn discard(&self, staged: &Path) {
+        if Node::at(staged) == Some(self.node) {
+            let _ = std::fs::remove_dir_all(staged);
+        }
+    }
+
+    /// Renames the staging directory into place. Without a directory at the target when
+    /// [`StagedDir::new`] checked it, nothing is replaced: a directory (or anything) that
+    /// appeared since makes it fail with [`OutputError::Exists`] and is left as it is.
+    /// Otherwise only the directory that was checked is replaced (swapped out in one
+    /// step, its identity verified before and after), and of it only the files the check
+    /// accepted are deleted.
     pub fn publish(mut self) -> Result<(), OutputError> {
         let Some(tmp) = self.tmp.take() else {
             return Ok(());
@@ -571,40 +984,115 @@ impl StagedDir {
         live::remove(tmp.path());
         let staged = tmp.keep();
         let target = self.target.clone();
-        let old = if std::fs::symlink_metadata(&target).is_ok() {
-            let b = tempfile::Builder::new()
-                .prefix(".sei-old-")
-                .tempdir_in(parent_dir(&target))
-                .map_err(io_err(&target))?
-                .keep();
-            // Renaming a directory over an empty one replaces it.
-            if let Err(e) = std::fs::rename(&target, &b) {
-                let _ = std::fs::remove_dir_all(&staged);
-                let _ = std::fs::remove_dir(&b);
-                return Err(OutputError::Io {
-                    path: target,
+        let exists = |e: std::io::Error| {
+            if e.kind() == std::io::ErrorKind::AlreadyExists {
+                OutputError::Exists(target.clone())
+            } else {
+                OutputError::Io {
+                    path: target.clone(),
                     source: e,
-                });
+                }
             }
-            Some(b)
-        } else {
-            None
         };
-        if let Err(e) = std::fs::rename(&staged, &target) {
-            if let Some(b) = &old {
-                let _ = std::fs::rename(b, &target);
+        let place_new = |this: &Self| match rename::dir_noreplace(&staged, &target) {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                this.discard(&staged);
+                Err(exists(e))
             }
-            let _ = std::fs::remove_dir_all(&staged);
-            return Err(OutputError::Io {
-                path: target,
-                source: e,
-            });
+        };
+        let Seen::Node(checked) = self.seen else {
+            return place_new(&self);
+        };
+        // Verify the identity again right before the swap.
+        match Node::at(&target) {
+            None => return place_new(&self),
+            Some(n) if n != checked => {
+                self.discard(&staged);
+                return Err(OutputError::Exists(target.clone()));
+            }
+            Some(_) => {}
         }
-        if let Some(b) = old {
-            let _ = std::fs::remove_dir_all(b);
+        match rename::exchange(&staged, &target) {
+            Ok(()) => {
+                // `staged` holds what the swap took out: the checked directory, holding
+                // only what the check accepted, or it goes back.
+                let verdict = if Node::at(&staged) == Some(checked) {
+                    self.still_own(&staged)
+                } else {
+                    Err(OutputError::Exists(target.clone()))
+                };
+                match verdict {
+                    Ok(files) => {
+                        remove_old(&staged, &files);
+                        Ok(())
+                    }
+                    Err(e) => {
+                        let _ = rename::exchange(&staged, &target);
+                        self.discard(&staged);
+                        Err(e)
+                    }
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound && Node::at(&target).is_none() => {
+                place_new(&self)
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Unsupported => {
+                // Move the target aside (onto a reserved empty directory), keep it only if
+                // it is the checked directory, then place the new one.
+                let aside = match aside_name(&target, true) {
+                    Ok(a) => a,
+                    Err(e) => {
+                        self.discard(&staged);
+                        return Err(io_err(&target)(e));
+                    }
+                };
+                if let Err(e) = std::fs::rename(&target, aside.path()) {
+                    self.discard(&staged);
+                    return Err(io_err(&target)(e));
+                }
+                let verdict = if Node::at(aside.path()) == Some(checked) {
+                    self.still_own(aside.path())
+                } else {
+                    Err(OutputError::Exists(target.clone()))
+                };
+                let files = match verdict {
+                    Ok(files) => files,
+                    Err(e) => {
+                        if rename::dir_noreplace(aside.path(), &target).is_err() {
+                            aside.disarm();
+                        }
+                        self.discard(&staged);
+                        return Err(e);
+                    }
+                };
+                if let Err(e) = rename::dir_noreplace(&staged, &target) {
+                    if rename::dir_noreplace(aside.path(), &target).is_err() {
+                        aside.disarm();
+                    }
+                    self.discard(&staged);
+                    return Err(exists(e));
+                }
+                remove_old(aside.path(), &files);
+                // `aside` is removed on drop if it is empty now.
+                Ok(())
+            }
+            Err(e) => {
+                self.discard(&staged);
+                Err(io_err(&target)(e))
+            }
         }
-        Ok(())
     }
+}
+
+/// Deletes a replaced run directory: `files` (what its check accepted), then the
+/// directory if that left it empty. A file that appeared in it since is kept, and the
+/// directory with it.
+fn remove_old(dir: &Path, files: &[PathBuf]) {
+    for f in files {
+        let _ = std::fs::remove_file(f);
+    }
+    let _ = std::fs::remove_dir(dir);
 }
 
 impl Drop for StagedDir {
