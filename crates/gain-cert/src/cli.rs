@@ -189,6 +189,10 @@ pub struct CertifyArgs {
     /// Replace an existing certificate at --out (never a secret, never an input).
     #[arg(long)]
     pub force: bool,
+    /// Use a --key file that group or others may read (refused otherwise: a secret key
+    /// is mode 0600).
+    #[arg(long)]
+    pub allow_lax_key: bool,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -586,6 +590,7 @@ pub fn certify(a: CertifyArgs, o: &mut dyn std::fmt::Write) -> Result<()> {
         tol,
         max_states,
         force,
+        allow_lax_key,
         json,
     } = a;
     gain::check_tol(tol)?;
@@ -600,6 +605,7 @@ pub fn certify(a: CertifyArgs, o: &mut dyn std::fmt::Write) -> Result<()> {
     let models = io::read_models(&model, max_states)?;
     announce(&models);
     let sk = io::read_secret_key(&key)?;
+    io::check_key_mode(&key, allow_lax_key)?;
     let issued_at = match issued_at {
         Some(s) => parse_when("--issued-at", &s)?,
         None => OffsetDateTime::now_utc(),

@@ -71,6 +71,33 @@ pub fn read_ibr(path: &Path) -> Result<sei_ibr::IbrParams> {
     })
 }
 
+/// Refuses a secret key file that group or others may read (any of the mode bits 077),
+/// unless `allow_lax` (`--allow-lax-key`): exit 3, the message names the file and its mode.
+/// Called once the file has been read as a secret key (a file of another type gets that
+/// error first).
+pub fn check_key_mode(path: &Path, allow_lax: bool) -> Result<()> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let meta = std::fs::metadata(path).map_err(|e| Error::Read {
+            path: path.into(),
+            detail: format!("cannot read: {e}"),
+        })?;
+        let mode = meta.permissions().mode() & 0o7777;
+        if mode & 0o077 != 0 && !allow_lax {
+            return Err(Error::Input {
+                path: path.into(),
+                detail: format!(
+                    "a secret key readable by group or others (mode {mode:04o}); make it readable by its owner only (chmod 600), or pass --allow-lax-key"
+                ),
+            });
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = (path, allow_lax);
+    Ok(())
+}
+
 /// Reads a secret key file.
 pub fn read_secret_key(path: &Path) -> Result<SecretKey> {
     let text = read_text(path)?;

@@ -534,3 +534,163 @@ fn size_limit_and_wrong_key_type_are_refused() {
         assert!(!o.exists());
     }
 }
+
+/// The names in `dir`, sorted.
+fn names_in(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// Starts two runs of `args` at once; their exit codes.
+fn race(args: &[&str]) -> [Out; 2] {
+    let children: Vec<_> = (0..2)
+        .map(|_| {
+            bin()
+                .args(args)
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut outs = children.into_iter().map(|c| {
+        let o = c.wait_with_output().unwrap();
+        Out {
+            code: o.status.code().unwrap_or(-1),
+            stdout: String::from_utf8_lossy(&o.stdout).into(),
+            stderr: String::from_utf8_lossy(&o.stderr).into(),
+        }
+    });
+    [outs.next().unwrap(), outs.next().unwrap()]
+}
+
+/// Of two `certify` runs to one --out, and of two `keygen` runs of one name, exactly one
+/// succeeds; the other exits 5 (output refused) and leaves nothing behind; the survivor's
+/// certificate verifies and its opening opens it, and the key pair is one pair.
+#[test]
+fn of_two_concurrent_runs_to_one_output_exactly_one_succeeds() {
+    let (dir, key, public, model) = setup();
+    for round in 0..30 {
+        let d = dir.path().join(format!("c{round}"));
+        std::fs::create_dir(&d).unwrap();
+        let cert = d.join("cert.json");
+        let opening = d.join("cert.opening.json");
+        let rs = race(&[
+            "certify",
+            "--model",
+            s(&model),
+            "--key",
+            s(&key),
+            "--product",
+            "ACME GFM-10",
+            "--out",
+            s(&cert),
+        ]);
+        let mut codes = [rs[0].code, rs[1].code];
+        codes.sort();
+        assert_eq!(
+            codes,
+            [0, 5],
+            "round {round}: {} / {}",
+            rs[0].stderr,
+            rs[1].stderr
+        );
+        let loser = rs.iter().find(|r| r.code == 5).unwrap();
+        assert!(
+            loser.stderr.contains("cert"),
+            "round {round}: {}",
+            loser.stderr
+        );
+        assert_eq!(names_in(&d), ["cert.json", "cert.opening.json"], "round {round}");
+        let r = run(&["verify", "--cert", s(&cert), "--pub", s(&public)]);
+        assert_eq!(r.code, 0, "round {round}: {}", r.stderr);
+        let r = run(&[
+            "audit",
+            "--cert",
+            s(&cert),
+            "--opening",
+            s(&opening),
+            "--model",
+            s(&model),
+            "--pub",
+            s(&public),
+        ]);
+        assert_eq!(r.code, 0, "round {round}: the opening does not open the certificate: {}", r.stderr);
+    }
+    let key_id = |p: &Path| -> String {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        v["key_id"].as_str().unwrap().to_string()
+    };
+    for round in 0..30 {
+        let k = dir.path().join(format!("k{round}"));
+        let rs = race(&["keygen", "--out", s(&k), "--name", "acme"]);
+        let mut codes = [rs[0].code, rs[1].code];
+        codes.sort();
+        assert_eq!(
+            codes,
+            [0, 5],
+            "round {round}: {} / {}",
+            rs[0].stderr,
+            rs[1].stderr
+        );
+        assert_eq!(names_in(&k), ["acme.key", "acme.pub"], "round {round}");
+        assert_eq!(
+            key_id(&k.join("acme.key")),
+            key_id(&k.join("acme.pub")),
+            "round {round}: the public key is not the secret key's"
+        );
+        let winner = rs.iter().find(|r| r.code == 0).unwrap();
+        assert!(
+            winner.stdout.contains(&key_id(&k.join("acme.key"))),
+            "round {round}: the key in place is not the one the successful run reported: {}",
+            winner.stdout
+        );
+    }
+    // The last pair signs and verifies.
+    let k = dir.path().join("k29");
+    let cert = certify(&k, &model, &k.join("acme.key"), &[]);
+    let r = run(&["verify", "--cert", s(&cert), "--pub", s(&k.join("acme.pub"))]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+}
+
+/// A secret key that group or others may read is refused (exit 3, naming the file and
+/// its mode) unless --allow-lax-key is given.
+#[cfg(unix)]
+#[test]
+fn a_key_readable_by_others_is_refused_unless_allowed() {
+    use std::os::unix::fs::PermissionsExt;
+    let (dir, key, public, model) = setup();
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o666)).unwrap();
+    let out = dir.path().join("c.json");
+    let args = [
+        "certify",
+        "--model",
+        s(&model),
+        "--key",
+        s(&key),
+        "--product",
+        "p",
+        "--out",
+        s(&out),
+    ];
+    let r = run(&args);
+    assert_eq!(r.code, 3, "{}", r.stderr);
+    assert!(
+        r.stderr.contains("acme.key") && r.stderr.contains("mode 0666"),
+        "{}",
+        r.stderr
+    );
+    assert!(r.stderr.contains("--allow-lax-key"), "{}", r.stderr);
+    assert!(!out.exists() && !out.with_extension("opening.json").exists());
+    let mut lax = args.to_vec();
+    lax.push("--allow-lax-key");
+    let r = run(&lax);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let r = run(&["verify", "--cert", s(&out), "--pub", s(&public)]);
+    assert_eq!(r.code, 0, "{}", r.stderr);
+}
