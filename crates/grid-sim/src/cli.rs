@@ -1228,8 +1228,8 @@ fn sweep_member(o: &mut dyn Write, scenario: &Path, a: &SweepRun, i: usize) -> c
     let files = family.member_files(a.seed, i)?;
     let listed: Vec<String> = files.iter().map(|f| f.0.clone()).collect();
     let manifest = serde_json::json!({ "member": i, "seed": a.seed, "files": listed });
-    for (name, bytes) in &files {
-        crate::run::write_file(st.path(), name, bytes)?;
+    for (name, bytes, mode) in &files {
+        crate::run::write_file_mode(st.path(), name, bytes, *mode)?;
     }
     crate::run::write_file(
         st.path(),
@@ -1352,16 +1352,16 @@ fn publish_sweep(
     worst.dedup();
     if let Some(st) = staged {
         let svg = crate::sweep::histogram_svg(&r)?;
-        let mut files: Vec<(String, Vec<u8>)> = vec![
-            ("members.csv".into(), crate::sweep::csv(&r).into_bytes()),
-            ("histogram.png".into(), crate::plots::png(&svg)?),
-            ("histogram.svg".into(), svg.into_bytes()),
+        let mut files: Vec<(String, Vec<u8>, u32)> = vec![
+            ("members.csv".into(), crate::sweep::csv(&r).into_bytes(), 0o644),
+            ("histogram.png".into(), crate::plots::png(&svg)?, 0o644),
+            ("histogram.svg".into(), svg.into_bytes(), 0o644),
         ];
         if let Some(f) = family {
             for &i in &worst {
-                for (name, bytes) in f.member_files(r.seed, i)? {
-                    if !files.iter().any(|(n, _)| *n == name) {
-                        files.push((name, bytes));
+                for (name, bytes, mode) in f.member_files(r.seed, i)? {
+                    if !files.iter().any(|(n, _, _)| *n == name) {
+                        files.push((name, bytes, mode));
                     }
                 }
             }
@@ -1372,9 +1372,10 @@ fn publish_sweep(
         files.push((
             "sweep.json".into(),
             (sei_io::text::json(&r) + "\n").into_bytes(),
+            0o644,
         ));
-        for (name, bytes) in &files {
-            crate::run::write_file(st.path(), name, bytes)?;
+        for (name, bytes, mode) in &files {
+            crate::run::write_file_mode(st.path(), name, bytes, *mode)?;
         }
         st.publish().map_err(crate::Error::Output)?;
     }

@@ -55,8 +55,13 @@ pub fn write_figures(out: &Path, figs: &[(String, String)]) -> crate::Result<()>
     })
 }
 
-/// Writes one new file of a run's directory.
+/// Writes one new file of a run's directory (mode 0644).
 pub fn write_file(out: &Path, name: &str, bytes: &[u8]) -> crate::Result<()> {
+    write_file_mode(out, name, bytes, 0o644)
+}
+
+/// Writes one new file of a run's directory with Unix `mode`.
+pub fn write_file_mode(out: &Path, name: &str, bytes: &[u8], mode: u32) -> crate::Result<()> {
     if name.is_empty() || name.starts_with('.') || name.contains(['/', '\\']) {
         return Err(crate::Error::Input(format!(
             "\"{}\" is not a file name of a run directory",
@@ -64,7 +69,7 @@ pub fn write_file(out: &Path, name: &str, bytes: &[u8]) -> crate::Result<()> {
         )));
     }
     let p = out.join(name);
-    Ok(sei_io::output::write_new(&p, 0o644, &mut |w| {
+    Ok(sei_io::output::write_new(&p, mode, &mut |w| {
         w.write_all(bytes)
     })?)
 }

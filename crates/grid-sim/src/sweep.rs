@@ -289,8 +289,14 @@ impl Family {
 
     /// Member `index` as a scenario file (`member-I.json`) and the files it names, to be
     /// written side by side (`input-HASH-NAME`, HASH the first 8 hex digits of the file's
-    /// SHA-256), so that it runs anywhere: (file name, bytes) of each.
-    pub fn member_files(&self, seed: u64, index: usize) -> crate::Result<Vec<(String, Vec<u8>)>> {
+    /// SHA-256), so that it runs anywhere: (file name, bytes, Unix mode) of each. A copy is
+    /// mode 0600 when its source is readable by its owner only (no group or other bits),
+    /// 0644 otherwise: a copy never exposes a protected file.
+    pub fn member_files(
+        &self,
+        seed: u64,
+        index: usize,
+    ) -> crate::Result<Vec<(String, Vec<u8>, u32)>> {
         let mut v = self.member(seed, index)?;
         let mut out = Vec::new();
         let mut names: BTreeMap<PathBuf, String> = BTreeMap::new();
@@ -308,7 +314,7 @@ impl Family {
                         crate::Error::Computation(format!("{}: not read", abs.display()))
                     })?;
                     let n = format!("input-{}-{stem}", &sha256_hex(text.as_bytes())[..8]);
-                    out.push((n.clone(), text.clone().into_bytes()));
+                    out.push((n.clone(), text.clone().into_bytes(), copy_mode(&abs)));
                     names.insert(abs, n.clone());
                     n
                 }
@@ -342,7 +348,7 @@ impl Family {
                             .file_name()
                             .map_or("inverter.fmu".into(), |n| n.to_string_lossy().into_owned());
                         let n = format!("input-{}-{stem}", &sha256_hex(&bytes)[..8]);
-                        copies.push((n.clone(), bytes));
+                        copies.push((n.clone(), bytes, copy_mode(&abs)));
                         fmus.insert(abs, n.clone());
                         n
                     }
@@ -352,8 +358,26 @@ impl Family {
         }
         out.extend(copies);
         let text = sei_io::text::json(&v) + "\n";
-        out.insert(0, (format!("member-{index}.json"), text.into_bytes()));
+        out.insert(0, (format!("member-{index}.json"), text.into_bytes(), 0o644));
         Ok(out)
+    }
+}
+
+/// The mode of a copy of `source`: 0600 when the source has no group or other permission
+/// bits (or its mode cannot be read now), 0644 otherwise.
+fn copy_mode(source: &Path) -> u32 {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        match std::fs::metadata(source) {
+            Ok(m) if m.permissions().mode() & 0o077 != 0 => 0o644,
+            _ => 0o600,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = source;
+        0o644
     }
 }
 

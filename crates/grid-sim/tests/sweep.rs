@@ -498,3 +498,57 @@ fn refusals_found_by_review() {
         "{text}"
     );
 }
+
+/// `sweep --member` copies a parameter file readable by its owner only as mode 0600, the
+/// others as 0644.
+#[cfg(unix)]
+#[test]
+fn a_members_copy_of_a_protected_file_stays_protected() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let (scen, ibr) = (dir.path().join("scenarios"), dir.path().join("ibr"));
+    std::fs::create_dir_all(scen.join("ten-ibr-sei5")).unwrap();
+    std::fs::create_dir_all(&ibr).unwrap();
+    let base = scen.join("ten-ibr-sei5.json");
+    std::fs::copy(common::scenario("ten-ibr-sei5"), &base).unwrap();
+    std::fs::copy(
+        common::specs().join("scenarios/ten-ibr-sei5/ibr5.design.json"),
+        scen.join("ten-ibr-sei5/ibr5.design.json"),
+    )
+    .unwrap();
+    for n in ["gfm-kiv10", "gfm-pogaku"] {
+        let p = ibr.join(format!("{n}.json"));
+        std::fs::copy(common::ibr(n), &p).unwrap();
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o644)).unwrap();
+    }
+    std::fs::set_permissions(
+        ibr.join("gfm-kiv10.json"),
+        std::fs::Permissions::from_mode(0o600),
+    )
+    .unwrap();
+    let out = dir.path().join("member");
+    let o = common::cli(&[
+        "sweep".as_ref(),
+        base.as_os_str(),
+        "--members".as_ref(),
+        "2".as_ref(),
+        "--member".as_ref(),
+        "0".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut seen = 0;
+    for e in std::fs::read_dir(&out).unwrap().flatten() {
+        let n = e.file_name().to_string_lossy().into_owned();
+        let mode = e.metadata().unwrap().permissions().mode() & 0o777;
+        let want = if n.ends_with("-gfm-kiv10.json") {
+            seen += 1;
+            0o600
+        } else {
+            0o644
+        };
+        assert_eq!(mode, want, "{n}: {mode:o}");
+    }
+    assert_eq!(seen, 1, "the protected file is copied once");
+}
