@@ -605,7 +605,11 @@ fn of_two_concurrent_runs_to_one_output_exactly_one_succeeds() {
             "round {round}: {}",
             loser.stderr
         );
-        assert_eq!(names_in(&d), ["cert.json", "cert.opening.json"], "round {round}");
+        assert_eq!(
+            names_in(&d),
+            ["cert.json", "cert.opening.json"],
+            "round {round}"
+        );
         let r = run(&["verify", "--cert", s(&cert), "--pub", s(&public)]);
         assert_eq!(r.code, 0, "round {round}: {}", r.stderr);
         let r = run(&[
@@ -619,7 +623,11 @@ fn of_two_concurrent_runs_to_one_output_exactly_one_succeeds() {
             "--pub",
             s(&public),
         ]);
-        assert_eq!(r.code, 0, "round {round}: the opening does not open the certificate: {}", r.stderr);
+        assert_eq!(
+            r.code, 0,
+            "round {round}: the opening does not open the certificate: {}",
+            r.stderr
+        );
     }
     let key_id = |p: &Path| -> String {
         let v: serde_json::Value =
@@ -654,7 +662,13 @@ fn of_two_concurrent_runs_to_one_output_exactly_one_succeeds() {
     // The last pair signs and verifies.
     let k = dir.path().join("k29");
     let cert = certify(&k, &model, &k.join("acme.key"), &[]);
-    let r = run(&["verify", "--cert", s(&cert), "--pub", s(&k.join("acme.pub"))]);
+    let r = run(&[
+        "verify",
+        "--cert",
+        s(&cert),
+        "--pub",
+        s(&k.join("acme.pub")),
+    ]);
     assert_eq!(r.code, 0, "{}", r.stderr);
 }
 

@@ -1353,7 +1353,11 @@ fn publish_sweep(
     if let Some(st) = staged {
         let svg = crate::sweep::histogram_svg(&r)?;
         let mut files: Vec<(String, Vec<u8>, u32)> = vec![
-            ("members.csv".into(), crate::sweep::csv(&r).into_bytes(), 0o644),
+            (
+                "members.csv".into(),
+                crate::sweep::csv(&r).into_bytes(),
+                0o644,
+            ),
             ("histogram.png".into(), crate::plots::png(&svg)?, 0o644),
             ("histogram.svg".into(), svg.into_bytes(), 0o644),
         ];

@@ -358,7 +358,10 @@ impl Family {
         }
         out.extend(copies);
         let text = sei_io::text::json(&v) + "\n";
-        out.insert(0, (format!("member-{index}.json"), text.into_bytes(), 0o644));
+        out.insert(
+            0,
+            (format!("member-{index}.json"), text.into_bytes(), 0o644),
+        );
         Ok(out)
     }
 }

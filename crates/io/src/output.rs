@@ -496,13 +496,10 @@ fn stage_file(p: &Path, kind: Kind, bytes: &[u8], seen: Seen) -> Result<Staged, 
     tmp.as_file().sync_all().map_err(io_err(p))?;
     set_mode(tmp.as_file(), kind.mode()).map_err(io_err(p))?;
     let node = Node::of(&tmp.as_file().metadata().map_err(io_err(p))?);
-    let path = tmp
-        .into_temp_path()
-        .keep()
-        .map_err(|e| OutputError::Io {
-            path: p.into(),
-            source: e.error,
-        })?;
+    let path = tmp.into_temp_path().keep().map_err(|e| OutputError::Io {
+        path: p.into(),
+        source: e.error,
+    })?;
     Ok(Staged {
         target: p.into(),
         tmp: Temp(Some(path)),
@@ -556,7 +553,13 @@ mod rename {
         let (f, t) = (cstr(from)?, cstr(to)?);
         // SAFETY: two valid NUL-terminated paths, relative to the working directory.
         let r = unsafe {
-            libc::renameat2(libc::AT_FDCWD, f.as_ptr(), libc::AT_FDCWD, t.as_ptr(), flags)
+            libc::renameat2(
+                libc::AT_FDCWD,
+                f.as_ptr(),
+                libc::AT_FDCWD,
+                t.as_ptr(),
+                flags,
+            )
         };
         if r == 0 {
             return Ok(());
