@@ -42,7 +42,10 @@
 //! What this does not cover: between the last identity check and the removal in an undo
 //! there is a window of a few system calls, and a process that holds a directory open may
 //! still write into a replaced run directory before it is deleted (the file it writes is
-//! then kept, the directory with it).
+//! then kept, the directory with it). On a file system without `RENAME_EXCHANGE`,
+//! `--force` moves the checked target aside and then places the new one: for that moment
+//! the target is absent, and if something is created there in it, the command fails and
+//! the moved file or directory is left under its `.sei-` name.
 
 use std::io::Write as _;
 use std::path::{Path, PathBuf};

@@ -385,3 +385,32 @@ fn the_fallback_renames_replace_nothing() {
     assert_eq!(e.kind(), std::io::ErrorKind::AlreadyExists);
     rename::UNSUPPORTED.with(|u| u.set(false));
 }
+
+#[test]
+fn undo_removes_or_restores_only_what_this_process_placed() {
+    both_ways(|how| {
+        let d = tempfile::tempdir().unwrap();
+        // Placed new, then replaced by someone else: undo leaves their file.
+        let a = d.path().join("a.json");
+        let p = place(stage_file(&a, Kind::Public, b"ours", Seen::Absent).unwrap()).unwrap();
+        let other = d.path().join("other");
+        write(&other, "theirs", 0o644);
+        std::fs::rename(&other, &a).unwrap();
+        undo(vec![p]);
+        assert_eq!(std::fs::read_to_string(&a).unwrap(), "theirs", "{how}");
+        // Placed new and still ours: removed.
+        let b = d.path().join("b.json");
+        let p = place(stage_file(&b, Kind::Public, b"ours", Seen::Absent).unwrap()).unwrap();
+        undo(vec![p]);
+        assert!(!b.exists(), "{how}");
+        // Replaced the checked file: undo puts that file back.
+        let c = d.path().join("c.json");
+        write(&c, "old", 0o644);
+        let seen = Seen::Node(Node::at(&c).unwrap());
+        let p = place(stage_file(&c, Kind::Public, b"new", seen).unwrap()).unwrap();
+        assert_eq!(std::fs::read_to_string(&c).unwrap(), "new", "{how}");
+        undo(vec![p]);
+        assert_eq!(std::fs::read_to_string(&c).unwrap(), "old", "{how}");
+        assert_eq!(leftovers(d.path()), Vec::<String>::new(), "{how}");
+    });
+}
