@@ -28,8 +28,9 @@
 //!   is empty). If anything appeared at the target, the command fails with
 //!   [`OutputError::Exists`] (exit 5) and the other file or directory is left as it is.
 //!   Of two commands racing for one output, exactly one succeeds.
-//! - With `--force`, only the file or directory that was checked (its device and inode,
-//!   recorded by the first check) is replaced: the identity is verified again just
+//! - With `--force` (and for a run directory that was empty when it was checked, which
+//!   needs no `--force`), only the file or directory that was checked (its device and
+//!   inode, recorded by the first check) is replaced: the identity is verified again just
 //!   before the swap, which is one `renameat2(RENAME_EXCHANGE)`, and verified once more on
 //!   what the swap took out; anything else at the target is swapped back and the command
 //!   fails with [`OutputError::Exists`]. A replaced run directory is deleted file by
