@@ -174,6 +174,8 @@ fn stale_unpacked_fmus_of_dead_processes_are_removed_and_live_ones_kept() {
         live.join("fmu/x").exists(),
         "a live process's copy was removed"
     );
+    assert!(making.exists(), "a directory without its lock was removed");
+    std::fs::remove_dir(&making).expect("rmdir");
     // Its own copy is gone too: only the live one remains.
     let left: Vec<_> = std::fs::read_dir(&tmp)
         .expect("tmp")
