@@ -17,6 +17,14 @@
 //! f itself exactly 0: a state the FMU holds, such as the slow states of an inverter in its
 //! EMT-time-scale mode) keeps its deviation at 0 for every input, so it is removed from the
 //! model: the transfer function is unchanged, and A has no spurious zero eigenvalue.
+//!
+//! A state on which nothing depends (its column of [∂f/∂x; ∂g/∂x] exactly 0: no derivative
+//! and no output reads it), such as a frame angle δ the FMU integrates from its frequency,
+//! is a *free integrator*: unobservable at the port and without an equilibrium of its own
+//! (δ drifts at the droop frequency's offset). It is removed too — from Newton's method
+//! (its derivative need not vanish) and from the model — which leaves the transfer function
+//! unchanged; the removal is reported, and refused if the state is read at the operating
+//! point after all.
 
 use crate::description::{Description, Type, Variable};
 use crate::error::{FmiError, Result};
@@ -159,6 +167,9 @@ pub struct Linearisation {
     pub residual: f64,
     /// Indices (into `x0`) of the held states, removed from A, B, C.
     pub held: Vec<usize>,
+    /// Indices (into `x0`) of the free integrators (nothing reads them), removed from
+    /// A, B, C and from the operating point's equations.
+    pub free_integrators: Vec<usize>,
     /// How the Jacobians were obtained.
     pub method: Method,
 }
@@ -279,16 +290,23 @@ pub fn linearise(
         nx,
     };
     // Held states: identically zero derivative (see the module documentation).
-    let held: Vec<usize> = if nx == 0 {
-        Vec::new()
+    // Free integrators: nothing reads them (see the module documentation).
+    let (held, free_integrators): (Vec<usize>, Vec<usize>) = if nx == 0 {
+        (Vec::new(), Vec::new())
     } else {
         let (f, _) = port.eval(&x_init, u0)?;
         let j = port.differences(&x_init, u0, 1.0)?;
-        (0..nx)
+        let held: Vec<usize> = (0..nx)
             .filter(|&i| f[i] == 0.0 && (0..j.ncols()).all(|k| j[(i, k)] == 0.0))
-            .collect()
+            .collect();
+        let unread: Vec<usize> = (0..nx)
+            .filter(|&k| !held.contains(&k) && (0..j.nrows()).all(|i| j[(i, k)] == 0.0))
+            .collect();
+        (held, unread)
     };
-    let free: Vec<usize> = (0..nx).filter(|i| !held.contains(i)).collect();
+    let free: Vec<usize> = (0..nx)
+        .filter(|i| !held.contains(i) && !free_integrators.contains(i))
+        .collect();
     let nf = free.len();
     // Newton's method on the free states' f(x, u0) = 0.
     let mut x = x_init;
@@ -322,7 +340,11 @@ pub fn linearise(
         }
     }
     let (f0, y0) = port.eval(&x, u0)?;
-    let residual = f0.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    // A free integrator's derivative need not vanish: the residual is the others'.
+    let residual = free
+        .iter()
+        .chain(&held)
+        .fold(0.0f64, |m, &i| m.max(f0[i].abs()));
     if !converged {
         return Err(FmiError::Computation {
             fmu,
@@ -365,6 +387,18 @@ pub fn linearise(
             ),
         });
     }
+    if let Some(&k) = free_integrators
+        .iter()
+        .find(|&&k| (0..j.nrows()).any(|i| j[(i, k)] != 0.0))
+    {
+        return Err(FmiError::Computation {
+            fmu,
+            detail: format!(
+                "continuous state {} looked like a free integrator (nothing read it at the FMU's initial state) but is read at the operating point: the model is not the same everywhere",
+                k + 1
+            ),
+        });
+    }
     let nu = u0.len();
     let p = outputs.len();
     // Rows and columns: the free states, then the outputs / inputs.
@@ -381,6 +415,7 @@ pub fn linearise(
         c: pick(&rows_y, &free),
         d: pick(&rows_y, &cols_u),
         held,
+        free_integrators,
         x0: x,
         u0: u0.to_vec(),
         y0,

@@ -127,8 +127,12 @@ pub struct PortRequest {
 pub struct PortModel {
     /// The linearisation.
     pub lin: Linearisation,
-    /// State names (the variables the derivatives are of; array elements `x[k]`).
+    /// State names (the variables the derivatives are of; array elements `x[k]`) of the
+    /// model: without the held states and free integrators.
     pub states: Vec<String>,
+    /// The names of all the FMU's continuous states, in its order (`lin.held` and
+    /// `lin.free_integrators` index them).
+    pub all_states: Vec<String>,
     /// Input names.
     pub inputs: Vec<String>,
     /// Output names.
@@ -364,15 +368,18 @@ pub fn linear_port(
             .is_some_and(|m| m.provides_directional_derivatives),
     )?;
     inst.finish()?;
-    let states: Vec<String> = state_names(d, &ext, lin.x0.len())
+    let all_states = state_names(d, &ext, lin.x0.len());
+    let states: Vec<String> = all_states
+        .clone()
         .into_iter()
         .enumerate()
-        .filter(|(i, _)| !lin.held.contains(i))
+        .filter(|(i, _)| !lin.held.contains(i) && !lin.free_integrators.contains(i))
         .map(|(_, n)| n)
         .collect();
     Ok(PortModel {
         lin,
         states,
+        all_states,
         inputs,
         outputs,
         fmu_sha256: fmu.sha256().to_string(),

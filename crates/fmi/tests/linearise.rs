@@ -123,3 +123,33 @@ fn the_port_check_says_what_the_fmu_lacks() {
         .to_string();
     assert!(msg.contains("A: has 9 elements, 2 values given"), "{msg}");
 }
+
+/// A frame angle the FMU integrates and nothing reads (dδ/dt = 1e-3 v_od + 5, never 0)
+/// made Newton's method meet a singular Jacobian; it is removed as a free integrator, and
+/// the port's model is the one of the same FMU without it, to the bit.
+#[test]
+fn a_free_integrator_is_removed_and_the_port_model_is_unchanged() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let plain = sei_fmu_testkit::block_fmu(dir.path());
+    let angle = sei_fmu_testkit::block_angle_fmu(dir.path());
+    let req = PortRequest::default();
+    let a = linear_port(&plain, &req, &worker(), Options::default()).expect("plain");
+    let b = linear_port(&angle, &req, &worker(), Options::default()).expect("with an angle");
+    assert!(a.lin.free_integrators.is_empty());
+    assert_eq!(b.lin.free_integrators, vec![2]);
+    assert_eq!(b.all_states, vec!["v_d", "v_q", "delta"]);
+    assert_eq!(b.states, a.states);
+    assert_eq!(
+        (&b.lin.a, &b.lin.b, &b.lin.c, &b.lin.d),
+        (&a.lin.a, &a.lin.b, &a.lin.c, &a.lin.d)
+    );
+    // A = -1e4 I: the block's own equations (differences of a linear f: rounding only).
+    for (i, row) in a.lin.a.iter().enumerate() {
+        for (k, x) in row.iter().enumerate() {
+            let want = if i == k { -1e4 } else { 0.0 };
+            assert!((x - want).abs() <= 1e-9 * 1e4, "A[{i}][{k}] = {x}");
+        }
+    }
+    // The operating point's residual is the other states'; δ's derivative is not 0.
+    assert!(b.lin.residual <= 1e-6, "{}", b.lin.residual);
+}

@@ -6,7 +6,10 @@
  * directional derivatives (the importer differences it). Its integer parameter `fault`
  * chooses what happens at the evaluation number `fault_after` (fmi2GetDerivatives in model
  * exchange, fmi2DoStep in co-simulation) and after:
- *   0: nothing; 1: a segmentation fault; 2: a hang; 3: fmi2Error, logged. */
+ *   0: nothing; 1: a segmentation fault; 2: a hang; 3: fmi2Error, logged.
+ * Built with -DFREE_ANGLE (and `block-angle.xml`) it has a third state, the frame angle
+ * delta, d delta/dt = 1e-3 v_od + 5 rad/s: read by nothing, never at equilibrium (a free
+ * integrator, as an EMT tool's export may keep one). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -17,8 +20,14 @@
 #define C 1e-3
 #define V0 311.0
 
+#ifdef FREE_ANGLE
+#define NX 3
+#else
+#define NX 2
+#endif
+
 typedef struct {
-    double v[2], u[2], t;
+    double v[2], u[2], t, delta;
     int fault, fault_after, calls;
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
@@ -76,6 +85,10 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], si
         case 7: v[i] = 100.0 * M_PI; break;
         case 12: v[i] = K * (V0 - s->v[0]) + s->u[0] / C; break;
         case 13: v[i] = -K * s->v[1] + s->u[1] / C; break;
+#ifdef FREE_ANGLE
+        case 14: v[i] = s->delta; break;
+        case 15: v[i] = 1e-3 * s->v[0] + 5.0; break;
+#endif
         default: return fmi2Error;
         }
     }
@@ -92,23 +105,26 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
 EXPORT fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { ((Block *)c)->t = t; return fmi2OK; }
 EXPORT fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n) {
     Block *s = c;
-    if (n != 2) return fmi2Error;
+    if (n != NX) return fmi2Error;
     s->v[0] = x[0]; s->v[1] = x[1];
+    if (NX == 3) s->delta = x[NX - 1];
     return fmi2OK;
 }
 EXPORT fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
     Block *s = c;
-    if (n != 2) return fmi2Error;
+    if (n != NX) return fmi2Error;
     x[0] = s->v[0]; x[1] = s->v[1];
+    if (NX == 3) x[NX - 1] = s->delta;
     return fmi2OK;
 }
 EXPORT fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) {
     Block *s = c;
-    if (n != 2) return fmi2Error;
+    if (n != NX) return fmi2Error;
     fmi2Status st = evaluation(s, "fmi2GetDerivatives");
     if (st != fmi2OK) return st;
     dx[0] = K * (V0 - s->v[0]) + s->u[0] / C;
     dx[1] = -K * s->v[1] + s->u[1] / C;
+    if (NX == 3) dx[NX - 1] = 1e-3 * s->v[0] + 5.0;
     return fmi2OK;
 }
 EXPORT fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) { (void)c; (void)z; return n == 0 ? fmi2OK : fmi2Error; }

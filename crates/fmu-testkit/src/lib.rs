@@ -147,6 +147,30 @@ pub fn host_confines() -> bool {
     !off
 }
 
+/// The block FMU with a free integrator: a frame angle `delta` nothing reads
+/// (`c/block.c` built with `-DFREE_ANGLE`, `c/block-angle.xml`).
+pub fn block_angle_fmu(dir: &Path) -> PathBuf {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR")).join("c");
+    let lib = dir.join("block-angle.so");
+    compile(
+        &lib,
+        &[
+            here.join("block.c").as_os_str(),
+            "-DFREE_ANGLE".as_ref(),
+            "-lm".as_ref(),
+        ],
+    );
+    let fmu = dir.join("block-angle.fmu");
+    pack(
+        &fmu,
+        &[
+            ("modelDescription.xml".into(), here.join("block-angle.xml")),
+            ("binaries/linux64/block.so".into(), lib),
+        ],
+    );
+    fmu
+}
+
 /// What the hostile FMU (`c/hostile.c`) is told at build time: a secret file to read, a
 /// file to create, a process (the tool) to signal and trace.
 #[derive(Clone, Debug, Default)]

@@ -516,6 +516,16 @@ fn model_of_fmu(fmu: &std::path::Path, a: &ModelArgs) -> Result<(serde_json::Val
         path: fmu.to_path_buf(),
         detail: format!("the linearised port: {e}"),
     })?;
+    let names_of = |ix: &[usize]| -> Vec<String> {
+        ix.iter()
+            .map(|&i| {
+                pm.all_states
+                    .get(i)
+                    .cloned()
+                    .unwrap_or_else(|| format!("x{}", i + 1))
+            })
+            .collect()
+    };
     let mut v = model_to_value(Some(&pm.model_name), &sys);
     if let Some(obj) = v.as_object_mut() {
         obj.insert("states".into(), serde_json::json!(pm.states));
@@ -533,6 +543,10 @@ fn model_of_fmu(fmu: &std::path::Path, a: &ModelArgs) -> Result<(serde_json::Val
                 "fmi_version": pm.fmi_version,
                 "set": set,
                 "operating_point": {"x0": l.x0, "u0": l.u0, "y0": l.y0, "residual": l.residual},
+                "removed_states": {
+                    "held": names_of(&l.held),
+                    "free_integrators": names_of(&l.free_integrators),
+                },
                 "linearisation": l.method,
             }),
         );
