@@ -257,6 +257,8 @@ fn certify(
                 max_states,
                 force,
                 json: true,
+                // The key's mode is checked as on the command line (no flag to relax it).
+                allow_lax_key: false,
             },
             &mut o,
         )

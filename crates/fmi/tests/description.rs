@@ -209,14 +209,14 @@ fn an_fmu_with_more_states_than_the_limit_is_refused_before_its_worker_starts() 
     );
     // No worker program exists: the refusal comes first.
     let worker = sei_fmi::Worker::program("/nonexistent/sei-fmu-worker".into());
-    let e = sei_fmi::port::linear_port(
+    let Err(e) = sei_fmi::port::linear_port(
         &fmu,
         &sei_fmi::port::PortRequest::default(),
         &worker,
         sei_fmi::Options::default(),
-    )
-    .err()
-    .expect("refused");
+    ) else {
+        panic!("refused")
+    };
     let msg = e.to_string();
     assert!(
         msg.contains("declares 2001 continuous states, above the limit of 2000"),
@@ -227,8 +227,8 @@ fn an_fmu_with_more_states_than_the_limit_is_refused_before_its_worker_starts() 
         max_states: 2001,
         ..sei_fmi::Options::default()
     };
-    let e = sei_fmi::port::linear_port(&fmu, &Default::default(), &worker, ok)
-        .err()
-        .expect("no worker");
+    let Err(e) = sei_fmi::port::linear_port(&fmu, &Default::default(), &worker, ok) else {
+        panic!("no worker")
+    };
     assert!(!e.to_string().contains("above the limit"), "{e}");
 }

@@ -840,6 +840,7 @@ fn probe_gain(
 
 /// `grid-sim validate`: exit 0 when every check passes, 1 when one fails, 3 when the
 /// manifest cannot be run (unreadable, a missing file, no trusted key, no check).
+#[allow(clippy::too_many_arguments)]
 fn validate(
     o: &mut dyn Write,
     manifest: &Path,
