@@ -9,8 +9,11 @@ The same Rust libraries as the command-line tools ``gain-cert``, ``sei-design`` 
   :class:`Scenario` (``eig``, ``run``), :func:`probe_gain`, :func:`validate`.
 
 Errors are the exception classes of the toolkit's exit-code table (``docs/cli.md``), all
-subclasses of :class:`SeiError`, with the CLI's message (file and field named). Long
-computations release the GIL; :meth:`Scenario.run` stops on Ctrl-C.
+subclasses of :class:`SeiError`, with the CLI's message (file and field named); a value
+Python cannot make a number of is a :class:`UsageError` too. Input files are read as the
+tools read them (regular files only, size-limited, UTF-8). Long computations release the
+GIL; :meth:`Scenario.run` stops on Ctrl-C, :func:`linfnorm` and :func:`certify` do not
+(they are bounded by ``max_states``).
 """
 
 from __future__ import annotations
@@ -87,6 +90,31 @@ DEFAULT_MAX_STATES = 1000
 DEFAULT_MARGIN = 0.05
 
 
+def _real(name: str, x) -> float:
+    """``x`` as a finite or infinite float, or :class:`UsageError` naming ``name``."""
+    try:
+        return float(x)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise UsageError(f"{name}: {x!r} is not a real number ({e})") from None
+
+
+def _array(name: str, m) -> "_np.ndarray":
+    """``m`` as a 2-D float64 array; complex or non-numeric entries are refused (a complex
+    matrix's real part is not the model)."""
+    try:
+        a = _np.asarray(m)
+    except (TypeError, ValueError, OverflowError) as e:
+        raise UsageError(f"{name}: not an array of numbers ({e})") from None
+    if a.dtype.kind not in "biuf":
+        raise UsageError(
+            f"{name}: entries of type {a.dtype} are refused: a model is real "
+            "(for a complex matrix, pass its real form)"
+        )
+    if a.ndim != 2:
+        raise UsageError(f"{name}: a 2-D array is needed, got {a.ndim}-D")
+    return a.astype(float)
+
+
 def _blocks(A, B=None, C=None, D=None):
     """(A, B, C, D) as float64 row-major bytes with shapes; a ``control.StateSpace`` (or
     anything with ``A``, ``B``, ``C``, ``D`` attributes) is accepted for ``A``."""
@@ -94,18 +122,10 @@ def _blocks(A, B=None, C=None, D=None):
         A, B, C, D = A.A, A.B, A.C, A.D
     if B is None or C is None:
         raise UsageError("give A, B and C (or a state-space object with A, B, C, D)")
-    mats = []
-    for name, m in (("A", A), ("B", B), ("C", C)):
-        a = _np.asarray(m, dtype=float)
-        if a.ndim != 2:
-            raise UsageError(f"{name}: a 2-D array is needed, got {a.ndim}-D")
-        mats.append(a)
+    mats = [_array(name, m) for name, m in (("A", A), ("B", B), ("C", C))]
     if D is None:
         D = _np.zeros((mats[2].shape[0], mats[1].shape[1]))
-    d = _np.asarray(D, dtype=float)
-    if d.ndim != 2:
-        raise UsageError(f"D: a 2-D array is needed, got {d.ndim}-D")
-    mats.append(d)
+    mats.append(_array("D", D))
     return [
         (_np.ascontiguousarray(a, dtype="<f8").tobytes(), a.shape[0], a.shape[1]) for a in mats
     ]
@@ -122,10 +142,7 @@ def _text_of(source, what: str) -> Tuple[str, str, _Path]:
     if isinstance(source, dict):
         return _json.dumps(source), f"<{what} dict>", _Path(".")
     p = _Path(source)
-    try:
-        return p.read_text(encoding="utf-8"), str(p), p.parent
-    except OSError as e:
-        raise InputError(f"{p}: {e.strerror or e}") from None
+    return _sei.read_input(_os.fspath(p)), str(p), p.parent
 
 
 @dataclass(frozen=True)
@@ -146,14 +163,25 @@ class Gain:
     poles: Dict[str, float] = field(default_factory=dict)
 
 
-def linfnorm(A, B=None, C=None, D=None, tol: float = 1e-9) -> Gain:
+def linfnorm(
+    A, B=None, C=None, D=None, tol: float = 1e-9, max_states: int = DEFAULT_MAX_STATES
+) -> Gain:
     """The certified H∞ norm of (A, B, C, D), like python-control's ``linfnorm``.
 
     ``A`` may be a ``control.StateSpace``. ``tol`` is the relative width of the bracket
     (1e-12 to 1e-2). A is required to be Hurwitz; the answer is the certified upper bound
-    ``gamma`` with the witnessed ``gamma_lower`` below it.
+    ``gamma`` with the witnessed ``gamma_lower`` below it. A model of more than
+    ``max_states`` states, inputs and outputs is refused (:class:`LimitError`) before any
+    work, as ``gain-cert gain --max-states``.
     """
-    r = _json.loads(_sei.linfnorm(_blocks(A, B, C, D), float(tol)))
+    blocks = _blocks(A, B, C, D)
+    size = blocks[0][1] + blocks[1][2] + blocks[2][1]
+    if size > int(max_states):
+        raise LimitError(
+            f"<arrays>: {blocks[0][1]} states + {blocks[1][2]} inputs + {blocks[2][1]} outputs"
+            f" = {size}, above max_states = {int(max_states)} (the work grows as the cube)"
+        )
+    r = _json.loads(_sei.linfnorm(blocks, _real("tol", tol)))
     peak = r["peak_rad_s"]
     return Gain(
         gamma=r["gamma"],
@@ -238,7 +266,7 @@ def certify(
                 None if opening is None else _os.fspath(opening),
                 expires,
                 issued_at,
-                float(tol),
+                _real("tol", tol),
                 int(max_states),
                 bool(force),
             )
@@ -277,7 +305,14 @@ class Check:
 
 def check(gamma: float, alpha: float, beta: float, kappa: float) -> Check:
     """Lemma 2's constraints for an SEI (α, β, κ) on an IBR of gain γ (``sei-design check``)."""
-    r = _json.loads(_sei.check(float(gamma), float(alpha), float(beta), float(kappa)))
+    r = _json.loads(
+        _sei.check(
+            _real("gamma", gamma),
+            _real("alpha", alpha),
+            _real("beta", beta),
+            _real("kappa", kappa),
+        )
+    )
     return Check(r["feasible"], r["sigma"], r["constraints"], r["failing"])
 
 
@@ -320,7 +355,11 @@ def design(
     if isinstance(source, (int, float)) and not isinstance(source, bool):
         if out is not None:
             raise UsageError("out: a design file is written from a certificate only")
-        r = _json.loads(_sei.design_gamma(float(source), sigma, objective, float(margin)))
+        r = _json.loads(
+            _sei.design_gamma(
+                _real("source", source), sigma, objective, _real("margin", margin)
+            )
+        )
     else:
         pubs, d = _trust(trusted)
         r = _json.loads(
@@ -331,7 +370,7 @@ def design(
                 at,
                 sigma,
                 objective,
-                float(margin),
+                _real("margin", margin),
                 None if out is None else _os.fspath(out),
                 bool(force),
             )
@@ -452,19 +491,21 @@ class Scenario:
 
     def segment(self, t: float) -> "Segment":
         """The right-hand side of the d-q segment that starts at ``t`` (for a peer integrator)."""
-        return Segment(_sei.Segment(self._inner, float(t)))
+        return Segment(_sei.Segment(self._inner, _real("t", t)))
 
     def states(
         self, *, output_step: float = 1e-3, rtol: float = 1e-6, atol: float = 1e-6
     ) -> Tuple[_np.ndarray, _np.ndarray]:
         """The d-q run's raw states: sample times (k,) and states (k, n), as ``run`` integrates."""
-        t, x = self._inner.states(float(output_step), float(rtol), float(atol))
+        t, x = self._inner.states(
+            _real("output_step", output_step), _real("rtol", rtol), _real("atol", atol)
+        )
         t = _np.frombuffer(t, dtype="<f8").copy()
         return t, _np.frombuffer(x, dtype="<f8").reshape(len(t), -1).copy()
 
     def eig(self, t: float = 0.0, *, max_states: int = 20_000) -> Eigen:
         """Eigenvalues and participation factors of the topology in force at ``t``."""
-        a = _json.loads(self._inner.eig(float(t), int(max_states)))
+        a = _json.loads(self._inner.eig(_real("t", t), int(max_states)))
         modes = a["eigenvalues"]
         return Eigen(
             t=a["t"],
@@ -519,7 +560,7 @@ def probe_gain(
     empirical lower bound on γ, to hold against a certificate."""
     p = _os.fspath(ibr)
     return _json.loads(
-        _sei.probe_gain(p, list(set), band, amplitude, p_op, float(fmu_timeout))
+        _sei.probe_gain(p, list(set), band, amplitude, p_op, _real("fmu_timeout", fmu_timeout))
     )
 
 

@@ -160,6 +160,17 @@ fn matrix_bytes(m: &faer::Mat<f64>) -> Block {
     (out, m.nrows(), m.ncols())
 }
 
+/// The text of an input file, read as the tools read one: a regular file only (not a pipe
+/// or a device), at most the tools' input size, UTF-8; otherwise `InputError` naming it.
+#[pyfunction]
+fn read_input(path: PathBuf) -> PyResult<String> {
+    guarded(|| {
+        sei_io::output::read_text(&path, sei_io::output::MAX_INPUT_BYTES).map_err(|e| {
+            InputError::new_err(format!("{}: {e}", sei_io::text::path(&path)))
+        })
+    })
+}
+
 /// The certified H∞ norm bracket of (A, B, C, D): `gain-cert gain --json`'s report.
 #[pyfunction]
 fn linfnorm(py: Python<'_>, model: Blocks, tol: f64) -> PyResult<String> {
@@ -814,6 +825,7 @@ fn _sei(m: &Bound<'_, PyModule>) -> PyResult<()> {
     }
     m.add_class::<Scenario>()?;
     m.add_class::<Segment>()?;
+    m.add_function(wrap_pyfunction!(read_input, m)?)?;
     m.add_function(wrap_pyfunction!(linfnorm, m)?)?;
     m.add_function(wrap_pyfunction!(ofp_index, m)?)?;
     m.add_function(wrap_pyfunction!(ibr_model, m)?)?;

@@ -1,6 +1,7 @@
 """γ from NumPy matrices: the seed's inverters, python-control's AB13DD, the error paths."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -115,3 +116,38 @@ def test_bad_parameter_file_names_the_field(root, tmp_path):
         sei.ibr_model({"kind": "gfm"})
     with pytest.raises(sei.InputError, match="nope.json"):
         sei.ibr_model(tmp_path / "nope.json")
+
+
+def test_complex_and_non_numeric_matrices_are_refused():
+    # Their real part would be certified in their place.
+    A = np.array([[-1.0 + 5j]])
+    with pytest.raises(sei.UsageError, match="complex128 are refused"):
+        sei.linfnorm(A, [[1.0]], [[1.0]])
+    with pytest.raises(sei.UsageError, match="A: entries of type"):
+        sei.linfnorm([["a"]], [[1.0]], [[1.0]])
+    with pytest.raises(sei.UsageError, match="tol: "):
+        sei.linfnorm([[-1.0]], [[1.0]], [[1.0]], tol=10**400)
+
+
+def test_a_model_above_max_states_is_refused_before_any_work():
+    n = 30
+    A = -np.eye(n)
+    with pytest.raises(sei.LimitError, match="above max_states = 20"):
+        sei.linfnorm(A, np.ones((n, 1)), np.ones((1, n)), max_states=20)
+    g = sei.linfnorm(A, np.ones((n, 1)), np.ones((1, n)), max_states=40)
+    assert abs(g.gamma - n) <= 1e-8 * n
+
+
+def test_input_files_are_read_as_the_tools_read_them(tmp_path):
+    fifo = tmp_path / "fifo.json"
+    os.mkfifo(fifo)
+    for bad, needle in [
+        (fifo, "not a regular file"),
+        ("/dev/zero", "not a regular file"),
+    ]:
+        with pytest.raises(sei.InputError, match=needle):
+            sei.ibr_model(bad)
+    latin = tmp_path / "latin1.json"
+    latin.write_bytes(b'{"name": "caf\xe9"}')
+    with pytest.raises(sei.InputError, match="latin1.json"):
+        sei.ibr_model(latin)
