@@ -165,9 +165,8 @@ fn matrix_bytes(m: &faer::Mat<f64>) -> Block {
 #[pyfunction]
 fn read_input(path: PathBuf) -> PyResult<String> {
     guarded(|| {
-        sei_io::output::read_text(&path, sei_io::output::MAX_INPUT_BYTES).map_err(|e| {
-            InputError::new_err(format!("{}: {e}", sei_io::text::path(&path)))
-        })
+        sei_io::output::read_text(&path, sei_io::output::MAX_INPUT_BYTES)
+            .map_err(|e| InputError::new_err(format!("{}: {e}", sei_io::text::path(&path))))
     })
 }
 
