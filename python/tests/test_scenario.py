@@ -191,7 +191,10 @@ def test_a_scenario_with_fmu_inverters(root, cli, tmp_path):
     fmus = {}
     for f in ["gfm-pogaku", "gfm-kiv78"]:
         fmus[f] = tmp_path / f"{f}.fmu"
-        r = cli("gain-cert", "export-fmu", "--ibr", root / f"specs/ibr/{f}.json", "--out", fmus[f])
+        r = cli(
+            "gain-cert", "export-fmu", "--for", "certification",
+            "--ibr", root / f"specs/ibr/{f}.json", "--out", fmus[f],
+        )
         assert r.returncode == 0, r.stderr
     sc = json.loads((root / "specs/scenarios/two-ibr-sei-fmu.json").read_text())
     for ibr, f in zip(sc["ibrs"], ["gfm-pogaku", "gfm-kiv78"]):

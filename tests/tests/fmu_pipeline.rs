@@ -1,10 +1,13 @@
 //! The privacy boundary with a real black box, end to end. The manufacturer exports its
-//! inverter as an FMU (`gain-cert export-fmu`), linearises the FMU in the EMT time scale and
-//! certifies it (`model --fmu`, `certify`); the operator designs the SEI from the certificate
-//! (`sei-design design`) and `grid-sim validate` passes on a manifest that holds only the
-//! FMU, the certificate, the design, the manufacturer's public key and a microgrid scenario
-//! whose inverters are that FMU (d-q and EMT): no parameter file on the operator's side. An FMU exported after K_iv changed 390 → 462 fails the gain check
-//! against the certificate of the 390 inverter.
+//! inverter twice (`gain-cert export-fmu`): for certification (model exchange), which it
+//! linearises in the EMT time scale and certifies (`model --fmu`, `certify`), and for the
+//! operator (co-simulation only, the default), which it ships. The operator designs the SEI
+//! from the certificate (`sei-design design`) and `grid-sim validate` passes on a manifest
+//! that holds only the operator's FMU, the certificate, the design, the manufacturer's
+//! public key and microgrid scenarios whose inverters are that FMU (EMT mode, from the flat
+//! start: the operator's export has no d-q model) or its three-phase export: no parameter
+//! file on the operator's side. An FMU exported after K_iv changed 390 → 462 fails the gain
+//! check against the certificate of the 390 inverter.
 
 use sei_e2e::{ok, run, s};
 use std::path::Path;
@@ -26,6 +29,21 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
         "gain-cert",
         &["keygen", "--out", s(&p("keys")), "--name", "acme"],
     );
+    ok(
+        "gain-cert",
+        &[
+            "export-fmu",
+            "--for",
+            "certification",
+            "--ibr",
+            &spec("gfm-pogaku.json"),
+            "--name",
+            "ACME GFM-20",
+            "--out",
+            s(&p("ibr-cert.fmu")),
+        ],
+    );
+    // What it ships: the operator's export (co-simulation only).
     ok(
         "gain-cert",
         &[
@@ -58,7 +76,7 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
         &[
             "model",
             "--fmu",
-            s(&p("ibr.fmu")),
+            s(&p("ibr-cert.fmu")),
             "--set",
             "emt_time_scale=1",
             "--out",
@@ -145,7 +163,7 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
     abc["name"] = "two-fmus-abc".into();
     write_json(&op.join("microgrid-abc.json"), &abc);
     let manifest = |black_box: &str, three_phase: bool| {
-        let mut scenarios = serde_json::json!([{"file": "microgrid.json"}, {"file": "microgrid.json", "mode": "emt"}]);
+        let mut scenarios = serde_json::json!([{"file": "microgrid.json", "mode": "emt"}]);
         if three_phase {
             scenarios
                 .as_array_mut()
@@ -176,8 +194,15 @@ fn an_fmu_its_certificate_and_its_design_validate_without_a_parameter_file() {
     assert!(checks.iter().any(|c| c["kind"] == "design"), "{out}");
     assert_eq!(
         checks.iter().filter(|c| c["kind"] == "scenario").count(),
-        3,
+        2,
         "{out}"
+    );
+    // The operator's export has no d-q model: the d-q mode refuses it, naming why.
+    let (code, _, err) = run("grid-sim", &["eig", s(&op.join("microgrid.json"))]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("co-simulation only") && err.contains("--mode emt"),
+        "{err}"
     );
     eprintln!("validate, the certified FMU: {}", probe["detail"]);
     // The figures docs/ci.md and docs/fmi.md quote (README: 4.424856).

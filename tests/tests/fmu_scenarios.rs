@@ -27,7 +27,9 @@ fn with_fmus(name: &str, dir: &Path) -> PathBuf {
     with_port_fmus(name, dir, "dq")
 }
 
-/// [`with_fmus`] with the FMUs on `port` (`dq` or `abc`).
+/// [`with_fmus`] with the FMUs on `port`: `dq` (the certification export: model exchange,
+/// which the d-q mode needs), `op` (the operator's export of the d-q port: co-simulation
+/// only) or `abc`.
 fn with_port_fmus(name: &str, dir: &Path, port: &str) -> PathBuf {
     let src = spec(&format!("scenarios/{name}.json"));
     let mut sc: serde_json::Value =
@@ -47,7 +49,14 @@ fn with_port_fmus(name: &str, dir: &Path, port: &str) -> PathBuf {
                     "--ibr",
                     s(&params),
                     "--port",
-                    port,
+                    if port == "abc" { "abc" } else { "dq" },
+                    // The d-q mode needs model exchange: the certification export.
+                    "--for",
+                    if port == "dq" {
+                        "certification"
+                    } else {
+                        "operator"
+                    },
                     "--out",
                     s(&fmu),
                 ],
@@ -242,6 +251,60 @@ fn cut_pair_as(name: &str, t_end: f64, dir: &Path, port: &str, start: &str) -> (
     (params, fmus)
 }
 
+/// The operator's export of the d-q port (co-simulation only, no d-q model) in the EMT
+/// mode, which starts its scenario flat as a three-phase FMU's, against the parameter
+/// files' EMT run from the same flat start: `two-ibr-sei` cut at 1.0 s.
+///
+/// Measured (2-core EPYC, d-q currents): before the tie 7.3e-8 A (10 µs) and 1.1e-7 A (20
+/// µs) apart; through the tie 0.0816 A at 10 µs and 0.169 A at 20 µs, of a 21.6 A peak:
+/// the Jacobi coupling's error, first order in H, within 3 % of the three-phase port's over
+/// the same window (whose input held in the stationary frame shows before the tie, 7.4e-4 A).
+/// Asserted: the waveform verdicts are the eigenvalues' (stable, stable), 2e-7 A before the
+/// tie, the two errors within 2 % of those figures, the ratio 1.7 to 2.3, and the d-q mode
+/// and a sweep refuse the scenario (exit 2) saying why.
+#[test]
+fn operators_exports_are_co_simulated_from_the_flat_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let (params, op) = cut_pair_as("two-ibr-sei", 1.0, dir.path(), "op", "flat");
+    let (at_equilibrium, _) = cut_pair("two-ibr-sei", 1.0, dir.path());
+    let eigen = emt(&at_equilibrium, &dir.path().join("e"), &[]);
+    let reference = emt(&params, &dir.path().join("p"), &[]);
+    let h10 = emt(&op, &dir.path().join("o10"), &[]);
+    let h20 = emt(&op, &dir.path().join("o20"), &["--fmu-step", "20e-6"]);
+    let verdicts = |r: &Run| r.stages.iter().map(|s| s.0).collect::<Vec<_>>();
+    assert_eq!(verdicts(&eigen), vec![true, true]);
+    assert_eq!(verdicts(&reference), verdicts(&eigen));
+    assert_eq!(verdicts(&h10), verdicts(&eigen));
+    assert_eq!(verdicts(&h20), verdicts(&eigen));
+    let (e10, early10) = current_difference(&h10, &reference, 0.4);
+    let (e20, early20) = current_difference(&h20, &reference, 0.4);
+    println!("operator's export: before the tie {early10:.3e} / {early20:.3e} A; through it {e20:.4} A at 20 µs, {e10:.4} A at 10 µs (ratio {:.2})", e20 / e10);
+    for args in [
+        vec!["run", s(&op), "--out", s(&dir.path().join("dq"))],
+        vec![
+            "sweep",
+            s(&op),
+            "--members",
+            "2",
+            "--out",
+            s(&dir.path().join("sw")),
+        ],
+    ] {
+        let (code, _, err) = run("grid-sim", &args);
+        assert_eq!(code, 2, "{err}");
+        assert!(
+            err.contains("co-simulation only (no model exchange: an operator's export)")
+                && err.contains("--mode emt"),
+            "{err}"
+        );
+    }
+    assert!(!dir.path().join("dq").exists() && !dir.path().join("sw").exists());
+    assert!(early10 < 2e-7 && early20 < 2e-7, "{early10} {early20}");
+    assert!((e10 / 0.0816 - 1.0).abs() < 0.02, "{e10}");
+    assert!((e20 / 0.1689 - 1.0).abs() < 0.02, "{e20}");
+    assert!((1.7..2.3).contains(&(e20 / e10)), "{e20} / {e10}");
+}
+
 /// An EMT run with the averaged converter, read back.
 fn emt(sc: &Path, out: &Path, extra: &[&str]) -> Run {
     let mut args = vec!["run", s(sc), "--mode", "emt", "--converter", "average"];
@@ -396,9 +459,10 @@ fn an_fmu_with_held_states_is_refused_with_the_states_named() {
 /// tie: long enough for its slowest mode, −1.9/s, to show its decay in the waveforms).
 ///
 /// Measured (2-core Xeon, d-q currents): before the tie 7.4e-4 A (10 µs) and 1.5e-3 A (20
-/// µs) apart, through the tie 0.080 A at 10 µs and 0.165 A at 20 µs, of a 21.6 A peak (the
-/// FMU holds i_abc in the stationary frame over a step: an error first order in H, three
-/// times the d-q port's).
+/// µs) apart (the FMU holds i_abc in the stationary frame over a step), through the tie
+/// 0.080 A at 10 µs and 0.165 A at 20 µs, of a 21.6 A peak (the coupling's error, first
+/// order in H: the d-q port's over the same window is within 3 % of it,
+/// `operators_exports_are_co_simulated_from_the_flat_start`).
 /// Asserted: the waveform verdicts are the eigenvalue verdicts of the equilibrium run
 /// (stable, stable; and on `two-ibr`, stable, unstable), the errors within 2 % of those
 /// figures, the ratio 1.7 to 2.3, and the d-q mode refuses the scenario (exit 2).

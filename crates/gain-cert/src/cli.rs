@@ -141,6 +141,12 @@ pub struct ExportFmuArgs {
     /// exchange and co-simulation) or `abc` (i_abc in, v_abc and omega out; co-simulation).
     #[arg(long, value_enum, default_value_t = PortArg::Dq)]
     pub port: PortArg,
+    /// Who the FMU is for: `operator` (co-simulation only; no state, derivative or
+    /// directional derivative is exposed: what to ship) or `certification` (model exchange
+    /// with named states and exact directional derivatives, for `gain-cert model --fmu`:
+    /// reveals the model; d-q port only).
+    #[arg(long = "for", value_enum, default_value_t = AudienceArg::Operator)]
+    pub audience: AudienceArg,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -151,6 +157,13 @@ pub struct ExportFmuArgs {
 pub enum PortArg {
     Dq,
     Abc,
+}
+
+/// `--for` of `export-fmu`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum AudienceArg {
+    Operator,
+    Certification,
 }
 
 /// The arguments of `gain-cert gain`.
@@ -567,16 +580,23 @@ pub fn export_fmu(a: ExportFmuArgs, o: &mut dyn std::fmt::Write) -> Result<()> {
         PortArg::Dq => sei_ibr::fmu::Port::Dq,
         PortArg::Abc => sei_ibr::fmu::Port::Abc,
     };
-    let bytes = crate::export::export(&a.ibr, &text, &library, a.name.as_deref(), port)?;
+    let audience = match a.audience {
+        AudienceArg::Operator => sei_ibr::fmu::Audience::Operator,
+        AudienceArg::Certification => sei_ibr::fmu::Audience::Certification,
+    };
+    let bytes = crate::export::export(&a.ibr, &text, &library, a.name.as_deref(), port, audience)?;
     plan.publish(&[&bytes])?;
-    let what = match port {
-        sei_ibr::fmu::Port::Dq => "d-q port, model exchange and co-simulation",
-        sei_ibr::fmu::Port::Abc => "three-phase port, co-simulation",
+    let what = match (port, audience) {
+        (sei_ibr::fmu::Port::Dq, sei_ibr::fmu::Audience::Certification) => {
+            "d-q port, model exchange and co-simulation, for certification: it reveals the model"
+        }
+        (sei_ibr::fmu::Port::Dq, _) => "d-q port, co-simulation only, for an operator",
+        (sei_ibr::fmu::Port::Abc, _) => "three-phase port, co-simulation only, for an operator",
     };
     if a.json {
         push_json(
             o,
-            &serde_json::json!({"fmu": a.out.display().to_string(), "bytes": bytes.len()}),
+            &serde_json::json!({"fmu": a.out.display().to_string(), "bytes": bytes.len(), "for": audience.name()}),
         );
     } else {
         sei_io::say!(

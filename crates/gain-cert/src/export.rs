@@ -1,7 +1,9 @@
 //! `gain-cert export-fmu`: the inverter of a parameter file as an FMI 2.0 FMU whose
 //! parameters are inside its shared library, not in its model description: on the d-q port
-//! (model exchange and co-simulation) or the three-phase port (co-simulation,
-//! `--port abc`).
+//! or the three-phase port (`--port abc`), for an operator (co-simulation only, nothing but
+//! the port exposed: the default) or for certification (`--for certification`: model
+//! exchange with named states and directional derivatives, d-q port only;
+//! `sei_ibr::fmu::Audience`).
 //!
 //! The library is the template `libsei_ibr_fmu.so` (crate `sei-ibr-fmu`, built with the
 //! workspace); the export writes the parameter file into the template's parameter slot
@@ -54,6 +56,7 @@ pub fn export(
     library: &Path,
     model_name: Option<&str>,
     port: sei_ibr::fmu::Port,
+    audience: sei_ibr::fmu::Audience,
 ) -> Result<Vec<u8>> {
     let input = |detail: String| Error::Input {
         path: ibr.to_path_buf(),
@@ -77,7 +80,10 @@ pub fn export(
     }
     // The payload: the parameter file, minified (its meaning, not its layout).
     let value: serde_json::Value = serde_json::from_str(text).map_err(|e| input(e.to_string()))?;
-    let payload = sei_ibr::fmu::payload(port, value.to_string().as_bytes());
+    let payload = sei_ibr::fmu::payload(port, audience, value.to_string().as_bytes()).ok_or_else(|| Error::Usage {
+        flag: "--for".into(),
+        detail: "the three-phase port is co-simulation only, for an operator: nothing is certified on it (certify the d-q port)".into(),
+    })?;
     let mut lib = std::fs::read(library).map_err(|e| Error::Read {
         path: library.to_path_buf(),
         detail: e.to_string(),
@@ -91,14 +97,14 @@ pub fn export(
     let slot = lib
         .get(at..at + embed::SLOT_LEN)
         .ok_or_else(|| lib_err("the parameter slot is cut short"))?;
-    if embed::decode(slot).is_some() {
+    if !embed::is_template(slot) {
         return Err(lib_err("this library is already an exported FMU's (its slot holds parameters); use the template"));
     }
     let filled = embed::encode(&payload).ok_or_else(|| {
         input(format!(
             "the parameter file is {} bytes minified; the slot holds {}",
             payload.len(),
-            embed::SLOT_LEN - embed::MARKER.len() - 4
+            embed::SLOT_LEN - embed::HEADER_LEN
         ))
     })?;
     lib[at..at + embed::SLOT_LEN].copy_from_slice(&filled);
@@ -106,7 +112,7 @@ pub fn export(
         sei_ibr::IbrParams::Gfm(_) => "GFM inverter",
         sei_ibr::IbrParams::Gfl(_) => "GFL inverter",
     });
-    let md = sei_ibr::fmu::model_description(&p, name, &embed::token(&payload), port);
+    let md = sei_ibr::fmu::model_description(&p, name, &embed::token(&payload), port, audience);
     let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     let opts = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated);

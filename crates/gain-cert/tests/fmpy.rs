@@ -95,15 +95,17 @@ fn reference(m: &IbrModel, step_at: f64, i_od: f64, stop: f64, interval: f64) ->
     out
 }
 
-/// `gain-cert export-fmu --port PORT` of the Pogaku GFM, checked by
+/// `gain-cert export-fmu --port PORT EXPORT…` of the Pogaku GFM, checked by
 /// `scripts/fmpy_check.py FMU OUT.json ARGS…`: FMPy's report (its validation asserted
 /// clean) and the inverter's model.
-fn exported_in_fmpy(port: &str, args: &[&str]) -> (serde_json::Value, IbrModel) {
+fn exported_in_fmpy(port: &str, export: &[&str], args: &[&str]) -> (serde_json::Value, IbrModel) {
     let dir = tempfile::tempdir().expect("tempdir");
     let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../specs/ibr/gfm-pogaku.json");
     let fmu = dir.path().join("gfm.fmu");
     let st = Command::new(env!("CARGO_BIN_EXE_gain-cert"))
-        .args(["export-fmu", "--port", port, "--ibr"])
+        .args(["export-fmu", "--port", port])
+        .args(export)
+        .arg("--ibr")
         .arg(&spec)
         .arg("--out")
         .arg(&fmu)
@@ -143,10 +145,49 @@ fn exported_in_fmpy(port: &str, args: &[&str]) -> (serde_json::Value, IbrModel) 
 
 #[test]
 fn fmpy_validates_the_exported_fmu_and_its_simulations_agree_with_the_simulators_model() {
-    let (r, model) = exported_in_fmpy("dq", &[]);
-    let reference = reference(&model, 0.01, -10.0, 0.2, 1e-3);
+    let (r, model) = exported_in_fmpy("dq", &["--for", "certification"], &["--hidden"]);
+    // The certification export answers what the operator's refuses (the probe can fail).
+    for call in ["model_exchange", "get_state_100", "directional_derivative"] {
+        assert_eq!(r["hidden"][call], false, "{call}: {}", r["hidden"]);
+    }
+    agrees_with_the_block(
+        &r,
+        &model,
+        &[("CoSimulation", 1e-11), ("ModelExchange", 1e-7)],
+    );
+}
+
+/// The operator's export: FMPy validates it (co-simulation only: it declares no model
+/// exchange), and its co-simulation is the block's as the certification export's is.
+/// Through FMPy's low-level API, the library refuses what its description does not offer:
+/// instantiation for model exchange, the certification export's state and derivative
+/// value references, directional derivatives, FMU states.
+#[test]
+fn fmpy_validates_the_operators_export_and_its_co_simulation_agrees() {
+    let (r, model) = exported_in_fmpy("dq", &[], &["--kinds", "CoSimulation", "--hidden"]);
+    assert!(r.get("ModelExchange").is_none());
+    for call in [
+        "model_exchange",
+        "get_state_100",
+        "get_derivative_200",
+        "directional_derivative",
+        "get_fmu_state",
+    ] {
+        assert_eq!(
+            r["hidden"][call], true,
+            "{call} was not refused: {}",
+            r["hidden"]
+        );
+    }
+    agrees_with_the_block(&r, &model, &[("CoSimulation", 1e-11)]);
+}
+
+/// FMPy's simulations in `r` (a 10 A load step at 10 ms) against the block's, each kind to
+/// its tolerance relative to V₀ and ω₀.
+fn agrees_with_the_block(r: &serde_json::Value, model: &IbrModel, kinds: &[(&str, f64)]) {
+    let reference = reference(model, 0.01, -10.0, 0.2, 1e-3);
     let v0 = model.v0();
-    for (kind, tol) in [("CoSimulation", 1e-11), ("ModelExchange", 1e-7)] {
+    for &(kind, tol) in kinds {
         let col = |n: &str| -> Vec<f64> {
             r[kind][n]
                 .as_array()
@@ -185,7 +226,7 @@ fn fmpy_validates_the_exported_fmu_and_its_simulations_agree_with_the_simulators
 /// rounding (1e-9 of V₀ over 0.1 s).
 #[test]
 fn fmpy_validates_the_three_phase_export_and_sees_its_no_load_sinusoid() {
-    let (r, model) = exported_in_fmpy("abc", &["--abc", "--stop", "0.1"]);
+    let (r, model) = exported_in_fmpy("abc", &[], &["--abc", "--stop", "0.1"]);
     let x = grid_sim::dynamics::block_steady_state(&model, DEFAULT_V_DC, [0.0; 2]).expect("x");
     let nc = n_control(&model);
     let vo = [x[nc + filter::V_OD], x[nc + filter::V_OQ]];

@@ -192,7 +192,10 @@ fn a_three_phase_fmu_is_refused_with_the_reason() {
         s(&fmu),
     ]);
     assert_eq!(code, 0, "{err}");
-    assert!(out.contains("three-phase port, co-simulation"), "{out}");
+    assert!(
+        out.contains("three-phase port, co-simulation only"),
+        "{out}"
+    );
     let model = dir.path().join("model.json");
     let (code, _, err) = run(&["model", "--fmu", s(&fmu), "--out", s(&model)]);
     assert_eq!(code, 3, "{err}");
@@ -201,6 +204,105 @@ fn a_three_phase_fmu_is_refused_with_the_reason() {
         "{err}"
     );
     assert!(!model.exists());
+}
+
+/// The operator's export (the default, `--for operator`): co-simulation only, nothing in
+/// its model description but the port and `emt_time_scale`, so `model --fmu` refuses it
+/// (exit 3, no model exchange); a description forged to declare model exchange does not
+/// help, since the library itself refuses to instantiate for model exchange; the
+/// three-phase port has no certification export (exit 2).
+#[test]
+fn the_operators_export_is_co_simulation_only_and_model_refuses_it() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let fmu = dir.path().join("op.fmu");
+    let (code, out, err) = run(&[
+        "export-fmu",
+        "--ibr",
+        &spec("gfm-pogaku.json"),
+        "--out",
+        s(&fmu),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("co-simulation only, for an operator"), "{out}");
+    let unpacked =
+        sei_fmi::archive::unpack(&fmu, sei_fmi::archive::ArchiveLimits::default()).expect("unpack");
+    let md = unpacked.model_description.clone();
+    for absent in [
+        "<ModelExchange",
+        "providesDirectionalDerivative",
+        "canGetAndSetFMUstate",
+        "canSerializeFMUstate",
+        "<Derivatives>",
+        "name=\"x.",
+        "der(",
+        "causality=\"local\"",
+    ] {
+        assert!(
+            !md.contains(absent),
+            "{absent} in the operator's description:\n{md}"
+        );
+    }
+    for present in [
+        "<CoSimulation",
+        "name=\"i_od\"",
+        "name=\"v_oq\"",
+        "name=\"omega\"",
+        "emt_time_scale",
+    ] {
+        assert!(md.contains(present), "{present}:\n{md}");
+    }
+    let d = sei_fmi::description::parse(&fmu, &md).expect("description");
+    assert!(d.model_exchange.is_none() && d.derivatives.is_empty());
+    let model = dir.path().join("model.json");
+    let (code, _, err) = run(&["model", "--fmu", s(&fmu), "--out", s(&model)]);
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("no <ModelExchange> interface"), "{err}");
+    assert!(!model.exists());
+    // The description forged to declare model exchange (same guid, so the library's token
+    // check passes): the library refuses model exchange itself.
+    let forged = md.replace(
+        "  <CoSimulation",
+        "  <ModelExchange modelIdentifier=\"sei_inverter\" providesDirectionalDerivative=\"true\"/>\n  <CoSimulation",
+    );
+    let md_path = dir.path().join("modelDescription.xml");
+    std::fs::write(&md_path, forged).expect("write");
+    let other = dir.path().join("forged.fmu");
+    sei_fmu_testkit::pack(
+        &other,
+        &[
+            ("modelDescription.xml".into(), md_path),
+            (
+                "binaries/linux64/sei_inverter.so".into(),
+                unpacked.root().join("binaries/linux64/sei_inverter.so"),
+            ),
+        ],
+    );
+    let (code, _, err) = run(&["model", "--fmu", s(&other), "--out", s(&model)]);
+    assert_eq!(code, 3, "{err}");
+    assert!(
+        err.contains("instantiation returned NULL")
+            && err.contains("operator's export: co-simulation only"),
+        "{err}"
+    );
+    assert!(!model.exists());
+    // Nothing is certified on the three-phase port.
+    let (code, _, err) = run(&[
+        "export-fmu",
+        "--port",
+        "abc",
+        "--for",
+        "certification",
+        "--ibr",
+        &spec("gfm-pogaku.json"),
+        "--out",
+        s(&dir.path().join("abc.fmu")),
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("--for") && err.contains("co-simulation only"),
+        "{err}"
+    );
+    assert!(!dir.path().join("abc.fmu").exists());
 }
 
 fn spec(rel: &str) -> String {
@@ -229,9 +331,20 @@ fn exported_inverter_fmus_certify_to_the_gamma_of_their_parameter_files() {
         ("gfl-paper.json", f64::NAN),
     ] {
         let fmu = dir.path().join(file.replace(".json", ".fmu"));
-        let (code, out, err) = run(&["export-fmu", "--ibr", &spec(file), "--out", s(&fmu)]);
+        let (code, out, err) = run(&[
+            "export-fmu",
+            "--for",
+            "certification",
+            "--ibr",
+            &spec(file),
+            "--out",
+            s(&fmu),
+        ]);
         assert_eq!(code, 0, "{err}");
-        assert!(out.contains("FMI 2.0"), "{out}");
+        assert!(
+            out.contains("FMI 2.0") && out.contains("reveals the model"),
+            "{out}"
+        );
         let from_fmu = dir.path().join(file.replace(".json", ".fmu-model.json"));
         // The operating point: no load for a GFM; for the current-fed GFL, the current its grid
         // takes at v_o = (V₀, 0): i_od = −(2/3) p_ref/V₀, i_oq = ω₀ C_f V₀ (the capacitor's).
@@ -304,6 +417,8 @@ fn the_exported_fmu_keeps_its_parameters_out_of_sight_and_its_parts_together() {
     assert_eq!(
         run(&[
             "export-fmu",
+            "--for",
+            "certification",
             "--ibr",
             &spec("gfm-pogaku.json"),
             "--name",

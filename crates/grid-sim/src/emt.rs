@@ -1490,7 +1490,7 @@ pub const SETTLE_TOL: f64 = 1e-6;
 pub const DEFAULT_WARM_UP: f64 = 1.0;
 
 /// The integration step of a flat-start run: `requested`, else T_s/20. RK4's stability bound
-/// ([`step`]) needs every stage's d-q eigenvalues, which a three-phase FMU does not have; a
+/// ([`step`]) needs every stage's d-q eigenvalues, which an FMU without a d-q model does not have; a
 /// step beyond it shows as a state that stops being finite, which stops the run.
 fn flat_step(sys: &System, requested: Option<f64>) -> crate::Result<f64> {
     Ok(requested.unwrap_or(1.0 / (20.0 * carrier(sys)?)))
@@ -1554,7 +1554,7 @@ fn settled(sys: &System, rows: &[Vec<f64>; 3], span: f64) -> Result<(), String> 
 }
 
 /// Runs the EMT model of `sys` to t_end: from its t = 0 equilibrium, or, when an inverter
-/// is a three-phase FMU (which has no d-q model), from the **flat start**: every inverter at
+/// is an FMU without a d-q model (three-phase, or co-simulation only), from the **flat start**: every inverter at
 /// its own no-load steady state with its frame at angle 0 and every network current zero
 /// at t = −`simulation.warm_up`, integrated in the t = 0 topology with the SEIs not acting,
 /// then checked settled ([`SETTLE_TOL`] over [`SETTLE_SPAN`]) or refused. Each SEI of a

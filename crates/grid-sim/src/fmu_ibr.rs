@@ -59,11 +59,15 @@ pub struct FmuIbr {
     /// The port: d-q (model exchange for the d-q model, co-simulation for the EMT mode) or
     /// three-phase (co-simulation only: no states are seen, `states` is empty).
     pub port: Port,
+    /// Whether the FMU has a d-q model (model exchange on the d-q port); without one
+    /// (three-phase, or co-simulation only, as an operator's export) it is co-simulated in
+    /// the EMT mode only, from the flat start.
+    pub model_exchange: bool,
     live: Mutex<Live>,
 }
 
 struct Live {
-    /// The model-exchange block (`None`: a three-phase FMU, co-simulated only).
+    /// The model-exchange block (`None`: an FMU without one, co-simulated only).
     block: Option<DqBlock>,
     outputs: Option<(Vec<u64>, [f64; 3])>,
     derivatives: Option<(Vec<u64>, Vec<f64>)>,
@@ -82,12 +86,13 @@ struct Live {
 static FAILURES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
 
 impl Live {
-    /// The model-exchange block; a three-phase FMU has none.
+    /// The model-exchange block; an FMU co-simulated only (three-phase, or without model
+    /// exchange) has none.
     fn block(&mut self) -> sei_fmi::Result<&mut DqBlock> {
         let path = self.path.clone();
         self.block.as_mut().ok_or(sei_fmi::FmiError::Computation {
             fmu: path,
-            detail: "a three-phase FMU has no d-q model (it is co-simulated in the EMT mode only)"
+            detail: "this FMU has no d-q model (three-phase, or co-simulation only): it is co-simulated in the EMT mode only"
                 .into(),
         })
     }
@@ -138,8 +143,9 @@ impl FmuIbr {
         timeout: f64,
     ) -> sei_fmi::Result<FmuIbr> {
         let worker = sei_fmi::Worker::this_program()?;
-        if Port::of(&sei_fmi::Fmu::open(path)?.description) == Port::Abc {
-            return Self::open_abc(path, set, coupling, timeout, &worker);
+        let d = &sei_fmi::Fmu::open(path)?.description;
+        if Port::of(d) == Port::Abc || d.model_exchange.is_none() {
+            return Self::open_cosim(path, set, coupling, timeout, &worker);
         }
         let mut block = DqBlock::open(path, set, &worker, options(timeout))?;
         let x0 = block.x0.clone();
@@ -155,6 +161,7 @@ impl FmuIbr {
             set: set.to_vec(),
             timeout,
             port: Port::Dq,
+            model_exchange: true,
             live: Mutex::new(Live {
                 path: path.to_path_buf(),
                 block: Some(block),
@@ -167,20 +174,25 @@ impl FmuIbr {
         })
     }
 
-    /// A three-phase FMU: its no-load outputs from a co-simulation instance initialised at
-    /// zero current, (v_d, v_q) = Park(0, v_abc) (its frame at angle 0 when it starts) and
-    /// ω its `omega` output.
-    fn open_abc(
+    /// An FMU without a d-q model (three-phase, or d-q co-simulation only): its no-load
+    /// outputs from a co-simulation instance initialised at zero current; on the three-phase
+    /// port (v_d, v_q) = Park(0, v_abc) (its frame at angle 0 when it starts) and ω its
+    /// `omega` output.
+    fn open_cosim(
         path: &Path,
         set: &[(String, Vec<f64>)],
         coupling: (f64, f64),
         timeout: f64,
         worker: &sei_fmi::Worker,
     ) -> sei_fmi::Result<FmuIbr> {
-        let mut b = CoSimBlock::open(path, set, &[0.0; 3], 0.0, worker, options(timeout))?;
+        let port = Port::of(&sei_fmi::Fmu::open(path)?.description);
+        let zero = vec![0.0; port.inputs().len()];
+        let mut b = CoSimBlock::open(path, set, &zero, 0.0, worker, options(timeout))?;
         let y = b.outputs()?;
-        let v = crate::emt::park(0.0, &y[..3]);
-        let omega = y[3];
+        let (v, omega) = match port {
+            Port::Abc => (crate::emt::park(0.0, &y[..3]), y[3]),
+            Port::Dq => ([y[0], y[1]], y[2]),
+        };
         let sha256 = sei_fmi::Fmu::open(path)?.sha256().to_string();
         Ok(FmuIbr {
             path: path.to_path_buf(),
@@ -192,7 +204,8 @@ impl FmuIbr {
             directional: false,
             set: set.to_vec(),
             timeout,
-            port: Port::Abc,
+            port,
+            model_exchange: false,
             live: Mutex::new(Live {
                 path: path.to_path_buf(),
                 block: None,

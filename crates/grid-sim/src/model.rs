@@ -96,6 +96,12 @@ impl Inverter {
             .is_some_and(|f| f.port == sei_fmi::port::Port::Abc)
     }
 
+    /// An FMU without a d-q model: three-phase, or co-simulation only (an operator's
+    /// export); it runs in the EMT mode only, from the flat start.
+    pub fn is_co_simulated_only(&self) -> bool {
+        self.fmu().is_some_and(|f| !f.model_exchange)
+    }
+
     /// A grid-forming parameter-file inverter.
     pub fn is_gfm(&self) -> bool {
         matches!(self, Inverter::Params(IbrModel::Gfm(_)))
@@ -296,26 +302,31 @@ pub struct SeiRef {
 }
 
 impl System {
-    /// Why the d-q model cannot run `self`: an FMU inverter on the three-phase port
-    /// (co-simulated only; `None`: it can). Every d-q computation starts with an
-    /// equilibrium ([`crate::equilibrium::solve`]), which asks this first.
+    /// Why the d-q model cannot run `self`: an FMU inverter without a d-q model (the
+    /// three-phase port, or co-simulation only; `None`: it can). Every d-q computation
+    /// starts with an equilibrium ([`crate::equilibrium::solve`]), which asks this first.
     pub fn dq_refusal(&self) -> Option<crate::Error> {
         let (k, ibr) = self
             .ibrs
             .iter()
             .enumerate()
-            .find(|(_, i)| i.model.is_three_phase())?;
+            .find(|(_, i)| i.model.is_co_simulated_only())?;
+        let why = if ibr.model.is_three_phase() {
+            "its FMU has the three-phase port, which has no d-q model"
+        } else {
+            "its FMU is co-simulation only (no model exchange: an operator's export), which has no d-q model"
+        };
         Some(crate::Error::Usage(format!(
-            "IBR {} (ibrs[{k}].fmu): its FMU has the three-phase port, which has no d-q model: run the scenario with --mode emt (its verdicts then come from the waveforms)",
+            "IBR {} (ibrs[{k}].fmu): {why}: run the scenario with --mode emt (its verdicts then come from the waveforms)",
             sei_io::text::line(&ibr.name)
         )))
     }
 
     /// Whether an EMT run starts from a flat start and a warm-up ([`crate::emt`]) instead
-    /// of the d-q equilibrium: `simulation.start` says so, or some inverter is a
-    /// three-phase FMU.
+    /// of the d-q equilibrium: `simulation.start` says so, or some inverter is an FMU
+    /// without a d-q model.
     pub fn flat_start(&self) -> bool {
-        self.start_flat || self.ibrs.iter().any(|i| i.model.is_three_phase())
+        self.start_flat || self.ibrs.iter().any(|i| i.model.is_co_simulated_only())
     }
 
     /// Number of states.

@@ -76,10 +76,10 @@ impl SensorNoise {
             return Ok(Self(vec![None; sys.ibrs.len()]));
         }
         if let Some((k, _)) = sys.ibrs.iter().enumerate().find(|(_, i)| {
-            i.model.is_three_phase() && i.sei.as_ref().is_some_and(|z| z.noise.is_some())
+            i.model.is_co_simulated_only() && i.sei.as_ref().is_some_and(|z| z.noise.is_some())
         }) {
             return Err(crate::Error::Input(format!(
-                "ibrs[{k}].sei.noise: sensor noise takes its level from the d-q equilibrium's SEI references, which an inverter with a three-phase FMU does not have"
+                "ibrs[{k}].sei.noise: sensor noise takes its level from the d-q equilibrium's SEI references, which an inverter whose FMU has no d-q model (three-phase, or co-simulation only) does not have"
             )));
         }
         let refs_end = crate::analysis::sei_refs(sys, sys.t_end)?;

@@ -352,7 +352,7 @@ pub struct Stage {
     pub t_start: f64,
     pub t_end: f64,
     /// The verdict: small-signal at the stage's equilibrium (angle references excluded), or,
-    /// in a flat-start EMT run (three-phase FMU inverters: no d-q model), from the
+    /// in a flat-start EMT run (FMU inverters without a d-q model), from the
     /// waveforms ([`waveform_verdict`]).
     pub stable: bool,
     /// Where the verdict comes from: `"eigenvalues"` or `"waveforms"`.
@@ -488,7 +488,7 @@ pub const WAVEFORM_SETTLED: f64 = 0.01;
 /// 5 s) is not shown to decay within a stage of a few seconds, and a limit cycle fits near 0.
 pub const WAVEFORM_MIN_DECAY: f64 = 0.2;
 
-/// A stage's verdict from the waveforms (a flat-start EMT run, whose three-phase FMU
+/// A stage's verdict from the waveforms (a flat-start EMT run, whose co-simulated FMU
 /// inverters have no d-q model): stable if, for every inverter, the oscillation of |i_o|
 /// has settled by the stage's end (the peak-to-peak in its last 50 ms window at most
 /// [`WAVEFORM_SETTLED`] of the largest |i_o| in the stage) or visibly decays (the

@@ -212,7 +212,7 @@ pub struct SimSpec {
     /// [`crate::emt::DEFAULT_WARM_UP`]).
     pub warm_up: Option<f64>,
     /// How an EMT run starts: `"equilibrium"` (default; the d-q model's) or `"flat"` (every
-    /// inverter at no load, warmed up: what a three-phase FMU inverter always takes).
+    /// inverter at no load, warmed up: what an FMU inverter without a d-q model always takes).
     pub start: Option<String>,
     /// Time-series columns to write: names from `docs/scenario.md`, or prefixes ending in
     /// `*` (e.g. `"IBR1.*"`). Default: every column.

@@ -27,6 +27,13 @@
 //! (amplitude-invariant, as `grid_sim::emt::park`) and shows v_abc = Park⁻¹(θ, v_odq). The
 //! states stay hidden, as an EMT tool's export hides them.
 //!
+//! ## The audience (`gain-cert export-fmu --for`)
+//! The slot says who the export is for ([`sei_ibr::fmu::Audience`]). An operator's export
+//! is sealed: instantiation for model exchange is refused, and so is every call that reads
+//! or sets the states, their derivatives or directional derivatives (its model description
+//! declares none of them), so the operator runs the port's behaviour and nothing else. The
+//! certification export answers them all.
+//!
 //! ## Co-simulation
 //! `fmi2DoStep` integrates with the classical RK4 method, inputs held over the step (on the
 //! three-phase port: i_abc held, in the stationary frame), at internal steps of at most
@@ -41,8 +48,8 @@ use grid_sim::dynamics::{
 use grid_sim::emt::{inv_park, park};
 use grid_sim::layout::filter;
 use grid_sim::model::{IbrModel, DEFAULT_V_DC};
-use sei_ibr::embed::{decode_body, empty_slot, token, MARKER, SLOT_LEN};
-use sei_ibr::fmu::Port;
+use sei_ibr::embed::{empty_slot, token, HEADER_LEN, MARKER, SLOT_LEN};
+use sei_ibr::fmu::{Audience, Port};
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 
 /// Largest internal RK4 step of `fmi2DoStep` (s): 5 µs, under a tenth of the fastest time
@@ -104,6 +111,9 @@ struct Callbacks {
 struct Instance {
     model: IbrModel,
     port: Port,
+    /// An operator's export ([`Audience::Operator`]): no call reads or sets the states,
+    /// their derivatives or directional derivatives.
+    sealed: bool,
     /// The three-phase port's inputs i_abc (A).
     i_abc: [f64; 3],
     emt: bool,
@@ -124,6 +134,12 @@ const ERROR: c_int = 3;
 const FATAL: c_int = 4;
 
 impl Instance {
+    /// The error of `call` on a sealed instance (`None`: the call may proceed).
+    fn sealed(&self, call: &str) -> Option<c_int> {
+        self.sealed
+            .then(|| self.error(&format!("{call}: this FMU is an operator's export: its states, derivatives and directional derivatives are not exposed")))
+    }
+
     fn log(&self, status: c_int, msg: &str) {
         if let (Some(l), Ok(m)) = (self.logger, CString::new(msg.replace('%', "%%"))) {
             // SAFETY: the importer's logger, with NUL-terminated strings and no format arguments.
@@ -234,6 +250,7 @@ impl Instance {
             vr::I_OQ => Some(self.u[1]),
             vr::V_OD => Some(self.x[nc + filter::V_OD]),
             vr::V_OQ => Some(self.x[nc + filter::V_OQ]),
+            _ if self.sealed => None,
             k if (vr::STATE..vr::STATE + nx).contains(&k) => {
                 Some(self.x[1 + (k - vr::STATE) as usize])
             }
@@ -265,14 +282,38 @@ fn eval(
     }
 }
 
-/// The embedded inverter, its port and the payload (the instantiation token's input).
-fn params() -> Result<(IbrModel, Port, Vec<u8>), String> {
+/// The payload of this library's slot (`sei_ibr::embed`'s layout), `None` for the
+/// template. Private to the FMU: the toolkit's API has no function that reads a slot.
+fn unmask(slot: &[u8; SLOT_LEN]) -> Option<Vec<u8>> {
+    use sha2::{Digest, Sha256};
+    let key: [u8; 32] = slot[MARKER.len()..MARKER.len() + 32].try_into().ok()?;
+    let len: [u8; 4] = slot[MARKER.len() + 32..HEADER_LEN].try_into().ok()?;
+    let n = u32::from_le_bytes(len) as usize;
+    let body = slot.get(HEADER_LEN..HEADER_LEN.checked_add(n)?)?;
+    if n == 0 {
+        return None;
+    }
+    let mut out = Vec::with_capacity(n);
+    for (block, chunk) in body.chunks(32).enumerate() {
+        let pad = Sha256::new()
+            .chain_update(key)
+            .chain_update((block as u64).to_le_bytes())
+            .finalize();
+        out.extend(chunk.iter().zip(pad.iter()).map(|(a, b)| a ^ b));
+    }
+    Some(out)
+}
+
+/// The embedded inverter, its port, its audience and the payload (the instantiation
+/// token's input).
+fn params() -> Result<(IbrModel, Port, Audience, Vec<u8>), String> {
     // SAFETY: a plain read of this library's own static; volatile, so the compiler does not
     // fold the bytes it was built with into the code (the export rewrites them).
     let slot: [u8; SLOT_LEN] = unsafe { std::ptr::read_volatile(&SEI_IBR_PARAMS) };
-    let payload = decode_body(&slot[MARKER.len()..])
+    let payload = unmask(&slot)
         .ok_or("this library holds no parameters: it is the template, not an exported FMU")?;
-    let (port, json) = sei_ibr::fmu::split_payload(&payload);
+    let (port, audience, json) = sei_ibr::fmu::split_payload(&payload)
+        .ok_or("the embedded parameters are not of this library's format")?;
     let text = std::str::from_utf8(json)
         .map_err(|_| "the embedded parameters are not UTF-8".to_string())?;
     let p = sei_ibr::parse_ibr(text).map_err(|e| format!("the embedded parameters: {e}"))?;
@@ -280,7 +321,7 @@ fn params() -> Result<(IbrModel, Port, Vec<u8>), String> {
         sei_ibr::IbrParams::Gfm(g) => IbrModel::Gfm(g),
         sei_ibr::IbrParams::Gfl(g) => IbrModel::Gfl(g),
     };
-    Ok((model, port, payload))
+    Ok((model, port, audience, payload))
 }
 
 unsafe fn inst<'a>(c: *mut c_void) -> Option<&'a mut Instance> {
@@ -355,13 +396,17 @@ pub unsafe extern "C" fn fmi2Instantiate(
         }
         std::ptr::null_mut()
     };
-    let (model, port, payload) = match params() {
+    let (model, port, audience, payload) = match params() {
         Err(e) => return refuse(&e),
         Ok(p) => p,
     };
-    // fmi2ModelExchange = 0: the three-phase export declares co-simulation only.
+    // fmi2ModelExchange = 0: the three-phase and the operator's exports declare
+    // co-simulation only.
     if port == Port::Abc && kind == 0 {
         return refuse("this FMU's three-phase port is for co-simulation only");
+    }
+    if audience == Audience::Operator && kind == 0 {
+        return refuse("this FMU is an operator's export: co-simulation only");
     }
     let want = token(&payload);
     // SAFETY: NUL-terminated, from the importer.
@@ -378,6 +423,7 @@ pub unsafe extern "C" fn fmi2Instantiate(
     let mut i = Instance {
         model,
         port,
+        sealed: audience == Audience::Operator,
         i_abc: [0.0; 3],
         emt: false,
         frozen: None,
@@ -734,6 +780,9 @@ pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
     out: *mut f64,
 ) -> c_int {
     with!(c, i, {
+        if let Some(e) = i.sealed("fmi2GetDirectionalDerivative") {
+            return e;
+        }
         // SAFETY: arrays of the given lengths.
         let arrays = unsafe {
             (
@@ -801,6 +850,9 @@ pub unsafe extern "C" fn fmi2SetTime(c: *mut c_void, t: f64) -> c_int {
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetContinuousStates(c: *mut c_void, x: *const f64, n: usize) -> c_int {
     with!(c, i, {
+        if let Some(e) = i.sealed("fmi2SetContinuousStates") {
+            return e;
+        }
         // SAFETY: an array of n elements.
         match unsafe { slice(x, n) } {
             Some(x) if n == i.nx() && x.iter().all(|v| v.is_finite()) => {
@@ -822,6 +874,9 @@ pub unsafe extern "C" fn fmi2SetContinuousStates(c: *mut c_void, x: *const f64, 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetContinuousStates(c: *mut c_void, x: *mut f64, n: usize) -> c_int {
     with!(c, i, {
+        if let Some(e) = i.sealed("fmi2GetContinuousStates") {
+            return e;
+        }
         // SAFETY: an array of n elements.
         match unsafe { slice_mut(x, n) } {
             Some(x) if n == i.nx() => {
@@ -843,6 +898,9 @@ pub unsafe extern "C" fn fmi2GetContinuousStates(c: *mut c_void, x: *mut f64, n:
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetDerivatives(c: *mut c_void, dx: *mut f64, n: usize) -> c_int {
     with!(c, i, {
+        if let Some(e) = i.sealed("fmi2GetDerivatives") {
+            return e;
+        }
         // SAFETY: an array of n elements.
         match unsafe { slice_mut(dx, n) } {
             Some(dx) if n == i.nx() => {
@@ -865,6 +923,9 @@ pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
     n: usize,
 ) -> c_int {
     with!(c, i, {
+        if let Some(e) = i.sealed("fmi2GetNominalsOfContinuousStates") {
+            return e;
+        }
         // SAFETY: an array of n elements.
         match unsafe { slice_mut(x, n) } {
             Some(x) => {

@@ -3,28 +3,36 @@
 //! writes the parameter file there, so the parameters travel inside the FMU's binary and not
 //! in its `modelDescription.xml`.
 //!
-//! Layout after the marker: the payload length as u32 little-endian, then the payload (the
-//! parameter file's JSON) XOR-ed with a keystream: byte k is byte k mod 32 of
-//! SHA-256(`"sei-ibr-fmu/1"` ‖ ⌊k/32⌋ as u64 LE). This keeps the parameters out of plain
-//! sight (`strings` shows nothing); it is not encryption. Compiled code can always be read by
-//! someone determined, as with any FMU a manufacturer ships; the seed's privacy argument
-//! rests on the certificate revealing only γ, not on the binary being unreadable.
+//! Layout after the marker: a 32-byte key, the payload length as u32 little-endian, then
+//! the payload XOR-ed with a keystream: byte k is byte k mod 32 of SHA-256(key ‖ ⌊k/32⌋ as
+//! u64 LE). The key is SHA-256(`"sei-ibr-fmu/key/2"` ‖ payload), so two exports of
+//! different parameters share no keystream. This keeps the parameters out of plain sight
+//! (`strings` shows nothing, and the toolkit's API has no function that reads a slot back:
+//! only the FMU's own library does, privately); it is not encryption. Compiled code can
+//! always be read by someone determined, as with any FMU a manufacturer ships; the seed's
+//! privacy argument rests on the certificate revealing only γ, not on the binary being
+//! unreadable.
 
 use sha2::{Digest, Sha256};
 
 /// The slot's first bytes.
-pub const MARKER: [u8; 32] = *b"SEI-IBR-FMU-PARAMETER-SLOT/1\0\0\0\0";
+pub const MARKER: [u8; 32] = *b"SEI-IBR-FMU-PARAMETER-SLOT/2\0\0\0\0";
 
-/// The slot's length, marker included: the largest parameter file it holds is
-/// `SLOT_LEN - 36` bytes.
+/// The slot's length, marker included: the largest payload it holds is
+/// `SLOT_LEN - HEADER_LEN` bytes.
 pub const SLOT_LEN: usize = 8192;
 
-fn keystream(n: usize) -> Vec<u8> {
+/// Marker, key and length.
+pub const HEADER_LEN: usize = MARKER.len() + 32 + 4;
+
+/// The keystream of `key` over `n` bytes (the layout above). The FMU's library has the
+/// same function, privately (`sei-ibr-fmu`); `crates/gain-cert/tests/fmu.rs` runs exports.
+fn keystream(key: &[u8; 32], n: usize) -> Vec<u8> {
     let mut out = Vec::with_capacity(n + 32);
     let mut block: u64 = 0;
     while out.len() < n {
         let mut h = Sha256::new();
-        h.update(b"sei-ibr-fmu/1");
+        h.update(key);
         h.update(block.to_le_bytes());
         out.extend_from_slice(&h.finalize());
         block += 1;
@@ -33,43 +41,35 @@ fn keystream(n: usize) -> Vec<u8> {
     out
 }
 
-/// The slot's content for `payload` (marker, length, masked payload, zeros), or `None` if
-/// the payload does not fit.
+/// The slot's content for `payload` (marker, key, length, masked payload, zeros), or
+/// `None` if the payload does not fit.
 pub fn encode(payload: &[u8]) -> Option<Vec<u8>> {
-    if payload.len() > SLOT_LEN - MARKER.len() - 4 {
+    if payload.is_empty() || payload.len() > SLOT_LEN - HEADER_LEN {
         return None;
     }
+    let key: [u8; 32] = Sha256::new()
+        .chain_update(b"sei-ibr-fmu/key/2")
+        .chain_update(payload)
+        .finalize()
+        .into();
     let mut out = MARKER.to_vec();
+    out.extend_from_slice(&key);
     out.extend_from_slice(&(payload.len() as u32).to_le_bytes());
     out.extend(
         payload
             .iter()
-            .zip(keystream(payload.len()))
+            .zip(keystream(&key, payload.len()))
             .map(|(a, b)| a ^ b),
     );
     out.resize(SLOT_LEN, 0);
     Some(out)
 }
 
-/// The payload of a slot, or `None` if the slot is empty (a library not exported) or
-/// malformed.
-pub fn decode(slot: &[u8]) -> Option<Vec<u8>> {
-    if slot.len() < MARKER.len() || slot[..MARKER.len()] != MARKER {
-        return None;
-    }
-    decode_body(&slot[MARKER.len()..])
-}
-
-/// The payload from the bytes after the marker. The FMU's library calls this one, so that
-/// the marker is in its binary once, in the slot, where [`find`] looks for it.
-pub fn decode_body(rest: &[u8]) -> Option<Vec<u8>> {
-    let len_bytes: [u8; 4] = rest.get(..4)?.try_into().ok()?;
-    let n = u32::from_le_bytes(len_bytes) as usize;
-    let body = rest.get(4..4 + n)?;
-    if n == 0 {
-        return None;
-    }
-    Some(body.iter().zip(keystream(n)).map(|(a, b)| a ^ b).collect())
+/// Whether `slot` is the template's: the marker, then zeros (not an export's).
+pub fn is_template(slot: &[u8]) -> bool {
+    slot.len() == SLOT_LEN
+        && slot[..MARKER.len()] == MARKER
+        && slot[MARKER.len()..].iter().all(|&b| b == 0)
 }
 
 /// The empty slot, as the library is built: the marker and zeros.

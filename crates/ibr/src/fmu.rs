@@ -36,26 +36,61 @@ pub enum Port {
     Abc,
 }
 
-/// How the payload of a three-phase export begins (then the parameter file); a d-q export's
-/// payload is the parameter file alone.
-pub const ABC_PAYLOAD_PREFIX: &[u8] = b"port=abc\n";
-
-/// The payload of an export: the port's prefix, then the parameter file's JSON.
-pub fn payload(port: Port, params_json: &[u8]) -> Vec<u8> {
-    let mut p = match port {
-        Port::Dq => Vec::new(),
-        Port::Abc => ABC_PAYLOAD_PREFIX.to_vec(),
-    };
-    p.extend_from_slice(params_json);
-    p
+/// Who an export is for (`gain-cert export-fmu --for`): what its FMU exposes beyond the
+/// port's input–output behaviour, which every export reveals (γ is a property of it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Audience {
+    /// The default for shipping: co-simulation only. The model description declares no
+    /// model exchange, no directional derivatives, no state or derivative variables and no
+    /// FMU-state serialisation, and the library refuses every call that would read them.
+    Operator,
+    /// The manufacturer's own use (`gain-cert model --fmu` linearises it): model exchange
+    /// with named states and exact directional derivatives, so (A, B, C) are recoverable.
+    /// d-q port only.
+    Certification,
 }
 
-/// The port and the parameter file's JSON of a payload ([`payload`]'s inverse).
-pub fn split_payload(payload: &[u8]) -> (Port, &[u8]) {
-    match payload.strip_prefix(ABC_PAYLOAD_PREFIX) {
-        Some(rest) => (Port::Abc, rest),
-        None => (Port::Dq, payload),
+impl Audience {
+    /// The name `--for` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Audience::Operator => "operator",
+            Audience::Certification => "certification",
+        }
     }
+}
+
+/// The payload's first line: its format, port and audience (then the parameter file).
+fn header(port: Port, audience: Audience) -> String {
+    let port = match port {
+        Port::Dq => "dq",
+        Port::Abc => "abc",
+    };
+    format!("sei-ibr-fmu/2 port={port} for={}\n", audience.name())
+}
+
+/// The payload of an export: [`header`], then the parameter file's JSON. The
+/// three-phase port is for operators only (nothing is certified on it).
+pub fn payload(port: Port, audience: Audience, params_json: &[u8]) -> Option<Vec<u8>> {
+    if port == Port::Abc && audience == Audience::Certification {
+        return None;
+    }
+    let mut p = header(port, audience).into_bytes();
+    p.extend_from_slice(params_json);
+    Some(p)
+}
+
+/// The port, the audience and the parameter file's JSON of a payload ([`payload`]'s
+/// inverse; `None`: not a payload of this format).
+pub fn split_payload(payload: &[u8]) -> Option<(Port, Audience, &[u8])> {
+    for port in [Port::Dq, Port::Abc] {
+        for audience in [Audience::Operator, Audience::Certification] {
+            if let Some(rest) = payload.strip_prefix(header(port, audience).as_bytes()) {
+                return Some((port, audience, rest));
+            }
+        }
+    }
+    None
 }
 
 /// The model identifier (the shared library's base name).
@@ -72,12 +107,19 @@ pub fn state_names(p: &IbrParams) -> &'static [&'static str] {
     }
 }
 
-/// The FMI 2.0 `modelDescription.xml` of an exported inverter on `port`. `token` is the
-/// instantiation token the library checks (`crate::embed::token`).
-pub fn model_description(p: &IbrParams, model_name: &str, token: &str, port: Port) -> String {
-    let (variables, structure, interfaces) = match port {
-        Port::Dq => dq_variables(p),
-        Port::Abc => abc_variables(),
+/// The FMI 2.0 `modelDescription.xml` of an exported inverter on `port` for `audience`.
+/// `token` is the instantiation token the library checks (`crate::embed::token`).
+pub fn model_description(
+    p: &IbrParams,
+    model_name: &str,
+    token: &str,
+    port: Port,
+    audience: Audience,
+) -> String {
+    let (variables, structure, interfaces) = match (port, audience) {
+        (Port::Dq, Audience::Certification) => dq_variables(p),
+        (Port::Dq, Audience::Operator) => dq_operator_variables(),
+        (Port::Abc, _) => abc_variables(),
     };
     format!(
         r#"<?xml version="1.0" encoding="UTF-8"?>
@@ -115,21 +157,25 @@ fn unknowns(tag: &str, indices: impl Iterator<Item = usize>) -> String {
     s
 }
 
-/// The d-q port's variables (the states and their derivatives too), model structure and
-/// interfaces.
-fn dq_variables(p: &IbrParams) -> (String, String, String) {
-    let esc = sei_io::text::xml;
-    let states = state_names(p);
-    let mut v = String::new();
-    let mut push = |s: String| v.push_str(&s);
-    push(format!(
+/// The d-q port's five variables, value references 1 to 5 (indices 1 to 5).
+fn port_variables() -> String {
+    format!(
         r#"    <ScalarVariable name="i_od" valueReference="{VR_I_OD}" causality="input" variability="continuous" description="terminal current into the inverter, own d-q frame"><Real unit="A" start="0"/></ScalarVariable>
     <ScalarVariable name="i_oq" valueReference="{VR_I_OQ}" causality="input" variability="continuous"><Real unit="A" start="0"/></ScalarVariable>
     <ScalarVariable name="v_od" valueReference="{VR_V_OD}" causality="output" variability="continuous" initial="calculated" description="terminal voltage, own d-q frame"><Real unit="V"/></ScalarVariable>
     <ScalarVariable name="v_oq" valueReference="{VR_V_OQ}" causality="output" variability="continuous" initial="calculated"><Real unit="V"/></ScalarVariable>
     <ScalarVariable name="omega" valueReference="{VR_OMEGA}" causality="output" variability="continuous" initial="calculated" description="frequency of the inverter's frame"><Real unit="rad/s"/></ScalarVariable>
 "#
-    ));
+    )
+}
+
+/// The d-q port's variables (the states and their derivatives too), model structure and
+/// interfaces.
+fn dq_variables(p: &IbrParams) -> (String, String, String) {
+    let esc = sei_io::text::xml;
+    let states = state_names(p);
+    let mut v = port_variables();
+    let mut push = |s: String| v.push_str(&s);
     push(emt_variable());
     for (k, s) in states.iter().enumerate() {
         push(format!(
@@ -158,6 +204,18 @@ fn dq_variables(p: &IbrParams) -> (String, String, String) {
         r#"  <ModelExchange modelIdentifier="{MODEL_IDENTIFIER}" providesDirectionalDerivative="true" completedIntegratorStepNotNeeded="true"/>
   <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true" providesDirectionalDerivative="true"/>
 "#
+    );
+    (v, structure, interfaces)
+}
+
+/// The d-q port's variables for an operator: the port and `emt_time_scale` only, and the
+/// co-simulation interface without directional derivatives.
+fn dq_operator_variables() -> (String, String, String) {
+    let mut v = port_variables();
+    v.push_str(&emt_variable());
+    let structure = unknowns("Outputs", 3..=5) + &unknowns("InitialUnknowns", 3..=5);
+    let interfaces = format!(
+        "  <CoSimulation modelIdentifier=\"{MODEL_IDENTIFIER}\" canHandleVariableCommunicationStepSize=\"true\"/>\n"
     );
     (v, structure, interfaces)
 }
