@@ -205,6 +205,25 @@ fn current_difference(a: &Run, b: &Run, before: f64) -> (f64, f64) {
     (all, early)
 }
 
+/// [`current_difference`] on the phase currents `i_a`, `i_b`, `i_c` (stationary frame:
+/// independent of the frame each run follows an inverter in).
+fn phase_current_difference(a: &Run, b: &Run, before: f64) -> (f64, f64) {
+    assert_eq!(a.header, b.header);
+    let (mut all, mut early): (f64, f64) = (0.0, 0.0);
+    for (j, col) in a.header.iter().enumerate() {
+        if col.ends_with(".i_a") || col.ends_with(".i_b") || col.ends_with(".i_c") {
+            for (x, y) in a.rows.iter().zip(&b.rows) {
+                let d = (x[j] - y[j]).abs();
+                all = all.max(d);
+                if x[0] < before {
+                    early = early.max(d);
+                }
+            }
+        }
+    }
+    (all, early)
+}
+
 /// The scenario `name` cut at `t_end` (the events after it dropped), as it is (its paths
 /// made absolute) and with FMUs.
 fn cut_pair(name: &str, t_end: f64, dir: &Path) -> (PathBuf, PathBuf) {
@@ -303,6 +322,83 @@ fn operators_exports_are_co_simulated_from_the_flat_start() {
     assert!((e10 / 0.0816 - 1.0).abs() < 0.02, "{e10}");
     assert!((e20 / 0.1689 - 1.0).abs() < 0.02, "{e20}");
     assert!((1.7..2.3).contains(&(e20 / e10)), "{e20} / {e10}");
+}
+
+/// `fmu` with its `omega` output removed from the model description (the library still
+/// answers it, but nothing asks): a three-phase FMU as an EMT tool exports one, v_abc out
+/// and nothing about its control frame. Written to `out`.
+fn without_omega(fmu: &Path, out: &Path) {
+    let u = sei_fmi::archive::unpack(fmu, sei_fmi::archive::ArchiveLimits::default()).unwrap();
+    let md: String = u
+        .model_description
+        .lines()
+        .filter(|l| !l.contains("name=\"omega\""))
+        .filter(|l| !l.contains("<Unknown index=\"7\"/>"))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    assert!(!md.contains("omega") && md.contains("name=\"v_c\""), "{md}");
+    let md_path = out.with_extension("xml");
+    std::fs::write(&md_path, md).unwrap();
+    sei_fmu_testkit::pack(
+        out,
+        &[
+            ("modelDescription.xml".into(), md_path),
+            (
+                "binaries/linux64/sei_inverter.so".into(),
+                u.root().join("binaries/linux64/sei_inverter.so"),
+            ),
+        ],
+    );
+}
+
+/// Three-phase FMUs without `omega` (as many EMT tools export an inverter): the host
+/// locks a frame onto each FMU's voltage with its PLL (`grid_sim::host_pll`), from the
+/// no-load frequency it measures when it opens the FMU. `two-ibr-sei` cut at 1.0 s from the
+/// flat start, against the parameter files' EMT run from the same start.
+///
+/// Measured (2-core EPYC, phase currents): before the tie 1.75e-3 A from the parameter
+/// files' run, as the same FMUs with `omega` (the flat start is the same: the SEIs are not
+/// acting yet); through the tie 0.414 A, against 0.0749 A with `omega`, of a 21.6 A peak:
+/// the SEI law runs in the frame the PLL locks onto the terminal voltage, not in the
+/// inverter's control frame, which moves differently through the transient (the d-q
+/// currents, each in its run's frame, 0.353 A apart).
+/// Asserted: the waveform verdicts are the parameter files' (stable, stable), and the
+/// figures within 2 %.
+#[test]
+fn three_phase_fmus_without_omega_are_followed_by_the_hosts_pll() {
+    let dir = tempfile::tempdir().unwrap();
+    let (params, abc) = cut_pair_as("two-ibr-sei", 1.0, dir.path(), "abc", "flat");
+    let mut sc: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&abc).unwrap()).unwrap();
+    for ibr in sc["ibrs"].as_array_mut().unwrap() {
+        let with = PathBuf::from(ibr["fmu"].as_str().unwrap());
+        let without = with.with_file_name(format!(
+            "{}-no-omega.fmu",
+            with.file_stem().unwrap().to_str().unwrap()
+        ));
+        if !without.exists() {
+            without_omega(&with, &without);
+        }
+        ibr["fmu"] = without.to_str().unwrap().into();
+    }
+    let no_omega = dir.path().join("no-omega.json");
+    std::fs::write(&no_omega, sc.to_string()).unwrap();
+    let reference = emt(&params, &dir.path().join("p"), &[]);
+    let with = emt(&abc, &dir.path().join("a"), &[]);
+    let pll = emt(&no_omega, &dir.path().join("pll"), &[]);
+    let verdicts = |r: &Run| r.stages.iter().map(|s| s.0).collect::<Vec<_>>();
+    assert_eq!(verdicts(&reference), vec![true, true]);
+    assert_eq!(verdicts(&with), verdicts(&reference));
+    assert_eq!(verdicts(&pll), verdicts(&reference));
+    let (w10, wearly10) = phase_current_difference(&with, &reference, 0.4);
+    let (e10, early10) = phase_current_difference(&pll, &reference, 0.4);
+    let (f10, _) = current_difference(&pll, &reference, 0.4);
+    println!("three-phase port, phase currents: with omega before the tie {wearly10:.3e} A, through it {w10:.4} A; without omega (host PLL) {early10:.3e} A, {e10:.4} A; d-q currents in each run's frame {f10:.4} A");
+    assert!((wearly10 / 1.747e-3 - 1.0).abs() < 0.02, "{wearly10}");
+    assert!((early10 / 1.747e-3 - 1.0).abs() < 0.02, "{early10}");
+    assert!((w10 / 0.0749 - 1.0).abs() < 0.02, "{w10}");
+    assert!((e10 / 0.4143 - 1.0).abs() < 0.02, "{e10}");
+    assert!((f10 / 0.3532 - 1.0).abs() < 0.02, "{f10}");
 }
 
 /// An EMT run with the averaged converter, read back.

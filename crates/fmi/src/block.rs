@@ -355,11 +355,15 @@ impl LocalJacobian {
 
 /// An inverter FMU's port in co-simulation ([`Port::Dq`] or [`Port::Abc`]): `step` holds
 /// the inputs over [t, t + h] and returns the outputs at its end: (v_od, v_oq, ω) on the
-/// d-q port, (v_a, v_b, v_c, ω) on the three-phase port.
+/// d-q port, (v_a, v_b, v_c, ω) on the three-phase port, or (v_a, v_b, v_c) where a
+/// three-phase FMU has no `omega` (as many EMT tools' exports: the host estimates the
+/// frequency from v_abc).
 pub struct CoSimBlock {
     inst: Instance,
     /// The port.
     pub port: Port,
+    /// Whether the outputs end with `omega` (always on the d-q port).
+    pub has_omega: bool,
     input_vrs: Vec<u32>,
     output_vrs: Vec<u32>,
     output_names: Vec<&'static str>,
@@ -385,7 +389,10 @@ impl CoSimBlock {
         if d.co_simulation.is_none() {
             lacks.push("no <CoSimulation> interface: the EMT mode steps the FMU".to_string());
         }
-        let required = port.inputs().iter().chain(port.outputs()).chain(&["omega"]);
+        // The d-q port's frame is the FMU's own: only it can say how fast it turns.
+        let has_omega = port == Port::Dq || scalar("omega").is_some();
+        let omega: &[&str] = if has_omega { &["omega"] } else { &[] };
+        let required = port.inputs().iter().chain(port.outputs()).chain(omega);
         for n in required {
             if scalar(n).is_none() {
                 lacks.push(format!("no scalar real {n:?}"));
@@ -414,10 +421,13 @@ impl CoSimBlock {
         inst.enter_initialization()?;
         inst.exit_initialization()?;
         let mut output_names: Vec<&'static str> = port.outputs().to_vec();
-        output_names.push("omega");
+        if has_omega {
+            output_names.push("omega");
+        }
         Ok(CoSimBlock {
             inst,
             port,
+            has_omega,
             input_vrs,
             output_vrs: output_names.iter().map(|n| vr(n)).collect(),
             output_names,

@@ -1257,6 +1257,8 @@ impl Stage<'_, '_> {
 /// clock the host's plus the warm-up.
 struct CoSim {
     blocks: Vec<(usize, sei_fmi::block::CoSimBlock)>,
+    /// Per block, the host's PLL of a three-phase FMU without `omega` ([`crate::host_pll`]).
+    plls: Vec<Option<crate::host_pll::HostPll>>,
     step: f64,
     /// The FMU's time minus the host's (s).
     clock: f64,
@@ -1266,14 +1268,25 @@ struct CoSim {
     pending: Option<Vec<Vec<f64>>>,
 }
 
-/// The FMU outputs `y` of inverter k's port as held by the host, (v_d, v_q, ω) in the
-/// host's frame at angle `theta` (see [`CoSim`]).
-fn held_outputs(b: &sei_fmi::block::CoSimBlock, theta: f64, y: &[f64]) -> [f64; 3] {
+/// The FMU outputs `y` of inverter k's port at host time `t` as held by the host,
+/// (v_d, v_q, ω) in the host's frame at angle `theta` (see [`CoSim`]); ω from the FMU, or
+/// from `pll` updated here where the FMU has no `omega`.
+fn held_outputs(
+    b: &sei_fmi::block::CoSimBlock,
+    theta: f64,
+    y: &[f64],
+    pll: Option<&mut crate::host_pll::HostPll>,
+    t: f64,
+) -> [f64; 3] {
     match b.port {
         sei_fmi::port::Port::Dq => [y[0], y[1], y[2]],
         sei_fmi::port::Port::Abc => {
             let v = park(theta, &y[..3]);
-            [v[0], v[1], y[3]]
+            let w = match pll {
+                Some(p) => p.update(t, v),
+                None => y[3],
+            };
+            [v[0], v[1], w]
         }
     }
 }
@@ -1334,22 +1347,25 @@ impl CoSim {
         }
         let step = fmu_step(step)?;
         let mut blocks = Vec::new();
+        let mut plls = Vec::new();
         for (k, f) in fmus {
             let fail = |e| fmu_start_error(sys, k, e);
-            let b = match from {
+            let (b, pll) = match from {
                 Start::Equilibrium { x_dq, refs } => {
                     let (b, y) = Self::warm(sys, k, f, x_dq, refs)?;
                     sc.fmu_y[k] = y;
-                    b
+                    (b, None)
                 }
-                Start::Flat { .. } => {
+                Start::Flat { t0 } => {
                     let mut b = f.cosim(&vec![0.0; f.port_inputs()]).map_err(fail)?;
                     let y = b.outputs().map_err(fail)?;
-                    sc.fmu_y[k] = held_outputs(&b, 0.0, &y);
-                    b
+                    let mut pll = (!b.has_omega).then(|| crate::host_pll::HostPll::new(f.y0[2]));
+                    sc.fmu_y[k] = held_outputs(&b, 0.0, &y, pll.as_mut(), t0);
+                    (b, pll)
                 }
             };
             blocks.push((k, b));
+            plls.push(pll);
         }
         let (clock, next) = match from {
             Start::Equilibrium { .. } => (FMU_WARM_UP, 0.0),
@@ -1357,6 +1373,7 @@ impl CoSim {
         };
         Ok(Some(CoSim {
             blocks,
+            plls,
             step,
             clock,
             next,
@@ -1405,9 +1422,9 @@ impl CoSim {
             return false;
         }
         if let Some(ys) = self.pending.take() {
-            for ((k, b), y) in self.blocks.iter().zip(ys) {
+            for (((k, b), y), pll) in self.blocks.iter().zip(ys).zip(&mut self.plls) {
                 let theta = model.sys.omega_0 * t + x[model.ibr_off[*k]];
-                sc.fmu_y[*k] = held_outputs(b, theta, &y);
+                sc.fmu_y[*k] = held_outputs(b, theta, &y, pll.as_mut(), t);
             }
         }
         true

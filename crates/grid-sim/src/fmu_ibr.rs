@@ -63,6 +63,9 @@ pub struct FmuIbr {
     /// (three-phase, or co-simulation only, as an operator's export) it is co-simulated in
     /// the EMT mode only, from the flat start.
     pub model_exchange: bool,
+    /// A three-phase FMU without `omega`: its frequency is the host's estimate
+    /// ([`crate::host_pll`]), `y0`'s ω measured from its no-load voltage.
+    pub omega_estimated: bool,
     live: Mutex<Live>,
 }
 
@@ -134,6 +137,30 @@ fn key(x: &[f64]) -> Vec<u64> {
     x.iter().map(|v| v.to_bits()).collect()
 }
 
+/// The no-load frequency of a three-phase FMU without `omega` ([`crate::host_pll`]): its
+/// co-simulation at zero current stepped [`MEASURE_SPAN`] at [`MEASURE_STEP`] from its
+/// outputs `y0` at t = 0, the angle advance of v_abc over that time.
+fn no_load_frequency(b: &mut CoSimBlock, y0: &[f64]) -> sei_fmi::Result<f64> {
+    use crate::host_pll::{frequency, MEASURE_SPAN, MEASURE_STEP};
+    let n = (MEASURE_SPAN / MEASURE_STEP).round() as usize;
+    let abc = |y: &[f64]| [y[0], y[1], y[2]];
+    let mut samples = Vec::with_capacity(n + 1);
+    samples.push((0.0, abc(y0)));
+    for k in 0..n {
+        let t = k as f64 * MEASURE_STEP;
+        let y = b.step(t, MEASURE_STEP, &[0.0; 3])?;
+        samples.push((t + MEASURE_STEP, abc(&y)));
+    }
+    frequency(&samples)
+        .filter(|w| *w > 0.0)
+        .ok_or_else(|| sei_fmi::FmiError::Computation {
+            fmu: b.path().to_path_buf(),
+            detail: format!(
+                "it has no omega output, and its voltage at no load does not turn forward over {MEASURE_SPAN} s (zero, or a negative sequence): the host cannot estimate its frequency"
+            ),
+        })
+}
+
 impl FmuIbr {
     /// Start the FMU at `path` with `set` applied.
     pub fn open(
@@ -162,6 +189,7 @@ impl FmuIbr {
             timeout,
             port: Port::Dq,
             model_exchange: true,
+            omega_estimated: false,
             live: Mutex::new(Live {
                 path: path.to_path_buf(),
                 block: Some(block),
@@ -189,9 +217,13 @@ impl FmuIbr {
         let zero = vec![0.0; port.inputs().len()];
         let mut b = CoSimBlock::open(path, set, &zero, 0.0, worker, options(timeout))?;
         let y = b.outputs()?;
-        let (v, omega) = match port {
-            Port::Abc => (crate::emt::park(0.0, &y[..3]), y[3]),
-            Port::Dq => ([y[0], y[1]], y[2]),
+        let (v, omega) = match (port, b.has_omega) {
+            (Port::Abc, true) => (crate::emt::park(0.0, &y[..3]), y[3]),
+            (Port::Abc, false) => (
+                crate::emt::park(0.0, &y[..3]),
+                no_load_frequency(&mut b, &y)?,
+            ),
+            (Port::Dq, _) => ([y[0], y[1]], y[2]),
         };
         let sha256 = sei_fmi::Fmu::open(path)?.sha256().to_string();
         Ok(FmuIbr {
@@ -206,6 +238,7 @@ impl FmuIbr {
             timeout,
             port,
             model_exchange: false,
+            omega_estimated: !b.has_omega,
             live: Mutex::new(Live {
                 path: path.to_path_buf(),
                 block: None,

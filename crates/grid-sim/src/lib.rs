@@ -41,6 +41,7 @@ pub mod equilibrium;
 pub mod error;
 pub mod fmu_ibr;
 pub mod generate;
+pub mod host_pll;
 pub mod intrusive;
 pub mod layout;
 pub mod model;
