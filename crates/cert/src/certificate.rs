@@ -476,22 +476,16 @@ pub fn verify_file(
     trusted: &[PublicKey],
     now: OffsetDateTime,
 ) -> Result<VerifiedFile, FileError> {
+    use sei_io::output::ReadError;
     use sha2::Digest;
-    let meta = std::fs::metadata(path).map_err(|e| FileError::Read {
+    let bytes = sei_io::pinned::read_bytes(path, MAX_CERTIFICATE_BYTES).map_err(|e| FileError::Read {
         path: path.into(),
-        detail: format!("cannot read: {e}"),
-    })?;
-    if !meta.is_file() || meta.len() > MAX_CERTIFICATE_BYTES {
-        return Err(FileError::Read {
-            path: path.into(),
-            detail: format!(
+        detail: match e {
+            ReadError::NotAFile | ReadError::TooLarge { .. } => format!(
                 "is not a certificate file (not a regular file, or above {MAX_CERTIFICATE_BYTES} bytes)"
             ),
-        });
-    }
-    let bytes = std::fs::read(path).map_err(|e| FileError::Read {
-        path: path.into(),
-        detail: format!("cannot read: {e}"),
+            e => e.to_string(),
+        },
     })?;
     let refused = |refusal| FileError::Refused {
         path: path.into(),

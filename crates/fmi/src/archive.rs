@@ -81,8 +81,12 @@ fn regular(path: &Path) -> std::io::Result<()> {
     }
 }
 
-/// SHA-256 of a (regular) file's bytes, hex.
+/// SHA-256 of a (regular) file's bytes, hex: its pinned bytes' if a session pinned it
+/// (`sei_io::pinned`).
 pub fn sha256_file(path: &Path) -> std::io::Result<String> {
+    if let Some(b) = sei_io::pinned::get(path) {
+        return Ok(hex::encode(Sha256::digest(&b)));
+    }
     regular(path)?;
     let mut f = std::fs::File::open(path)?;
     sha256_of(&mut f)
@@ -104,12 +108,11 @@ fn sha256_of(f: &mut std::fs::File) -> std::io::Result<String> {
 /// Refuse an archive whose central directory holds records the zip reader dropped: it
 /// keeps the last of two entries of one name, so the records it read, consecutive from the
 /// directory's start, must each be one of the entries it kept.
-fn no_dropped_records(
+fn no_dropped_records<R: Read + std::io::Seek>(
     fmu: &Path,
-    file: &std::fs::File,
-    zip: &mut zip::ZipArchive<std::fs::File>,
+    read_at: &dyn Fn(&mut [u8], u64) -> std::io::Result<()>,
+    zip: &mut zip::ZipArchive<R>,
 ) -> Result<()> {
-    use std::os::unix::fs::FileExt;
     let mut starts = Vec::with_capacity(zip.len());
     for i in 0..zip.len() {
         let e = zip
@@ -127,8 +130,7 @@ fn no_dropped_records(
             ));
         }
         let mut h = [0u8; 46];
-        file.read_exact_at(&mut h, at)
-            .map_err(|e| archive_error(fmu, format!("central directory: {e}")))?;
+        read_at(&mut h, at).map_err(|e| archive_error(fmu, format!("central directory: {e}")))?;
         let len = |i: usize| u16::from_le_bytes([h[i], h[i + 1]]) as u64;
         at += 46 + len(28) + len(30) + len(32);
     }
@@ -199,8 +201,22 @@ fn remove_stale_once() {
     });
 }
 
-/// Unpack `fmu` into a new temporary directory.
+/// Unpack `fmu` into a new temporary directory: its pinned bytes if a session pinned it
+/// (`sei_io::pinned`), else the file's.
 pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
+    if let Some(bytes) = sei_io::pinned::get(fmu) {
+        let sha256 = hex::encode(Sha256::digest(&bytes));
+        let read_at = |buf: &mut [u8], at: u64| -> std::io::Result<()> {
+            let from = usize::try_from(at).map_err(std::io::Error::other)?;
+            let src = from
+                .checked_add(buf.len())
+                .and_then(|end| bytes.get(from..end))
+                .ok_or_else(|| std::io::Error::from(std::io::ErrorKind::UnexpectedEof))?;
+            buf.copy_from_slice(src);
+            Ok(())
+        };
+        return unpack_from(fmu, limits, sha256, std::io::Cursor::new(&*bytes), &read_at);
+    }
     regular(fmu).map_err(|e| archive_error(fmu, e.to_string()))?;
     // One handle for the digest and the unpacking: the bytes hashed are the bytes run.
     let mut file = std::fs::File::open(fmu).map_err(|e| archive_error(fmu, e.to_string()))?;
@@ -211,7 +227,23 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
     use std::io::Seek;
     file.rewind()
         .map_err(|e| archive_error(fmu, e.to_string()))?;
-    let mut zip = zip::ZipArchive::new(file)
+    let read_at = |buf: &mut [u8], at: u64| {
+        use std::os::unix::fs::FileExt;
+        directory.read_exact_at(buf, at)
+    };
+    unpack_from(fmu, limits, sha256, file, &read_at)
+}
+
+/// [`unpack`] from the archive's bytes `src` (SHA-256 `sha256`), `read_at` reading them at
+/// an offset.
+fn unpack_from<R: Read + std::io::Seek>(
+    fmu: &Path,
+    limits: ArchiveLimits,
+    sha256: String,
+    src: R,
+    read_at: &dyn Fn(&mut [u8], u64) -> std::io::Result<()>,
+) -> Result<Unpacked> {
+    let mut zip = zip::ZipArchive::new(src)
         .map_err(|e| archive_error(fmu, format!("not a zip archive (an FMU is one): {e}")))?;
     if zip.len() > limits.max_entries {
         return Err(archive_error(
@@ -223,7 +255,7 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
             ),
         ));
     }
-    no_dropped_records(fmu, &directory, &mut zip)?;
+    no_dropped_records(fmu, read_at, &mut zip)?;
     remove_stale_once();
     let dir = tempfile::Builder::new()
         .prefix(&format!("{STAGING_PREFIX}{}-", std::process::id()))

@@ -32,6 +32,9 @@ pub const DEFAULT_BAND: (f64, f64) = (
 /// `PK\x03\x04`). Anything else (a pipe, a device) is not opened here.
 pub fn is_fmu(path: &Path) -> bool {
     use std::io::Read;
+    if let Some(b) = sei_io::pinned::get(path) {
+        return b.starts_with(b"PK\x03\x04");
+    }
     if !std::fs::metadata(path).is_ok_and(|m| m.is_file()) {
         return false;
     }

@@ -284,6 +284,53 @@ pub fn input_digests(path: &Path) -> crate::Result<Vec<InputDigest>> {
     Ok(out)
 }
 
+/// Every input of the manifest at `path` read once and pinned in memory
+/// (`sei_io::pinned`) before anything runs: the manifest, then each file it and its
+/// scenarios name, until the set closes (a scenario's own references are read from its
+/// pinned bytes). Every check then reads the pinned bytes, whatever happens to the files
+/// while black boxes run. With the pins, their digests as [`input_digests`] names them. A
+/// named file that does not exist is not pinned: the check that needs it fails on it, and
+/// if it appears while the checks run, the digests taken after them differ.
+fn pin_inputs(path: &Path) -> crate::Result<(sei_io::pinned::Pins, Vec<InputDigest>)> {
+    let base = path.parent().unwrap_or(Path::new("")).to_path_buf();
+    let mut pins = sei_io::pinned::Pins::new();
+    let limit = sei_io::output::MAX_INPUT_BYTES;
+    let err = |p: &Path, e: sei_io::output::ReadError| {
+        crate::Error::Input(format!("{}: {e}", sei_io::text::path(p)))
+    };
+    pins.pin(path, limit).map_err(|e| err(path, e))?;
+    loop {
+        let mut grew = false;
+        for p in inputs(path) {
+            if pins.holds(&p) || p.is_dir() || !p.exists() {
+                continue;
+            }
+            pins.pin(&p, limit).map_err(|e| err(&p, e))?;
+            grew = true;
+        }
+        if !grew {
+            break;
+        }
+    }
+    let mut digests: Vec<InputDigest> = Vec::new();
+    let mut seen: Vec<PathBuf> = Vec::new();
+    for p in inputs(path) {
+        let Some(bytes) = pins.holds(&p).then(|| sei_io::pinned::get(&p)).flatten() else {
+            continue;
+        };
+        let canonical = std::fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
+        if seen.contains(&canonical) {
+            continue;
+        }
+        seen.push(canonical);
+        digests.push(InputDigest {
+            file: as_named(&base, &p),
+            sha256: hex::encode(<sha2::Sha256 as sha2::Digest>::digest(&bytes)),
+        });
+    }
+    Ok((pins, digests))
+}
+
 /// The files a manifest names, itself first, with the files its scenarios name: what no
 /// output of `validate` may replace or delete.
 pub fn inputs(path: &Path) -> Vec<PathBuf> {
@@ -424,10 +471,10 @@ pub fn run_partition(
     shard: Option<crate::partition::Partition>,
     note: &mut dyn FnMut(&Check),
 ) -> crate::Result<Report> {
+    // What the gate judges, read into memory before anything runs (an FMU among the black
+    // boxes, say), and the files compared with it after.
+    let (pins, before) = pin_inputs(path)?;
     let (m, base) = load(path)?;
-    // What the gate judges, bound before anything runs (an FMU among the black boxes, say)
-    // and confirmed after.
-    let before = input_digests(path)?;
     let at = |p: &Path| base.join(p);
     let pubs: Vec<PathBuf> = m.trusted_keys.iter().map(|p| at(p)).collect();
     let dir = m.trust_dir.as_ref().map(|d| at(d));
@@ -446,6 +493,7 @@ pub fn run_partition(
     scenario_checks(&m, &base, &checked_designs, &mut out);
     let total = out.next;
     let checks = out.list;
+    drop(pins);
     let after = input_digests(path)?;
     if before != after {
         let detail = match before.iter().zip(&after).find(|(b, a)| b != a) {

@@ -193,8 +193,9 @@ fn unconfined_the_rewrite_happens_and_the_gate_refuses_to_report() {
         return;
     }
     // Inside a user namespace that may create no other, the worker cannot confine itself;
-    // allowed to run unconfined, the FMU rewrites the scenario, and the digests taken
-    // before the first check tell.
+    // allowed to run unconfined, the FMU rewrites the scenario during the gain probe. The
+    // gate judged the scenario as it read it before anything ran (pinned in memory: the
+    // tied network, unstable), and the digests taken after the checks tell of the rewrite.
     let unshare = Path::new("/usr/bin/unshare");
     if !unshare.is_file() {
         eprintln!("SKIP: /usr/bin/unshare is absent");
@@ -227,10 +228,17 @@ fn unconfined_the_rewrite_happens_and_the_gate_refuses_to_report() {
         "{stdout}"
     );
     assert_eq!(std::fs::read(&scenario).unwrap(), before);
-    // Allowed: the attack lands, and the gate refuses to report on what changed.
+    // Allowed: the attack lands on the file, not on the verdict (the scenario check, run
+    // after the rewrite, judged the pinned bytes: FAIL, as without the black box), and the
+    // gate refuses to report on what changed.
     let o = nested(true);
     let stderr = text(&o.stderr);
-    assert_eq!(o.status.code(), Some(3), "{}{stderr}", text(&o.stdout));
+    let stdout = text(&o.stdout);
+    assert_eq!(o.status.code(), Some(3), "{stdout}{stderr}");
+    assert!(
+        stdout.contains("FAIL scenario") && !stdout.contains("PASS scenario"),
+        "{stdout}"
+    );
     assert!(
         stderr.contains("two-ibr.json: changed while the checks ran"),
         "{stderr}"

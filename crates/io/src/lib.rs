@@ -17,6 +17,7 @@ pub mod json;
 pub mod limit;
 pub mod memory;
 pub mod output;
+pub mod pinned;
 pub mod text;
 
 pub use exit::Exit;

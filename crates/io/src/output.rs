@@ -1184,20 +1184,11 @@ pub enum ReadError {
     NotUtf8 { offset: usize },
 }
 
-/// Reads a text file, refusing files above `limit` bytes and text that is not UTF-8.
+/// Reads a text file (its pinned bytes if a session pinned it, [`crate::pinned`]), refusing
+/// files above `limit` bytes and text that is not UTF-8.
 pub fn read_text(path: &Path, limit: u64) -> Result<String, ReadError> {
-    let meta = std::fs::metadata(path)?;
-    if !meta.is_file() {
-        return Err(ReadError::NotAFile);
-    }
-    if meta.len() > limit {
-        return Err(ReadError::TooLarge {
-            len: meta.len(),
-            limit,
-        });
-    }
-    let bytes = std::fs::read(path)?;
-    String::from_utf8(bytes).map_err(|e| ReadError::NotUtf8 {
+    let bytes = crate::pinned::read_bytes(path, limit)?;
+    String::from_utf8(bytes.to_vec()).map_err(|e| ReadError::NotUtf8 {
         offset: e.utf8_error().valid_up_to(),
     })
 }
