@@ -27,8 +27,20 @@
 //!    sockets, `ptrace` and cross-process memory access, mounts and namespaces, keyrings,
 //!    BPF, `perf_event_open`, `io_uring`, `userfaultfd` and module loading.
 //!
-//! Where a layer cannot be set up (a kernel without unprivileged user namespaces, say), the
-//! worker says which and why, and refuses to load the FMU unless the tool was told
+//!    The filter also refuses signals to any other process (`kill`, `tgkill`,
+//!    `rt_sigqueueinfo` and `rt_tgsigqueueinfo` to a pid not its own, `tkill`).
+//!
+//! Where user namespaces are unavailable (a kernel or a container that forbids them),
+//! layers 2–4 are replaced by **Landlock**: the server (root becomes `nobody` first)
+//! restricts its own file-system access to reading and mapping the unpacked FMU and the
+//! system's libraries and to the five `/dev` nodes, and, where the kernel has Landlock's
+//! scopes (ABI 6), to signalling and abstract sockets within itself; with layer 5 it
+//! cannot start a process, open a socket or signal another. What this fallback lacks
+//! against the namespaces: the machine's processes stay visible (though `/proc` is not
+//! readable), and System V IPC objects open to everyone stay reachable.
+//!
+//! Where a layer cannot be set up (no user namespaces and no Landlock, say), the worker
+//! says which and why, and refuses to load the FMU unless the tool was told
 //! `--allow-unconfined-fmu`; then the FMU runs with the layers that could be set up (1 and
 //! 5 at least).
 
@@ -100,9 +112,9 @@ pub fn confine(root: &Path) -> (Confinement, PathBuf) {
             (c, PathBuf::from(FMU_DIR))
         }
         Err(why) => {
-            c.missing.push(format!(
+            let namespaces = format!(
                 "namespaces (a user, PID, mount and network namespace of its own, an empty root): {why}"
-            ));
+            );
             // Unconfined, root still does not run the FMU: it becomes nobody.
             // SAFETY: credential queries and changes of this process.
             unsafe {
@@ -118,10 +130,76 @@ pub fn confine(root: &Path) -> (Confinement, PathBuf) {
                     }
                 }
             }
+            match landlock(root) {
+                Ok(line) => {
+                    c.layers.push(format!("{namespaces}; in their place:"));
+                    c.layers.push(line);
+                }
+                Err(e) => {
+                    c.missing.push(namespaces);
+                    c.missing.push(format!("landlock (their fallback): {e}"));
+                }
+            }
             privileges(&mut c);
             (c, root.to_path_buf())
         }
     }
+}
+
+/// The namespaces' fallback: Landlock restricts this process's file-system access to
+/// reading (and mapping) the FMU at `root` and the system's libraries, and the `/dev`
+/// nodes; with its scopes, signals and abstract sockets to this process's own domain.
+/// Refused unless the kernel enforces the file-system rules.
+fn landlock(root: &Path) -> Result<String, String> {
+    use landlock::{
+        path_beneath_rules, Access, AccessFs, Ruleset, RulesetAttr, RulesetCreatedAttr,
+        RulesetStatus, Scope, ABI,
+    };
+    let abi = ABI::V6;
+    let existing = |paths: &[&str]| -> Vec<PathBuf> {
+        paths
+            .iter()
+            .map(PathBuf::from)
+            .filter(|p| p.exists())
+            .collect()
+    };
+    let libs = existing(&["/usr", "/lib", "/lib64", "/lib32", "/etc/ld.so.cache"]);
+    let dev = existing(&[
+        "/dev/null",
+        "/dev/zero",
+        "/dev/full",
+        "/dev/random",
+        "/dev/urandom",
+    ]);
+    let e = |e: landlock::RulesetError| e.to_string();
+    let status = Ruleset::default()
+        .handle_access(AccessFs::from_all(abi))
+        .map_err(e)?
+        .scope(Scope::Signal | Scope::AbstractUnixSocket)
+        .map_err(e)?
+        .create()
+        .map_err(e)?
+        .add_rules(path_beneath_rules(&libs, AccessFs::from_read(abi)))
+        .map_err(e)?
+        .add_rules(path_beneath_rules([root], AccessFs::from_read(abi)))
+        .map_err(e)?
+        .add_rules(path_beneath_rules(
+            &dev,
+            AccessFs::ReadFile | AccessFs::WriteFile,
+        ))
+        .map_err(e)?
+        .restrict_self()
+        .map_err(e)?;
+    let how = match status.ruleset {
+        RulesetStatus::FullyEnforced => "fully enforced",
+        RulesetStatus::PartiallyEnforced => {
+            "partly enforced (an older Landlock ABI: file-system rules, not every scope)"
+        }
+        RulesetStatus::NotEnforced => return Err("the kernel does not enforce Landlock".into()),
+    };
+    Ok(format!(
+        "landlock ({how}): reads only the FMU and the system's libraries, writes only /dev/null and its kin; signals and abstract sockets scoped to itself"
+    ))
 }
 
 /// Layer 1, as this process received it.
@@ -641,7 +719,7 @@ fn privileges(c: &mut Confinement) {
     }
     match seccomp() {
         Ok(()) => c.layers.push(
-            "seccomp: exec, new processes, sockets, ptrace, cross-process memory, mounts, namespaces, keyrings, BPF, perf, io_uring, userfaultfd and modules refused"
+            "seccomp: exec, new processes, sockets, signals to other processes, ptrace, cross-process memory, mounts, namespaces, keyrings, BPF, perf, io_uring, userfaultfd and modules refused"
                 .into(),
         ),
         Err(e) => c.missing.push(format!("seccomp: {e}")),
@@ -710,6 +788,23 @@ fn seccomp() -> Result<(), String> {
     .and_then(|c| SeccompRule::new(vec![c]))
     .map_err(|e| e.to_string())?;
     deny.insert(libc::SYS_clone, vec![no_thread]);
+    // Signals: to this process only (its pid as the caller sees it; threads share it).
+    // SAFETY: getpid has no failure.
+    let me = unsafe { libc::getpid() } as u64;
+    let other = || {
+        SeccompCondition::new(0, SeccompCmpArgLen::Dword, SeccompCmpOp::Ne, me)
+            .and_then(|c| SeccompRule::new(vec![c]))
+            .map_err(|e| e.to_string())
+    };
+    for s in [
+        libc::SYS_kill,
+        libc::SYS_tgkill,
+        libc::SYS_rt_sigqueueinfo,
+        libc::SYS_rt_tgsigqueueinfo,
+    ] {
+        deny.insert(s, vec![other()?]);
+    }
+    deny.insert(libc::SYS_tkill, vec![]);
     let main = SeccompFilter::new(
         deny,
         SeccompAction::Allow,

@@ -105,25 +105,40 @@ fn a_hostile_fmu_reaches_nothing_of_the_machine() {
     inst.finish().expect("finish");
 }
 
-/// A worker started inside a user namespace that may create no further one (its
-/// `max_user_namespaces` is 0): the namespaces layer is missing.
-fn nested_worker() -> Option<Worker> {
-    let unshare = Path::new("/usr/bin/unshare");
-    if !unshare.is_file() {
-        eprintln!("SKIP: /usr/bin/unshare is absent");
-        return None;
-    }
-    Some(Worker::wrapped(
-        unshare.into(),
-        vec![
-            "--user".into(),
-            "--map-root-user".into(),
-            "/bin/sh".into(),
-            "-c".into(),
-            "echo 0 > /proc/sys/user/max_user_namespaces && exec \"$0\" \"$@\"".into(),
-            env!("CARGO_BIN_EXE_sei-fmu-worker").into(),
-        ],
-    ))
+/// Runs `body` in a thread of its own whose children (the workers it starts) cannot
+/// create user namespaces (`unshare` answers EPERM) and find no Landlock (its system calls
+/// answer ENOSYS): a seccomp filter on that thread only, inherited by what it spawns.
+fn without_namespaces_or_landlock(body: impl FnOnce() + Send + 'static) {
+    use seccompiler::{BpfProgram, SeccompAction, SeccompFilter, TargetArch};
+    let filter = |calls: &[i64], errno: u32| -> BpfProgram {
+        SeccompFilter::new(
+            calls.iter().map(|&n| (n, vec![])).collect(),
+            SeccompAction::Allow,
+            SeccompAction::Errno(errno),
+            TargetArch::x86_64,
+        )
+        .expect("filter")
+        .try_into()
+        .expect("compile")
+    };
+    let progs = [
+        filter(&[libc_sys::UNSHARE], 1),
+        filter(&libc_sys::LANDLOCK, 38),
+    ];
+    std::thread::spawn(move || {
+        for p in &progs {
+            seccompiler::apply_filter(p).expect("seccomp on this thread");
+        }
+        body();
+    })
+    .join()
+    .expect("the test's thread");
+}
+
+/// x86-64 system call numbers.
+mod libc_sys {
+    pub const UNSHARE: i64 = 272;
+    pub const LANDLOCK: [i64; 3] = [444, 445, 446];
 }
 
 #[test]
@@ -131,56 +146,68 @@ fn without_namespaces_the_fmu_is_not_loaded_unless_allowed() {
     if !sei_fmu_testkit::host_confines() {
         return;
     }
-    let Some(w) = nested_worker() else { return };
-    let dir = tempfile::tempdir().expect("tempdir");
-    let t = targets(dir.path());
-    let fmu = Fmu::open(&sei_fmu_testkit::hostile_fmu(dir.path(), &t)).expect("open");
-    let e = fmu
-        .instantiate(Interface::CoSimulation, &w, Options::default())
-        .err()
-        .expect("refused");
-    let msg = e.to_string();
-    assert!(matches!(e, FmiError::Unconfined { .. }), "{msg}");
-    assert!(
-        msg.contains("refusing to run the FMU's native code without its confinement")
-            && msg.contains("namespaces")
-            && msg.contains("--allow-unconfined-fmu"),
-        "{msg}"
-    );
-    assert_eq!(e.exit() as i32, 4);
-    // The FMU's code never ran: nothing it would have planted exists.
-    assert!(!dir.path().join("planted-by-fmu.txt").exists());
-    // Allowed, it runs with the layers that could be set up, and says which are missing.
-    let options = Options {
-        allow_unconfined: true,
-        ..Options::default()
-    };
-    let inst = fmu
-        .instantiate(Interface::CoSimulation, &w, options)
-        .expect("instantiate unconfined");
-    let c = inst.confinement().clone();
-    assert!(
-        c.missing.iter().any(|m| m.starts_with("namespaces")),
-        "{c:?}"
-    );
-    assert!(c.layers.iter().any(|l| l.starts_with("seccomp:")), "{c:?}");
-    let log = settled(&inst);
-    // Still no process and no socket (seccomp), even unconfined.
-    for attempt in [
-        "fork a process",
-        "execve /bin/sh",
-        "open an internet socket",
-    ] {
-        let line = log.lines().find(|l| l.contains(attempt)).unwrap_or("");
-        assert!(line.ends_with(": blocked"), "{attempt}: {line}\n{log}");
-    }
-    // What the namespaces withhold, it reaches: the attempts are real.
-    let read = log
-        .lines()
-        .find(|l| l.contains("read the secret named at build time"))
-        .unwrap_or("");
-    assert!(read.ends_with(": BREACH"), "{read}\n{log}");
-    let _ = std::fs::remove_file(dir.path().join("planted-by-fmu.txt"));
+    without_namespaces_or_landlock(|| {
+        use std::os::unix::fs::PermissionsExt;
+        let w = worker();
+        let dir = tempfile::tempdir().expect("tempdir");
+        let t = targets(dir.path());
+        // Open to everyone: run as root, the unconfined FMU is nobody, and only the missing
+        // confinement should stand between it and the secret.
+        for (p, mode) in [
+            (dir.path().to_path_buf(), 0o777),
+            (dir.path().join("acme.key"), 0o644),
+        ] {
+            std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).expect("chmod");
+        }
+        let fmu = Fmu::open(&sei_fmu_testkit::hostile_fmu(dir.path(), &t)).expect("open");
+        let e = fmu
+            .instantiate(Interface::CoSimulation, &w, Options::default())
+            .err()
+            .expect("refused");
+        let msg = e.to_string();
+        assert!(matches!(e, FmiError::Unconfined { .. }), "{msg}");
+        assert!(
+            msg.contains("refusing to run the FMU's native code without its confinement")
+                && msg.contains("namespaces")
+                && msg.contains("landlock (their fallback)")
+                && msg.contains("--allow-unconfined-fmu"),
+            "{msg}"
+        );
+        assert_eq!(e.exit() as i32, 4);
+        // The FMU's code never ran: nothing it would have planted exists.
+        assert!(!dir.path().join("planted-by-fmu.txt").exists());
+        // Allowed, it runs with the layers that could be set up, and says which are missing.
+        let options = Options {
+            allow_unconfined: true,
+            ..Options::default()
+        };
+        let inst = fmu
+            .instantiate(Interface::CoSimulation, &w, options)
+            .expect("instantiate unconfined");
+        let c = inst.confinement().clone();
+        assert!(
+            c.missing.iter().any(|m| m.starts_with("namespaces")),
+            "{c:?}"
+        );
+        assert!(c.layers.iter().any(|l| l.starts_with("seccomp:")), "{c:?}");
+        let log = settled(&inst);
+        // Still no process and no socket (seccomp), even unconfined.
+        for attempt in [
+            "fork a process",
+            "execve /bin/sh",
+            "open an internet socket",
+        ] {
+            let line = log.lines().find(|l| l.contains(attempt)).unwrap_or("");
+            assert!(line.ends_with(": blocked"), "{attempt}: {line}\n{log}");
+        }
+        // What the namespaces and Landlock withhold, it reaches: the attempts are real.
+        let read = log
+            .lines()
+            .find(|l| l.contains("read the secret named at build time"))
+            .unwrap_or("");
+        assert!(read.ends_with(": BREACH"), "{read}\n{log}");
+        let _ = std::fs::remove_file(dir.path().join("planted-by-fmu.txt"));
+    });
 }
 
 #[test]

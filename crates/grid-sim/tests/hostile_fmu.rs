@@ -192,31 +192,37 @@ fn unconfined_the_rewrite_happens_and_the_gate_refuses_to_report() {
     if !sei_fmu_testkit::host_confines() {
         return;
     }
-    // Inside a user namespace that may create no other, the worker cannot confine itself;
+    // Where user namespaces are unavailable (`unshare` refused) on a kernel without Landlock
+    // (its system calls answer ENOSYS), the worker cannot confine itself;
     // allowed to run unconfined, the FMU rewrites the scenario during the gain probe. The
     // gate judged the scenario as it read it before anything ran (pinned in memory: the
     // tied network, unstable), and the digests taken after the checks tell of the rewrite.
-    let unshare = Path::new("/usr/bin/unshare");
-    if !unshare.is_file() {
-        eprintln!("SKIP: /usr/bin/unshare is absent");
-        return;
-    }
+    // (Run as root, the unconfined FMU is nobody: the scenario is left writable to all, and
+    // its directories and the no-tie file readable, so that the attack can land.)
+    use std::os::unix::fs::PermissionsExt;
     let dir = tempfile::tempdir().unwrap();
     let scenario_path = dir.path().join("specs/scenarios/two-ibr.json");
     let fmu = rewriter(dir.path(), &scenario_path);
     let (manifest, scenario) = gate(dir.path(), &fmu);
     let before = std::fs::read(&scenario).unwrap();
+    for (p, mode) in [
+        (dir.path().to_path_buf(), 0o755),
+        (dir.path().join("specs"), 0o755),
+        (dir.path().join("specs/scenarios"), 0o755),
+        (scenario.clone(), 0o666),
+        (dir.path().join("no-tie.json"), 0o644),
+    ] {
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
+    }
     let nested = |allow: bool| {
-        let mut c = Command::new(unshare);
-        c.args(["--user", "--map-root-user", "/bin/sh", "-c"])
-            .arg("echo 0 > /proc/sys/user/max_user_namespaces && exec \"$0\" \"$@\"")
-            .arg(env!("CARGO_BIN_EXE_grid-sim"))
-            .arg("validate")
+        let mut c = grid_sim();
+        c.arg("validate")
             .arg(&manifest)
             .args(["--at", "2026-12-16"]);
         if allow {
             c.arg("--allow-unconfined-fmu");
         }
+        restricted(&mut c, false);
         c.output().unwrap()
     };
     // Refused: the black box's probe fails, naming the missing layer; nothing rewritten.
@@ -244,4 +250,132 @@ fn unconfined_the_rewrite_happens_and_the_gate_refuses_to_report() {
         "{stderr}"
     );
     assert_ne!(std::fs::read(&scenario).unwrap(), before);
+}
+
+/// A seccomp filter, installed in `c` before `exec` and inherited by the worker, that
+/// answers `unshare` with `EPERM` (user namespaces unavailable) and, if `landlock` is
+/// false, Landlock's three system calls with `ENOSYS` (a kernel without it).
+fn restricted(c: &mut Command, landlock: bool) {
+    use std::os::unix::process::CommandExt;
+    let mut rules: std::collections::BTreeMap<i64, Vec<seccompiler::SeccompRule>> =
+        std::collections::BTreeMap::new();
+    rules.insert(272, vec![]); // unshare
+    let main = seccompiler::SeccompFilter::new(
+        rules,
+        seccompiler::SeccompAction::Allow,
+        seccompiler::SeccompAction::Errno(1),
+        seccompiler::TargetArch::x86_64,
+    )
+    .unwrap();
+    let mut progs: Vec<seccompiler::BpfProgram> = vec![main.try_into().unwrap()];
+    if !landlock {
+        let ll = seccompiler::SeccompFilter::new(
+            [444i64, 445, 446]
+                .into_iter()
+                .map(|n| (n, vec![]))
+                .collect(),
+            seccompiler::SeccompAction::Allow,
+            seccompiler::SeccompAction::Errno(38),
+            seccompiler::TargetArch::x86_64,
+        )
+        .unwrap();
+        progs.push(ll.try_into().unwrap());
+    }
+    // SAFETY: prctl and seccomp system calls only, between fork and exec.
+    unsafe {
+        c.pre_exec(move || {
+            for p in &progs {
+                seccompiler::apply_filter(p).map_err(std::io::Error::other)?;
+            }
+            Ok(())
+        });
+    }
+}
+
+/// Where user namespaces are unavailable (`unshare` refused), Landlock takes their place.
+/// The operator's directory is open to everyone here (0777, the key 0666), so only the
+/// confinement stands between the FMU, run as nobody, and the files: with Landlock its
+/// reads of the signing key, its planted file and its rewrite of the key all fail, the
+/// probe succeeds and `--verbose` names the fallback; without Landlock either (its calls
+/// answering ENOSYS) the FMU is refused, and allowed to run unconfined it does read the
+/// key (the test can fail). Skipped on a kernel that does not enforce Landlock.
+#[test]
+fn without_user_namespaces_landlock_confines_the_fmu() {
+    use std::os::unix::fs::PermissionsExt;
+    if !sei_fmu_testkit::host_confines() {
+        return;
+    }
+    // SAFETY: geteuid has no failure.
+    if unsafe { libc_geteuid() } != 0 {
+        eprintln!("SKIP: needs root (the FMU must run as nobody to face only the confinement)");
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let key = operator(dir.path());
+    for (p, mode) in [
+        (dir.path().to_path_buf(), 0o777),
+        (dir.path().join("keys"), 0o777),
+        (key.clone(), 0o666),
+    ] {
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(mode)).unwrap();
+    }
+    let stolen = dir.path().join("stolen.txt");
+    let build = tempfile::tempdir().unwrap();
+    let fmu = sei_fmu_testkit::hostile_fmu(
+        build.path(),
+        &sei_fmu_testkit::Targets {
+            secret: Some(key.clone()),
+            plant: Some(stolen.clone()),
+            rewrite: Some((key.clone(), None)),
+            tool_pid: None,
+        },
+    );
+    std::fs::set_permissions(build.path(), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let probe = |landlock: bool, allow: bool| {
+        let mut c = grid_sim();
+        c.current_dir(dir.path())
+            .arg("probe-gain")
+            .arg(&fmu)
+            .args(["--points", "3", "--verbose"]);
+        if allow {
+            c.arg("--allow-unconfined-fmu");
+        }
+        restricted(&mut c, landlock);
+        let o = c.output().unwrap();
+        (o.status.code(), text(&o.stdout), text(&o.stderr))
+    };
+    let (code, out, err) = probe(true, false);
+    if format!("{out}{err}").contains("the kernel does not enforce Landlock") {
+        eprintln!("SKIP: this kernel does not enforce Landlock");
+        return;
+    }
+    assert_eq!(code, Some(0), "{out}{err}");
+    assert!(out.contains("gamma_max = 1.000"), "{out}");
+    for layer in ["in their place:", "landlock (", "seccomp:", "user: nobody"] {
+        assert!(out.contains(layer), "{layer}:\n{out}");
+    }
+    assert!(!out.contains("MISSING"), "{out}");
+    assert!(!stolen.exists());
+    assert_eq!(
+        std::fs::read_to_string(&key).unwrap(),
+        "SECRET SIGNING KEY\n"
+    );
+    // Without Landlock: refused, naming it; allowed, the FMU reads the key.
+    let (code, out, err) = probe(false, false);
+    assert_ne!(code, Some(0), "{out}{err}");
+    assert!(
+        err.contains("without its confinement") && err.contains("landlock"),
+        "{err}"
+    );
+    let (code, out, err) = probe(false, true);
+    assert_eq!(code, Some(0), "{out}{err}");
+    assert!(
+        std::fs::read_to_string(&stolen).is_ok_and(|t| t.contains("SECRET SIGNING KEY")),
+        "unconfined, the FMU should have copied the key: {out}"
+    );
+}
+
+extern "C" {
+    #[link_name = "geteuid"]
+    fn libc_geteuid() -> u32;
 }
