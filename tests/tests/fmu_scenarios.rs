@@ -270,6 +270,36 @@ fn cut_pair_as(name: &str, t_end: f64, dir: &Path, port: &str, start: &str) -> (
     (params, fmus)
 }
 
+/// `two-ibr-sei` cut at 1.0 s with its FMUs on `port` (see [`with_port_fmus`]), run in the
+/// EMT mode from the flat start at the default communication step and at 20 µs, against
+/// the parameter files' run from the same start: every run's verdicts are the equilibrium
+/// run's eigenvalue verdicts (stable, stable). The FMU scenario and the d-q current
+/// differences [through the tie at 10 µs, before it at 10 µs, the same at 20 µs], printed.
+fn flat_start_against_parameter_files(dir: &Path, port: &str) -> (PathBuf, [f64; 4]) {
+    let (params, fmus) = cut_pair_as("two-ibr-sei", 1.0, dir, port, "flat");
+    let (at_equilibrium, _) = cut_pair("two-ibr-sei", 1.0, dir);
+    let eigen = emt(&at_equilibrium, &dir.join("e"), &[]);
+    let reference = emt(&params, &dir.join("p"), &[]);
+    let h10 = emt(&fmus, &dir.join(format!("{port}10")), &[]);
+    let h20 = emt(
+        &fmus,
+        &dir.join(format!("{port}20")),
+        &["--fmu-step", "20e-6"],
+    );
+    let verdicts = |r: &Run| r.stages.iter().map(|s| s.0).collect::<Vec<_>>();
+    assert_eq!(verdicts(&eigen), vec![true, true]);
+    for r in [&reference, &h10, &h20] {
+        assert_eq!(verdicts(r), verdicts(&eigen));
+    }
+    let (e10, early10) = current_difference(&h10, &reference, 0.4);
+    let (e20, early20) = current_difference(&h20, &reference, 0.4);
+    println!(
+        "{port}: before the tie {early10:.3e} / {early20:.3e} A; through it {e20:.4} A at 20 µs, {e10:.4} A at 10 µs (ratio {:.2})",
+        e20 / e10
+    );
+    (fmus, [e10, early10, e20, early20])
+}
+
 /// The operator's export of the d-q port (co-simulation only, no d-q model) in the EMT
 /// mode, which starts its scenario flat as a three-phase FMU's, against the parameter
 /// files' EMT run from the same flat start: `two-ibr-sei` cut at 1.0 s.
@@ -284,20 +314,7 @@ fn cut_pair_as(name: &str, t_end: f64, dir: &Path, port: &str, start: &str) -> (
 #[test]
 fn operators_exports_are_co_simulated_from_the_flat_start() {
     let dir = tempfile::tempdir().unwrap();
-    let (params, op) = cut_pair_as("two-ibr-sei", 1.0, dir.path(), "op", "flat");
-    let (at_equilibrium, _) = cut_pair("two-ibr-sei", 1.0, dir.path());
-    let eigen = emt(&at_equilibrium, &dir.path().join("e"), &[]);
-    let reference = emt(&params, &dir.path().join("p"), &[]);
-    let h10 = emt(&op, &dir.path().join("o10"), &[]);
-    let h20 = emt(&op, &dir.path().join("o20"), &["--fmu-step", "20e-6"]);
-    let verdicts = |r: &Run| r.stages.iter().map(|s| s.0).collect::<Vec<_>>();
-    assert_eq!(verdicts(&eigen), vec![true, true]);
-    assert_eq!(verdicts(&reference), verdicts(&eigen));
-    assert_eq!(verdicts(&h10), verdicts(&eigen));
-    assert_eq!(verdicts(&h20), verdicts(&eigen));
-    let (e10, early10) = current_difference(&h10, &reference, 0.4);
-    let (e20, early20) = current_difference(&h20, &reference, 0.4);
-    println!("operator's export: before the tie {early10:.3e} / {early20:.3e} A; through it {e20:.4} A at 20 µs, {e10:.4} A at 10 µs (ratio {:.2})", e20 / e10);
+    let (op, [e10, early10, e20, early20]) = flat_start_against_parameter_files(dir.path(), "op");
     for args in [
         vec!["run", s(&op), "--out", s(&dir.path().join("dq"))],
         vec![
@@ -565,23 +582,8 @@ fn an_fmu_with_held_states_is_refused_with_the_states_named() {
 #[test]
 fn three_phase_fmus_are_co_simulated_from_the_flat_start() {
     let dir = tempfile::tempdir().unwrap();
-    let (params, abc) = cut_pair_as("two-ibr-sei", 1.0, dir.path(), "abc", "flat");
-    let (at_equilibrium, _) = cut_pair("two-ibr-sei", 1.0, dir.path());
-    let eigen = emt(&at_equilibrium, &dir.path().join("e"), &[]);
-    let reference = emt(&params, &dir.path().join("p"), &[]);
-    let h10 = emt(&abc, &dir.path().join("a10"), &[]);
-    let h20 = emt(&abc, &dir.path().join("a20"), &["--fmu-step", "20e-6"]);
+    let (abc, [e10, early10, e20, early20]) = flat_start_against_parameter_files(dir.path(), "abc");
     let verdicts = |r: &Run| r.stages.iter().map(|s| s.0).collect::<Vec<_>>();
-    assert_eq!(verdicts(&eigen), vec![true, true]);
-    for r in [&reference, &h10, &h20] {
-        assert_eq!(verdicts(r), verdicts(&eigen));
-    }
-    let (e10, early10) = current_difference(&h10, &reference, 0.4);
-    let (e20, early20) = current_difference(&h20, &reference, 0.4);
-    println!(
-        "three-phase port: before the tie {early10:.3e} / {early20:.3e} A; through it {e20:.4} A at 20 µs, {e10:.4} A at 10 µs (ratio {:.2})",
-        e20 / e10
-    );
     let (code, _, err) = run(
         "grid-sim",
         &["run", s(&abc), "--out", s(&dir.path().join("dq"))],

@@ -1,6 +1,9 @@
 //! An FMU archive: a zip file with `modelDescription.xml`, `binaries/<platform>/<id>.so`
 //! and optional `resources/`. It is unpacked into a private temporary directory, with
-//! limits against zip bombs and entry names that would escape the directory.
+//! limits against zip bombs and entry names that would escape the directory. Every entry
+//! is checked when the archive is opened; `resources/` (which may be large, and which only
+//! a running FMU reads) is written out when an instance is first started
+//! ([`Unpacked::resources`]), from the same bytes.
 
 use crate::error::{FmiError, Result};
 use sha2::{Digest, Sha256};
@@ -38,9 +41,21 @@ pub struct Unpacked {
     pub model_description: String,
     // Dropped first: the registration for removal on interrupt, the lock, then the
     // directory.
+    /// `resources/`, not yet written out: where its bytes are, and the bytes unpacked so
+    /// far (against the limit).
+    deferred: std::sync::Mutex<Option<Deferred>>,
     _interrupt: sei_io::output::RemovedOnInterrupt,
     _lock: std::fs::File,
     dir: tempfile::TempDir,
+}
+
+/// The archive's bytes, for writing out `resources/` later: pinned in memory, or the file
+/// (its SHA-256 checked again then).
+#[derive(Debug)]
+struct Deferred {
+    bytes: Option<std::sync::Arc<[u8]>>,
+    limits: ArchiveLimits,
+    total: u64,
 }
 
 impl Unpacked {
@@ -51,6 +66,73 @@ impl Unpacked {
     pub fn root(&self) -> PathBuf {
         self.dir.path().join("fmu")
     }
+
+    /// Writes out `resources/` if it is not yet (the first instance's start): from the
+    /// pinned bytes, or from the file if its SHA-256 is still the one opened (else refused:
+    /// the FMU changed on disk).
+    pub fn resources(&self) -> Result<()> {
+        let mut guard = self
+            .deferred
+            .lock()
+            .map_err(|_| archive_error(&self.path, "resources: a previous unpacking panicked"))?;
+        let Some(d) = guard.as_ref() else {
+            return Ok(());
+        };
+        let fmu = &self.path;
+        let mut total = d.total;
+        match &d.bytes {
+            Some(b) => {
+                let mut zip = zip::ZipArchive::new(std::io::Cursor::new(&**b))
+                    .map_err(|e| archive_error(fmu, format!("not a zip archive: {e}")))?;
+                extract(
+                    fmu,
+                    &mut zip,
+                    &self.root(),
+                    d.limits,
+                    &mut total,
+                    Part::Resources,
+                )?;
+            }
+            None => {
+                let mut file =
+                    std::fs::File::open(fmu).map_err(|e| archive_error(fmu, e.to_string()))?;
+                let now = sha256_of(&mut file).map_err(|e| archive_error(fmu, e.to_string()))?;
+                if now != self.sha256 {
+                    return Err(archive_error(
+                        fmu,
+                        format!(
+                            "changed on disk since it was opened (SHA-256 {} then, {now} now): its resources/ are not unpacked from another archive",
+                            self.sha256
+                        ),
+                    ));
+                }
+                use std::io::Seek;
+                file.rewind()
+                    .map_err(|e| archive_error(fmu, e.to_string()))?;
+                let mut zip = zip::ZipArchive::new(file)
+                    .map_err(|e| archive_error(fmu, format!("not a zip archive: {e}")))?;
+                extract(
+                    fmu,
+                    &mut zip,
+                    &self.root(),
+                    d.limits,
+                    &mut total,
+                    Part::Resources,
+                )?;
+            }
+        }
+        *guard = None;
+        Ok(())
+    }
+}
+
+/// Which entries [`extract`] writes out (it checks them all).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Part {
+    /// Every entry but those under `resources/`.
+    AllButResources,
+    /// Those under `resources/`.
+    Resources,
 }
 
 /// Directories 0755, files 0644 (`set_permissions`; the umask does not apply).
@@ -215,7 +297,14 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
             buf.copy_from_slice(src);
             Ok(())
         };
-        return unpack_from(fmu, limits, sha256, std::io::Cursor::new(&*bytes), &read_at);
+        return unpack_from(
+            fmu,
+            limits,
+            sha256,
+            std::io::Cursor::new(&*bytes),
+            &read_at,
+            Some(bytes.clone()),
+        );
     }
     regular(fmu).map_err(|e| archive_error(fmu, e.to_string()))?;
     // One handle for the digest and the unpacking: the bytes hashed are the bytes run.
@@ -231,17 +320,18 @@ pub fn unpack(fmu: &Path, limits: ArchiveLimits) -> Result<Unpacked> {
         use std::os::unix::fs::FileExt;
         directory.read_exact_at(buf, at)
     };
-    unpack_from(fmu, limits, sha256, file, &read_at)
+    unpack_from(fmu, limits, sha256, file, &read_at, None)
 }
 
 /// [`unpack`] from the archive's bytes `src` (SHA-256 `sha256`), `read_at` reading them at
-/// an offset.
+/// an offset; `pinned`: the same bytes in memory, if they are (for `resources/` later).
 fn unpack_from<R: Read + std::io::Seek>(
     fmu: &Path,
     limits: ArchiveLimits,
     sha256: String,
     src: R,
     read_at: &dyn Fn(&mut [u8], u64) -> std::io::Result<()>,
+    pinned: Option<std::sync::Arc<[u8]>>,
 ) -> Result<Unpacked> {
     let mut zip = zip::ZipArchive::new(src)
         .map_err(|e| archive_error(fmu, format!("not a zip archive (an FMU is one): {e}")))?;
@@ -270,8 +360,55 @@ fn unpack_from<R: Read + std::io::Seek>(
         .and_then(|()| readable(&root, true))
         .map_err(|e| archive_error(fmu, format!("temporary directory: {e}")))?;
     let mut total: u64 = 0;
+    let has_resources = extract(
+        fmu,
+        &mut zip,
+        &root,
+        limits,
+        &mut total,
+        Part::AllButResources,
+    )?;
+    let md_path = root.join("modelDescription.xml");
+    if std::fs::metadata(&md_path).is_ok_and(|m| m.len() > MAX_MODEL_DESCRIPTION) {
+        return Err(archive_error(
+            fmu,
+            format!("modelDescription.xml is larger than {MAX_MODEL_DESCRIPTION} bytes"),
+        ));
+    }
+    let model_description = std::fs::read_to_string(&md_path).map_err(|e| {
+        archive_error(
+            fmu,
+            format!("modelDescription.xml: {e} (every FMU has one at the archive's root)"),
+        )
+    })?;
+    Ok(Unpacked {
+        path: fmu.to_path_buf(),
+        deferred: std::sync::Mutex::new(has_resources.then_some(Deferred {
+            bytes: pinned,
+            limits,
+            total,
+        })),
+        sha256,
+        model_description,
+        _interrupt: interrupt,
+        _lock: lock,
+        dir,
+    })
+}
+
+/// Checks every entry of `zip` (names inside the archive's directory, no symbolic links, no
+/// two of one name) and writes out those of `part` under `root`, adding the bytes written to
+/// `total` (at most the limit). Whether entries of the other part were passed over.
+fn extract<R: Read + std::io::Seek>(
+    fmu: &Path,
+    zip: &mut zip::ZipArchive<R>,
+    root: &Path,
+    limits: ArchiveLimits,
+    total: &mut u64,
+    part: Part,
+) -> Result<bool> {
     let mut names = std::collections::BTreeSet::new();
-    let mut model_description = None;
+    let mut deferred = false;
     for i in 0..zip.len() {
         let mut entry = zip
             .by_index(i)
@@ -297,10 +434,16 @@ fn unpack_from<R: Read + std::io::Seek>(
                 format!("entry {raw_name:?}: the archive holds two entries of this name"),
             ));
         }
+        let in_resources =
+            rel.components().next() == Some(std::path::Component::Normal("resources".as_ref()));
+        if in_resources != (part == Part::Resources) {
+            deferred |= in_resources;
+            continue;
+        }
         let target = root.join(&rel);
         let mkdirs = |d: &Path| -> Result<()> {
-            let mut at = root.clone();
-            for c in d.strip_prefix(&root).unwrap_or(d).components() {
+            let mut at = root.to_path_buf();
+            for c in d.strip_prefix(root).unwrap_or(d).components() {
                 at.push(c);
                 if !at.is_dir() {
                     std::fs::create_dir(&at)
@@ -317,7 +460,7 @@ fn unpack_from<R: Read + std::io::Seek>(
         if let Some(parent) = target.parent() {
             mkdirs(parent)?;
         }
-        let budget = limits.max_unpacked_bytes - total;
+        let budget = limits.max_unpacked_bytes - *total;
         let mut out = std::fs::File::create_new(&target)
             .and_then(|f| readable(&target, false).map(|()| f))
             .map_err(|e| archive_error(fmu, format!("entry {raw_name:?}: {e}")))?;
@@ -333,30 +476,7 @@ fn unpack_from<R: Read + std::io::Seek>(
                 ),
             ));
         }
-        total += copied;
-        if rel == Path::new("modelDescription.xml") {
-            model_description = Some(target.clone());
-        }
+        *total += copied;
     }
-    let md_path = model_description.unwrap_or_else(|| root.join("modelDescription.xml"));
-    if std::fs::metadata(&md_path).is_ok_and(|m| m.len() > MAX_MODEL_DESCRIPTION) {
-        return Err(archive_error(
-            fmu,
-            format!("modelDescription.xml is larger than {MAX_MODEL_DESCRIPTION} bytes"),
-        ));
-    }
-    let model_description = std::fs::read_to_string(&md_path).map_err(|e| {
-        archive_error(
-            fmu,
-            format!("modelDescription.xml: {e} (every FMU has one at the archive's root)"),
-        )
-    })?;
-    Ok(Unpacked {
-        path: fmu.to_path_buf(),
-        sha256,
-        model_description,
-        _interrupt: interrupt,
-        _lock: lock,
-        dir,
-    })
+    Ok(deferred)
 }

@@ -397,6 +397,7 @@ impl Fmu {
         options: Options,
     ) -> Result<Instance> {
         let library = self.library(interface)?;
+        self.unpacked.resources()?;
         let root = self.unpacked.root();
         let library = library
             .strip_prefix(&root)
@@ -594,7 +595,7 @@ impl Instance {
         // Its reply stream ended: it has exited, or it spoke out of protocol and is killed.
         std::thread::sleep(Duration::from_millis(20));
         let how = match self.child.try_wait() {
-            Ok(Some(s)) => describe_exit(s),
+            Ok(Some(s)) => describe_exit(s, self.options.memory_limit),
             _ => {
                 kill_group(&mut self.child);
                 "its reply stream ended out of protocol (the worker was killed)".to_string()
@@ -1097,9 +1098,19 @@ impl Drop for Instance {
     }
 }
 
-fn describe_exit(s: std::process::ExitStatus) -> String {
+/// How the worker ended, for an error; `memory_limit`: its address-space limit, named for
+/// the signals an allocation failing at that limit ends a process with (the tool cannot
+/// tell that death from another of the same signal).
+fn describe_exit(s: std::process::ExitStatus, memory_limit: Option<u64>) -> String {
     use std::os::unix::process::ExitStatusExt;
     if let Some(sig) = s.signal() {
+        let limit = match (sig, memory_limit) {
+            (libc::SIGSEGV | libc::SIGABRT | libc::SIGBUS | libc::SIGKILL, Some(l)) => format!(
+                "; an FMU whose allocation fails at its address-space limit ({} MiB) ends so too",
+                l >> 20
+            ),
+            _ => String::new(),
+        };
         let name = match sig {
             libc::SIGSEGV => " (SIGSEGV, a segmentation fault)",
             libc::SIGABRT => " (SIGABRT, an abort)",
@@ -1109,7 +1120,7 @@ fn describe_exit(s: std::process::ExitStatus) -> String {
             libc::SIGKILL => " (SIGKILL: killed, as on running out of memory)",
             _ => "",
         };
-        format!("killed by signal {sig}{name}")
+        format!("killed by signal {sig}{name}{limit}")
     } else {
         match s.code() {
             Some(c) => format!("its process exited with status {c}"),

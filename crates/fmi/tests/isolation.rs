@@ -103,6 +103,8 @@ fn a_memory_blow_up_stops_at_the_workers_limit() {
     // malloc fails at the limit and the FMU aborts: a crash in the call, not in this process.
     assert!(matches!(e, FmiError::Crashed { .. }), "{msg}");
     assert!(msg.contains("fmi2DoStep"), "{msg}");
+    // The limit is named, as what such a death may be.
+    assert!(msg.contains("address-space limit (512 MiB)"), "{msg}");
 }
 
 #[test]
@@ -205,4 +207,52 @@ fn one_fmu_opened_twice_is_unpacked_and_parsed_once_while_in_use() {
     let d = Fmu::open(&path).expect("open changed");
     assert!(!std::sync::Arc::ptr_eq(&c, &d));
     assert_ne!(c.sha256(), d.sha256());
+}
+
+/// `resources/` is checked when the archive is opened and written out only when it is
+/// first asked for (an instance's start): from the same bytes, so an archive changed on
+/// disk in between is refused, unless its bytes were pinned in memory first
+/// (`sei_io::pinned`), which then serve.
+#[test]
+fn resources_are_unpacked_when_first_needed_from_the_bytes_opened() {
+    use sei_fmi::archive::{unpack, ArchiveLimits};
+    let dir = tempfile::tempdir().expect("tempdir");
+    let fmu = dir.path().join("r.fmu");
+    let pack = |data: &[u8]| {
+        sei_fmu_testkit::pack_raw(
+            &fmu,
+            &[
+                ("modelDescription.xml", b"<fmiModelDescription/>"),
+                ("resources/table.csv", data),
+            ],
+        )
+    };
+    pack(b"1,2,3\n");
+    let u = unpack(&fmu, ArchiveLimits::default()).expect("unpack");
+    let table = u.root().join("resources/table.csv");
+    assert!(u.root().join("modelDescription.xml").is_file());
+    assert!(!table.exists(), "resources/ is not written out at open");
+    u.resources().expect("resources");
+    assert_eq!(std::fs::read(&table).expect("table"), b"1,2,3\n");
+    u.resources().expect("a second call does nothing");
+    // Changed on disk between open and start: refused.
+    let u = unpack(&fmu, ArchiveLimits::default()).expect("unpack");
+    pack(b"9,9,9\n");
+    let e = u.resources().expect_err("changed");
+    assert!(
+        e.to_string()
+            .contains("changed on disk since it was opened"),
+        "{e}"
+    );
+    // Pinned first: the pinned bytes serve, whatever the file holds now.
+    let mut pins = sei_io::pinned::Pins::new();
+    pins.pin(&fmu, 1 << 20).expect("pin");
+    let u = unpack(&fmu, ArchiveLimits::default()).expect("unpack");
+    pack(b"0,0,0\n");
+    u.resources().expect("resources from the pinned bytes");
+    assert_eq!(
+        std::fs::read(u.root().join("resources/table.csv")).expect("table"),
+        b"9,9,9\n"
+    );
+    drop(pins);
 }

@@ -56,8 +56,8 @@ pub fn read_models(path: &Path, max_states: usize) -> Result<Vec<NamedModel>> {
 }
 
 /// Rough wall time of the certified γ of an `n`-state model on the project's 2-core
-/// machine (12.8–15.2 s measured at 1996 states in the ninth session, up to ~17 s in the
-/// machine's slow phases, `docs/performance.md`; cubic).
+/// machine (12.8–14.5 s measured at 1996 states on 2026-12-21, more in the machine's slow
+/// phases, `docs/performance.md`; cubic).
 pub fn seconds_for(n: usize) -> f64 {
     15.0 * (n as f64 / 2000.0).powi(3)
 }

@@ -5,10 +5,9 @@
 //! memory when it is freed; the threshold starts at 128 KiB and rises to the size of every
 //! large block freed, up to 32 MiB — so after the first 2000×2000 matrix (32 MB) is freed, the
 //! next ones come from the heap and stay resident after use, and the many small blocks of a
-//! parsed JSON document stay resident as well. Measured on `gain-cert gain` with a
-//! 1996-state model (`docs/performance.md`): the two calls, with the leaner numerics of the
-//! same session, took the peak from 1.02 GB to 553 MB. Elsewhere (other C libraries) both
-//! are no-ops. `gain-cert` (the tool that takes models of thousands of states) calls them.
+//! parsed JSON document stay resident as well (`gain-cert gain` with a 1996-state model
+//! peaks at 413–415 MB, `docs/performance.md`). Elsewhere (other C libraries) both are
+//! no-ops. `gain-cert` (the tool that takes models of thousands of states) calls them.
 //!
 //! Since the binaries allocate through mimalloc ([`Allocator`]), which hands freed pages back
 //! to the system by itself, the two glibc calls govern only what still goes through glibc in

@@ -52,30 +52,45 @@ fn escape(s: &str, backslash: bool) -> Cow<'_, str> {
 /// Refuses a command line that holds control or text-direction characters in any
 /// argument (tool, argument number and its escaped form in the message): such an argument
 /// is never a meaningful value, and echoed in an error message it would reach the
-/// terminal raw.
+/// terminal raw. With `--json`, also an argument that is not UTF-8: a JSON string cannot
+/// name such a path exactly, and a path named approximately is another file.
 pub fn check_args(
     args: impl IntoIterator<Item = std::ffi::OsString>,
 ) -> Result<(), UnsafeArgument> {
-    for (i, a) in args.into_iter().enumerate().skip(1) {
-        let a = a.to_string_lossy();
-        if a.chars().any(is_unsafe) {
+    let args: Vec<std::ffi::OsString> = args.into_iter().collect();
+    let json = args.iter().skip(1).any(|a| a == "--json");
+    for (i, a) in args.iter().enumerate().skip(1) {
+        let lossy = a.to_string_lossy();
+        if lossy.chars().any(is_unsafe) {
             return Err(UnsafeArgument {
                 index: i,
-                shown: safe(&a).into_owned(),
+                shown: safe(&lossy).into_owned(),
+                reason: "holds a control or text-direction character",
+            });
+        }
+        if json && a.to_str().is_none() {
+            return Err(UnsafeArgument {
+                index: i,
+                shown: safe(&lossy).into_owned(),
+                reason:
+                    "is not UTF-8, which --json output cannot name exactly (U+FFFD marks the bytes)",
             });
         }
     }
     Ok(())
 }
 
-/// A command-line argument holding a control or text-direction character.
+/// A command-line argument holding a control or text-direction character, or not UTF-8
+/// where the output is JSON.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("argument {index} (\"{shown}\") holds a control or text-direction character")]
+#[error("argument {index} (\"{shown}\") {reason}")]
 pub struct UnsafeArgument {
     /// Position on the command line (1 is the first argument after the tool).
     pub index: usize,
     /// The argument, escaped by [`safe`].
     pub shown: String,
+    /// What is wrong with it.
+    pub reason: &'static str,
 }
 
 /// Pretty JSON of `v` for a terminal: the characters [`safe`] escapes are written as JSON
@@ -145,6 +160,22 @@ pub fn csv_field(s: &str) -> Cow<'_, str> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A non-UTF-8 argument is refused only where the output is JSON (which cannot carry
+    /// it); a control character always.
+    #[test]
+    fn arguments_a_json_output_cannot_name_are_refused() {
+        use std::os::unix::ffi::OsStringExt;
+        let os = |s: &str| std::ffi::OsString::from(s);
+        let bad = std::ffi::OsString::from_vec(b"out-\xff.fmu".to_vec());
+        let args = |v: Vec<std::ffi::OsString>| std::iter::once(os("tool")).chain(v);
+        assert!(check_args(args(vec![os("--out"), bad.clone()])).is_ok());
+        let e = check_args(args(vec![os("--out"), bad, os("--json")])).expect_err("refused");
+        assert_eq!(e.index, 2);
+        assert!(e.to_string().contains("is not UTF-8"), "{e}");
+        let e = check_args(args(vec![os("a\u{1b}[31m")])).expect_err("refused");
+        assert!(e.to_string().contains("control or text-direction"), "{e}");
+    }
 
     #[test]
     fn controls_and_bidi_overrides_are_escaped_and_the_escape_is_unambiguous() {

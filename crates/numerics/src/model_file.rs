@@ -25,7 +25,7 @@ pub struct NamedModel {
 
 /// Default limit on the number of states accepted from a file: the work grows as n³
 /// (2.6–2.8 s and 139 MB at 996 states with 2 inputs and 2 outputs, 12.8–13.9 s and 414 MB
-/// at 1996, ninth session, docs/performance.md); `--max-states` raises it.
+/// at 1996, measured 2026-12-21, docs/performance.md); `--max-states` raises it.
 pub const DEFAULT_MAX_STATES: usize = 1000;
 
 /// Most models of a product-line file.
