@@ -189,29 +189,22 @@ fn ten_ibr_sei5_with_fmu_inverters_matches_the_parameter_files() {
 /// The largest difference of the d-q terminal currents of two runs, over all samples and
 /// over the samples before `t`.
 fn current_difference(a: &Run, b: &Run, before: f64) -> (f64, f64) {
-    assert_eq!(a.header, b.header);
-    let (mut all, mut early): (f64, f64) = (0.0, 0.0);
-    for (j, col) in a.header.iter().enumerate() {
-        if col.ends_with(".i_od") || col.ends_with(".i_oq") {
-            for (x, y) in a.rows.iter().zip(&b.rows) {
-                let d = (x[j] - y[j]).abs();
-                all = all.max(d);
-                if x[0] < before {
-                    early = early.max(d);
-                }
-            }
-        }
-    }
-    (all, early)
+    column_difference(a, b, before, &[".i_od", ".i_oq"])
 }
 
 /// [`current_difference`] on the phase currents `i_a`, `i_b`, `i_c` (stationary frame:
 /// independent of the frame each run follows an inverter in).
 fn phase_current_difference(a: &Run, b: &Run, before: f64) -> (f64, f64) {
+    column_difference(a, b, before, &[".i_a", ".i_b", ".i_c"])
+}
+
+/// The largest difference between `a` and `b` over the columns ending in one of
+/// `suffixes`, and over the samples before `before`.
+fn column_difference(a: &Run, b: &Run, before: f64, suffixes: &[&str]) -> (f64, f64) {
     assert_eq!(a.header, b.header);
     let (mut all, mut early): (f64, f64) = (0.0, 0.0);
     for (j, col) in a.header.iter().enumerate() {
-        if col.ends_with(".i_a") || col.ends_with(".i_b") || col.ends_with(".i_c") {
+        if suffixes.iter().any(|s| col.ends_with(s)) {
             for (x, y) in a.rows.iter().zip(&b.rows) {
                 let d = (x[j] - y[j]).abs();
                 all = all.max(d);

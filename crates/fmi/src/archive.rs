@@ -50,7 +50,7 @@ pub struct Unpacked {
 }
 
 /// The archive's bytes, for writing out `resources/` later: pinned in memory, or the file
-/// (its SHA-256 checked again then).
+/// (read again then, its SHA-256 checked).
 #[derive(Debug)]
 struct Deferred {
     bytes: Option<std::sync::Arc<[u8]>>,
@@ -80,23 +80,13 @@ impl Unpacked {
         };
         let fmu = &self.path;
         let mut total = d.total;
-        match &d.bytes {
-            Some(b) => {
-                let mut zip = zip::ZipArchive::new(std::io::Cursor::new(&**b))
-                    .map_err(|e| archive_error(fmu, format!("not a zip archive: {e}")))?;
-                extract(
-                    fmu,
-                    &mut zip,
-                    &self.root(),
-                    d.limits,
-                    &mut total,
-                    Part::Resources,
-                )?;
-            }
+        let bytes: std::sync::Arc<[u8]> = match &d.bytes {
+            Some(b) => b.clone(),
             None => {
-                let mut file =
-                    std::fs::File::open(fmu).map_err(|e| archive_error(fmu, e.to_string()))?;
-                let now = sha256_of(&mut file).map_err(|e| archive_error(fmu, e.to_string()))?;
+                let b = regular(fmu)
+                    .and_then(|()| std::fs::read(fmu))
+                    .map_err(|e| archive_error(fmu, e.to_string()))?;
+                let now = hex::encode(Sha256::digest(&b));
                 if now != self.sha256 {
                     return Err(archive_error(
                         fmu,
@@ -106,21 +96,19 @@ impl Unpacked {
                         ),
                     ));
                 }
-                use std::io::Seek;
-                file.rewind()
-                    .map_err(|e| archive_error(fmu, e.to_string()))?;
-                let mut zip = zip::ZipArchive::new(file)
-                    .map_err(|e| archive_error(fmu, format!("not a zip archive: {e}")))?;
-                extract(
-                    fmu,
-                    &mut zip,
-                    &self.root(),
-                    d.limits,
-                    &mut total,
-                    Part::Resources,
-                )?;
+                b.into()
             }
-        }
+        };
+        let mut zip = zip::ZipArchive::new(std::io::Cursor::new(&*bytes))
+            .map_err(|e| archive_error(fmu, format!("not a zip archive: {e}")))?;
+        extract(
+            fmu,
+            &mut zip,
+            &self.root(),
+            d.limits,
+            &mut total,
+            Part::Resources,
+        )?;
         *guard = None;
         Ok(())
     }
