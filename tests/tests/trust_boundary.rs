@@ -935,7 +935,7 @@ fn f13_refusals_are_consistent_and_name_the_field() {
     assert_eq!((c1, c2, c3), (5, 5, 5));
 }
 
-// 14. README: the files the manufacturer's session creates are ignored by git.
+// 14. README: the files the manufacturer's walk-through creates are ignored by git.
 #[test]
 fn f14_the_secret_files_of_the_readme_are_git_ignored() {
     let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
@@ -959,7 +959,7 @@ fn f14_the_secret_files_of_the_readme_are_git_ignored() {
             }
         }
     }
-    // The binaries are on PATH before the first session command uses them.
+    // The binaries are on PATH before the first walk-through command uses them.
     let path = readme
         .find("export PATH=\"$PWD/target/release:$PATH\"")
         .expect("the README puts the binaries on PATH");
